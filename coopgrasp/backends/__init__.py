@@ -1,0 +1,1 @@
+"""coopgrasp.backends."""

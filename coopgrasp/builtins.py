@@ -1,0 +1,29 @@
+"""Registration of coopgrasp's own components (called by `default_registries`, never at import).
+
+Factories are given as "module:attr" strings so that heavy modules (pybullet, Pinocchio) are
+imported only when an experiment uses them.
+"""
+
+from __future__ import annotations
+
+from coopgrasp.config import components as c
+from coopgrasp.registry import Registries
+
+
+def register_builtins(registries: Registries) -> None:
+    """Register every built-in component type."""
+    registries.backend.register(c.IdealBackendConfig, "coopgrasp.backends.ideal:IdealBackend")
+    registries.sensor.register(c.IdealSensorConfig, "coopgrasp.sensors.ideal:IdealSensor")
+    registries.controller.register(
+        c.OptimalAdmittanceConfig, "coopgrasp.control.admittance:OptimalAdmittance"
+    )
+    registries.motion.register(
+        c.EePositionMotionConfig, "coopgrasp.control.motion:EePositionMotion"
+    )
+    registries.trajectory.register(c.WaypointsConfig, "coopgrasp.control.trajectory:Waypoints")
+    registries.trajectory.register(c.SinusoidConfig, "coopgrasp.control.trajectory:Sinusoid")
+    registries.event.register(c.PushObjectConfig, "coopgrasp.pipeline.events:PushObject")
+    registries.event.register(c.WithdrawSupportConfig, "coopgrasp.pipeline.events:WithdrawSupport")
+    registries.event.register(
+        c.SetObjectStiffnessConfig, "coopgrasp.pipeline.events:SetObjectStiffness"
+    )

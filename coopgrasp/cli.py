@@ -1,0 +1,185 @@
+"""The `coopgrasp` command. Heavy modules are imported inside commands so `--help` is instant.
+
+Exit codes: 0 success, 1 a run that failed, 2 a usage or config error, 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated
+
+import typer
+
+if TYPE_CHECKING:
+    from coopgrasp.registry import Registries
+
+app = typer.Typer(
+    name="coopgrasp",
+    help="Declarative experiments for cooperative robot grasping with optimal admittance control.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+EXIT_FAILED = 1
+EXIT_CONFIG = 2
+EXIT_INTERRUPTED = 130
+
+
+def _err(text: str) -> None:
+    typer.echo(text, err=True)
+
+
+def _registries() -> Registries:
+    """Built-ins plus entry-point plugins; a broken plugin stops the command loudly."""
+    from coopgrasp.registry import PluginError, RegistryError, default_registries
+
+    try:
+        return default_registries()
+    except (PluginError, RegistryError) as exc:
+        _err(f"error: {exc}")
+        raise typer.Exit(EXIT_CONFIG) from None
+
+
+@app.command()
+def run(
+    experiment: Annotated[Path, typer.Argument(help="Experiment YAML file.")],
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="Log file (default logs/<name>-<UTC>.mcap).")
+    ] = None,
+    set_: Annotated[
+        list[str] | None,
+        typer.Option("--set", help="Override a config value: path.to.key=value (repeatable)."),
+    ] = None,
+    duration: Annotated[
+        float | None, typer.Option("--duration", help="Override duration_s (seconds).")
+    ] = None,
+    no_log: Annotated[bool, typer.Option("--no-log", help="Do not write a log.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of failures.")] = False,
+) -> None:
+    """Run an experiment and write its MCAP log."""
+    from coopgrasp.analysis.summary import print_summary, run_metrics
+    from coopgrasp.config.errors import ConfigError
+    from coopgrasp.config.load import load_experiment
+    from coopgrasp.pipeline.build import build, default_log_path
+    from coopgrasp.pipeline.runner import run as run_loop
+
+    registries = _registries()
+    overrides = list(set_ or [])
+    if duration is not None:
+        overrides.append(f"duration_s={duration}")
+    try:
+        loaded = load_experiment(experiment, registries, overrides)
+        runtime = build(loaded, registries)
+    except ConfigError as exc:
+        _err(str(exc))
+        raise typer.Exit(EXIT_CONFIG) from None
+    exp = runtime.experiment
+    log_path = None
+    if exp.recording.enabled and not no_log:
+        log_path = out if out is not None else default_log_path(exp.name)
+
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    console = Console(stderr=True)
+    if quiet:
+        result = run_loop(runtime, log_path=log_path)
+    else:
+        with Progress(
+            TextColumn(f"[bold]{exp.name}[/]"),
+            BarColumn(),
+            TextColumn("{task.fields[sim]:>7.2f} / {task.fields[total_s]:.1f} s sim"),
+            TextColumn("{task.fields[rtf]:>6.1f}x real time"),
+            TimeRemainingColumn(),
+            console=console,
+            transient=True,
+        ) as bar:
+            task = bar.add_task("run", total=exp.n_ticks, sim=0.0, total_s=exp.duration_s, rtf=0.0)
+            import time
+
+            t0 = time.perf_counter()
+
+            def progress(done: int, total: int) -> None:
+                wall = max(time.perf_counter() - t0, 1e-9)
+                bar.update(task, completed=done, sim=done * exp.dt_s, rtf=done * exp.dt_s / wall)
+
+            result = run_loop(runtime, log_path=log_path, progress=progress)
+    print_summary(console, runtime, result, run_metrics(runtime, result))
+    if result.status == "interrupted":
+        _err(f"interrupted at t = {result.sim_s:.3f} s; the log is finalised")
+        raise typer.Exit(EXIT_INTERRUPTED)
+    if result.status == "failed":
+        _err(f"error: run failed at t = {result.sim_s:.3f} s: {result.error}")
+        if debug and result.exception is not None:
+            import traceback
+
+            traceback.print_exception(result.exception)
+        raise typer.Exit(EXIT_FAILED)
+
+
+@app.command()
+def validate(
+    files: Annotated[list[Path], typer.Argument(help="Experiment or robot YAML files.")],
+    set_: Annotated[
+        list[str] | None, typer.Option("--set", help="Override: path.to.key=value (repeatable).")
+    ] = None,
+) -> None:
+    """Check YAML files; print file:line:col: error: path: message for every problem."""
+    from coopgrasp.config.errors import ConfigError
+    from coopgrasp.config.load import load_any
+    from coopgrasp.pipeline.build import build
+
+    registries = _registries()
+    failed = False
+    for f in files:
+        try:
+            loaded = load_any(f, registries, list(set_ or []))
+            if hasattr(loaded.model, "robots"):
+                build(loaded, registries).backend.close()
+        except ConfigError as exc:
+            _err(str(exc))
+            failed = True
+            continue
+        typer.echo(f"{f}: ok")
+    if failed:
+        raise typer.Exit(EXIT_CONFIG)
+
+
+@app.command()
+def plugins() -> None:
+    """List every registered component type by kind, with where it comes from."""
+    registries = _registries()
+    for reg in registries.all():
+        typer.echo(f"{reg.kind}:")
+        for entry in reg:
+            origin = "" if entry.origin == "coopgrasp" else f"  [{entry.origin}]"
+            typer.echo(f"  {entry.tag:<24} {entry.summary}{origin}")
+    if registries.plugins:
+        typer.echo(f"plugins loaded: {', '.join(registries.plugins)}")
+
+
+@app.command()
+def schema() -> None:
+    """Print the JSON Schema of an experiment file (for editor completion and checks)."""
+    import json
+
+    from coopgrasp.config.schema import experiment_model
+
+    model = experiment_model(_registries())
+    typer.echo(json.dumps(model.model_json_schema(), indent=2))
+
+
+def main() -> None:
+    """Console-script entry point."""
+    try:
+        app()
+    except KeyboardInterrupt:
+        _err("interrupted")
+        sys.exit(EXIT_INTERRUPTED)
+
+
+if __name__ == "__main__":
+    main()

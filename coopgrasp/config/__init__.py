@@ -1,0 +1,1 @@
+"""Config: the schema (pydantic models) and the YAML loader with located errors."""

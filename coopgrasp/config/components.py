@@ -1,0 +1,120 @@
+"""Config models of the built-in pluggable components (each selected by its `type:`)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from coopgrasp.config.base import Config, Direction, Vec3
+from coopgrasp.config.schema import EventBase
+
+# --- backends -------------------------------------------------------------------------------
+
+
+class IdealBackendConfig(Config):
+    """The paper's own model: lagged end effectors, a rigid object, linear contact springs."""
+
+    type: Literal["ideal"]  # backend kind
+    lag_s: float = Field(0.0, ge=0)  # first-order lag of each end effector (0 = perfect motion)
+    object_fixed: bool = False  # clamp the object in place (a wall) instead of letting it move
+
+
+# --- sensors --------------------------------------------------------------------------------
+
+
+class IdealSensorConfig(Config):
+    """Passes the true contact force through unchanged."""
+
+    type: Literal["ideal"] = "ideal"  # sensor kind
+
+
+# --- controllers ----------------------------------------------------------------------------
+
+
+class OptimalAdmittanceConfig(Config):
+    """The paper's optimal admittance controller (eqs. 7-11, integral form of eq. 10)."""
+
+    type: Literal["optimal_admittance"]  # controller kind
+    force_ref_n: float = Field(1.0, ge=0)  # desired contact force F_r
+    gamma: float = Field(gt=0)  # gradient-flow gain (paper: 0.00022 parallel, 0.001 serial)
+    alpha: float = Field(0.1, ge=0)  # weight of the force-error derivative (paper: 0.1)
+    stiffness: float = Field(1.0, gt=0)  # desired impedance stiffness K (only gamma*K matters)
+
+
+# --- motion controllers ---------------------------------------------------------------------
+
+
+class EePositionMotionConfig(Config):
+    """Sends the commanded end-effector position X_c straight to the backend."""
+
+    type: Literal["ee_position"] = "ee_position"  # motion-controller kind
+
+
+# --- trajectories ---------------------------------------------------------------------------
+
+
+class Waypoint(Config):
+    """One timed waypoint of X_d."""
+
+    t_s: float = Field(ge=0)  # time at which X_d reaches this point
+    position_m: Vec3 | None = None  # world position ...
+    at: Literal["start"] | None = None  # ... or 'start': where the end effector starts
+
+    @model_validator(mode="after")
+    def _one(self) -> Waypoint:
+        if (self.position_m is None) == (self.at is None):
+            raise ValueError("give exactly one of 'position_m' or 'at: start'")
+        return self
+
+
+class WaypointsConfig(Config):
+    """Timed waypoints with smooth interpolation; holds the last point afterwards."""
+
+    type: Literal["waypoints"]  # trajectory kind
+    points: list[Waypoint] = Field(min_length=1)  # waypoints in increasing time
+    interpolation: Literal["min_jerk", "linear"] = "min_jerk"  # segment shape
+
+    @model_validator(mode="after")
+    def _increasing(self) -> WaypointsConfig:
+        times = [p.t_s for p in self.points]
+        if any(b <= a for a, b in zip(times, times[1:], strict=False)):
+            raise ValueError(f"waypoint times must increase strictly, got {times}")
+        return self
+
+
+class SinusoidConfig(Config):
+    """An offset A*sin(2*pi*f*(t - start) + phase) along an axis, faded in over ramp_s."""
+
+    type: Literal["sinusoid"]  # trajectory kind
+    axis: Direction = (1.0, 0.0, 0.0)  # world direction of the motion
+    amplitude_m: float  # amplitude A
+    frequency_hz: float = Field(gt=0)  # frequency f
+    phase_rad: float = 0.0  # phase at start_s
+    start_s: float = Field(0.0, ge=0)  # zero before this time
+    ramp_s: float = Field(0.0, ge=0)  # amplitude fades in linearly over this time
+    center_m: Vec3 = (0.0, 0.0, 0.0)  # constant added to the offset
+
+
+# --- events ---------------------------------------------------------------------------------
+
+
+class PushObjectConfig(EventBase):
+    """An external force on the object (the paper's unknown perturbation)."""
+
+    type: Literal["push_object"]  # event kind
+    force_n: Vec3  # force in the world frame
+    duration_s: float = Field(gt=0)  # how long it acts
+
+
+class WithdrawSupportConfig(EventBase):
+    """Removes the support under the object, so only the grasp holds it."""
+
+    type: Literal["withdraw_support"]  # event kind
+
+
+class SetObjectStiffnessConfig(EventBase):
+    """Changes the object's true contact stiffness mid-run."""
+
+    type: Literal["set_object_stiffness"]  # event kind
+    stiffness_n_per_m: float = Field(gt=0)  # new true stiffness K_o

@@ -1,0 +1,192 @@
+"""YAML file -> validated config model, with every mistake reported at its file:line:col."""
+
+from __future__ import annotations
+
+import difflib
+import typing
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ValidationError
+
+from coopgrasp.config.errors import ConfigError, Problem
+from coopgrasp.config.schema import RobotSpec, experiment_model
+from coopgrasp.config.yamldoc import LocatedDoc, Path_, apply_override, parse_file
+from coopgrasp.registry import Registries
+
+
+@dataclass(frozen=True)
+class Loaded:
+    """A validated model and the located document it came from (for later located errors)."""
+
+    model: Any  # the validated pydantic model
+    doc: LocatedDoc  # source locations of every key and value
+
+    def problem(self, path: Path_, message: str) -> Problem:
+        """A Problem at `path` in the source files (for checks after validation)."""
+        return self.doc.problem(path, message)
+
+
+def _fields_at(model: Any, loc: Sequence[str | int]) -> list[str] | None:
+    """Field names of the model reached by following a pydantic error `loc` through `model`."""
+    tp: Any = model
+    for part in loc:
+        tp = _strip(tp)
+        if isinstance(tp, type) and issubclass(tp, BaseModel):
+            if isinstance(part, str) and part in tp.model_fields:
+                tp = tp.model_fields[part].annotation
+                continue
+            if "type" in tp.model_fields and typing.get_args(
+                tp.model_fields["type"].annotation
+            ) == (part,):
+                continue  # the tag of a one-member union
+            return None
+        origin = typing.get_origin(tp)
+        args = typing.get_args(tp)
+        if origin is dict:
+            tp = args[1]
+        elif origin in (list, tuple):
+            tp = args[0]
+        elif origin is typing.Union or str(origin) == "<class 'types.UnionType'>":
+            tp = _union_member(args, part)
+            if tp is None:
+                return None
+        else:
+            return None
+    tp = _strip(tp)
+    if isinstance(tp, type) and issubclass(tp, BaseModel):
+        return list(tp.model_fields)
+    return None
+
+
+def _strip(tp: Any) -> Any:
+    while typing.get_origin(tp) is typing.Annotated:
+        tp = typing.get_args(tp)[0]
+    args = typing.get_args(tp)
+    if typing.get_origin(tp) is typing.Union and type(None) in args and len(args) == 2:
+        tp = next(a for a in args if a is not type(None))
+    return tp
+
+
+def _has_tag(cls: Any, tag: Any) -> bool:
+    """Whether `cls` is a component model whose `type:` Literal is `tag`."""
+    fields = getattr(cls, "model_fields", {})
+    return "type" in fields and typing.get_args(fields["type"].annotation) == (tag,)
+
+
+def _union_member(args: tuple[Any, ...], tag: Any) -> Any:
+    return next((_strip(a) for a in args if _has_tag(_strip(a), tag)), None)
+
+
+def problems_from_validation(exc: ValidationError, doc: LocatedDoc, model: Any) -> list[Problem]:
+    """Map each pydantic error to the key or value it is about, with a fix where one is known."""
+    problems: list[Problem] = []
+    for err in exc.errors(include_url=False):
+        loc = tuple(err["loc"])
+        kind = err["type"]
+        msg = err["msg"]
+        path = _data_path(doc.data, loc, keep_last=kind in ("missing", "extra_forbidden"))
+        if kind == "missing":
+            if isinstance(loc[-1], int):
+                msg = f"too few items: item [{loc[-1]}] is missing"
+            else:
+                msg = f"missing required field '{loc[-1]}'"
+            problems.append(doc.problem(path, msg))
+            continue
+        if kind == "extra_forbidden":
+            options = _fields_at(model, loc[:-1]) or []
+            hint = difflib.get_close_matches(str(loc[-1]), options, n=1)
+            fix = (
+                f"; did you mean '{hint[0]}'?"
+                if hint
+                else (f"; allowed: {', '.join(options)}" if options else "")
+            )
+            problems.append(doc.problem(path, f"unknown key '{loc[-1]}'{fix}", key=True))
+            continue
+        if kind in ("union_tag_invalid", "union_tag_not_found"):
+            tag_path = (*path, "type")
+            at = tag_path if tag_path in doc.values else path
+            ctx = err.get("ctx", {})
+            if kind == "union_tag_invalid":
+                tags = [t.strip(" '") for t in str(ctx.get("expected_tags", "")).split(",")]
+                hint = difflib.get_close_matches(str(ctx.get("tag")), tags, n=1)
+                msg = f"unknown type '{ctx.get('tag')}'; known types: {', '.join(tags)}"
+                if hint:
+                    msg += f" (did you mean '{hint[0]}'?)"
+            else:
+                msg = "missing 'type:' (which kind of component this is)"
+            problems.append(doc.problem(at, msg))
+            continue
+        if msg.startswith("Value error, "):
+            msg = msg[len("Value error, ") :]
+        problems.append(doc.problem(path, msg))
+    return _drop_explained_missing(problems)
+
+
+def _drop_explained_missing(problems: list[Problem]) -> list[Problem]:
+    """A misspelled key also makes its field missing; report only the misspelling."""
+    meant = {
+        (*p.path[:-1], p.message.split("did you mean '")[1].rstrip("'?"))
+        for p in problems
+        if "did you mean '" in p.message and p.message.startswith("unknown key")
+    }
+    return [
+        p for p in problems if not (p.message.startswith("missing required") and p.path in meant)
+    ]
+
+
+def _data_path(data: Any, loc: tuple[Any, ...], *, keep_last: bool) -> Path_:
+    """Follow an error `loc` through the data, skipping union tags and validator names.
+
+    With `keep_last`, the last part is kept even if absent from the data (a missing field).
+    """
+    path: list[str | int] = []
+    cur = data
+    for part in loc:
+        in_dict = isinstance(cur, dict) and part in cur
+        in_list = isinstance(cur, list) and isinstance(part, int) and 0 <= part < len(cur)
+        if in_dict or in_list:
+            path.append(part)
+            cur = cur[part]
+        elif keep_last and part is loc[-1] and not isinstance(part, int):
+            path.append(part)
+    return tuple(path)
+
+
+def validate_doc(doc: LocatedDoc, model: type[BaseModel]) -> Any:
+    """Validate a located document against `model`; raise located ConfigError."""
+    if not isinstance(doc.data, dict):
+        raise ConfigError([doc.problem((), "expected a mapping of keys at the top of the file")])
+    try:
+        return model.model_validate(doc.data)
+    except ValidationError as exc:
+        raise ConfigError(problems_from_validation(exc, doc, model)) from None
+
+
+def load_experiment(
+    path: str | Path, registries: Registries, overrides: Sequence[str] = ()
+) -> Loaded:
+    """Parse, override (`--set` strings) and validate an experiment file."""
+    doc = parse_file(Path(path))
+    for i, arg in enumerate(overrides, start=1):
+        apply_override(doc, arg, i)
+    model = experiment_model(registries)
+    return Loaded(validate_doc(doc, model), doc)
+
+
+def load_robot_spec(path: str | Path) -> Loaded:
+    """Parse and validate a robot.yaml on its own."""
+    doc = parse_file(Path(path))
+    return Loaded(validate_doc(doc, RobotSpec), doc)
+
+
+def load_any(path: str | Path, registries: Registries, overrides: Sequence[str] = ()) -> Loaded:
+    """Validate a file as whatever it is: an experiment, or a robot spec (has `urdf:`)."""
+    doc = parse_file(Path(path))
+    if isinstance(doc.data, dict) and "urdf" in doc.data and "robots" not in doc.data:
+        return Loaded(validate_doc(doc, RobotSpec), doc)
+    for i, arg in enumerate(overrides, start=1):
+        apply_override(doc, arg, i)
+    return Loaded(validate_doc(doc, experiment_model(registries)), doc)

@@ -1,0 +1,226 @@
+"""The experiment schema: static models plus the pluggable unions built from the registries.
+
+Every pluggable block (backend, sensor, controller, motion, trajectory, event) is a tagged union
+over the config classes registered for its kind, so a plugin adds a `type:` without editing this
+file. `experiment_model(registries)` returns the Experiment model for one set of registries.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+from typing import TYPE_CHECKING, Annotated, Any, Literal, Union
+
+from pydantic import Field, create_model, field_validator, model_validator
+
+from coopgrasp.config.base import Config, Direction, FilePath, Vec3
+
+if TYPE_CHECKING:
+    from coopgrasp.registry import Registries
+
+NAME_PATTERN = r"^[A-Za-z][A-Za-z0-9_]*$"
+TASK_AXES = ("x", "y", "z", "roll", "pitch", "yaw")
+
+
+class BoxShape(Config):
+    """A rectangular block."""
+
+    type: Literal["box"] = "box"  # shape kind
+    size_m: Vec3 = (0.05, 0.06, 0.06)  # full edge lengths along world x (the grasp axis), y, z
+
+
+class ObjectConfig(Config):
+    """The grasped object: true properties (unknown to the controllers) and the planner's belief."""
+
+    shape: BoxShape = BoxShape()  # geometry
+    mass_kg: float = Field(0.03, gt=0)  # mass
+    friction: float = Field(0.5, ge=0)  # Coulomb friction coefficient against the fingertips
+    stiffness_n_per_m: float = Field(800.0, gt=0)  # true contact stiffness K_o of eq. 4
+    damping_n_s_per_m: float = Field(0.5, ge=0)  # contact damping (0 = the paper's pure spring)
+    position_m: Vec3  # true centre position in the world frame
+    nominal_position_m: Vec3 | None = None  # where the planner believes it is (None = true)
+
+    def half_extent_along(self, direction: tuple[float, float, float]) -> float:
+        """Half the object's width along a world direction (axis-aligned box), in metres."""
+        return 0.5 * sum(abs(d) * s for d, s in zip(direction, self.shape.size_m, strict=True))
+
+
+class LoopClosure(Config):
+    """Two frames of the URDF tree that coincide on the real (closed-chain) robot."""
+
+    frame_a: str  # frame on one branch
+    frame_b: str  # frame on the other branch that must coincide with frame_a
+    axes: list[Literal["x", "y", "z"]] = ["x", "y", "z"]  # world position axes constrained
+
+
+class RobotLimits(Config):
+    """Per-robot motion limits (URDF limits apply on top of these)."""
+
+    max_joint_velocity_rad_s: float | None = Field(None, gt=0)  # None = URDF value
+    joint_margin_rad: float = Field(0.0, ge=0)  # keep this far from URDF position limits
+
+
+class RobotSpec(Config):
+    """A robot as data: a URDF plus what the URDF cannot say (robot.yaml)."""
+
+    name: str | None = None  # human-readable model name
+    urdf: FilePath  # URDF file (relative to this YAML file)
+    package_dirs: list[FilePath] = []  # roots searched for package:// mesh URIs
+    ee_frame: str  # frame at the force sensor (fingertip)
+    sensor_axis: Direction = (0.0, 0.0, 1.0)  # sensing direction in the ee frame
+    actuated_joints: list[str] = Field(min_length=1)  # joints with motors, in command order
+    task_axes: list[Literal["x", "y", "z", "roll", "pitch", "yaw"]] = ["x", "y", "z"]
+    loop_closures: list[LoopClosure] = []  # closed chains: frames that must coincide
+    working_mode: dict[str, float] = {}  # IK seed joint angles (rad) that pick the branch
+    home: dict[str, float] = {}  # home joint angles in rad by joint name (missing = 0)
+    limits: RobotLimits = RobotLimits()  # extra motion limits
+
+
+class BasePose(Config):
+    """Where a robot's base sits in the world."""
+
+    position_m: Vec3 = (0.0, 0.0, 0.0)  # base origin in the world frame
+    rpy_rad: Vec3 = (0.0, 0.0, 0.0)  # base orientation, roll-pitch-yaw
+
+
+class Condition(Config):
+    """A condition on the run's state that triggers an event once it holds."""
+
+    all_forces_above_n: float | None = None  # every measured force exceeds this
+    hold_s: float = Field(0.0, ge=0)  # ... continuously for this long
+
+    @model_validator(mode="after")
+    def _one(self) -> Condition:
+        if self.all_forces_above_n is None:
+            raise ValueError("give a condition, e.g. all_forces_above_n: 0.8")
+        return self
+
+
+class EventBase(Config):
+    """Common trigger fields of every event: exactly one of `t_s` or `when`."""
+
+    t_s: float | None = Field(None, ge=0)  # fire at this simulation time
+    when: Condition | None = None  # ... or once this condition holds
+
+    @model_validator(mode="after")
+    def _one_trigger(self) -> EventBase:
+        if (self.t_s is None) == (self.when is None):
+            raise ValueError("give exactly one trigger: 't_s' (a time) or 'when' (a condition)")
+        return self
+
+
+class SafetyConfig(Config):
+    """Experiment-wide safety limits."""
+
+    max_force_n: float = Field(10.0, gt=0)  # maximum contact force before a safe stop
+    max_offset_m: float = Field(0.02, gt=0)  # maximum admittance offset |X_r|
+
+
+class RecordingConfig(Config):
+    """What is written to the MCAP log and how often."""
+
+    enabled: bool = True  # write a log at all
+    flush_period_s: float = Field(0.25, gt=0)  # encode and flush buffered samples this often
+    chunk_size_kib: int = Field(128, ge=16, le=4096)  # MCAP chunk size
+    compression: Literal["zstd", "lz4", "none"] = "zstd"  # chunk compression
+
+
+class RobotEntryBase(Config):
+    """One robot of an experiment (the pluggable fields are added by `experiment_model`)."""
+
+    spec: RobotSpec | None = None  # robot.yaml (a path is included); None = a point end effector
+    base: BasePose = BasePose()  # base pose in the world
+    approach_axis: Direction  # world direction the finger pushes into the object
+    start_position_m: Vec3 | None = None  # initial end-effector position (None = home / X_d(0))
+
+
+class ExperimentBase(Config):
+    """An experiment (the pluggable fields are added by `experiment_model`)."""
+
+    name: str = Field(pattern=NAME_PATTERN)  # experiment name, used in log file names
+    description: str = ""  # free text
+    duration_s: float = Field(gt=0, le=24 * 3600)  # simulated (or real) run time
+    rate_hz: float = Field(1000.0, gt=0, le=100_000)  # control loop rate
+    seed: int = 0  # seed of every random generator in the run
+    object: ObjectConfig  # the grasped object
+    safety: SafetyConfig = SafetyConfig()  # limits
+    recording: RecordingConfig = RecordingConfig()  # log options
+
+    @field_validator("robots", check_fields=False)
+    @classmethod
+    def _robot_names(cls, robots: dict[str, Any]) -> dict[str, Any]:
+        import re
+
+        for name in robots:
+            if not re.match(NAME_PATTERN, name):
+                raise ValueError(
+                    f"robot name {name!r} must start with a letter and use only letters, "
+                    "digits and '_' (it becomes a topic name)"
+                )
+        if not robots:
+            raise ValueError("declare at least one robot")
+        return robots
+
+    @property
+    def dt_s(self) -> float:
+        """Control period in seconds."""
+        return 1.0 / self.rate_hz
+
+    @property
+    def n_ticks(self) -> int:
+        """Number of control ticks in the run."""
+        return int(round(self.duration_s * self.rate_hz))
+
+
+def tagged_union(classes: tuple[type, ...], kind: str) -> Any:
+    """A `type:`-discriminated union of config classes (a plain class if only one)."""
+    if not classes:
+        raise ValueError(f"no {kind} types are registered")
+    return Annotated[Union[classes], Field(discriminator="type")]  # noqa: UP007
+
+
+def _trajectory_union(leaf_classes: tuple[type, ...]) -> Any:
+    """Leaf trajectories plus `sum`, the composition of leaves (X_d = sum of the terms)."""
+    leaves = tagged_union(leaf_classes, "trajectory")
+    sum_cls = create_model(
+        "SumTrajectory",
+        __base__=Config,
+        __doc__="The sum of several trajectories, e.g. waypoints plus a sinusoid.",
+        type=(Literal["sum"], ...),
+        terms=(list[leaves], Field(min_length=1)),
+    )
+    return tagged_union((*leaf_classes, sum_cls), "trajectory")
+
+
+def experiment_model(registries: Registries) -> type[ExperimentBase]:
+    """The Experiment model whose pluggable fields accept every registered type."""
+    key = tuple((r.kind, r.config_classes()) for r in registries.all())
+    return _experiment_model(key)
+
+
+@cache
+def _experiment_model(key: tuple[tuple[str, tuple[type, ...]], ...]) -> type[ExperimentBase]:
+    # Keyed on the registered classes, so each distinct set of registries builds its model once.
+    classes = dict(key)
+    robot_entry = create_model(
+        "RobotEntry",
+        __base__=RobotEntryBase,
+        __doc__="One robot of an experiment.",
+        sensor=(
+            tagged_union(classes["sensor"], "sensor"),
+            Field(default_factory=classes["sensor"][0]),
+        ),
+        controller=(tagged_union(classes["controller"], "controller"), ...),
+        motion=(
+            tagged_union(classes["motion"], "motion"),
+            Field(default_factory=classes["motion"][0]),
+        ),
+        trajectory=(_trajectory_union(classes["trajectory"]), ...),
+    )
+    return create_model(
+        "Experiment",
+        __base__=ExperimentBase,
+        __doc__="A coopgrasp experiment file.",
+        backend=(tagged_union(classes["backend"], "backend"), ...),
+        robots=(dict[str, robot_entry], ...),
+        events=(list[tagged_union(classes["event"], "event")], Field(default_factory=list)),
+    )

@@ -1,0 +1,76 @@
+"""The optimal admittance controller of the paper (eqs. 7-11), in the integral form of eq. 10.
+
+    E   = F_r - F                                   force error (N)
+    X_r = G * (integral_0^t E dt + alpha * (E(t) - E(0))),   G = gamma * K    (m)
+    X_c = X_d + X_r * a                             a: the robot's approach direction
+
+The integral form needs no numerical derivative of the (noisy) measured force.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from coopgrasp.config.components import OptimalAdmittanceConfig
+
+
+class AdmittanceParams(NamedTuple):
+    """Parameters of one axis of the admittance law."""
+
+    force_ref_n: float  # desired force F_r (N)
+    gain_m_per_n_s: float  # G = gamma * K (m per N*s)
+    alpha_s: float  # weight of the error derivative (s)
+
+
+class AdmittanceState(NamedTuple):
+    """Integrator state of one axis."""
+
+    integral_n_s: float = 0.0  # integral of E dt (N*s)
+    error0_n: float = math.nan  # E(0), set at the first step
+
+
+def admittance_step(
+    params: AdmittanceParams, state: AdmittanceState, force_n: float, dt_s: float
+) -> tuple[float, float, AdmittanceState]:
+    """One control tick: measured force (N) -> (offset X_r in m, force error E in N, new state)."""
+    error = params.force_ref_n - force_n
+    error0 = error if math.isnan(state.error0_n) else state.error0_n
+    integral = state.integral_n_s + error * dt_s
+    offset = params.gain_m_per_n_s * (integral + params.alpha_s * (error - error0))
+    return offset, error, AdmittanceState(integral, error0)
+
+
+def time_constant_s(
+    gain_m_per_n_s: float, alpha_s: float, object_stiffness_n_per_m: float
+) -> float:
+    """Closed-form time constant of the loop with ideal motion: (1 + alpha G K_o) / (G K_o)."""
+    gk = gain_m_per_n_s * object_stiffness_n_per_m
+    return (1.0 + alpha_s * gk) / gk
+
+
+class OptimalAdmittance:
+    """Thin stateful shell around `admittance_step` for one robot's force axis."""
+
+    def __init__(self, config: OptimalAdmittanceConfig, ctx: object = None) -> None:
+        self.params = AdmittanceParams(
+            config.force_ref_n, config.gamma * config.stiffness, config.alpha
+        )
+        self.state = AdmittanceState()
+        self.last_error_n = 0.0
+
+    @property
+    def force_ref_n(self) -> float:
+        """Desired force F_r (N)."""
+        return self.params.force_ref_n
+
+    def reset(self) -> None:
+        """Forget the integral and E(0)."""
+        self.state = AdmittanceState()
+
+    def step(self, force_n: float, dt_s: float) -> float:
+        """Measured force (N) -> offset X_r along the approach direction (m)."""
+        offset, self.last_error_n, self.state = admittance_step(
+            self.params, self.state, force_n, dt_s
+        )
+        return offset

@@ -1,0 +1,159 @@
+"""Config -> Runtime: every component built by its registered factory, nothing by type name."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from coopgrasp.backends.base import Backend, BackendSetup, BuildError, RobotSetup
+from coopgrasp.config.errors import ConfigError
+from coopgrasp.config.load import Loaded
+from coopgrasp.control.trajectory import SumTrajectory
+from coopgrasp.pipeline.clock import SimClock
+from coopgrasp.pipeline.history import History
+from coopgrasp.registry import Registries
+
+
+@dataclass(frozen=True)
+class ComponentContext:
+    """What a component factory gets besides its config."""
+
+    robot: str  # robot name ('' for experiment-wide components)
+    path: tuple[str | int, ...]  # config path of the component, for located errors
+    dt_s: float  # control period
+    rng: np.random.Generator  # seeded per robot and component: same seed, same run
+
+
+@dataclass
+class Channel:
+    """One robot's control chain: sensor -> controller -> (X_d + X_r a) -> motion."""
+
+    name: str
+    approach: np.ndarray  # unit approach direction (world)
+    sensor: Any
+    controller: Any
+    motion: Any
+    trajectory: Any
+
+
+@dataclass
+class Runtime:
+    """Everything the loop needs, built and reset, ready to run."""
+
+    experiment: Any
+    backend: Backend
+    channels: list[Channel]
+    events: list[Any]
+    clock: SimClock
+    history: History
+    resolved_yaml: str
+    grasp_axis: np.ndarray  # the first robot's approach direction
+    grasp_width_m: float | None  # object width along the grasp axis (None with one robot)
+    attachments: dict[str, bytes] = field(default_factory=dict)  # e.g. URDFs for the log
+
+
+def _trajectory(registries: Registries, config: Any, ctx: ComponentContext) -> Any:
+    # `sum` is the schema's own composition of registered trajectories, not a plugin type.
+    terms = getattr(config, "terms", None)
+    if getattr(config, "type", None) == "sum" and terms is not None:
+        return SumTrajectory([registries.trajectory.create(t, ctx) for t in terms])
+    return registries.trajectory.create(config, ctx)
+
+
+def resolved_yaml(experiment: Any) -> str:
+    """The validated experiment with every default filled in, as YAML."""
+    data = experiment.model_dump(mode="json")
+    return yaml.safe_dump(data, sort_keys=False)
+
+
+def build(loaded: Loaded, registries: Registries) -> Runtime:
+    """Build and reset every component of a validated experiment; raise located ConfigError."""
+    try:
+        return _build(loaded.model, registries)
+    except BuildError as exc:
+        raise ConfigError([loaded.problem(exc.path, exc.message)]) from None
+
+
+def _build(exp: Any, registries: Registries) -> Runtime:
+    dt = exp.dt_s
+    channels: list[Channel] = []
+    setups: list[RobotSetup] = []
+    seeds = np.random.SeedSequence(exp.seed)
+    for name, entry in exp.robots.items():
+        path = ("robots", name)
+        rngs = [np.random.default_rng(s) for s in seeds.spawn(4)]
+
+        def ctx(
+            part: str, k: int, name: str = name, path: tuple = path, rngs: list = rngs
+        ) -> ComponentContext:
+            return ComponentContext(name, (*path, part), dt, rngs[k])
+
+        channel = Channel(
+            name=name,
+            approach=np.asarray(entry.approach_axis, float),
+            sensor=registries.sensor.create(entry.sensor, ctx("sensor", 0)),
+            controller=registries.controller.create(entry.controller, ctx("controller", 1)),
+            motion=registries.motion.create(entry.motion, ctx("motion", 2)),
+            trajectory=_trajectory(registries, entry.trajectory, ctx("trajectory", 3)),
+        )
+        start = entry.start_position_m
+        initial = (
+            np.asarray(start, float) if start is not None else channel.trajectory.initial_position()
+        )
+        setups.append(RobotSetup(name, entry, path, initial))
+        channels.append(channel)
+
+    backend = registries.backend.create(exp.backend, BackendSetup(exp, setups, dt))
+    for ch, setup in zip(channels, setups, strict=True):
+        if ch.motion.command_kind != backend.command_kind:
+            raise BuildError(
+                (*setup.path, "motion", "type"),
+                f"motion type '{setup.entry.motion.type}' emits {ch.motion.command_kind} commands "
+                f"but backend '{exp.backend.type}' takes {backend.command_kind}",
+            )
+    events = []
+    for i, ev_cfg in enumerate(exp.events):
+        ev_ctx = ComponentContext("", ("events", i), dt, np.random.default_rng(seeds.spawn(1)[0]))
+        event = registries.event.create(ev_cfg, ev_ctx)
+        if event.requires not in backend.supports:
+            raise BuildError(
+                ("events", i, "type"),
+                f"backend '{exp.backend.type}' cannot do '{event.requires}' "
+                f"(it supports: {', '.join(sorted(backend.supports)) or 'nothing'})",
+            )
+        events.append(event)
+
+    backend.reset()
+    for i, ch in enumerate(channels):
+        ch.sensor.reset()
+        ch.controller.reset()
+        reading = backend.read(i)
+        ch.trajectory.bind_start(reading.ee_position_m.copy())
+        ch.motion.reset(reading)
+
+    names = list(exp.robots)
+    grasp_axis = channels[0].approach
+    width = exp.object.half_extent_along(tuple(grasp_axis)) * 2 if len(channels) >= 2 else None
+    return Runtime(
+        experiment=exp,
+        backend=backend,
+        channels=channels,
+        events=events,
+        clock=SimClock(exp.rate_hz),
+        history=History(exp.n_ticks, names),
+        resolved_yaml=resolved_yaml(exp),
+        grasp_axis=grasp_axis,
+        grasp_width_m=width,
+    )
+
+
+def default_log_path(experiment_name: str, logs_dir: Path = Path("logs")) -> Path:
+    """logs/<experiment>-<UTC timestamp>.mcap"""
+    import time
+
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+    return logs_dir / f"{experiment_name}-{stamp}.mcap"

@@ -1,0 +1,41 @@
+"""Clocks of the control loop. Time is an integer count of nanoseconds, exact at any rate."""
+
+from __future__ import annotations
+
+import time
+
+
+class SimClock:
+    """Simulation time: advances one period per tick and never sleeps (deterministic)."""
+
+    def __init__(self, rate_hz: float) -> None:
+        self.period_ns = int(round(1e9 / rate_hz))
+        self.tick = 0
+
+    @property
+    def now_ns(self) -> int:
+        """Time of the current tick (ns since the start of the run)."""
+        return self.tick * self.period_ns
+
+    def wait_next(self) -> None:
+        """Move to the next tick without waiting."""
+        self.tick += 1
+
+
+class WallClock(SimClock):
+    """Real time with absolute deadlines: tick k is due at start + k * period, never drifting."""
+
+    def __init__(self, rate_hz: float) -> None:
+        super().__init__(rate_hz)
+        self.start_ns = time.perf_counter_ns()
+        self.overruns = 0
+
+    def wait_next(self) -> None:
+        """Sleep until the next absolute deadline; count an overrun when already past it."""
+        self.tick += 1
+        deadline = self.start_ns + self.tick * self.period_ns
+        remaining = deadline - time.perf_counter_ns()
+        if remaining < 0:
+            self.overruns += 1
+        else:
+            time.sleep(remaining / 1e9)

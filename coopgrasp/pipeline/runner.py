@@ -1,0 +1,141 @@
+"""The fixed-rate loop: sense -> control -> actuate -> record, with teardown in `finally`."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from coopgrasp.pipeline.build import Runtime
+from coopgrasp.pipeline.events import EventRecord
+from coopgrasp.recording.recorder import Recorder
+
+#: progress(ticks_done, ticks_total) is called about every `progress_period_s` of wall time.
+ProgressFn = Callable[[int, int], None]
+
+
+@dataclass
+class RunResult:
+    """What a run produced."""
+
+    status: str  # 'completed', 'interrupted' or 'failed'
+    ticks: int  # ticks executed
+    wall_s: float  # wall-clock duration of the loop
+    events: list[EventRecord] = field(default_factory=list)  # everything that happened
+    log_path: Path | None = None  # the MCAP log, if recorded
+    error: str | None = None  # what failed, if anything
+    exception: BaseException | None = None  # the failure itself, for --debug
+
+    @property
+    def real_time_factor(self) -> float:
+        """Simulated seconds per wall second."""
+        return 0.0 if self.wall_s <= 0 else self.sim_s / self.wall_s
+
+    sim_s: float = 0.0  # simulated duration
+
+
+def open_recorder(runtime: Runtime, path: Path) -> Recorder:
+    """The log writer for one runtime."""
+    exp = runtime.experiment
+    rec = exp.recording
+    return Recorder(
+        path,
+        runtime.history,
+        experiment_name=exp.name,
+        resolved_yaml=runtime.resolved_yaml,
+        seed=exp.seed,
+        backend=exp.backend.type,
+        chunk_size=rec.chunk_size_kib * 1024,
+        compression=rec.compression,
+        grasp_width_m=runtime.grasp_width_m,
+        attachments=runtime.attachments,
+    )
+
+
+def run(
+    runtime: Runtime,
+    *,
+    log_path: Path | None = None,
+    progress: ProgressFn | None = None,
+    progress_period_s: float = 0.1,
+) -> RunResult:
+    """Run the experiment to its end (or until interrupted); the log is finalised in any case."""
+    exp = runtime.experiment
+    backend = runtime.backend
+    channels = runtime.channels
+    clock = runtime.clock
+    h = runtime.history
+    dt = exp.dt_s
+    n_ticks = h.capacity
+    n = len(channels)
+    forces = np.zeros(n)
+    xd = np.zeros((n, 3))
+    xc = np.zeros((n, 3))
+    axis = runtime.grasp_axis
+    two = n >= 2
+    recorder = open_recorder(runtime, log_path) if log_path is not None else None
+    flush_ticks = max(1, int(round(exp.recording.flush_period_s * exp.rate_hz)))
+    result = RunResult(status="completed", ticks=0, wall_s=0.0, log_path=log_path)
+    start = time.perf_counter()
+    next_progress = start
+    try:
+        for k in range(n_ticks):
+            t_ns = clock.now_ns
+            t = t_ns * 1e-9
+            for i, ch in enumerate(channels):
+                r = backend.read(i)
+                f = ch.sensor.read(t, r.force_true_n)
+                forces[i] = f
+                ch.trajectory.position(t, xd[i])
+                offset = ch.controller.step(f, dt)
+                np.multiply(ch.approach, offset, out=xc[i])
+                xc[i] += xd[i]
+                backend.command(i, ch.motion.command(t, xc[i], r, dt))
+                h.x[k, i] = r.ee_position_m
+                h.force_true[k, i] = r.force_true_n
+                h.x_r[k, i] = offset
+                h.force_ref[k, i] = ch.controller.force_ref_n
+                h.error[k, i] = ch.controller.last_error_n
+            h.t_ns[k] = t_ns
+            h.force[k] = forces
+            h.x_d[k] = xd
+            h.x_c[k] = xc
+            h.object[k] = backend.object_position()
+            if two:
+                h.separation[k] = abs(float((h.x[k, 1] - h.x[k, 0]) @ axis))
+            h.count = k + 1
+            for event in runtime.events:
+                for record in event.update(t, forces, backend):
+                    result.events.append(record)
+                    if recorder is not None:
+                        recorder.event(record)
+            backend.step()
+            if recorder is not None and (k + 1) % flush_ticks == 0:
+                recorder.flush(k + 1)
+            clock.wait_next()
+            if progress is not None:
+                now = time.perf_counter()
+                if now >= next_progress:
+                    progress(k + 1, n_ticks)
+                    next_progress = now + progress_period_s
+    except KeyboardInterrupt:
+        result.status = "interrupted"
+    except Exception as exc:  # a fault ends the run; the log is still finalised below
+        result.status = "failed"
+        result.error = f"{type(exc).__name__}: {exc}"
+        result.exception = exc
+    finally:
+        result.ticks = h.count
+        result.sim_s = h.count * dt
+        result.wall_s = time.perf_counter() - start
+        try:
+            if recorder is not None:
+                recorder.close(h.count)
+        finally:
+            backend.close()
+        if progress is not None:
+            progress(h.count, n_ticks)
+    return result

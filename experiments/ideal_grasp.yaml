@@ -1,0 +1,17 @@
+name: ideal_grasp
+duration_s: 40
+backend: {type: ideal}
+object:
+  position_m: [0, 0.25, 0.1]
+  stiffness_n_per_m: 800
+robots:
+  parallel:
+    approach_axis: [1, 0, 0]
+    controller: {type: optimal_admittance, gamma: 0.00022}
+    trajectory: {type: waypoints, points: [{t_s: 0, position_m: [-0.04, 0.25, 0.1]}, {t_s: 2, position_m: [-0.02, 0.25, 0.1]}]}
+  serial:
+    approach_axis: [-1, 0, 0]
+    controller: {type: optimal_admittance, gamma: 0.001}
+    trajectory: {type: waypoints, points: [{t_s: 0, position_m: [0.04, 0.25, 0.1]}, {t_s: 2, position_m: [0.02, 0.25, 0.1]}]}
+events:
+  - {type: push_object, t_s: 24, force_n: [-0.6, 0, 0], duration_s: 0.4}

@@ -1,0 +1,48 @@
+"""Shared fixtures: fresh registries per test, and writing small experiment files."""
+
+from __future__ import annotations
+
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from coopgrasp.registry import Registries, default_registries
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def registries() -> Registries:
+    """A fresh set of registries (built-ins only, no entry-point plugins)."""
+    return default_registries(plugins=False)
+
+
+@pytest.fixture
+def write(tmp_path: Path):
+    """write('name.yaml', text) -> path of a dedented file in tmp_path."""
+
+    def _write(name: str, text: str) -> Path:
+        path = tmp_path / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(textwrap.dedent(text).lstrip("\n"))
+        return path
+
+    return _write
+
+
+PUSH_PULL = """
+name: closed_form
+duration_s: {duration}
+backend: {{type: ideal, object_fixed: true}}
+object:
+  position_m: [0.0, 0.0, 0.0]
+  stiffness_n_per_m: {k_o}
+  damping_n_s_per_m: 0.0
+robots:
+  finger:
+    approach_axis: [1, 0, 0]
+    controller: {{type: optimal_admittance, force_ref_n: {f_r}, gamma: {gamma}, alpha: {alpha}}}
+    trajectory: {{type: waypoints, points: [{{t_s: 0, position_m: [{x0}, 0, 0]}}]}}
+recording: {{enabled: false}}
+"""

@@ -1,0 +1,73 @@
+"""The admittance law against its closed form (DESIGN.md section 1)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from coopgrasp.config.load import load_experiment
+from coopgrasp.control.admittance import (
+    AdmittanceParams,
+    AdmittanceState,
+    admittance_step,
+    time_constant_s,
+)
+from coopgrasp.pipeline.build import build
+from coopgrasp.pipeline.runner import run
+from tests.conftest import PUSH_PULL
+
+
+def test_step_is_the_integral_form_of_eq_10() -> None:
+    p = AdmittanceParams(force_ref_n=1.0, gain_m_per_n_s=0.5, alpha_s=0.2)
+    state = AdmittanceState()
+    forces = [0.0, 0.3, 0.9, 1.4]
+    dt = 0.01
+    errors = [1.0 - f for f in forces]
+    for k, f in enumerate(forces):
+        offset, err, state = admittance_step(p, state, f, dt)
+        expected = 0.5 * (sum(e * dt for e in errors[: k + 1]) + 0.2 * (errors[k] - errors[0]))
+        assert err == pytest.approx(errors[k])
+        assert offset == pytest.approx(expected, rel=1e-12)
+
+
+def test_no_force_means_the_finger_advances_at_gain_times_reference() -> None:
+    p = AdmittanceParams(1.0, 0.001, 0.1)
+    state = AdmittanceState()
+    for _ in range(1000):
+        offset, _, state = admittance_step(p, state, 0.0, 0.001)
+    assert offset == pytest.approx(0.001 * 1.0 * 1.0, rel=1e-9)  # G * F_r * t
+
+
+@pytest.mark.parametrize(
+    ("gamma", "alpha", "k_o"),
+    [(0.001, 0.1, 800.0), (0.00022, 0.1, 800.0), (0.002, 0.0, 300.0), (0.0005, 0.5, 1500.0)],
+)
+def test_force_error_decays_with_the_closed_form_time_constant(
+    registries, write, gamma: float, alpha: float, k_o: float
+) -> None:
+    f_r = 1.0
+    depth0 = 3.0 / k_o  # start 3 N deep, so E(0) = -2 N
+    tau = time_constant_s(gamma, alpha, k_o)
+    duration = min(5.0 * tau, 30.0)
+    path = write(
+        "cf.yaml",
+        PUSH_PULL.format(
+            duration=duration, k_o=k_o, f_r=f_r, gamma=gamma, alpha=alpha, x0=-0.025 + depth0
+        ),
+    )
+    loaded = load_experiment(path, registries)
+    runtime = build(loaded, registries)
+    result = run(runtime)
+    assert result.status == "completed"
+    h = runtime.history
+    t = h.t_s
+    e = h.error[: h.count, 0]
+    e0 = f_r - k_o * depth0
+    assert e[0] == pytest.approx(e0, rel=1e-9)
+    closed = e0 * np.exp(-t / tau)
+    worst = float(np.max(np.abs(e - closed)))
+    assert worst < 0.01 * f_r, f"max |E - E0 exp(-t/tau)| = {worst:.4g} N (tau = {tau:.3f} s)"
+    # and it really converged: the last error is a small fraction of the first
+    assert abs(e[-1]) < abs(e0) * math.exp(-4.0)
