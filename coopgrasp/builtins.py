@@ -20,6 +20,7 @@ def register_builtins(registries: Registries) -> None:
     registries.motion.register(
         c.EePositionMotionConfig, "coopgrasp.control.motion:EePositionMotion"
     )
+    registries.motion.register(c.KinematicMotionConfig, "coopgrasp.control.motion:KinematicMotion")
     registries.trajectory.register(c.WaypointsConfig, "coopgrasp.control.trajectory:Waypoints")
     registries.trajectory.register(c.SinusoidConfig, "coopgrasp.control.trajectory:Sinusoid")
     registries.event.register(c.PushObjectConfig, "coopgrasp.pipeline.events:PushObject")

@@ -51,6 +51,16 @@ class EePositionMotionConfig(Config):
     type: Literal["ee_position"] = "ee_position"  # motion-controller kind
 
 
+class KinematicMotionConfig(Config):
+    """Perfect joint tracking: q_d = IK(X_c), and the end effector goes to FK(q_d).
+
+    For backends that take end-effector positions (ideal): the robot's reach, joint limits and
+    orientation constraint then shape the motion. Needs a robot `spec`.
+    """
+
+    type: Literal["kinematic"]  # motion-controller kind
+
+
 # --- trajectories ---------------------------------------------------------------------------
 
 

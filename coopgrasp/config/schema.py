@@ -65,13 +65,16 @@ class RobotSpec(Config):
     name: str | None = None  # human-readable model name
     urdf: FilePath  # URDF file (relative to this YAML file)
     package_dirs: list[FilePath] = []  # roots searched for package:// mesh URIs
-    ee_frame: str  # frame at the force sensor (fingertip)
-    sensor_axis: Direction = (0.0, 0.0, 1.0)  # sensing direction in the ee frame
+    ee_frame: str  # frame at the centre of the fingertip (over the force sensor)
+    tip_radius_m: float = Field(0.0, ge=0)  # fingertip sphere radius (0 = a point contact)
+    tool_axis: Direction = (1.0, 0.0, 0.0)  # ee-frame axis kept along the approach (orientation)
     actuated_joints: list[str] = Field(min_length=1)  # joints with motors, in command order
     task_axes: list[Literal["x", "y", "z", "roll", "pitch", "yaw"]] = ["x", "y", "z"]
     loop_closures: list[LoopClosure] = []  # closed chains: frames that must coincide
-    working_mode: dict[str, float] = {}  # IK seed joint angles (rad) that pick the branch
+    working_mode: dict[str, float] = {}  # joint angles (rad) near the assembly/working mode
     home: dict[str, float] = {}  # home joint angles in rad by joint name (missing = 0)
+    ik_tolerance_m: float = Field(1e-9, gt=0)  # IK converged when the task residual is below
+    ik_max_iterations: int = Field(50, ge=1)  # IK gives up (unreachable) after this many steps
     limits: RobotLimits = RobotLimits()  # extra motion limits
 
 

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
-from coopgrasp.config.components import EePositionMotionConfig
+from coopgrasp.config.components import EePositionMotionConfig, KinematicMotionConfig
 
 #: Command kinds a motion controller can emit and a backend can take.
 EE_POSITION = "ee_position"  # a world position (m) the end effector should go to
@@ -25,4 +27,40 @@ class EePositionMotion:
     def command(self, t_s: float, x_c: np.ndarray, reading: object, dt_s: float) -> np.ndarray:
         """The command: X_c itself (world frame, m)."""
         self._cmd[:] = x_c
+        return self._cmd
+
+
+class KinematicMotion:
+    """q_d = IK(X_c) each tick; commands the end-effector position FK(q_d) (perfect joints).
+
+    An unreachable X_c keeps the last reachable configuration (counted in `ik_failures`).
+    """
+
+    command_kind = EE_POSITION
+
+    def __init__(self, config: KinematicMotionConfig, ctx: Any) -> None:
+        from coopgrasp.backends.base import BuildError
+
+        if ctx.kinematics is None:
+            raise BuildError((*ctx.path, "type"), "motion 'kinematic' needs a robot spec (spec:)")
+        self.kin = ctx.kinematics
+        self.approach = ctx.approach
+        self.radius = self.kin.robot.spec.tip_radius_m
+        self.R = self.kin.orientation_for(self.approach) if self.kin.rot_rows else None
+        self.q = self.kin.home_q[self.kin.act].copy()
+        self.ik_failures = 0
+        self._cmd = np.zeros(3)
+
+    def reset(self, reading: object) -> None:
+        """Start from home."""
+        self.q = self.kin.home_q[self.kin.act].copy()
+
+    def command(self, t_s: float, x_c: np.ndarray, reading: object, dt_s: float) -> np.ndarray:
+        """The contact point of FK(IK(X_c)) (world, m)."""
+        res = self.kin.ik(x_c - self.radius * self.approach, self.R, self.q)
+        if res.ok:
+            self.q = res.q
+        else:
+            self.ik_failures += 1
+        self._cmd[:] = self.kin.fk(self.q) + self.radius * self.approach
         return self._cmd

@@ -26,6 +26,8 @@ class ComponentContext:
     path: tuple[str | int, ...]  # config path of the component, for located errors
     dt_s: float  # control period
     rng: np.random.Generator  # seeded per robot and component: same seed, same run
+    approach: np.ndarray | None = None  # the robot's unit approach direction (world)
+    kinematics: Any = None  # the robot's Kinematics (None: a point end effector)
 
 
 @dataclass
@@ -56,6 +58,13 @@ class Runtime:
     attachments: dict[str, bytes] = field(default_factory=dict)  # e.g. URDFs for the log
 
 
+def contact_point(
+    ee_position_m: np.ndarray, approach: np.ndarray, tip_radius_m: float
+) -> np.ndarray:
+    """X: the fingertip's leading point along the approach (world, m) from its centre."""
+    return ee_position_m + tip_radius_m * approach
+
+
 def _trajectory(registries: Registries, config: Any, ctx: ComponentContext) -> Any:
     # `sum` is the schema's own composition of registered trajectories, not a plugin type.
     terms = getattr(config, "terms", None)
@@ -83,28 +92,40 @@ def _build(exp: Any, registries: Registries) -> Runtime:
     channels: list[Channel] = []
     setups: list[RobotSetup] = []
     seeds = np.random.SeedSequence(exp.seed)
+    attachments: dict[str, bytes] = {}
     for name, entry in exp.robots.items():
         path = ("robots", name)
         rngs = [np.random.default_rng(s) for s in seeds.spawn(4)]
+        approach = np.asarray(entry.approach_axis, float)
+        kin = None
+        if entry.spec is not None:
+            from coopgrasp.robots.kinematics import Kinematics
+            from coopgrasp.robots.model import load_robot_model
+
+            model = load_robot_model(entry.spec, (*path, "spec"))
+            kin = Kinematics(model, entry.base.position_m, entry.base.rpy_rad)
+            attachments[f"{name}.urdf"] = model.urdf_text.encode()
 
         def ctx(
-            part: str, k: int, name: str = name, path: tuple = path, rngs: list = rngs
+            part: str, k: int, name=name, path=path, rngs=rngs, kin=kin, a=approach
         ) -> ComponentContext:
-            return ComponentContext(name, (*path, part), dt, rngs[k])
+            return ComponentContext(name, (*path, part), dt, rngs[k], a, kin)
 
         channel = Channel(
             name=name,
-            approach=np.asarray(entry.approach_axis, float),
+            approach=approach,
             sensor=registries.sensor.create(entry.sensor, ctx("sensor", 0)),
             controller=registries.controller.create(entry.controller, ctx("controller", 1)),
             motion=registries.motion.create(entry.motion, ctx("motion", 2)),
             trajectory=_trajectory(registries, entry.trajectory, ctx("trajectory", 3)),
         )
-        start = entry.start_position_m
-        initial = (
-            np.asarray(start, float) if start is not None else channel.trajectory.initial_position()
-        )
-        setups.append(RobotSetup(name, entry, path, initial))
+        if entry.start_position_m is not None:
+            initial = np.asarray(entry.start_position_m, float)
+        elif kin is not None:  # a real robot starts at home: its fingertip's leading point
+            initial = contact_point(kin.fk(kin.home_q[kin.act]), approach, entry.spec.tip_radius_m)
+        else:
+            initial = channel.trajectory.initial_position()
+        setups.append(RobotSetup(name, entry, path, initial, kin))
         channels.append(channel)
 
     backend = registries.backend.create(exp.backend, BackendSetup(exp, setups, dt))
@@ -148,6 +169,7 @@ def _build(exp: Any, registries: Registries) -> Runtime:
         resolved_yaml=resolved_yaml(exp),
         grasp_axis=grasp_axis,
         grasp_width_m=width,
+        attachments=attachments,
     )
 
 

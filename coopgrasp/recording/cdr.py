@@ -50,7 +50,7 @@ def _fields(msg_type: str) -> list[tuple[str, str]]:
 
 
 class FixedLayout:
-    """The byte layout of one message type with its strings fixed, e.g. {'header.frame_id': 'world'}."""
+    """The byte layout of one message type with fixed strings, e.g. {'header.frame_id': 'w'}."""
 
     def __init__(self, msg_type: str, strings: dict[str, str]) -> None:
         self.msg_type = msg_type

@@ -1,0 +1,262 @@
+"""Forward kinematics, task Jacobian and inverse kinematics of serial and closed-chain robots.
+
+One interface for both: a closed chain is a tree (the URDF) plus closure equations (robot.yaml).
+The passive joints follow from the closure, so every public function takes or returns actuated
+joint angles only and never says which kind of robot it has.
+
+Frames: positions and Jacobians are in the world frame (the robot's base pose applied); the
+task axes (x, y, z, roll, pitch, yaw) are the axes of the robot's *base* frame, so a planar
+robot's task plane is its own plane wherever its base is. Units: m, rad.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from coopgrasp.config.schema import TASK_AXES
+from coopgrasp.robots.model import RobotModel
+
+
+@dataclass(frozen=True)
+class IkResult:
+    """Outcome of one IK solve. `ok` is False for an unreachable target, never a silent miss."""
+
+    q: np.ndarray  # actuated joint angles (the best found, even when not ok)
+    ok: bool  # converged within tolerance (task and closure)
+    residual: float  # norm of the final task + closure error (m, rad)
+    closure_residual_m: float  # norm of the closure error alone
+    iterations: int  # Newton / DLS iterations used
+    reason: str = ""  # why not ok
+
+
+def _rpy_matrix(rpy: tuple[float, float, float]) -> np.ndarray:
+    import pinocchio as pin
+
+    return np.asarray(pin.rpy.rpyToMatrix(*rpy))
+
+
+def _align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The smallest rotation taking unit vector a onto unit vector b."""
+    v = np.cross(a, b)
+    c = float(a @ b)
+    if c < -1.0 + 1e-12:  # opposite: turn half a turn about any axis normal to a
+        axis = np.cross(a, [1.0, 0.0, 0.0])
+        if np.linalg.norm(axis) < 1e-6:
+            axis = np.cross(a, [0.0, 1.0, 0.0])
+        axis /= np.linalg.norm(axis)
+        return 2.0 * np.outer(axis, axis) - np.eye(3)
+    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + vx + vx @ vx / (1.0 + c)
+
+
+class Kinematics:
+    """Kinematics of one robot at one base pose (world_T_base)."""
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        base_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        base_rpy_rad: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    ) -> None:
+        import pinocchio as pin
+
+        self._pin = pin
+        self.robot = robot
+        self.model = robot.model
+        self.data = robot.model.createData()
+        self.base_p = np.asarray(base_position_m, float)
+        self.base_R = _rpy_matrix(base_rpy_rad)
+        spec = robot.spec
+        self.pos_rows = [TASK_AXES.index(a) for a in spec.task_axes if a in ("x", "y", "z")]
+        self.rot_rows = [
+            TASK_AXES.index(a) - 3 for a in spec.task_axes if a in ("roll", "pitch", "yaw")
+        ]
+        self.n_task = len(self.pos_rows) + len(self.rot_rows)
+        # row selections as index arrays, computed once (numpy overhead dominates these sizes)
+        self._pos_idx = np.array(self.pos_rows, dtype=int)
+        self._rot_idx = np.array(self.rot_rows, dtype=int)
+        self._jac_rows = np.array(self.pos_rows + [3 + r for r in self.rot_rows], dtype=int)
+        self.act = robot.actuated
+        self.pas = robot.passive
+        self.closure_rows = sum(len(c.axes) for c in robot.closures)
+        self.tol = spec.ik_tolerance_m
+        self.max_iter = spec.ik_max_iterations
+        self.q = robot.seed.copy()  # full configuration: the warm start of every solve
+        self.home_q = robot.home.copy()  # full home configuration (closure solved)
+        if self.closure_rows:
+            self.q[self.act] = robot.home[self.act]
+            self.home_q, _ = self._close(self.q)
+        self.q = self.home_q.copy()
+
+    # --- low level (full q, base frame) -----------------------------------------------------
+
+    @property
+    def n_actuated(self) -> int:
+        """Number of actuated joints."""
+        return len(self.act)
+
+    def _update(self, q: np.ndarray, jacobians: bool) -> None:
+        pin = self._pin
+        if jacobians:
+            pin.computeJointJacobians(self.model, self.data, q)
+        else:
+            pin.forwardKinematics(self.model, self.data, q)
+        pin.updateFramePlacements(self.model, self.data)
+
+    def _closure_error(self) -> np.ndarray:
+        out = []
+        for c in self.robot.closures:
+            d = self.data.oMf[c.frame_a].translation - self.data.oMf[c.frame_b].translation
+            out.extend(d[list(c.axes)])
+        return np.asarray(out, float)
+
+    def _closure_jacobian(self) -> np.ndarray:
+        pin = self._pin
+        rows = []
+        for c in self.robot.closures:
+            ja = pin.getFrameJacobian(self.model, self.data, c.frame_a, pin.LOCAL_WORLD_ALIGNED)
+            jb = pin.getFrameJacobian(self.model, self.data, c.frame_b, pin.LOCAL_WORLD_ALIGNED)
+            rows.append((ja - jb)[list(c.axes)])
+        return np.vstack(rows) if rows else np.zeros((0, self.model.nv))
+
+    def _close(self, q: np.ndarray) -> tuple[np.ndarray, float]:
+        """Solve the closure for the passive joints, actuated fixed (Newton): (q, residual)."""
+        q = q.copy()
+        for _ in range(self.max_iter):
+            self._update(q, True)
+            err = self._closure_error()
+            if np.linalg.norm(err) < self.tol:
+                break
+            jp = self._closure_jacobian()[:, self.pas]
+            if jp.shape[0] == jp.shape[1]:
+                dq = np.linalg.solve(jp, -err)
+            else:
+                dq = np.linalg.lstsq(jp, -err, rcond=None)[0]
+            q[self.pas] = np.clip(
+                q[self.pas] + dq, self.robot.lower[self.pas], self.robot.upper[self.pas]
+            )
+        else:
+            self._update(q, False)
+        return q, float(np.linalg.norm(self._closure_error()))
+
+    def _task_error(self, target_p: np.ndarray, target_R: np.ndarray | None) -> np.ndarray:
+        oMf = self.data.oMf[self.robot.ee_frame]
+        e_p = (target_p - oMf.translation)[self._pos_idx]
+        if not self.rot_rows:
+            return e_p
+        assert target_R is not None
+        e_r = self._pin.log3(target_R @ oMf.rotation.T)[self._rot_idx]
+        return np.concatenate([e_p, e_r])
+
+    def _task_jacobian_full(self) -> np.ndarray:
+        pin = self._pin
+        j = pin.getFrameJacobian(
+            self.model, self.data, self.robot.ee_frame, pin.LOCAL_WORLD_ALIGNED
+        )
+        return j[self._jac_rows]
+
+    # --- public (actuated q, world frame) ---------------------------------------------------
+
+    def full_q(self, q_act: np.ndarray) -> tuple[np.ndarray, float]:
+        """All joint angles for these actuated angles (closure solved), and the closure residual."""
+        q = self.q.copy()
+        q[self.act] = q_act
+        if self.closure_rows:
+            q, residual = self._close(q)
+            return q, residual
+        return q, 0.0
+
+    def frame_pose(
+        self, q_act: np.ndarray, frame: str | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """World position (m) and rotation of a frame (default: the end effector)."""
+        q, _ = self.full_q(q_act)
+        self.q = q
+        self._update(q, False)
+        fid = self.robot.ee_frame if frame is None else self.model.getFrameId(frame)
+        oMf = self.data.oMf[fid]
+        return self.base_p + self.base_R @ oMf.translation, self.base_R @ oMf.rotation
+
+    def fk(self, q_act: np.ndarray) -> np.ndarray:
+        """World position of the end-effector frame (m)."""
+        return self.frame_pose(q_act)[0]
+
+    def jacobian(self, q_act: np.ndarray) -> np.ndarray:
+        """Task Jacobian d(task)/d(q_act), task axes of the base frame (n_task x n_actuated).
+
+        For a closed chain the passive joints are eliminated through the closure:
+        dq_p = -J_cp^+ J_ca dq_a.
+        """
+        q, _ = self.full_q(q_act)
+        self._update(q, True)
+        jt = self._task_jacobian_full()
+        if not self.closure_rows:
+            return jt[:, self.act]
+        jc = self._closure_jacobian()
+        dpas = -np.linalg.pinv(jc[:, self.pas]) @ jc[:, self.act]
+        return jt[:, self.act] + jt[:, self.pas] @ dpas
+
+    def orientation_for(self, approach_world: np.ndarray) -> np.ndarray:
+        """Base-frame rotation whose tool axis points along `approach_world` (from home)."""
+        _, R_home_w = self.frame_pose(self.home_q[self.act])
+        tool_w = R_home_w @ np.asarray(self.robot.spec.tool_axis)
+        return self.base_R.T @ _align(tool_w, np.asarray(approach_world, float)) @ R_home_w
+
+    def ik(
+        self,
+        target_world_m: np.ndarray,
+        target_R_base: np.ndarray | None = None,
+        q_seed_act: np.ndarray | None = None,
+    ) -> IkResult:
+        """Actuated angles putting the end effector at a world position (and orientation).
+
+        Damped least squares on the full configuration, the closure equations stacked under the
+        task, joint limits enforced; warm-started from the last solution or `q_seed_act`.
+        """
+        if self.rot_rows and target_R_base is None:
+            raise ValueError("this robot's task has orientation axes: give target_R_base")
+        target = self.base_R.T @ (np.asarray(target_world_m, float) - self.base_p)
+        q = self.q.copy()
+        if q_seed_act is not None:
+            q[self.act] = q_seed_act
+        lower, upper = self.robot.lower, self.robot.upper
+        iterations = 0
+        err = np.zeros(0)
+        for iterations in range(1, self.max_iter + 1):  # noqa: B007 - reported below
+            self._update(q, True)
+            e_task = self._task_error(target, target_R_base)
+            e_clos = -self._closure_error() if self.closure_rows else np.zeros(0)
+            err = np.concatenate([e_task, e_clos])
+            if np.linalg.norm(err) < self.tol:
+                break
+            jac = self._task_jacobian_full()
+            if self.closure_rows:
+                jac = np.vstack([jac, self._closure_jacobian()])
+            lam2 = 1e-12 + 1e-6 * float(err @ err)
+            jjt = jac @ jac.T
+            jjt.flat[:: len(err) + 1] += lam2  # J J^T + lambda^2 I without allocating I
+            q += jac.T @ np.linalg.solve(jjt, err)
+            np.clip(q, lower, upper, out=q)
+        else:
+            self._update(q, False)
+            e_task = self._task_error(target, target_R_base)
+            e_clos = -self._closure_error() if self.closure_rows else np.zeros(0)
+            err = np.concatenate([e_task, e_clos])
+        residual = float(np.linalg.norm(err))
+        closure = (
+            float(np.linalg.norm(err[len(err) - self.closure_rows :])) if self.closure_rows else 0.0
+        )
+        ok = residual < self.tol
+        if ok:
+            self.q = q
+        reason = (
+            ""
+            if ok
+            else (
+                f"unreachable: residual {residual:.3g} after {iterations} iterations "
+                f"(target {np.round(target_world_m, 5).tolist()} m)"
+            )
+        )
+        return IkResult(q[self.act].copy(), ok, residual, closure, iterations, reason)

@@ -1,0 +1,193 @@
+"""Writes the URDFs of the paper's two robots (run once; the URDFs are committed).
+
+Both robots are built from aluminium bar (6063-T5, 9.525 mm thick, as in the paper section 5.1)
+and move in their base's x-y plane (revolute joints about z). Each carries a FlexiForce A201
+sensor behind a soft silicone fingertip, a sphere centred on the `fingertip` frame (robot.yaml
+gives its radius, so the contact point is the centre plus the radius along the approach).
+
+    python robots/generate_paper_robots.py
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+RHO = 2700.0  # aluminium, kg/m^3
+THICK = 0.009525  # bar thickness (m)
+WIDTH = 0.02  # bar width (m)
+TIP_R = 0.008  # silicone fingertip radius (m)
+TIP_MASS = 0.01  # fingertip + sensor + cover (kg)
+
+
+def box_inertia(m: float, x: float, y: float, z: float) -> tuple[float, float, float]:
+    return (m * (y * y + z * z) / 12, m * (x * x + z * z) / 12, m * (x * x + y * y) / 12)
+
+
+def bar_link(name: str, length: float, z: float = 0.0, color: str = "grey") -> str:
+    m = RHO * length * WIDTH * THICK
+    ixx, iyy, izz = box_inertia(m, length, WIDTH, THICK)
+    geom = f'<box size="{length:.6g} {WIDTH} {THICK}"/>'
+    return f"""
+  <link name="{name}">
+    <inertial>
+      <origin xyz="{length / 2:.6g} 0 {z:.6g}"/>
+      <mass value="{m:.6g}"/>
+      <inertia ixx="{ixx:.6g}" ixy="0" ixz="0" iyy="{iyy:.6g}" iyz="0" izz="{izz:.6g}"/>
+    </inertial>
+    <visual>
+      <origin xyz="{length / 2:.6g} 0 {z:.6g}"/>
+      <geometry>{geom}</geometry>
+      <material name="{color}"/>
+    </visual>
+    <collision>
+      <origin xyz="{length / 2:.6g} 0 {z:.6g}"/>
+      <geometry>{geom}</geometry>
+    </collision>
+  </link>"""
+
+
+def fingertip_link(name: str) -> str:
+    """The silicone tip over the force sensor: a sphere centred on the frame origin."""
+    i = 2 / 5 * TIP_MASS * TIP_R**2
+    return f"""
+  <link name="{name}">
+    <inertial>
+      <mass value="{TIP_MASS}"/>
+      <inertia ixx="{i:.6g}" ixy="0" ixz="0" iyy="{i:.6g}" iyz="0" izz="{i:.6g}"/>
+    </inertial>
+    <visual>
+      <geometry><sphere radius="{TIP_R}"/></geometry>
+      <material name="silicone"/>
+    </visual>
+    <collision>
+      <geometry><sphere radius="{TIP_R}"/></geometry>
+    </collision>
+  </link>"""
+
+
+def marker_link(name: str) -> str:
+    """A frame-only link. It still gets a tiny inertia: pybullet gives a link without one 1 kg."""
+    return f"""
+  <link name="{name}">
+    <inertial>
+      <mass value="1e-5"/>
+      <inertia ixx="1e-12" ixy="0" ixz="0" iyy="1e-12" iyz="0" izz="1e-12"/>
+    </inertial>
+  </link>"""
+
+
+def revolute(
+    name: str,
+    parent: str,
+    child: str,
+    xyz: tuple[float, float, float],
+    lo: float,
+    hi: float,
+    effort: float = 2.0,
+    velocity: float = 4.0,
+) -> str:
+    return f"""
+  <joint name="{name}" type="revolute">
+    <parent link="{parent}"/>
+    <child link="{child}"/>
+    <origin xyz="{xyz[0]:.6g} {xyz[1]:.6g} {xyz[2]:.6g}"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="{lo}" upper="{hi}" effort="{effort}" velocity="{velocity}"/>
+    <dynamics damping="0.002" friction="0.0"/>
+  </joint>"""
+
+
+def fixed(name: str, parent: str, child: str, xyz: tuple[float, float, float]) -> str:
+    return f"""
+  <joint name="{name}" type="fixed">
+    <parent link="{parent}"/>
+    <child link="{child}"/>
+    <origin xyz="{xyz[0]:.6g} {xyz[1]:.6g} {xyz[2]:.6g}"/>
+  </joint>"""
+
+
+def base_link(size: tuple[float, float, float], mass: float) -> str:
+    ixx, iyy, izz = box_inertia(mass, *size)
+    geom = f'<box size="{size[0]} {size[1]} {size[2]}"/>'
+    return f"""
+  <link name="base_link">
+    <inertial>
+      <origin xyz="0 0 {-size[2] / 2}"/>
+      <mass value="{mass}"/>
+      <inertia ixx="{ixx:.6g}" ixy="0" ixz="0" iyy="{iyy:.6g}" iyz="0" izz="{izz:.6g}"/>
+    </inertial>
+    <visual>
+      <origin xyz="0 0 {-size[2] / 2 - THICK}"/>
+      <geometry>{geom}</geometry>
+      <material name="dark"/>
+    </visual>
+  </link>"""
+
+
+MATERIALS = """
+  <material name="grey"><color rgba="0.7 0.7 0.72 1"/></material>
+  <material name="blue"><color rgba="0.35 0.5 0.8 1"/></material>
+  <material name="dark"><color rgba="0.2 0.2 0.22 1"/></material>
+  <material name="silicone"><color rgba="0.95 0.55 0.3 1"/></material>"""
+
+
+def planar_3r() -> str:
+    """The paper's 3-DOF planar serial arm: links 0.15, 0.12 and 0.07 m (+ the fingertip)."""
+    l1, l2, l3 = 0.15, 0.12, 0.07
+    body = "".join(
+        [
+            MATERIALS,
+            base_link((0.06, 0.06, 0.04), 0.5),
+            bar_link("link1", l1),
+            bar_link("link2", l2, color="blue"),
+            bar_link("link3", l3),
+            fingertip_link("fingertip"),
+            revolute("joint1", "base_link", "link1", (0, 0, 0), -2.9, 2.9),
+            revolute("joint2", "link1", "link2", (l1, 0, 0), -2.9, 2.9),
+            revolute("joint3", "link2", "link3", (l2, 0, 0), -2.9, 2.9),
+            fixed("fingertip_joint", "link3", "fingertip", (l3, 0, 0)),
+        ]
+    )
+    return f'<?xml version="1.0"?>\n<robot name="planar_3r">{body}\n</robot>\n'
+
+
+def five_bar() -> str:
+    """A planar five-bar: base joints 0.10 m apart, proximal links 0.10 m, distal links 0.14 m.
+
+    The URDF is the tree of both branches; the right branch sits 12 mm above the left so the bars
+    do not collide. robot.yaml closes the loop: left_tip and right_tip coincide in x and y.
+    """
+    d, l1, l2, dz = 0.10, 0.10, 0.14, 0.012
+    body = "".join(
+        [
+            MATERIALS,
+            base_link((0.16, 0.05, 0.04), 0.8),
+            bar_link("left_proximal", l1),
+            bar_link("left_distal", l2, color="blue"),
+            bar_link("right_proximal", l1),
+            bar_link("right_distal", l2, color="blue"),
+            revolute("left_base", "base_link", "left_proximal", (-d / 2, 0, 0), -3.1, 3.1),
+            revolute("left_elbow", "left_proximal", "left_distal", (l1, 0, 0), -3.1, 3.1),
+            revolute("right_base", "base_link", "right_proximal", (d / 2, 0, dz), -3.1, 3.1),
+            revolute("right_elbow", "right_proximal", "right_distal", (l1, 0, 0), -3.1, 3.1),
+            marker_link("left_tip"),
+            fixed("left_tip_joint", "left_distal", "left_tip", (l2, 0, 0)),
+            marker_link("right_tip"),
+            fixed("right_tip_joint", "right_distal", "right_tip", (l2, 0, 0)),
+            # the end effector: the spherical fingertip on a pin at the distal joint, so the
+            # contact works whatever the bar angles are
+            fingertip_link("fingertip"),
+            fixed("fingertip_joint", "left_tip", "fingertip", (0, 0, dz / 2)),
+        ]
+    )
+    return f'<?xml version="1.0"?>\n<robot name="five_bar">{body}\n</robot>\n'
+
+
+def main() -> None:
+    (HERE / "planar_3r" / "planar_3r.urdf").write_text(planar_3r())
+    (HERE / "five_bar" / "five_bar.urdf").write_text(five_bar())
+
+
+if __name__ == "__main__":
+    main()

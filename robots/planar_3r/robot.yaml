@@ -1,0 +1,9 @@
+# The paper's 3-DOF planar serial arm (section 5.1): three revolute joints about z.
+name: planar_3r
+urdf: planar_3r.urdf
+ee_frame: fingertip
+tip_radius_m: 0.008
+tool_axis: [1, 0, 0]          # the last link points into the object
+actuated_joints: [joint1, joint2, joint3]
+task_axes: [x, y, yaw]        # the fingertip stays perpendicular to the block face
+home: {joint1: 0.6, joint2: -1.2, joint3: 0.6}
