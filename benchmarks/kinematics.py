@@ -50,8 +50,8 @@ def main() -> None:
         jac_us = timed(kin.jacobian, qs)
         ik_us = timed(ik, path)
         print(
-            f"{name:>9}: FK {fk_us:6.1f} us, Jacobian {jac_us:6.1f} us, "
-            f"IK (warm start) {ik_us:6.1f} us/solve, median {statistics.median(iters):.0f} iterations"
+            f"{name:>9}: FK {fk_us:6.1f} us, Jacobian {jac_us:6.1f} us, IK (warm start) "
+            f"{ik_us:6.1f} us/solve, median {statistics.median(iters):.0f} iterations"
         )
 
 
