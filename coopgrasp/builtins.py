@@ -12,6 +12,9 @@ from coopgrasp.registry import Registries
 
 def register_builtins(registries: Registries) -> None:
     """Register every built-in component type."""
+    registries.backend.register(
+        c.PybulletBackendConfig, "coopgrasp.backends.pybullet:PybulletBackend"
+    )
     registries.backend.register(c.IdealBackendConfig, "coopgrasp.backends.ideal:IdealBackend")
     registries.sensor.register(c.IdealSensorConfig, "coopgrasp.sensors.ideal:IdealSensor")
     registries.controller.register(
@@ -20,6 +23,7 @@ def register_builtins(registries: Registries) -> None:
     registries.motion.register(
         c.EePositionMotionConfig, "coopgrasp.control.motion:EePositionMotion"
     )
+    registries.motion.register(c.JointPidConfig, "coopgrasp.control.pid:JointPidMotion")
     registries.motion.register(c.KinematicMotionConfig, "coopgrasp.control.motion:KinematicMotion")
     registries.trajectory.register(c.WaypointsConfig, "coopgrasp.control.trajectory:Waypoints")
     registries.trajectory.register(c.SinusoidConfig, "coopgrasp.control.trajectory:Sinusoid")

@@ -61,6 +61,23 @@ class KinematicMotionConfig(Config):
     type: Literal["kinematic"]  # motion-controller kind
 
 
+class JointPidConfig(Config):
+    """The paper's motion controller (eqs. 12-13): q_d = IK(X_c), joint PID torques."""
+
+    type: Literal["joint_pid"]  # motion-controller kind
+    kp: list[float]  # proportional gains per actuated joint (N*m/rad)
+    kd: list[float]  # derivative gains per actuated joint (N*m*s/rad)
+    ki: list[float]  # integral gains per actuated joint (N*m/(rad*s))
+    integral_limit_rad_s: float = Field(0.5, gt=0)  # anti-windup bound on each |integral of e|
+    gravity_compensation: bool = False  # add Pinocchio's gravity torque (the paper: off)
+
+    @model_validator(mode="after")
+    def _same_length(self) -> JointPidConfig:
+        if not len(self.kp) == len(self.kd) == len(self.ki):
+            raise ValueError("kp, kd and ki need one gain per actuated joint each")
+        return self
+
+
 # --- trajectories ---------------------------------------------------------------------------
 
 
@@ -128,3 +145,18 @@ class SetObjectStiffnessConfig(EventBase):
 
     type: Literal["set_object_stiffness"]  # event kind
     stiffness_n_per_m: float = Field(gt=0)  # new true stiffness K_o
+
+
+class PybulletBackendConfig(Config):
+    """Rigid-body physics in pybullet (DIRECT mode): torque-driven robots, a soft-contact block."""
+
+    type: Literal["pybullet"]  # backend kind
+    time_step_s: float = Field(0.001, gt=0, le=0.01)  # physics step; divides the control period
+    substeps: int = Field(1, ge=1, le=20)  # pybullet sub-steps per physics step
+    gravity_m_s2: Vec3 = (0.0, 0.0, -9.81)  # gravity in the world frame
+    solver_iterations: int = Field(50, ge=1)  # constraint solver iterations per step
+    fingertip_friction: float = Field(1.0, ge=0)  # fingertip lateral friction (pybullet multiplies
+    # it with the object's friction, so 1.0 leaves the object's coefficient as the contact's)
+    support: bool = True  # the object starts on a support (withdraw_support removes it)
+    support_friction: float = Field(0.3, ge=0)  # friction of the support's top
+    floor: bool = True  # a ground plane at z = 0 catches a dropped object

@@ -68,6 +68,8 @@ class Kinematics:
         self.data = robot.model.createData()
         self.base_p = np.asarray(base_position_m, float)
         self.base_R = _rpy_matrix(base_rpy_rad)
+        # gravity is given in the world; the model's world is the robot's base frame
+        self.model.gravity.linear = self.base_R.T @ np.array([0.0, 0.0, -9.81])
         spec = robot.spec
         self.pos_rows = [TASK_AXES.index(a) for a in spec.task_axes if a in ("x", "y", "z")]
         self.rot_rows = [
@@ -197,6 +199,21 @@ class Kinematics:
         jc = self._closure_jacobian()
         dpas = -np.linalg.pinv(jc[:, self.pas]) @ jc[:, self.act]
         return jt[:, self.act] + jt[:, self.pas] @ dpas
+
+    def gravity_torque(self, q_act: np.ndarray) -> np.ndarray:
+        """Actuated joint torques (N*m) that hold the robot against gravity at q_act.
+
+        For a closed chain the passive joints' gravity torques map onto the actuated ones
+        through the closure (virtual work): tau_a = g_a + (dq_p/dq_a)^T g_p.
+        """
+        q, _ = self.full_q(q_act)
+        self._update(q, True)
+        g = np.asarray(self._pin.computeGeneralizedGravity(self.model, self.data, q))
+        if not self.closure_rows:
+            return g[self.act]
+        jc = self._closure_jacobian()
+        dpas = -np.linalg.pinv(jc[:, self.pas]) @ jc[:, self.act]
+        return g[self.act] + dpas.T @ g[self.pas]
 
     def orientation_for(self, approach_world: np.ndarray) -> np.ndarray:
         """Base-frame rotation whose tool axis points along `approach_world` (from home)."""

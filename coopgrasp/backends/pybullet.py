@@ -1,0 +1,293 @@
+"""The pybullet backend: the paper's robots and block in rigid-body physics.
+
+- DIRECT mode through a `BulletClient` (no global connection), fixed time step, gravity.
+- Each robot is its URDF at its base pose; closed chains are closed with point-to-point
+  constraints from robot.yaml; the actuated joints are torque-driven, the passive ones free.
+- The block is a box whose contact stiffness and damping are set on the block only. Bullet
+  combines two bodies' contact stiffnesses like springs in series; a body that sets none counts
+  as rigid, so the fingertip-block contact has exactly the experiment's `stiffness_n_per_m`
+  (checked in a test by pressing a fingertip in by a known depth).
+- The measured "true" force is the sum of normal contact forces between a fingertip link and
+  the block (compressive by construction).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from coopgrasp.backends.base import (
+    PUSH_OBJECT,
+    SET_OBJECT_STIFFNESS,
+    WITHDRAW_SUPPORT,
+    BackendSetup,
+    BuildError,
+    RobotReading,
+)
+from coopgrasp.config.components import PybulletBackendConfig
+from coopgrasp.control.motion import JOINT_TORQUE
+
+
+@contextlib.contextmanager
+def _quiet_stdout():
+    """pybullet prints to the C stdout when it connects; keep the CLI's output clean."""
+    try:
+        fd = os.dup(1)
+    except OSError:  # no stdout at all
+        yield
+        return
+    with open(os.devnull, "w") as devnull:
+        os.dup2(devnull.fileno(), 1)
+        try:
+            yield
+        finally:
+            os.dup2(fd, 1)
+            os.close(fd)
+
+
+@dataclass
+class _Robot:
+    body: int  # pybullet body id
+    joints: list[int]  # pybullet indices of the actuated joints, in spec order
+    tip_link: int  # link index of the ee frame
+    radius: float  # fingertip radius
+    approach: np.ndarray  # unit approach direction (world)
+    effort: np.ndarray  # torque limits of the actuated joints
+    reading: RobotReading
+    torque: np.ndarray  # last applied torques
+
+
+class PybulletBackend:
+    """Robots and object in pybullet, stepped at the control rate."""
+
+    command_kind = JOINT_TORQUE
+    supports = frozenset({PUSH_OBJECT, WITHDRAW_SUPPORT, SET_OBJECT_STIFFNESS})
+
+    def __init__(self, config: PybulletBackendConfig, setup: BackendSetup) -> None:
+        import pybullet
+        from pybullet_utils.bullet_client import BulletClient
+
+        self.p = pybullet
+        self.config = config
+        steps = setup.dt_s / config.time_step_s
+        if abs(steps - round(steps)) > 1e-6 or round(steps) < 1:
+            raise BuildError(
+                ("backend", "time_step_s"),
+                f"the control period {setup.dt_s:g} s must be a whole number of physics steps "
+                f"of {config.time_step_s:g} s",
+            )
+        self.steps_per_tick = int(round(steps))
+        self.setup = setup
+        with _quiet_stdout():
+            self.client = BulletClient(connection_mode=pybullet.DIRECT)
+        self._tmp = tempfile.TemporaryDirectory(prefix="coopgrasp-urdf-")
+        self._closed = False
+        self.robots: list[_Robot] = []
+        self._build()
+
+    # --- construction -----------------------------------------------------------------------
+
+    def _build(self) -> None:
+        c, p, cfg = self.client, self.p, self.config
+        c.resetSimulation()
+        c.setTimeStep(cfg.time_step_s)
+        c.setGravity(*cfg.gravity_m_s2)
+        c.setPhysicsEngineParameter(
+            numSubSteps=cfg.substeps if cfg.substeps > 1 else 0,
+            numSolverIterations=cfg.solver_iterations,
+        )
+        exp = self.setup.experiment
+        obj = exp.object
+        if cfg.floor:
+            plane = c.createCollisionShape(p.GEOM_PLANE)
+            self.floor = c.createMultiBody(0, plane)
+        half = np.asarray(obj.shape.size_m) / 2
+        self.object_start = np.asarray(obj.position_m, float)
+        shape = c.createCollisionShape(p.GEOM_BOX, halfExtents=half.tolist())
+        visual = c.createVisualShape(
+            p.GEOM_BOX, halfExtents=half.tolist(), rgbaColor=[0.9, 0.9, 0.85, 1]
+        )
+        self.object = c.createMultiBody(obj.mass_kg, shape, visual, self.object_start.tolist())
+        c.changeDynamics(self.object, -1, lateralFriction=obj.friction)
+        self._set_contact(obj.stiffness_n_per_m)
+        self.support = None
+        if cfg.support:
+            top = self.object_start[2] - half[2]
+            if top <= 0:
+                raise BuildError(
+                    ("object", "position_m"),
+                    "the object must be above the floor (z > half its height)",
+                )
+            sh = [half[0] * 0.6, half[1] * 0.6, top / 2]
+            s_shape = c.createCollisionShape(p.GEOM_BOX, halfExtents=sh)
+            s_vis = c.createVisualShape(p.GEOM_BOX, halfExtents=sh, rgbaColor=[0.4, 0.3, 0.2, 1])
+            pos = [self.object_start[0], self.object_start[1], top / 2]
+            self.support = c.createMultiBody(0, s_shape, s_vis, pos)
+            c.changeDynamics(self.support, -1, lateralFriction=cfg.support_friction)
+        for r in self.setup.robots:
+            self.robots.append(self._load_robot(r))
+
+    def _set_contact(self, stiffness: float) -> None:
+        damping = max(self.setup.experiment.object.damping_n_s_per_m, 1e-6)
+        self.client.changeDynamics(
+            self.object, -1, contactStiffness=stiffness, contactDamping=damping
+        )
+
+    def _load_robot(self, r) -> _Robot:
+        c, p = self.client, self.p
+        kin = r.kinematics
+        if kin is None:
+            raise BuildError(
+                (*r.path, "spec"), "the pybullet backend needs a robot spec (spec: robot.yaml)"
+            )
+        model = kin.robot
+        urdf = Path(self._tmp.name) / f"{r.name}.urdf"
+        urdf.write_text(model.urdf_text)
+        quat = c.getQuaternionFromEuler(list(r.entry.base.rpy_rad))
+        with _quiet_stdout():
+            body = c.loadURDF(
+                str(urdf),
+                list(r.entry.base.position_m),
+                quat,
+                useFixedBase=True,
+                flags=p.URDF_USE_INERTIA_FROM_FILE,
+            )
+        by_joint = {}
+        by_link = {}
+        for j in range(c.getNumJoints(body)):
+            info = c.getJointInfo(body, j)
+            by_joint[info[1].decode()] = j
+            by_link[info[12].decode()] = j
+        movable = [
+            j for j in range(c.getNumJoints(body)) if c.getJointInfo(body, j)[2] != p.JOINT_FIXED
+        ]
+        # free every joint from pybullet's default velocity motors, then set the home pose
+        c.setJointMotorControlArray(body, movable, p.VELOCITY_CONTROL, forces=[0.0] * len(movable))
+        names = model.joint_names
+        q_home = kin.home_q
+        for i, name in enumerate(names):
+            c.resetJointState(body, by_joint[name], float(q_home[i]))
+        spec = model.spec
+
+        def link(frame: str, where: tuple) -> int:
+            if frame in by_link:
+                return by_link[frame]
+            if frame in by_joint:  # a joint frame: the child link of that joint
+                return by_joint[frame]
+            raise BuildError(where, f"frame '{frame}' is not a link of the URDF in pybullet")
+
+        for i, lc in enumerate(spec.loop_closures):
+            la = link(lc.frame_a, (*r.path, "spec", "loop_closures", i, "frame_a"))
+            lb = link(lc.frame_b, (*r.path, "spec", "loop_closures", i, "frame_b"))
+            sa = c.getLinkState(body, la, computeForwardKinematics=True)
+            sb = c.getLinkState(body, lb, computeForwardKinematics=True)
+            pa, pb = np.array(sa[4]), np.array(sb[4])
+            rb = np.array(c.getMatrixFromQuaternion(sb[5])).reshape(3, 3)
+            child_pivot = rb.T @ (pa - pb)  # where frame_a sits, seen from frame_b
+            cid = c.createConstraint(
+                body, la, body, lb, p.JOINT_POINT2POINT, [0, 0, 0], [0, 0, 0], child_pivot.tolist()
+            )
+            c.changeConstraint(cid, maxForce=1e4)
+        tip = link(spec.ee_frame, (*r.path, "spec", "ee_frame"))
+        joints = [by_joint[n] for n in spec.actuated_joints]
+        c.changeDynamics(body, tip, lateralFriction=self.config.fingertip_friction)
+        n = len(joints)
+        return _Robot(
+            body=body,
+            joints=joints,
+            tip_link=tip,
+            radius=spec.tip_radius_m,
+            approach=np.asarray(r.entry.approach_axis, float),
+            effort=model.effort[model.actuated].copy(),
+            reading=RobotReading.empty(n),
+            torque=np.zeros(n),
+        )
+
+    # --- the Backend protocol ---------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Everything at its initial state (robots at home, object on its support)."""
+        self.external = np.zeros(3)
+        self._object_pos = self.object_start.copy()
+        for r in self.robots:
+            r.torque[:] = 0.0
+        self._refresh()
+
+    def _refresh(self) -> None:
+        c = self.client
+        pos, _ = c.getBasePositionAndOrientation(self.object)
+        self._object_pos[:] = pos
+        for r in self.robots:
+            states = c.getJointStates(r.body, r.joints)
+            rd = r.reading
+            for i, s in enumerate(states):
+                rd.q_rad[i] = s[0]
+                rd.dq_rad_s[i] = s[1]
+            rd.tau_nm[:] = r.torque
+            centre = c.getLinkState(r.body, r.tip_link, computeForwardKinematics=True)[4]
+            rd.ee_position_m[:] = centre
+            rd.ee_position_m += r.radius * r.approach
+            force = 0.0
+            for cp in c.getContactPoints(self.object, r.body, -1, r.tip_link):
+                force += cp[9]
+            rd.force_true_n = force
+
+    def read(self, index: int) -> RobotReading:
+        """The reading of robot `index`."""
+        return self.robots[index].reading
+
+    def command(self, index: int, cmd: np.ndarray) -> None:
+        """Actuated joint torques (N*m), clipped to the URDF effort limits."""
+        r = self.robots[index]
+        np.clip(cmd, -r.effort, r.effort, out=r.torque)
+
+    def step(self) -> None:
+        """Apply torques and external forces, advance one control period, refresh readings."""
+        c, p = self.client, self.p
+        for r in self.robots:
+            c.setJointMotorControlArray(
+                r.body, r.joints, p.TORQUE_CONTROL, forces=r.torque.tolist()
+            )
+        push = self.external.any()
+        for _ in range(self.steps_per_tick):
+            if push:
+                c.applyExternalForce(
+                    self.object,
+                    -1,
+                    self.external.tolist(),
+                    self._object_pos.tolist(),
+                    p.WORLD_FRAME,
+                )
+            c.stepSimulation()
+        self._refresh()
+
+    def object_position(self) -> np.ndarray:
+        """The object's true centre (world, m)."""
+        return self._object_pos
+
+    def add_object_force(self, force_n: np.ndarray) -> None:
+        """Add a force on the object's centre (world, N) until removed."""
+        self.external = self.external + np.asarray(force_n, float)
+
+    def withdraw_support(self) -> None:
+        """Remove the support under the object."""
+        if self.support is not None:
+            self.client.removeBody(self.support)
+            self.support = None
+
+    def set_object_stiffness(self, stiffness_n_per_m: float) -> None:
+        """Change the block's contact stiffness (N/m)."""
+        self._set_contact(stiffness_n_per_m)
+
+    def close(self) -> None:
+        """Disconnect; safe to call twice."""
+        if not self._closed:
+            self._closed = True
+            with contextlib.suppress(Exception):
+                self.client.disconnect()
+            self._tmp.cleanup()
