@@ -17,6 +17,9 @@ def register_builtins(registries: Registries) -> None:
     )
     registries.backend.register(c.IdealBackendConfig, "coopgrasp.backends.ideal:IdealBackend")
     registries.sensor.register(c.IdealSensorConfig, "coopgrasp.sensors.ideal:IdealSensor")
+    registries.sensor.register(
+        c.FlexiforceA201Config, "coopgrasp.sensors.flexiforce:FlexiforceA201"
+    )
     registries.controller.register(
         c.OptimalAdmittanceConfig, "coopgrasp.control.admittance:OptimalAdmittance"
     )

@@ -20,9 +20,9 @@ robots:
     spec: ../robots/five_bar/robot.yaml
     base: {position_m: [-0.24179, 0.25, 0.094], rpy_rad: [0, 0, -1.5707963267948966]}
     approach_axis: [1, 0, 0]
-    sensor: {type: ideal}
+    sensor: {type: flexiforce_a201, range_n: 100.0, full_scale_n: 10.0, cutoff_hz: 30.0, adc_bits: 10}
     controller: {type: optimal_admittance, force_ref_n: 1.0, gamma: 0.00022, alpha: 0.1, stiffness: 1.0}
-    motion: {type: joint_pid, kp: [30.0, 30.0], kd: [0.3, 0.3], ki: [30.0, 30.0]}
+    motion: {type: joint_pid, kp: [100.0, 100.0], kd: [0.3, 0.3], ki: [100.0, 100.0]}
     trajectory:
       type: waypoints
       points:
@@ -32,7 +32,7 @@ robots:
     spec: ../robots/planar_3r/robot.yaml
     base: {position_m: [0.3378, 0.2669, 0.10], rpy_rad: [0, 0, 3.141592653589793]}
     approach_axis: [-1, 0, 0]
-    sensor: {type: ideal}
+    sensor: {type: flexiforce_a201, range_n: 100.0, full_scale_n: 10.0, cutoff_hz: 30.0, adc_bits: 10}
     controller: {type: optimal_admittance, force_ref_n: 1.0, gamma: 0.001, alpha: 0.1, stiffness: 1.0}
     motion: {type: joint_pid, kp: [100.0, 60.0, 4.0], kd: [1.2, 0.4, 0.03], ki: [100.0, 60.0, 4.0]}
     trajectory:

@@ -24,10 +24,15 @@ def box_inertia(m: float, x: float, y: float, z: float) -> tuple[float, float, f
     return (m * (y * y + z * z) / 12, m * (x * x + z * z) / 12, m * (x * x + y * y) / 12)
 
 
+TRIM = 0.025  # collision boxes stop this short of a bar's far end, so only the fingertip touches
+
+
 def bar_link(name: str, length: float, z: float = 0.0, color: str = "grey") -> str:
     m = RHO * length * WIDTH * THICK
     ixx, iyy, izz = box_inertia(m, length, WIDTH, THICK)
     geom = f'<box size="{length:.6g} {WIDTH} {THICK}"/>'
+    hit = length - TRIM
+    hit_geom = f'<box size="{hit:.6g} {WIDTH} {THICK}"/>'
     return f"""
   <link name="{name}">
     <inertial>
@@ -41,8 +46,8 @@ def bar_link(name: str, length: float, z: float = 0.0, color: str = "grey") -> s
       <material name="{color}"/>
     </visual>
     <collision>
-      <origin xyz="{length / 2:.6g} 0 {z:.6g}"/>
-      <geometry>{geom}</geometry>
+      <origin xyz="{hit / 2:.6g} 0 {z:.6g}"/>
+      <geometry>{hit_geom}</geometry>
     </collision>
   </link>"""
 

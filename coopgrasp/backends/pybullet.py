@@ -195,7 +195,13 @@ class PybulletBackend:
             c.changeConstraint(cid, maxForce=1e4)
         tip = link(spec.ee_frame, (*r.path, "spec", "ee_frame"))
         joints = [by_joint[n] for n in spec.actuated_joints]
-        c.changeDynamics(body, tip, lateralFriction=self.config.fingertip_friction)
+        c.changeDynamics(
+            body,
+            tip,
+            lateralFriction=self.config.fingertip_friction,
+            spinningFriction=self.config.fingertip_spin_friction,
+            rollingFriction=self.config.fingertip_roll_friction,
+        )
         n = len(joints)
         return _Robot(
             body=body,

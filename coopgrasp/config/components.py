@@ -29,6 +29,23 @@ class IdealSensorConfig(Config):
     type: Literal["ideal"] = "ideal"  # sensor kind
 
 
+class FlexiforceA201Config(Config):
+    """Tekscan FlexiForce A201 behind an op-amp, an RC low-pass and an ADC (data-sheet defaults)."""
+
+    type: Literal["flexiforce_a201"]  # sensor kind
+    range_n: float = Field(100.0, gt=0)  # rated range: the sensor saturates here (paper: 0-100 N)
+    full_scale_n: float | None = Field(None, gt=0)  # force giving V_ref after the op-amp
+    # (the circuit's gain; None = range_n). A smaller full scale buys resolution at low force.
+    linearity_error_fs: float = Field(0.03, ge=0)  # < +-3 % of full scale: a bow, 0 at the ends
+    hysteresis_fs: float = Field(0.045, ge=0)  # < 4.5 % of full scale, scaled to the reading
+    drift_per_decade: float = Field(0.05, ge=0)  # < 5 % per decade of time under constant load
+    noise_n: float = Field(0.005, ge=0)  # white noise (std, N) of the amplified signal
+    cutoff_hz: float = Field(30.0, gt=0)  # analog first-order low-pass cut-off
+    adc_bits: int = Field(10, ge=1, le=24)  # ADC resolution
+    vref_v: float = Field(5.0, gt=0)  # ADC reference voltage (= the op-amp's full-scale output)
+    latency_s: float = Field(0.0, ge=0)  # sample latency (whole control periods)
+
+
 # --- controllers ----------------------------------------------------------------------------
 
 
@@ -157,6 +174,8 @@ class PybulletBackendConfig(Config):
     solver_iterations: int = Field(50, ge=1)  # constraint solver iterations per step
     fingertip_friction: float = Field(1.0, ge=0)  # fingertip lateral friction (pybullet multiplies
     # it with the object's friction, so 1.0 leaves the object's coefficient as the contact's)
+    fingertip_spin_friction: float = Field(0.01, ge=0)  # silicone resists spinning on the face
+    fingertip_roll_friction: float = Field(0.01, ge=0)  # ... and rolling along it (as a link turns)
     support: bool = True  # the object starts on a support (withdraw_support removes it)
     support_friction: float = Field(0.3, ge=0)  # friction of the support's top
     floor: bool = True  # a ground plane at z = 0 catches a dropped object

@@ -28,8 +28,8 @@
       <material name="grey"/>
     </visual>
     <collision>
-      <origin xyz="0.05 0 0"/>
-      <geometry><box size="0.1 0.02 0.009525"/></geometry>
+      <origin xyz="0.0375 0 0"/>
+      <geometry><box size="0.075 0.02 0.009525"/></geometry>
     </collision>
   </link>
   <link name="left_distal">
@@ -44,8 +44,8 @@
       <material name="blue"/>
     </visual>
     <collision>
-      <origin xyz="0.07 0 0"/>
-      <geometry><box size="0.14 0.02 0.009525"/></geometry>
+      <origin xyz="0.0575 0 0"/>
+      <geometry><box size="0.115 0.02 0.009525"/></geometry>
     </collision>
   </link>
   <link name="right_proximal">
@@ -60,8 +60,8 @@
       <material name="grey"/>
     </visual>
     <collision>
-      <origin xyz="0.05 0 0"/>
-      <geometry><box size="0.1 0.02 0.009525"/></geometry>
+      <origin xyz="0.0375 0 0"/>
+      <geometry><box size="0.075 0.02 0.009525"/></geometry>
     </collision>
   </link>
   <link name="right_distal">
@@ -76,8 +76,8 @@
       <material name="blue"/>
     </visual>
     <collision>
-      <origin xyz="0.07 0 0"/>
-      <geometry><box size="0.14 0.02 0.009525"/></geometry>
+      <origin xyz="0.0575 0 0"/>
+      <geometry><box size="0.115 0.02 0.009525"/></geometry>
     </collision>
   </link>
   <joint name="left_base" type="revolute">

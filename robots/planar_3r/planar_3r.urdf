@@ -28,8 +28,8 @@
       <material name="grey"/>
     </visual>
     <collision>
-      <origin xyz="0.075 0 0"/>
-      <geometry><box size="0.15 0.02 0.009525"/></geometry>
+      <origin xyz="0.0625 0 0"/>
+      <geometry><box size="0.125 0.02 0.009525"/></geometry>
     </collision>
   </link>
   <link name="link2">
@@ -44,8 +44,8 @@
       <material name="blue"/>
     </visual>
     <collision>
-      <origin xyz="0.06 0 0"/>
-      <geometry><box size="0.12 0.02 0.009525"/></geometry>
+      <origin xyz="0.0475 0 0"/>
+      <geometry><box size="0.095 0.02 0.009525"/></geometry>
     </collision>
   </link>
   <link name="link3">
@@ -60,8 +60,8 @@
       <material name="grey"/>
     </visual>
     <collision>
-      <origin xyz="0.035 0 0"/>
-      <geometry><box size="0.07 0.02 0.009525"/></geometry>
+      <origin xyz="0.0225 0 0"/>
+      <geometry><box size="0.045 0.02 0.009525"/></geometry>
     </collision>
   </link>
   <link name="fingertip">

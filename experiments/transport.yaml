@@ -1,0 +1,50 @@
+# Paper section 6.3 (Figs. 10-12): grasp the block, then carry it along a synchronized sinusoid
+# in x while the admittance controllers hold the grasp force at F_r = 1 N.
+name: transport
+description: Cooperative transport along a synchronized sinusoid (paper section 6.3)
+duration_s: 40.0
+rate_hz: 1000
+seed: 7
+backend: {type: pybullet, time_step_s: 0.001}
+object:
+  shape: {type: box, size_m: [0.05, 0.06, 0.06]}   # W = 0.05 m along the grasp axis (x)
+  mass_kg: 0.03
+  friction: 0.5
+  stiffness_n_per_m: 800          # true K_o, unknown to the controllers
+  damping_n_s_per_m: 0.5
+  position_m: [0.003, 0.25, 0.10]        # true pose ...
+  nominal_position_m: [0.0, 0.25, 0.10]  # ... and what the planner believes
+robots:
+  parallel:
+    spec: ../robots/five_bar/robot.yaml
+    base: {position_m: [-0.24179, 0.25, 0.094], rpy_rad: [0, 0, -1.5707963267948966]}
+    approach_axis: [1, 0, 0]
+    sensor: {type: flexiforce_a201, range_n: 100.0, full_scale_n: 10.0, cutoff_hz: 30.0, adc_bits: 10}
+    controller: {type: optimal_admittance, force_ref_n: 1.0, gamma: 0.00022, alpha: 0.1, stiffness: 1.0}
+    motion: {type: joint_pid, kp: [100.0, 100.0], kd: [0.3, 0.3], ki: [100.0, 100.0]}
+    trajectory:
+      type: sum
+      terms:
+        - type: waypoints
+          points:
+            - {t_s: 0.0, at: start}                          # home, near the object
+            - {t_s: 4.0, position_m: [-0.021, 0.25, 0.10]}   # pinch: separation 42 mm < W
+        - {type: sinusoid, axis: [1, 0, 0], amplitude_m: 0.015, frequency_hz: 0.05, start_s: 10.0, ramp_s: 5.0}
+  serial:
+    spec: ../robots/planar_3r/robot.yaml
+    base: {position_m: [0.3378, 0.2669, 0.10], rpy_rad: [0, 0, 3.141592653589793]}
+    approach_axis: [-1, 0, 0]
+    sensor: {type: flexiforce_a201, range_n: 100.0, full_scale_n: 10.0, cutoff_hz: 30.0, adc_bits: 10}
+    controller: {type: optimal_admittance, force_ref_n: 1.0, gamma: 0.001, alpha: 0.1, stiffness: 1.0}
+    motion: {type: joint_pid, kp: [100.0, 60.0, 4.0], kd: [1.2, 0.4, 0.03], ki: [100.0, 60.0, 4.0]}
+    trajectory:
+      type: sum
+      terms:
+        - type: waypoints
+          points:
+            - {t_s: 0.0, at: start}
+            - {t_s: 4.0, position_m: [0.021, 0.25, 0.10]}
+        - {type: sinusoid, axis: [1, 0, 0], amplitude_m: 0.015, frequency_hz: 0.05, start_s: 10.0, ramp_s: 5.0}
+events:
+  - {type: withdraw_support, when: {all_forces_above_n: 0.8, hold_s: 0.5}}
+safety: {max_force_n: 10.0, max_offset_m: 0.02}

@@ -1,0 +1,92 @@
+"""The FlexiForce A201 model: saturation, quantisation, low-pass cut-off, seeded noise."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from coopgrasp.config.components import FlexiforceA201Config
+from coopgrasp.pipeline.build import ComponentContext
+from coopgrasp.sensors.flexiforce import FlexiforceA201
+
+DT = 0.001
+CLEAN = dict(linearity_error_fs=0.0, hysteresis_fs=0.0, drift_per_decade=0.0, noise_n=0.0)
+
+
+def sensor(seed: int = 0, **kw) -> FlexiforceA201:
+    cfg = FlexiforceA201Config(type="flexiforce_a201", **kw)
+    return FlexiforceA201(cfg, ComponentContext("r", ("sensor",), DT, np.random.default_rng(seed)))
+
+
+def settle(s: FlexiforceA201, force: float, ticks: int = 2000) -> float:
+    out = 0.0
+    for k in range(ticks):
+        out = s.read(k * DT, force)
+    return out
+
+
+def test_saturates_at_the_rated_range() -> None:
+    s = sensor(**CLEAN, range_n=100.0)
+    assert settle(s, 250.0) == pytest.approx(100.0)
+    s = sensor(**CLEAN, range_n=100.0, full_scale_n=10.0)  # the ADC clips first
+    assert settle(s, 50.0) == pytest.approx(10.0)
+    assert settle(sensor(**CLEAN), -3.0) == 0.0  # an FSR only feels compression
+
+
+def test_quantisation_step_is_one_adc_count() -> None:
+    s = sensor(**CLEAN, full_scale_n=10.0, adc_bits=10)
+    lsb = 10.0 / (2**10 - 1)
+    readings = {round(settle(s, f), 12) for f in np.linspace(1.0, 1.2, 57)}
+    steps = np.diff(sorted(readings))
+    assert steps == pytest.approx(np.full(steps.size, lsb))
+    assert all(abs(r / lsb - round(r / lsb)) < 1e-9 for r in readings)
+
+
+@pytest.mark.parametrize("cutoff", [5.0, 30.0])
+def test_low_pass_has_the_configured_cut_off(cutoff: float) -> None:
+    s = sensor(**CLEAN, full_scale_n=10.0, adc_bits=24, cutoff_hz=cutoff)
+    ys = np.array([s.read(k * DT, 5.0) for k in range(3000)])
+    # a first-order step response is 1 - exp(-t / RC): fit RC from log(1 - y / y_final)
+    t = (np.arange(ys.size) + 1) * DT
+    rest = 1.0 - ys / 5.0
+    use = rest > 0.02
+    slope = np.polyfit(t[use], np.log(rest[use]), 1)[0]
+    measured_hz = -slope / (2 * math.pi)
+    assert measured_hz == pytest.approx(cutoff, rel=0.02)
+
+
+def test_same_seed_same_noise_other_seed_other_noise() -> None:
+    def trace(seed: int) -> np.ndarray:
+        s = sensor(seed, full_scale_n=10.0, adc_bits=16, noise_n=0.05)
+        return np.array([s.read(k * DT, 1.0) for k in range(500)])
+
+    assert np.array_equal(trace(3), trace(3))
+    assert not np.array_equal(trace(3), trace(4))
+    s = sensor(3, full_scale_n=10.0, adc_bits=16, noise_n=0.05)
+    a = [s.read(k * DT, 1.0) for k in range(100)]
+    s.reset()
+    assert a == [s.read(k * DT, 1.0) for k in range(100)]  # reset restarts the sequence
+
+
+def test_data_sheet_errors_have_the_documented_size() -> None:
+    lin = sensor(**{**CLEAN, "linearity_error_fs": 0.03}, adc_bits=24)
+    assert settle(lin, 50.0) - 50.0 == pytest.approx(3.0, rel=1e-3)  # the bow's peak: 3 % FS
+    drift = sensor(**{**CLEAN, "drift_per_decade": 0.05}, adc_bits=24)
+    r = [drift.read(k * DT, 20.0) for k in range(9999)]  # ~10 s under load
+    assert r[-1] / 20.0 == pytest.approx(1 + 0.05 * math.log10(1 + 9.999), rel=1e-3)
+    hyst = sensor(**{**CLEAN, "hysteresis_fs": 0.045}, adc_bits=24)
+    up = settle(hyst, 10.0)
+    for f in np.linspace(10, 30, 200):  # load up, then come back down to 10 N
+        hyst.read(0, f)
+    for f in np.linspace(30, 10, 200):
+        hyst.read(0, f)
+    down = settle(hyst, 10.0, 500)
+    assert up - down == pytest.approx(10.0 * 0.045, rel=0.05)
+
+
+def test_latency_delays_the_reading_by_whole_ticks() -> None:
+    s = sensor(**CLEAN, adc_bits=24, cutoff_hz=1e6, latency_s=0.003)
+    out = [s.read(k * DT, 0.0 if k < 10 else 5.0) for k in range(20)]
+    assert out[12] == 0.0 and out[13] == pytest.approx(5.0, rel=1e-6)
