@@ -107,7 +107,16 @@ def run(
                 bar.update(task, completed=done, sim=done * exp.dt_s, rtf=done * exp.dt_s / wall)
 
             result = run_loop(runtime, log_path=log_path, progress=progress)
-    print_summary(console, runtime, result, run_metrics(runtime, result))
+    metrics = run_metrics(runtime, result)
+    print_summary(console, runtime, result, metrics)
+    if result.status == "completed" and metrics is not None:
+        never = [m.robot for m in metrics.forces if m.first_contact_s is None]
+        if never:
+            _err(
+                f"error: {', '.join(never)} never touched the object: the admittance law needs a "
+                "first contact (check the object's position and the trajectories' pinch)"
+            )
+            raise typer.Exit(EXIT_FAILED)
     if result.status == "interrupted":
         _err(f"interrupted at t = {result.sim_s:.3f} s; the log is finalised")
         raise typer.Exit(EXIT_INTERRUPTED)
@@ -146,6 +155,40 @@ def validate(
         typer.echo(f"{f}: ok")
     if failed:
         raise typer.Exit(EXIT_CONFIG)
+
+
+@app.command()
+def report(
+    log: Annotated[Path, typer.Argument(help="An MCAP log written by coopgrasp run.")],
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="Output folder (default: <log>-report/).")
+    ] = None,
+) -> None:
+    """Metrics (metrics.json) and the paper's figures (PNG) from a log."""
+    if not log.is_file():
+        _err(f"error: no such log: {log}")
+        raise typer.Exit(EXIT_CONFIG)
+    import warnings
+
+    from rich.console import Console
+
+    from coopgrasp.analysis.report import write_report
+    from coopgrasp.analysis.summary import print_metrics
+    from coopgrasp.recording.reader import read_log
+
+    console = Console()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        data = read_log(log)
+    for w in caught:
+        _err(f"warning: {w.message}")
+    if data.count == 0:
+        _err(f"error: {log} holds no controller samples")
+        raise typer.Exit(EXIT_FAILED)
+    folder = out if out is not None else log.with_name(log.stem + "-report")
+    metrics, paths = write_report(data, folder)
+    print_metrics(console, metrics)
+    console.print(f"report: {folder / 'metrics.json'} and {len(paths)} figures in {folder}")
 
 
 @app.command()

@@ -105,7 +105,7 @@ def test_entry_point_plugin_adds_a_controller_usable_from_yaml(tmp_path) -> None
     assert ran.returncode == 0, ran.stderr
     assert "plugged: completed" in ran.stderr
     # the offset of 2 mm into a 800 N/m object gives 1.6 N: the plugin really drove the finger
-    assert "1.6000 N" in ran.stderr
+    assert "1.600 (1.600) N" in ran.stderr
 
 
 def test_a_broken_plugin_fails_loudly_naming_itself(tmp_path) -> None:

@@ -1,10 +1,19 @@
-"""Run metrics computed from the sample buffers (or from a log read back into arrays)."""
+"""Run metrics from a run's arrays: the live `History` or a log read back (`LogData`).
+
+Both carry the same fields (t_s, force, force_ref, force_true, object, separation, robot_names),
+so `coopgrasp run` and `coopgrasp report` compute the same numbers the same way.
+"""
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
+
+BAND = 0.05  # settling band: +-5 % of F_r
+CONTACT = 0.1  # a finger touches when its measured force exceeds 10 % of F_r (above sensor noise)
+PERTURBATIONS = ("push_object.start", "set_object_stiffness")
 
 
 @dataclass(frozen=True)
@@ -13,76 +22,117 @@ class ForceMetrics:
 
     robot: str
     force_ref_n: float  # F_r at the end of the run
-    settling_time_s: float | None  # first time after which |F - F_r| <= band until the window end
-    steady_state_error_n: float  # mean(F - F_r) over the final window
-    steady_state_rms_n: float  # RMS(F - F_r) over the final window
-    peak_force_n: float  # maximum measured force
+    first_contact_s: float | None  # first tick with the measured force above 10 % of F_r
+    settling_time_s: float | None  # time after which |F - F_r| <= 5 % F_r until the first push
+    overshoot_percent: float  # peak F above F_r before the first push, in % of F_r
+    steady_state_error_n: float  # mean(F - F_r) over the steady window
+    steady_state_rms_n: float  # RMS(F - F_r) over the steady window
+    peak_force_n: float  # maximum measured force of the whole run
     final_force_n: float  # measured force at the last tick
+    final_true_force_n: float  # true force at the last tick (simulation)
+    recovery_s: list[float | None] = field(default_factory=list)  # after each perturbation
 
 
 @dataclass(frozen=True)
 class RunMetrics:
-    """Per-robot force metrics and the grasp geometry of one run."""
+    """Per-robot force metrics and the grasp as a whole."""
 
     forces: list[ForceMetrics]
+    steady_window_s: tuple[float, float]  # where the steady-state numbers come from
     final_separation_m: float | None  # H at the end
-    min_separation_m: float | None  # min H while in contact
+    min_separation_m: float | None  # min H while every finger touches
+    mean_separation_m: float | None  # mean H while every finger touches
+    max_separation_in_hold_m: float | None  # max H while holding (after the support is gone)
     width_m: float | None  # W
+    slip_m: float  # drop of the object along gravity since the support went (or the start)
     object_displacement_m: float  # |object end - object start|
+    grasp_held: bool  # contact at the end and slip below 5 mm
+    perturbations_s: list[float] = field(default_factory=list)  # times of pushes etc.
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary."""
         return asdict(self)
 
 
 def settling_time(t_s: np.ndarray, error: np.ndarray, band: float) -> float | None:
     """First time after which |error| stays within `band` to the end of the arrays (None: never)."""
+    if t_s.size == 0:
+        return None
     outside = np.flatnonzero(np.abs(error) > band)
     if outside.size == 0:
-        return float(t_s[0]) if t_s.size else None
+        return float(t_s[0])
     last = outside[-1]
-    if last + 1 >= t_s.size:
-        return None
-    return float(t_s[last + 1])
+    return None if last + 1 >= t_s.size else float(t_s[last + 1])
 
 
-def compute_metrics(
-    t_s: np.ndarray,
-    names: list[str],
-    force: np.ndarray,
-    force_ref: np.ndarray,
-    separation: np.ndarray | None,
-    width_m: float | None,
-    object_pos: np.ndarray,
-    *,
-    band_fraction: float = 0.05,
-    settle_until_s: float | None = None,
-    final_window_s: float = 1.0,
-) -> RunMetrics:
-    """Metrics of one run. Settling is judged on [0, settle_until_s) (e.g. up to the first push)."""
+def compute_metrics(data: Any, events: list[Any], width_m: float | None) -> RunMetrics:
+    """All metrics of one run; `data` is a History or a LogData, `events` its EventRecords."""
+    n = data.count
+    t = data.t_s[:n]
+    force = data.force[:n]
+    fref = data.force_ref[:n]
+    perturb = sorted(e.t_s for e in events if e.name in PERTURBATIONS)
+    withdrawn = [e.t_s for e in events if e.name == "withdraw_support"]
+    end_s = float(t[-1]) if n else 0.0
+    until = perturb[0] if perturb else np.inf
+    pre = t < until
+    # steady window: the last 2 s before the first perturbation, or of the run
+    w_end = min(until, end_s)
+    w_start = max(0.0, w_end - 2.0)
+    steady = (t >= w_start) & (t <= w_end)
+    bounds = [*perturb, np.inf]
+    touching = force > CONTACT * np.maximum(fref, 1e-3)
     out = []
-    until = np.inf if settle_until_s is None else settle_until_s
-    pre = t_s < until
-    final = t_s >= (t_s[-1] - final_window_s) if t_s.size else t_s.astype(bool)
-    for i, name in enumerate(names):
-        fr = force_ref[:, i]
-        err = force[:, i] - fr
-        band = band_fraction * max(abs(float(fr[-1])), 1e-9)
+    for i, name in enumerate(data.robot_names):
+        f = force[:, i]
+        fr = float(fref[-1, i]) if n else 0.0
+        err = f - fref[:, i]
+        band = BAND * max(abs(fr), 1e-9)
+        touched = np.flatnonzero(touching[:, i])
+        first = float(t[touched[0]]) if touched.size else None
+        recovery: list[float | None] = []
+        for k, tp in enumerate(perturb):
+            seg = (t >= tp) & (t < bounds[k + 1])
+            settled = settling_time(t[seg], err[seg], band)
+            recovery.append(None if settled is None else settled - tp)
+        pre_peak = float(np.max(f[pre])) if pre.any() else 0.0
         out.append(
             ForceMetrics(
                 robot=name,
-                force_ref_n=float(fr[-1]),
-                settling_time_s=settling_time(t_s[pre], err[pre], band),
-                steady_state_error_n=float(np.mean(err[final])),
-                steady_state_rms_n=float(np.sqrt(np.mean(err[final] ** 2))),
-                peak_force_n=float(np.max(force[:, i])),
-                final_force_n=float(force[-1, i]),
+                force_ref_n=fr,
+                first_contact_s=first,
+                settling_time_s=settling_time(t[pre], err[pre], band),
+                overshoot_percent=max(0.0, (pre_peak - fr) / max(fr, 1e-9) * 100.0),
+                steady_state_error_n=float(np.mean(err[steady])) if steady.any() else float("nan"),
+                steady_state_rms_n=float(np.sqrt(np.mean(err[steady] ** 2)))
+                if steady.any()
+                else float("nan"),
+                peak_force_n=float(np.max(f)) if n else 0.0,
+                final_force_n=float(f[-1]) if n else 0.0,
+                final_true_force_n=float(data.force_true[n - 1, i]) if n else 0.0,
+                recovery_s=recovery,
             )
         )
-    sep_final = sep_min = None
-    if separation is not None and separation.size:
-        sep_final = float(separation[-1])
-        contact = np.all(force > 0, axis=1)
-        sep_min = float(np.min(separation[contact])) if contact.any() else None
-    disp = float(np.linalg.norm(object_pos[-1] - object_pos[0])) if len(object_pos) else 0.0
-    return RunMetrics(out, sep_final, sep_min, width_m, disp)
+    sep = data.separation[:n] if data.separation is not None and width_m is not None else None
+    contact = np.all(touching, axis=1)
+    hold = t >= (withdrawn[0] if withdrawn else 0.0)
+    obj = data.object[:n]
+    z0 = float(obj[np.argmax(hold), 2]) if n else 0.0
+    slip = max(0.0, z0 - float(np.min(obj[hold, 2]))) if hold.any() else 0.0
+
+    def stat(fn, mask) -> float | None:
+        return float(fn(sep[mask])) if sep is not None and mask.any() else None
+
+    return RunMetrics(
+        forces=out,
+        steady_window_s=(w_start, w_end),
+        final_separation_m=float(sep[-1]) if sep is not None and n else None,
+        min_separation_m=stat(np.min, contact),
+        mean_separation_m=stat(np.mean, contact),
+        max_separation_in_hold_m=stat(np.max, contact & hold),
+        width_m=width_m,
+        slip_m=slip,
+        object_displacement_m=float(np.linalg.norm(obj[-1] - obj[0])) if n else 0.0,
+        grasp_held=bool(n and contact[-1] and slip < 0.005),
+        perturbations_s=perturb,
+    )

@@ -1,43 +1,64 @@
-"""The one-screen summary printed at the end of `coopgrasp run`."""
+"""The one-screen summary printed at the end of `coopgrasp run` and by `coopgrasp report`."""
 
 from __future__ import annotations
 
 from typing import Any
 
 from coopgrasp.analysis.metrics import RunMetrics, compute_metrics
-from coopgrasp.pipeline.build import Runtime
-from coopgrasp.pipeline.runner import RunResult
 
 
-def run_metrics(runtime: Runtime, result: RunResult) -> RunMetrics | None:
-    """Metrics of a finished (or cut-short) run; settling is judged before the first push."""
-    h = runtime.history
-    n = h.count
-    if n == 0:
+def run_metrics(runtime: Any, result: Any) -> RunMetrics | None:
+    """Metrics of a finished (or cut-short) run."""
+    if runtime.history.count == 0:
         return None
-    pushes = [e.t_s for e in result.events if e.name == "push_object.start"]
-    return compute_metrics(
-        h.t_s,
-        h.robot_names,
-        h.force[:n],
-        h.force_ref[:n],
-        h.separation[:n] if runtime.grasp_width_m is not None else None,
-        runtime.grasp_width_m,
-        h.object[:n],
-        settle_until_s=min(pushes) if pushes else None,
-    )
+    return compute_metrics(runtime.history, result.events, runtime.grasp_width_m)
 
 
 def _fmt(v: float | None, unit: str, scale: float = 1.0, digits: int = 3) -> str:
     return "never" if v is None else f"{v * scale:.{digits}f} {unit}"
 
 
-def print_summary(
-    console: Any, runtime: Runtime, result: RunResult, metrics: RunMetrics | None
-) -> None:
-    """Print status, speed, per-robot force metrics and the grasp geometry."""
+def print_metrics(console: Any, metrics: RunMetrics) -> None:
+    """Per-robot force metrics (one column per robot) and the grasp as a whole."""
     from rich.table import Table
 
+    table = Table(show_edge=False, box=None, padding=(0, 2))
+    table.add_column("")
+    for m in metrics.forces:
+        table.add_column(m.robot, justify="right")
+    rows = [
+        ("F_r", lambda m: _fmt(m.force_ref_n, "N", digits=2)),
+        ("first contact", lambda m: _fmt(m.first_contact_s, "s", digits=2)),
+        ("settling (±5 %)", lambda m: _fmt(m.settling_time_s, "s", digits=2)),
+        ("overshoot", lambda m: f"{m.overshoot_percent:.0f} %"),
+        ("steady error", lambda m: _fmt(m.steady_state_error_n, "N", digits=4)),
+        ("steady RMS", lambda m: _fmt(m.steady_state_rms_n, "N", digits=4)),
+        ("peak force", lambda m: _fmt(m.peak_force_n, "N", digits=2)),
+        ("final force (true)", lambda m: f"{m.final_force_n:.3f} ({m.final_true_force_n:.3f}) N"),
+        (
+            "recovery after push",
+            lambda m: ", ".join(_fmt(r, "s", digits=2) for r in m.recovery_s) or "-",
+        ),
+    ]
+    for label, cell in rows:
+        table.add_row(label, *(cell(m) for m in metrics.forces))
+    console.print(table)
+    if metrics.final_separation_m is not None:
+        console.print(
+            f"separation H: final {_fmt(metrics.final_separation_m, 'mm', 1e3, 2)}, "
+            f"min {_fmt(metrics.min_separation_m, 'mm', 1e3, 2)}, "
+            f"max while holding {_fmt(metrics.max_separation_in_hold_m, 'mm', 1e3, 2)}; "
+            f"W {_fmt(metrics.width_m, 'mm', 1e3, 1)}"
+        )
+    held = "[green]held[/]" if metrics.grasp_held else "[red]NOT held[/]"
+    console.print(
+        f"grasp {held}: slip {metrics.slip_m * 1e3:.2f} mm, "
+        f"object moved {metrics.object_displacement_m * 1e3:.2f} mm"
+    )
+
+
+def print_summary(console: Any, runtime: Any, result: Any, metrics: RunMetrics | None) -> None:
+    """Status, speed, metrics and the log path of a run."""
     exp = runtime.experiment
     console.print(
         f"[bold]{exp.name}[/]: {result.status} - {result.sim_s:.2f} s simulated in "
@@ -45,34 +66,6 @@ def print_summary(
         f"{len(result.events)} events"
     )
     if metrics is not None:
-        table = Table(show_edge=False)
-        for col in (
-            "robot",
-            "F_r",
-            "settling (±5 %)",
-            "steady error",
-            "steady RMS",
-            "peak F",
-            "final F",
-        ):
-            table.add_column(col, justify="right")
-        for m in metrics.forces:
-            table.add_row(
-                m.robot,
-                _fmt(m.force_ref_n, "N"),
-                _fmt(m.settling_time_s, "s", digits=2),
-                _fmt(m.steady_state_error_n, "N", digits=4),
-                _fmt(m.steady_state_rms_n, "N", digits=4),
-                _fmt(m.peak_force_n, "N"),
-                _fmt(m.final_force_n, "N", digits=4),
-            )
-        console.print(table)
-        if metrics.final_separation_m is not None:
-            console.print(
-                f"separation H: final {_fmt(metrics.final_separation_m, 'mm', 1e3, 2)}, "
-                f"min in contact {_fmt(metrics.min_separation_m, 'mm', 1e3, 2)}, "
-                f"object width W {_fmt(metrics.width_m, 'mm', 1e3, 1)}; "
-                f"object moved {_fmt(metrics.object_displacement_m, 'mm', 1e3, 2)}"
-            )
+        print_metrics(console, metrics)
     if result.log_path is not None:
         console.print(f"log: {result.log_path}")
