@@ -112,7 +112,8 @@ class PybulletBackend:
         visual = c.createVisualShape(
             p.GEOM_BOX, halfExtents=half.tolist(), rgbaColor=[0.9, 0.9, 0.85, 1]
         )
-        self.object = c.createMultiBody(obj.mass_kg, shape, visual, self.object_start.tolist())
+        mass = 0.0 if cfg.object_fixed else obj.mass_kg  # pybullet: mass 0 is a static body
+        self.object = c.createMultiBody(mass, shape, visual, self.object_start.tolist())
         c.changeDynamics(self.object, -1, lateralFriction=obj.friction)
         self._set_contact(obj.stiffness_n_per_m)
         self.support = None

@@ -179,3 +179,4 @@ class PybulletBackendConfig(Config):
     support: bool = True  # the object starts on a support (withdraw_support removes it)
     support_friction: float = Field(0.3, ge=0)  # friction of the support's top
     floor: bool = True  # a ground plane at z = 0 catches a dropped object
+    object_fixed: bool = False  # the object is static (a wall), e.g. to calibrate contacts
