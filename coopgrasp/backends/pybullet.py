@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import tempfile
 from dataclasses import dataclass
@@ -89,6 +90,18 @@ class PybulletBackend:
         self._closed = False
         self.robots: list[_Robot] = []
         self._build()
+        # The hot path calls pybullet directly with this client's id: BulletClient's attribute
+        # lookup costs ~3 us a call, 10+ calls a tick. Still no global connection.
+        cid = self.client._client
+        self._step_sim = functools.partial(pybullet.stepSimulation, physicsClientId=cid)
+        self._joint_states = functools.partial(pybullet.getJointStates, physicsClientId=cid)
+        self._link_state = functools.partial(pybullet.getLinkState, physicsClientId=cid)
+        self._contacts = functools.partial(pybullet.getContactPoints, physicsClientId=cid)
+        self._base_pose = functools.partial(
+            pybullet.getBasePositionAndOrientation, physicsClientId=cid
+        )
+        self._motors = functools.partial(pybullet.setJointMotorControlArray, physicsClientId=cid)
+        self._push = functools.partial(pybullet.applyExternalForce, physicsClientId=cid)
 
     # --- construction -----------------------------------------------------------------------
 
@@ -226,23 +239,21 @@ class PybulletBackend:
         self._refresh()
 
     def _refresh(self) -> None:
-        c = self.client
-        pos, _ = c.getBasePositionAndOrientation(self.object)
+        pos, _ = self._base_pose(self.object)
         self._object_pos[:] = pos
         for r in self.robots:
-            states = c.getJointStates(r.body, r.joints)
+            states = self._joint_states(r.body, r.joints)
             rd = r.reading
             for i, s in enumerate(states):
                 rd.q_rad[i] = s[0]
                 rd.dq_rad_s[i] = s[1]
             rd.tau_nm[:] = r.torque
-            centre = c.getLinkState(r.body, r.tip_link, computeForwardKinematics=True)[4]
+            centre = self._link_state(r.body, r.tip_link, computeForwardKinematics=True)[4]
             rd.ee_position_m[:] = centre
             rd.ee_position_m += r.radius * r.approach
-            force = 0.0
-            for cp in c.getContactPoints(self.object, r.body, -1, r.tip_link):
-                force += cp[9]
-            rd.force_true_n = force
+            rd.force_true_n = sum(
+                cp[9] for cp in self._contacts(self.object, r.body, -1, r.tip_link)
+            )
 
     def read(self, index: int) -> RobotReading:
         """The reading of robot `index`."""

@@ -11,6 +11,7 @@ robot's task plane is its own plane wherever its base is. Units: m, rad.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -80,9 +81,11 @@ class Kinematics:
         self._pos_idx = np.array(self.pos_rows, dtype=int)
         self._rot_idx = np.array(self.rot_rows, dtype=int)
         self._jac_rows = np.array(self.pos_rows + [3 + r for r in self.rot_rows], dtype=int)
+        self.closure_rows = sum(len(c.axes) for c in robot.closures)
+        self._err = np.zeros(self.n_task + self.closure_rows)  # IK buffers, reused every solve
+        self._jac = np.zeros((self.n_task + self.closure_rows, robot.model.nv))
         self.act = robot.actuated
         self.pas = robot.passive
-        self.closure_rows = sum(len(c.axes) for c in robot.closures)
         self.tol = spec.ik_tolerance_m
         self.max_iter = spec.ik_max_iterations
         self.q = robot.seed.copy()  # full configuration: the warm start of every solve
@@ -221,6 +224,18 @@ class Kinematics:
         tool_w = R_home_w @ np.asarray(self.robot.spec.tool_axis)
         return self.base_R.T @ _align(tool_w, np.asarray(approach_world, float)) @ R_home_w
 
+    def _residual(self, q: np.ndarray, target: np.ndarray, target_R: np.ndarray | None) -> float:
+        """Fill self._err with [task error; -closure error] at q (base frame); return its norm."""
+        self._update(q, True)
+        err = self._err
+        err[: self.n_task] = self._task_error(target, target_R)
+        row = self.n_task
+        for c in self.robot.closures:
+            d = self.data.oMf[c.frame_b].translation - self.data.oMf[c.frame_a].translation
+            err[row : row + len(c.axes)] = d[list(c.axes)]
+            row += len(c.axes)
+        return math.sqrt(float(err @ err))
+
     def ik(
         self,
         target_world_m: np.ndarray,
@@ -239,32 +254,20 @@ class Kinematics:
         if q_seed_act is not None:
             q[self.act] = q_seed_act
         lower, upper = self.robot.lower, self.robot.upper
+        err, jac, n_task = self._err, self._jac, self.n_task
         iterations = 0
-        err = np.zeros(0)
-        for iterations in range(1, self.max_iter + 1):  # noqa: B007 - reported below
-            self._update(q, True)
-            e_task = self._task_error(target, target_R_base)
-            e_clos = -self._closure_error() if self.closure_rows else np.zeros(0)
-            err = np.concatenate([e_task, e_clos])
-            if np.linalg.norm(err) < self.tol:
-                break
-            jac = self._task_jacobian_full()
+        residual = self._residual(q, target, target_R_base)
+        while residual >= self.tol and iterations < self.max_iter:
+            iterations += 1
+            jac[:n_task] = self._task_jacobian_full()
             if self.closure_rows:
-                jac = np.vstack([jac, self._closure_jacobian()])
-            lam2 = 1e-12 + 1e-6 * float(err @ err)
+                jac[n_task:] = self._closure_jacobian()
             jjt = jac @ jac.T
-            jjt.flat[:: len(err) + 1] += lam2  # J J^T + lambda^2 I without allocating I
+            jjt.flat[:: len(err) + 1] += 1e-12 + 1e-6 * residual * residual  # + lambda^2 I
             q += jac.T @ np.linalg.solve(jjt, err)
             np.clip(q, lower, upper, out=q)
-        else:
-            self._update(q, False)
-            e_task = self._task_error(target, target_R_base)
-            e_clos = -self._closure_error() if self.closure_rows else np.zeros(0)
-            err = np.concatenate([e_task, e_clos])
-        residual = float(np.linalg.norm(err))
-        closure = (
-            float(np.linalg.norm(err[len(err) - self.closure_rows :])) if self.closure_rows else 0.0
-        )
+            residual = self._residual(q, target, target_R_base)
+        closure = float(np.linalg.norm(err[n_task:])) if self.closure_rows else 0.0
         ok = residual < self.tol
         if ok:
             self.q = q

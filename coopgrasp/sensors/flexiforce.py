@@ -98,11 +98,17 @@ class FlexiforceA201:
         self.state = FlexiState()
         self.counts = 0.0
         self.line: deque[float] = deque([0.0] * self.delay, maxlen=self.delay + 1)
+        self._noise: list[float] = []
+
+    def _next_noise(self) -> float:
+        if not self._noise:  # draw in blocks: one generator call per 1024 samples
+            self._noise = self.rng.standard_normal(1024).tolist()[::-1]
+        return self._noise.pop()
 
     def read(self, t_s: float, true_force_n: float) -> float:
         """The reading (N) at time t for the true compressive force (N)."""
         reading, self.counts, self.state = flexiforce_step(
-            self.params, self.state, true_force_n, float(self.rng.standard_normal()), self.dt_s
+            self.params, self.state, true_force_n, self._next_noise(), self.dt_s
         )
         self.line.append(reading)
         return self.line.popleft() if self.delay else reading
