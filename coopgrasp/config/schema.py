@@ -122,8 +122,9 @@ class RecordingConfig(Config):
     """What is written to the MCAP log and how often."""
 
     enabled: bool = True  # write a log at all
-    flush_period_s: float = Field(0.25, gt=0)  # encode and flush buffered samples this often
-    chunk_size_kib: int = Field(128, ge=16, le=4096)  # MCAP chunk size
+    flush_period_s: float = Field(0.25, gt=0, le=0.25)  # encode, write, flush this often (run time)
+    chunk_size_kib: int = Field(128, ge=64, le=256)  # MCAP chunk size
+    tf_rate_hz: float = Field(100.0, gt=0)  # rate of /tf (robot links and the object)
     compression: Literal["zstd", "lz4", "none"] = "zstd"  # chunk compression
 
 

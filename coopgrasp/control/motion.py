@@ -18,8 +18,9 @@ class EePositionMotion:
 
     command_kind = EE_POSITION
 
-    def __init__(self, config: EePositionMotionConfig, ctx: object = None) -> None:
+    def __init__(self, config: EePositionMotionConfig, ctx: Any = None) -> None:
         self._cmd = np.zeros(3)
+        self.q_target = np.zeros(0)  # no joint target: the backend positions the end effector
 
     def reset(self, reading: object) -> None:
         """Nothing to reset."""
@@ -50,6 +51,11 @@ class KinematicMotion:
         self.q = self.kin.home_q[self.kin.act].copy()
         self.ik_failures = 0
         self._cmd = np.zeros(3)
+
+    @property
+    def q_target(self) -> np.ndarray:
+        """The joint angles of the last reachable IK solution (rad)."""
+        return self.q
 
     def reset(self, reading: object) -> None:
         """Start from home."""

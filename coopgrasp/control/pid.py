@@ -69,6 +69,11 @@ class JointPidMotion:
         self.last_ik = None
         self.reset(None)
 
+    @property
+    def q_target(self) -> np.ndarray:
+        """q_d = IK(X_c), the PID's target (rad)."""
+        return self.q_d
+
     def reset(self, reading: Any) -> None:
         """Start from the measured (or home) configuration with an empty integral."""
         q = self.kin.home_q[self.kin.act] if reading is None else reading.q_rad

@@ -53,9 +53,11 @@ class Runtime:
     clock: SimClock
     history: History
     resolved_yaml: str
+    kinematics: list[Any]  # per robot: its Kinematics, or None for a point end effector
     grasp_axis: np.ndarray  # the first robot's approach direction
     grasp_width_m: float | None  # object width along the grasp axis (None with one robot)
     attachments: dict[str, bytes] = field(default_factory=dict)  # e.g. URDFs for the log
+    simulated: bool = True  # the backend knows the true force (simulation)
 
 
 def contact_point(
@@ -165,11 +167,18 @@ def _build(exp: Any, registries: Registries) -> Runtime:
         channels=channels,
         events=events,
         clock=SimClock(exp.rate_hz),
-        history=History(exp.n_ticks, names),
+        history=History(
+            exp.n_ticks,
+            names,
+            [backend.read(i).q_rad.size for i in range(len(channels))],
+            [ch.motion.q_target.size for ch in channels],
+        ),
         resolved_yaml=resolved_yaml(exp),
+        kinematics=[s.kinematics for s in setups],
         grasp_axis=grasp_axis,
         grasp_width_m=width,
         attachments=attachments,
+        simulated=getattr(backend, "simulated", True),
     )
 
 

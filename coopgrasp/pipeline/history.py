@@ -8,8 +8,16 @@ import numpy as np
 class History:
     """Every logged signal of a run, one row per tick, allocated once before the loop."""
 
-    def __init__(self, n_ticks: int, robot_names: list[str]) -> None:
+    def __init__(
+        self,
+        n_ticks: int,
+        robot_names: list[str],
+        joints: list[int] | None = None,
+        targets: list[int] | None = None,
+    ) -> None:
         n = len(robot_names)
+        joints = joints or [0] * n
+        targets = targets or [0] * n
         self.robot_names = robot_names
         self.capacity = n_ticks
         self.count = 0  # rows written so far
@@ -24,6 +32,11 @@ class History:
         self.error = np.zeros((n_ticks, n))  # E = F_r - F (N)
         self.object = np.zeros((n_ticks, 3))  # true object centre (world, m)
         self.separation = np.zeros(n_ticks)  # H: fingertip distance along the grasp axis (m)
+        # per robot (joint counts differ): measured q, dq, tau and the motion's target q_d
+        self.q = [np.zeros((n_ticks, j)) for j in joints]  # rad
+        self.dq = [np.zeros((n_ticks, j)) for j in joints]  # rad/s
+        self.tau = [np.zeros((n_ticks, j)) for j in joints]  # N*m
+        self.q_d = [np.zeros((n_ticks, j)) for j in targets]  # rad
 
     @property
     def t_s(self) -> np.ndarray:

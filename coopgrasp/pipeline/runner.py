@@ -11,7 +11,7 @@ import numpy as np
 
 from coopgrasp.pipeline.build import Runtime
 from coopgrasp.pipeline.events import EventRecord
-from coopgrasp.recording.recorder import Recorder
+from coopgrasp.recording.recorder import Recorder, RobotLog
 
 #: progress(ticks_done, ticks_total) is called about every `progress_period_s` of wall time.
 ProgressFn = Callable[[int, int], None]
@@ -41,6 +41,16 @@ def open_recorder(runtime: Runtime, path: Path) -> Recorder:
     """The log writer for one runtime."""
     exp = runtime.experiment
     rec = exp.recording
+    robots = [
+        RobotLog(
+            name=name,
+            joint_names=list(entry.spec.actuated_joints) if entry.spec is not None else [],
+            kinematics=kin,
+            base_position_m=entry.base.position_m,
+            base_rpy_rad=entry.base.rpy_rad,
+        )
+        for (name, entry), kin in zip(exp.robots.items(), runtime.kinematics, strict=True)
+    ]
     return Recorder(
         path,
         runtime.history,
@@ -51,7 +61,11 @@ def open_recorder(runtime: Runtime, path: Path) -> Recorder:
         chunk_size=rec.chunk_size_kib * 1024,
         compression=rec.compression,
         grasp_width_m=runtime.grasp_width_m,
+        robots=robots,
+        rate_hz=exp.rate_hz,
+        tf_rate_hz=rec.tf_rate_hz,
         attachments=runtime.attachments,
+        simulated=runtime.simulated,
     )
 
 
@@ -94,6 +108,10 @@ def run(
                 np.multiply(ch.approach, offset, out=xc[i])
                 xc[i] += xd[i]
                 backend.command(i, ch.motion.command(t, xc[i], r, dt))
+                h.q[i][k] = r.q_rad
+                h.dq[i][k] = r.dq_rad_s
+                h.tau[i][k] = r.tau_nm
+                h.q_d[i][k] = ch.motion.q_target
                 h.x[k, i] = r.ee_position_m
                 h.force_true[k, i] = r.force_true_n
                 h.x_r[k, i] = offset

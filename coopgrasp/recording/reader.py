@@ -20,7 +20,7 @@ from mcap_ros2.decoder import DecoderFactory
 
 from coopgrasp.pipeline.events import EventRecord
 from coopgrasp.recording.cdr import FixedLayout
-from coopgrasp.recording.recorder import CONTROLLER_STATE, GRASP, POSE
+from coopgrasp.recording.recorder import CONTROLLER_STATE, GRASP, POSE, WORLD
 
 
 class UnfinalizedLogWarning(UserWarning):
@@ -133,7 +133,7 @@ def _decode(layout: FixedLayout, chunks: list[bytes]) -> np.ndarray:
 
 
 def _assemble(path, names, raw, events, metadata, attachments, finalized) -> LogData:
-    state = FixedLayout(CONTROLLER_STATE, {"header.frame_id": "world"})
+    state = FixedLayout(CONTROLLER_STATE, WORLD)
     cols = [_decode(state, raw.get(f"/{n}/controller_state", [])) for n in names]
     n = min((c.size for c in cols), default=0)
     cols = [c[:n] for c in cols]
@@ -152,7 +152,7 @@ def _assemble(path, names, raw, events, metadata, attachments, finalized) -> Log
         if cols
         else np.zeros(0, np.int64)
     )
-    pose = _decode(FixedLayout(POSE, {"header.frame_id": "world"}), raw.get("/object/pose", []))[:n]
+    pose = _decode(FixedLayout(POSE, WORLD), raw.get("/object/pose", []))[:n]
     obj = (
         np.stack([pose[f"pose.position.{a}"] for a in "xyz"], axis=1)
         if pose.size
@@ -161,7 +161,7 @@ def _assemble(path, names, raw, events, metadata, attachments, finalized) -> Log
     grasp_raw = raw.get("/grasp")
     separation = width = None
     if grasp_raw:
-        g = _decode(FixedLayout(GRASP, {"header.frame_id": "world"}), grasp_raw)[:n]
+        g = _decode(FixedLayout(GRASP, WORLD), grasp_raw)[:n]
         separation = np.array(g["separation_m"])
         width = float(g["width_m"][0]) if g.size else None
     return LogData(

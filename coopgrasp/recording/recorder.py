@@ -1,15 +1,22 @@
-"""Turns the run's sample buffers into log messages, one batch per flush period.
+"""Turns the run's sample buffers into log messages, off the control loop.
 
-The control loop only fills `History` rows; `flush(upto)` encodes every row written since the
-previous flush and hands the messages to the MCAP writer.
+The loop only fills `History` rows and calls `flush(upto)` / `event(record)`, which queue work
+for a writer thread: it encodes every row written since the previous flush in one vectorised
+batch per topic, writes them in time order, closes the MCAP chunk and flushes the file, so a
+crash loses at most one flush period. Errors of the writer (a full disk) surface at the next
+call from the loop as `RecorderError`.
 """
 
 from __future__ import annotations
 
 import json
 import platform
+import queue
+import subprocess
+import threading
 import time
-from functools import partial
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -26,14 +33,148 @@ WRENCH = "geometry_msgs/WrenchStamped"
 POSE = "geometry_msgs/PoseStamped"
 GRASP = "coopgrasp_msgs/GraspState"
 DIAGNOSTICS = "diagnostic_msgs/DiagnosticArray"
+JOINT_STATE = "sensor_msgs/JointState"
+TF = "tf2_msgs/TFMessage"
+STRING = "std_msgs/String"
+WORLD = {"header": {"frame_id": "world"}}
+
+
+class RecorderError(RuntimeError):
+    """The log could not be written (e.g. a full disk); the run must stop safely."""
+
+
+@dataclass(frozen=True)
+class RobotLog:
+    """What the recorder needs to know about one robot."""
+
+    name: str  # robot name (topic and frame prefix)
+    joint_names: list[str]  # actuated joints, in q order
+    kinematics: Any  # Kinematics (None: a point end effector, no tf)
+    base_position_m: tuple[float, float, float]
+    base_rpy_rad: tuple[float, float, float]
 
 
 def _stamp(t_ns: int) -> dict:
     return {"sec": int(t_ns // 1_000_000_000), "nanosec": int(t_ns % 1_000_000_000)}
 
 
+def _stamps(prefix: str, t_ns: np.ndarray) -> dict[str, np.ndarray]:
+    return {
+        f"{prefix}stamp.sec": t_ns // 1_000_000_000,
+        f"{prefix}stamp.nanosec": t_ns % 1_000_000_000,
+    }
+
+
+def git_revision() -> str:
+    """The git revision of the coopgrasp checkout, if it is one ('' otherwise)."""
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            cwd=Path(__file__).parent,
+            capture_output=True,
+            text=True,
+            timeout=2,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return out.stdout.strip() if out.returncode == 0 else ""
+
+
+def prefixed_urdf(urdf_text: str, prefix: str) -> tuple[str, list[tuple[str, str, str, str]]]:
+    """The URDF with every link and joint name prefixed `<prefix>/`, and its joints as
+    (name, type, parent link, child link), unprefixed."""
+    root = ET.fromstring(urdf_text)
+    joints = []
+    for j in root.iter("joint"):
+        parent, child = j.find("parent"), j.find("child")
+        joints.append((j.get("name"), j.get("type"), parent.get("link"), child.get("link")))
+        j.set("name", f"{prefix}/{j.get('name')}")
+        parent.set("link", f"{prefix}/{parent.get('link')}")
+        child.set("link", f"{prefix}/{child.get('link')}")
+    for link in root.iter("link"):
+        link.set("name", f"{prefix}/{link.get('name')}")
+    for mimic in root.iter("mimic"):
+        mimic.set("joint", f"{prefix}/{mimic.get('joint')}")
+    return ET.tostring(root, encoding="unicode"), joints
+
+
+class _RobotTf:
+    """Parent -> child transforms of one robot's URDF tree from Pinocchio FK."""
+
+    def __init__(self, robot: RobotLog, urdf_text: str) -> None:
+        import pinocchio as pin
+
+        self.pin = pin
+        self.robot = robot
+        self.kin = robot.kinematics
+        self.description, joints = prefixed_urdf(urdf_text, robot.name)
+        model = self.kin.model
+        self.frame = {f.name: i for i, f in enumerate(model.frames) if f.type == pin.FrameType.BODY}
+        self.movable = [(p, c) for _, t, p, c in joints if t != "fixed"]
+        self.fixed = [(p, c) for _, t, p, c in joints if t == "fixed"]
+        children = {c for _, _, _, c in joints}
+        self.root = next(
+            (p for _, _, p, _ in joints if p not in children), next(iter(self.frame), "base_link")
+        )
+        self.data = model.createData()
+
+    def _relative(
+        self, q: np.ndarray, pairs: list[tuple[str, str]]
+    ) -> list[tuple[np.ndarray, np.ndarray]]:
+        pin = self.pin
+        model = self.kin.model
+        pin.framesForwardKinematics(model, self.data, q)
+        out = []
+        for parent, child in pairs:
+            rel = self.data.oMf[self.frame[parent]].actInv(self.data.oMf[self.frame[child]])
+            out.append((np.array(rel.translation), np.array(pin.Quaternion(rel.rotation).coeffs())))
+        return out
+
+    def static(self) -> list[dict]:
+        """world -> base and every fixed joint (at home)."""
+        pin = self.pin
+        R = pin.rpy.rpyToMatrix(*self.robot.base_rpy_rad)
+        base_q = pin.Quaternion(R).coeffs()
+        name = self.robot.name
+        out = [_transform("world", f"{name}/{self.root}", self.robot.base_position_m, base_q)]
+        for (p, c), (t, q) in zip(
+            self.fixed, self._relative(self.kin.home_q, self.fixed), strict=True
+        ):
+            out.append(_transform(f"{name}/{p}", f"{name}/{c}", t, q))
+        return out
+
+    def prototype(self) -> list[dict]:
+        """The /tf entries of this robot (movable joints), for the fixed layout."""
+        name = self.robot.name
+        return [
+            {"header": {"frame_id": f"{name}/{p}"}, "child_frame_id": f"{name}/{c}"}
+            for p, c in self.movable
+        ]
+
+    def columns(self, q_act: np.ndarray, offset: int, cols: dict[str, list[float]]) -> None:
+        """Append this tick's movable-joint transforms (from actuated q) to the column lists."""
+        q, _ = self.kin.full_q(q_act)
+        for j, (t, quat) in enumerate(self._relative(q, self.movable)):
+            base = f"transforms.{offset + j}.transform."
+            for a, v in zip("xyz", t, strict=True):
+                cols[f"{base}translation.{a}"].append(v)
+            for a, v in zip("xyzw", quat, strict=True):
+                cols[f"{base}rotation.{a}"].append(v)
+
+
+def _transform(parent: str, child: str, t: Any, q: Any) -> dict:
+    return {
+        "header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": parent},
+        "child_frame_id": child,
+        "transform": {
+            "translation": {"x": float(t[0]), "y": float(t[1]), "z": float(t[2])},
+            "rotation": {"x": float(q[0]), "y": float(q[1]), "z": float(q[2]), "w": float(q[3])},
+        },
+    }
+
+
 class Recorder:
-    """Writes one run's log: topics per robot, the object, the grasp, events, metadata."""
+    """Writes one run's log (DESIGN.md section 4, docs/log-format.md)."""
 
     def __init__(
         self,
@@ -47,100 +188,236 @@ class Recorder:
         chunk_size: int,
         compression: str,
         grasp_width_m: float | None,
+        robots: list[RobotLog],
+        rate_hz: float,
+        tf_rate_hz: float,
         attachments: dict[str, bytes] | None = None,
+        simulated: bool = True,
     ) -> None:
         self.history = history
         self.writer = LogWriter(path, chunk_size=chunk_size, compression=compression)
         self.path = self.writer.path
         self.done = 0
         self.width = grasp_width_m
+        self.tf_every = max(1, int(round(rate_hz / tf_rate_hz)))
         w = self.writer
-        world = {"header.frame_id": "world"}
+        attachments = attachments or {}
         # (channel id, layout, columns(rows) -> dict) per per-tick topic, in write order
         self.streams: list[tuple[int, FixedLayout, Any]] = []
-        state = FixedLayout(CONTROLLER_STATE, world)
-        for i, name in enumerate(history.robot_names):
-            cid = w.channel(f"/{name}/controller_state", CONTROLLER_STATE)
-            self.streams.append((cid, state, partial(self._state_columns, i)))
-            wrench = FixedLayout(WRENCH, {"header.frame_id": f"{name}/sensor"})
-            cid = w.channel(f"/{name}/force", WRENCH)
-            self.streams.append((cid, wrench, partial(self._force_columns, i)))
-        cid = w.channel("/object/pose", POSE)
-        self.streams.append((cid, FixedLayout(POSE, world), self._pose_columns))
+        state = FixedLayout(CONTROLLER_STATE, WORLD)
+        self.tfs: list[tuple[int, _RobotTf]] = []
+        for i, robot in enumerate(robots):
+            name = robot.name
+            self.streams.append(
+                (w.channel(f"/{name}/controller_state", CONTROLLER_STATE), state, self._state(i))
+            )
+            sensor = {"header": {"frame_id": f"{name}/sensor"}}
+            self.streams.append(
+                (
+                    w.channel(f"/{name}/force", WRENCH),
+                    FixedLayout(WRENCH, sensor),
+                    self._wrench(history.force, i),
+                )
+            )
+            if simulated:
+                self.streams.append(
+                    (
+                        w.channel(f"/{name}/force_true", WRENCH),
+                        FixedLayout(WRENCH, sensor),
+                        self._wrench(history.force_true, i),
+                    )
+                )
+            names = [f"{name}/{j}" for j in robot.joint_names]
+            nq = history.q[i].shape[1]
+            if nq:
+                proto = {
+                    "header": {"frame_id": ""},
+                    "name": names,
+                    "position": [0] * nq,
+                    "velocity": [0] * nq,
+                    "effort": [0] * nq,
+                }
+                cid = w.channel(f"/{name}/joint_states", JOINT_STATE)
+                self.streams.append((cid, FixedLayout(JOINT_STATE, proto), self._joints(i)))
+            nd = history.q_d[i].shape[1]
+            if nd:
+                proto = {
+                    "header": {"frame_id": ""},
+                    "name": names,
+                    "position": [0] * nd,
+                    "velocity": [],
+                    "effort": [],
+                }
+                cid = w.channel(f"/{name}/joint_command", JOINT_STATE)
+                self.streams.append((cid, FixedLayout(JOINT_STATE, proto), self._command(i)))
+            urdf = attachments.get(f"{name}.urdf")
+            if robot.kinematics is not None and urdf is not None and nq:
+                self.tfs.append((i, _RobotTf(robot, urdf.decode())))
+        self.streams.append((w.channel("/object/pose", POSE), FixedLayout(POSE, WORLD), self._pose))
         if grasp_width_m is not None:
-            cid = w.channel("/grasp", GRASP)
-            self.streams.append((cid, FixedLayout(GRASP, world), self._grasp_columns))
+            self.streams.append(
+                (w.channel("/grasp", GRASP), FixedLayout(GRASP, WORLD), self._grasp)
+            )
         w.channel("/events", DIAGNOSTICS)
+        tf_proto = [e for _, rtf in self.tfs for e in rtf.prototype()]
+        tf_proto.append({"header": {"frame_id": "world"}, "child_frame_id": "object"})
+        self.tf_layout = FixedLayout(TF, {"transforms": tf_proto})
+        self.tf_channel = w.channel("/tf", TF)
         w.metadata(
             "coopgrasp",
             {
                 "version": __version__,
+                "git_revision": git_revision(),
                 "experiment": experiment_name,
                 "seed": str(seed),
                 "backend": backend,
                 "start_time_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-                "robots": json.dumps(history.robot_names),
+                "robots": json.dumps([r.name for r in robots]),
+                "rate_hz": f"{rate_hz:g}",
+                "tf_rate_hz": f"{rate_hz / self.tf_every:g}",
                 "python": platform.python_version(),
             },
         )
         w.attach("experiment.yaml", "application/yaml", resolved_yaml.encode())
-        for name, data in (attachments or {}).items():
+        for name, data in attachments.items():
             w.attach(name, "application/xml", data)
+        static = []
+        for _, rtf in self.tfs:
+            w.channel(f"/{rtf.robot.name}/robot_description", STRING)
+            w.write(f"/{rtf.robot.name}/robot_description", {"data": rtf.description}, 0)
+            static.extend(rtf.static())
+        w.channel("/tf_static", TF)
+        w.write("/tf_static", {"transforms": static}, 0)
+        self._jobs: queue.Queue = queue.Queue()
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._work, name="coopgrasp-recorder", daemon=True)
+        self._thread.start()
 
-    @staticmethod
-    def _stamp_columns(t_ns: np.ndarray) -> dict[str, np.ndarray]:
-        return {
-            "header.stamp.sec": t_ns // 1_000_000_000,
-            "header.stamp.nanosec": t_ns % 1_000_000_000,
-        }
+    # --- columns of each topic (rows: a slice of the history) ------------------------------
 
-    def _state_columns(self, i: int, rows: slice) -> dict[str, Any]:
+    def _state(self, i: int):
         h = self.history
-        cols: dict[str, Any] = {
-            "force_ref_n": h.force_ref[rows, i],
-            "force_n": h.force[rows, i],
-            "force_true_n": h.force_true[rows, i],
-            "force_error_n": h.error[rows, i],
-            "offset_m": h.x_r[rows, i],
-        }
-        for field_name, arr in (("desired", h.x_d), ("commanded", h.x_c), ("actual", h.x)):
-            for j, axis in enumerate("xyz"):
-                cols[f"{field_name}.{axis}"] = arr[rows, i, j]
+
+        def cols(rows: slice) -> dict[str, Any]:
+            out: dict[str, Any] = {
+                "force_ref_n": h.force_ref[rows, i],
+                "force_n": h.force[rows, i],
+                "force_true_n": h.force_true[rows, i],
+                "force_error_n": h.error[rows, i],
+                "offset_m": h.x_r[rows, i],
+            }
+            for field_name, arr in (("desired", h.x_d), ("commanded", h.x_c), ("actual", h.x)):
+                for j, axis in enumerate("xyz"):
+                    out[f"{field_name}.{axis}"] = arr[rows, i, j]
+            return out
+
         return cols
 
-    def _force_columns(self, i: int, rows: slice) -> dict[str, Any]:
-        return {"wrench.force.z": self.history.force[rows, i]}
+    @staticmethod
+    def _wrench(source: np.ndarray, i: int):
+        return lambda rows: {"wrench.force.z": source[rows, i]}
 
-    def _pose_columns(self, rows: slice) -> dict[str, Any]:
+    def _joints(self, i: int):
+        h = self.history
+
+        def cols(rows: slice) -> dict[str, Any]:
+            out: dict[str, Any] = {}
+            for field_name, arr in (
+                ("position", h.q[i]),
+                ("velocity", h.dq[i]),
+                ("effort", h.tau[i]),
+            ):
+                for j in range(arr.shape[1]):
+                    out[f"{field_name}.{j}"] = arr[rows, j]
+            return out
+
+        return cols
+
+    def _command(self, i: int):
+        q_d = self.history.q_d[i]
+        return lambda rows: {f"position.{j}": q_d[rows, j] for j in range(q_d.shape[1])}
+
+    def _pose(self, rows: slice) -> dict[str, Any]:
         obj = self.history.object[rows]
         cols: dict[str, Any] = {f"pose.position.{a}": obj[:, j] for j, a in enumerate("xyz")}
         cols["pose.orientation.w"] = 1.0
         return cols
 
-    def _grasp_columns(self, rows: slice) -> dict[str, Any]:
+    def _grasp(self, rows: slice) -> dict[str, Any]:
         return {"separation_m": self.history.separation[rows], "width_m": self.width}
 
-    def flush(self, upto: int) -> None:
-        """Encode rows [done, upto) of the history in batches, write them in time order, flush."""
+    # --- the writer thread -----------------------------------------------------------------
+
+    def _work(self) -> None:
+        while True:
+            job, arg = self._jobs.get()
+            try:
+                if self._error is None:
+                    if job == "flush":
+                        self._write_rows(arg)
+                    elif job == "event":
+                        self._write_event(arg)
+                if job == "stop":
+                    return
+            except BaseException as exc:  # kept and re-raised in the loop's thread
+                self._error = exc
+            finally:
+                self._jobs.task_done()
+
+    def _check(self) -> None:
+        if self._error is not None:
+            err = self._error
+            raise RecorderError(f"cannot write the log {self.path}: {err}") from err
+
+    def _write_rows(self, upto: int) -> None:
         n = upto - self.done
         if n <= 0:
             return
         rows = slice(self.done, upto)
         t_ns = self.history.t_ns[rows]
-        stamps = self._stamp_columns(t_ns)
+        stamps = _stamps("header.", t_ns)
         batches = []
         for cid, layout, columns in self.streams:
             data = layout.encode({**stamps, **columns(rows)}, n)
             batches.append((cid, layout.size, data))
+        tf_rows = [k for k in range(self.done, upto) if k % self.tf_every == 0]
+        tf_data = self._tf_batch(tf_rows)
         write = self.writer.write_cdr
+        size = self.tf_layout.size
+        j = 0
         for k, t in enumerate(t_ns.tolist()):
-            for cid, size, data in batches:
-                write(cid, data[k * size : (k + 1) * size], t)
+            for cid, s, data in batches:
+                write(cid, data[k * s : (k + 1) * s], t)
+            if j < len(tf_rows) and tf_rows[j] == self.done + k:
+                write(self.tf_channel, tf_data[j * size : (j + 1) * size], t)
+                j += 1
         self.done = upto
         self.writer.flush()
 
-    def event(self, record: EventRecord) -> None:
-        """Write one event to /events immediately."""
+    def _tf_batch(self, ticks: list[int]) -> bytes:
+        if not ticks:
+            return b""
+        h = self.history
+        cols: dict[str, list[float]] = {f: [] for f in self.tf_layout.fields if "transform." in f}
+        offset = 0
+        for i, rtf in self.tfs:
+            for k in ticks:
+                rtf.columns(h.q[i][k], offset, cols)
+            offset += len(rtf.movable)
+        idx = np.asarray(ticks)
+        obj = h.object[idx]
+        base = f"transforms.{offset}.transform."
+        for j, a in enumerate("xyz"):
+            cols[f"{base}translation.{a}"] = obj[:, j]
+        cols[f"{base}rotation.w"] = np.ones(len(ticks))
+        for a in "xyz":
+            cols[f"{base}rotation.{a}"] = np.zeros(len(ticks))
+        t_ns = h.t_ns[idx]
+        for e in range(offset + 1):
+            cols.update(_stamps(f"transforms.{e}.header.", t_ns))
+        return self.tf_layout.encode(cols, len(ticks))
+
+    def _write_event(self, record: EventRecord) -> None:
         t_ns = int(round(record.t_s * 1e9))
         self.writer.write(
             "/events",
@@ -150,7 +427,7 @@ class Recorder:
                     {
                         "level": record.level,
                         "name": record.name,
-                        "message": record.name,
+                        "message": record.values.get("message", record.name),
                         "hardware_id": "coopgrasp",
                         "values": [{"key": k, "value": v} for k, v in record.values.items()],
                     }
@@ -159,9 +436,27 @@ class Recorder:
             t_ns,
         )
 
+    # --- called from the control loop --------------------------------------------------------
+
+    def flush(self, upto: int) -> None:
+        """Queue rows [done, upto) for encoding and writing."""
+        self._check()
+        self._jobs.put(("flush", upto))
+
+    def event(self, record: EventRecord) -> None:
+        """Queue one event for /events."""
+        self._check()
+        self._jobs.put(("event", record))
+
     def close(self, upto: int) -> None:
-        """Write what is left and finalise the file."""
+        """Write what is left, finalise the file and stop the writer thread."""
+        self._jobs.put(("flush", upto))
+        self._jobs.put(("stop", None))
+        self._thread.join()
         try:
-            self.flush(upto)
+            if self._error is None:
+                self.writer.finish()
+            else:
+                self.writer.abandon()
         finally:
-            self.writer.finish()
+            self._check()

@@ -78,8 +78,8 @@ class LogWriter:
         )
 
     def flush(self) -> None:
-        """Push buffered bytes to the OS."""
-        self._file.flush()
+        """Close the chunk in progress and push everything to the OS (survives a SIGKILL)."""
+        self._mcap.flush()
 
     def finish(self) -> None:
         """Write the summary and footer and close the file; safe to call twice."""
@@ -88,4 +88,12 @@ class LogWriter:
             try:
                 self._mcap.finish()
             finally:
+                self._file.close()
+
+    def abandon(self) -> None:
+        """After a write error: try to finish, and close the file whatever happens."""
+        try:
+            self.finish()
+        except Exception:  # the file keeps every record flushed before the error
+            if not self._file.closed:
                 self._file.close()

@@ -9,30 +9,62 @@ from mcap_ros2._dynamic import serialize_dynamic
 from coopgrasp.recording.cdr import FixedLayout
 from coopgrasp.recording.ros2msg import schema_name, schema_text
 
+TF_PROTO = {
+    "transforms": [
+        {"header": {"frame_id": "parallel/base_link"}, "child_frame_id": "parallel/left_proximal"},
+        {"header": {"frame_id": "parallel/left_proximal"}, "child_frame_id": "p/ld"},
+        {"header": {"frame_id": "world"}, "child_frame_id": "object"},
+    ]
+}
+JOINTS = {
+    "header": {"frame_id": ""},
+    "name": ["serial/joint1", "j2", "joint_3"],
+    "position": [0] * 3,
+    "velocity": [0] * 3,
+    "effort": [0] * 3,
+}
+COMMAND = {
+    "header": {"frame_id": ""},
+    "name": ["a", "bb"],
+    "position": [0] * 2,
+    "velocity": [],
+    "effort": [],
+}
 
-def _nest(flat: dict[str, object]) -> dict:
-    out: dict = {}
+
+def _nest(flat: dict[str, object], proto: dict) -> dict:
+    """Dotted columns + the prototype's strings -> the nested message the reference encoder takes."""
+    import copy
+
+    out = copy.deepcopy(proto)
     for path, value in flat.items():
         node = out
         *parents, leaf = path.split(".")
         for p in parents:
-            node = node.setdefault(p, {})
-        node[leaf] = value
+            key = int(p) if p.isdigit() else p
+            node = node[key] if isinstance(node, list) else node.setdefault(key, {})
+        if isinstance(node, list):
+            node[int(leaf)] = value
+        else:
+            node[leaf] = value
     return out
 
 
 @pytest.mark.parametrize(
-    ("msg_type", "strings"),
+    ("msg_type", "proto"),
     [
-        ("coopgrasp_msgs/ControllerState", {"header.frame_id": "world"}),
-        ("geometry_msgs/WrenchStamped", {"header.frame_id": "serial/sensor"}),
-        ("geometry_msgs/PoseStamped", {"header.frame_id": "w"}),
-        ("coopgrasp_msgs/GraspState", {"header.frame_id": "world!"}),
+        ("coopgrasp_msgs/ControllerState", {"header": {"frame_id": "world"}}),
+        ("geometry_msgs/WrenchStamped", {"header": {"frame_id": "serial/sensor"}}),
+        ("geometry_msgs/PoseStamped", {"header": {"frame_id": "w"}}),
+        ("coopgrasp_msgs/GraspState", {"header": {"frame_id": "world!"}}),
+        ("sensor_msgs/JointState", JOINTS),
+        ("sensor_msgs/JointState", COMMAND),
+        ("tf2_msgs/TFMessage", TF_PROTO),
     ],
 )
-def test_batch_encoding_matches_the_reference_encoder(msg_type, strings) -> None:
+def test_batch_encoding_matches_the_reference_encoder(msg_type, proto) -> None:
     rng = np.random.default_rng(3)
-    layout = FixedLayout(msg_type, strings)
+    layout = FixedLayout(msg_type, proto)
     n = 17
     columns: dict[str, np.ndarray] = {}
     for name in layout.fields:
@@ -45,13 +77,15 @@ def test_batch_encoding_matches_the_reference_encoder(msg_type, strings) -> None
     name = schema_name(msg_type)
     encoder = serialize_dynamic(name, schema_text(msg_type))[name]
     for k, chunk in enumerate(layout.split(data)):
-        flat = {f: columns[f][k].item() for f in layout.fields}
-        flat.update(strings)
-        assert chunk == encoder(_nest(flat)), f"message {k} differs"
+        message = _nest({f: columns[f][k].item() for f in layout.fields}, proto)
+        assert chunk == encoder(message), f"message {k} differs"
+    back = layout.decode(data)
+    for f in layout.fields:
+        assert np.array_equal(back[f], columns[f])
 
 
-def test_an_array_type_or_a_free_string_is_refused() -> None:
-    with pytest.raises(ValueError, match="array"):
-        FixedLayout("diagnostic_msgs/DiagnosticArray", {"header.frame_id": "w"})
+def test_a_free_string_or_an_unsized_sequence_is_refused() -> None:
     with pytest.raises(ValueError, match="fixed value"):
         FixedLayout("geometry_msgs/PoseStamped", {})
+    with pytest.raises(ValueError, match="fixed length"):
+        FixedLayout("tf2_msgs/TFMessage", {})
