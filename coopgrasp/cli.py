@@ -26,6 +26,30 @@ EXIT_FAILED = 1
 EXIT_CONFIG = 2
 EXIT_INTERRUPTED = 130
 
+log_app = typer.Typer(help="Look into and repair MCAP logs.", no_args_is_help=True)
+app.add_typer(log_app, name="log")
+
+
+class Signalled(KeyboardInterrupt):
+    """SIGINT or SIGTERM during a run: finish the log, then exit 128 + signal."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _catch_signals() -> None:
+    """Turn SIGINT and SIGTERM into a clean stop of the loop (once; a second one is ignored)."""
+    import signal
+
+    def handler(signum: int, frame: object) -> None:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        raise Signalled(signum)
+
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
+
 
 def _err(text: str) -> None:
     typer.echo(text, err=True)
@@ -85,6 +109,7 @@ def run(
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
     console = Console(stderr=True)
+    _catch_signals()
     if quiet:
         result = run_loop(runtime, log_path=log_path)
     else:
@@ -118,8 +143,9 @@ def run(
             )
             raise typer.Exit(EXIT_FAILED)
     if result.status == "interrupted":
-        _err(f"interrupted at t = {result.sim_s:.3f} s; the log is finalised")
-        raise typer.Exit(EXIT_INTERRUPTED)
+        signum = result.signal or 2
+        _err(f"interrupted (signal {signum}) at t = {result.sim_s:.3f} s; the log is finalised")
+        raise typer.Exit(128 + signum)
     if result.status == "failed":
         _err(f"error: run failed at t = {result.sim_s:.3f} s: {result.error}")
         if debug and result.exception is not None:
@@ -189,6 +215,54 @@ def report(
     metrics, paths = write_report(data, folder)
     print_metrics(console, metrics)
     console.print(f"report: {folder / 'metrics.json'} and {len(paths)} figures in {folder}")
+
+
+@log_app.command("info")
+def log_info_cmd(log: Annotated[Path, typer.Argument(help="An MCAP log.")]) -> None:
+    """Topics, message counts, duration, metadata; warns about an unfinalized log."""
+    from coopgrasp.recording.tools import log_info
+
+    if not log.is_file():
+        _err(f"error: no such log: {log}")
+        raise typer.Exit(EXIT_CONFIG)
+    info = log_info(log)
+    if not info.finalized:
+        _err(
+            f"warning: {log} is unfinalized (cut short: {info.damaged_tail or 'no summary'}); "
+            f"`coopgrasp log recover {log} OUT.mcap` writes a finalized copy"
+        )
+    typer.echo(f"{log}: profile {info.profile!r}, library {info.library!r}")
+    typer.echo(f"  {info.messages} messages over {info.duration_s:.3f} s")
+    width = max((len(t) for t in info.topics), default=0)
+    for topic, (msg_type, count) in sorted(info.topics.items()):
+        typer.echo(f"  {topic:<{width}}  {count:>8}  {msg_type}")
+    for name, data in info.metadata.items():
+        typer.echo(f"  metadata {name}: " + ", ".join(f"{k}={v}" for k, v in data.items()))
+    typer.echo(f"  attachments: {', '.join(info.attachments) or '-'}")
+
+
+@log_app.command("recover")
+def log_recover_cmd(
+    src: Annotated[Path, typer.Argument(help="A damaged or unfinalized MCAP log.")],
+    dst: Annotated[Path, typer.Argument(help="Where to write the finalized copy.")],
+) -> None:
+    """Copy every complete record into a finalized, indexed log."""
+    from coopgrasp.recording.tools import log_info, recover
+
+    if not src.is_file():
+        _err(f"error: no such log: {src}")
+        raise typer.Exit(EXIT_CONFIG)
+    try:
+        before = log_info(src)
+        after = recover(src, dst)
+    except ValueError as exc:
+        _err(f"error: {exc}")
+        raise typer.Exit(EXIT_CONFIG) from None
+    typer.echo(
+        f"{dst}: {after.messages} messages over {after.duration_s:.3f} s recovered "
+        f"({'finalized' if before.finalized else 'unfinalized'} source; "
+        f"{len(after.attachments)} attachments)"
+    )
 
 
 @app.command()

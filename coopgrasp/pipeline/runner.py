@@ -28,6 +28,7 @@ class RunResult:
     log_path: Path | None = None  # the MCAP log, if recorded
     error: str | None = None  # what failed, if anything
     exception: BaseException | None = None  # the failure itself, for --debug
+    signal: int | None = None  # the signal that interrupted the run
 
     @property
     def real_time_factor(self) -> float:
@@ -139,8 +140,9 @@ def run(
                 if now >= next_progress:
                     progress(k + 1, n_ticks)
                     next_progress = now + progress_period_s
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM turned into one by the CLI
         result.status = "interrupted"
+        result.signal = getattr(exc, "signum", 2)
     except Exception as exc:  # a fault ends the run; the log is still finalised below
         result.status = "failed"
         result.error = f"{type(exc).__name__}: {exc}"
