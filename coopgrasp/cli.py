@@ -217,6 +217,33 @@ def report(
     console.print(f"report: {folder / 'metrics.json'} and {len(paths)} figures in {folder}")
 
 
+@app.command()
+def replay(
+    log: Annotated[Path, typer.Argument(help="An MCAP log written by coopgrasp run.")],
+    save: Annotated[
+        Path | None,
+        typer.Option("--save", help="Write an .rrd file instead of opening the viewer."),
+    ] = None,
+) -> None:
+    """Show a log in the Rerun viewer: robots in 3-D, forces, trajectories, events."""
+    if not log.is_file():
+        _err(f"error: no such log: {log}")
+        raise typer.Exit(EXIT_CONFIG)
+    import time
+    import warnings
+
+    from coopgrasp.replay.rerun import replay as send
+
+    t0 = time.perf_counter()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        send(log, save)
+    for w in caught:
+        _err(f"warning: {w.message}")
+    where = f"wrote {save}" if save is not None else "sent to the Rerun viewer"
+    typer.echo(f"{log}: {where} in {time.perf_counter() - t0:.2f} s")
+
+
 @log_app.command("info")
 def log_info_cmd(log: Annotated[Path, typer.Argument(help="An MCAP log.")]) -> None:
     """Topics, message counts, duration, metadata; warns about an unfinalized log."""

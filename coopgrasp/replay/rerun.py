@@ -1,0 +1,283 @@
+"""`coopgrasp replay`: a log in the Rerun viewer (or an .rrd file), built with columnar sends.
+
+- 3-D: each robot's URDF (the logged attachment) as an entity tree world/<robot>/<link>/...,
+  one entity per link whose transform is the logged /tf_static or /tf parent->child transform,
+  so Rerun composes the chain; link geometry (boxes, spheres, cylinders, meshes) from the URDF;
+  the object as a box following /object/pose; the force as an arrow at each fingertip.
+- Plots: forces against F_r, X_d / X_c / X along the grasp axis, X_r, H against W, and the
+  events as a text log and as markers. One `send_columns` call per signal: no per-sample log.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+from coopgrasp.recording.cdr import FixedLayout
+from coopgrasp.recording.reader import LogData, read_log
+from coopgrasp.recording.recorder import TF
+
+COLORS = [(70, 130, 230), (230, 120, 50), (60, 170, 90), (180, 80, 180)]
+
+
+def _read_tf(path: Path) -> tuple[list[dict], list[str], list[str], np.ndarray, np.ndarray]:
+    """(static transforms, /tf parents, /tf children, times ns, rows) from a log."""
+    static: list[dict] = []
+    raw: list[bytes] = []
+    first = None
+    decoders = DecoderFactory()
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        for schema, channel, message in reader.iter_messages(topics=["/tf", "/tf_static"]):
+            if channel.topic == "/tf_static":
+                msg = decoders.decoder_for("cdr", schema)(message.data)
+                for tr in msg.transforms:
+                    t, q = tr.transform.translation, tr.transform.rotation
+                    static.append(
+                        {
+                            "parent": tr.header.frame_id,
+                            "child": tr.child_frame_id,
+                            "t": (t.x, t.y, t.z),
+                            "q": (q.x, q.y, q.z, q.w),
+                        }
+                    )
+                continue
+            if first is None:
+                first = decoders.decoder_for("cdr", schema)(message.data)
+            raw.append(message.data)
+    if first is None:
+        return static, [], [], np.zeros(0, np.int64), np.zeros(0)
+    parents = [tr.header.frame_id for tr in first.transforms]
+    children = [tr.child_frame_id for tr in first.transforms]
+    proto = {
+        "transforms": [
+            {"header": {"frame_id": p}, "child_frame_id": c}
+            for p, c in zip(parents, children, strict=True)
+        ]
+    }
+    rows = FixedLayout(TF, proto).decode(b"".join(raw))
+    t_ns = (
+        rows["transforms.0.header.stamp.sec"].astype(np.int64) * 1_000_000_000
+        + rows["transforms.0.header.stamp.nanosec"]
+    )
+    return static, parents, children, t_ns, rows
+
+
+def _entity_paths(edges: list[tuple[str, str]]) -> dict[str, str]:
+    """Frame -> entity path, following parent links from 'world'."""
+    parent_of = {c: p for p, c in edges}
+    paths: dict[str, str] = {"world": "world"}
+
+    def path(frame: str) -> str:
+        if frame not in paths:
+            parent = parent_of.get(frame, "world")
+            paths[frame] = f"{path(parent)}/{frame.replace('/', '_')}"
+        return paths[frame]
+
+    for _, c in edges:
+        path(c)
+    return paths
+
+
+def _origin(el: ET.Element | None) -> tuple[list[float], list[float]]:
+    """A URDF <origin> as (translation, quaternion xyzw)."""
+    if el is None:
+        return [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]
+    xyz = [float(v) for v in el.get("xyz", "0 0 0").split()]
+    r, p, y = (float(v) for v in el.get("rpy", "0 0 0").split())
+    cr, sr, cp, sp, cy, sy = (
+        math.cos(r / 2),
+        math.sin(r / 2),
+        math.cos(p / 2),
+        math.sin(p / 2),
+        math.cos(y / 2),
+        math.sin(y / 2),
+    )
+    quat = [
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+        cr * cp * cy + sr * sp * sy,
+    ]
+    return xyz, quat
+
+
+def _log_geometry(
+    rr: Any, rec: Any, urdf: str, robot: str, paths: dict[str, str], color: tuple
+) -> None:
+    for link in ET.fromstring(urdf).iter("link"):
+        frame = f"{robot}/{link.get('name')}"
+        if frame not in paths:
+            continue
+        for k, visual in enumerate(link.findall("visual")):
+            geom = visual.find("geometry")
+            if geom is None or len(geom) == 0:
+                continue
+            shape = geom[0]
+            entity = f"{paths[frame]}/visual_{k}"
+            t, q = _origin(visual.find("origin"))
+            rec.log(entity, rr.Transform3D(translation=t, quaternion=q), static=True)
+            if shape.tag == "box":
+                size = [float(v) / 2 for v in shape.get("size").split()]
+                rec.log(
+                    entity,
+                    rr.Boxes3D(half_sizes=[size], colors=[color], fill_mode="solid"),
+                    static=True,
+                )
+            elif shape.tag == "sphere":
+                r = float(shape.get("radius"))
+                rec.log(
+                    entity,
+                    rr.Ellipsoids3D(
+                        half_sizes=[[r, r, r]], colors=[(240, 140, 70)], fill_mode="solid"
+                    ),
+                    static=True,
+                )
+            elif shape.tag == "cylinder":
+                rec.log(
+                    entity,
+                    rr.Cylinders3D(
+                        lengths=[float(shape.get("length"))],
+                        radii=[float(shape.get("radius"))],
+                        colors=[color],
+                    ),
+                    static=True,
+                )
+            elif shape.tag == "mesh" and Path(shape.get("filename", "")).is_file():
+                rec.log(entity, rr.Asset3D(path=shape.get("filename")), static=True)
+
+
+def _blueprint(names: list[str]) -> Any:
+    import rerun.blueprint as rrb
+
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(origin="world", name="robots and object"),
+            rrb.Vertical(
+                rrb.TimeSeriesView(origin="plots/force", name="forces vs F_r"),
+                rrb.TimeSeriesView(origin="plots/position", name="X_d, X_c, X (grasp axis)"),
+                rrb.TimeSeriesView(origin="plots/offset", name="X_r"),
+                rrb.TimeSeriesView(origin="plots/separation", name="H vs W"),
+                rrb.TextLogView(origin="events", name="events"),
+            ),
+            column_shares=[2, 3],
+        ),
+        collapse_panels=True,
+    )
+
+
+def replay(log: Path, save: Path | None = None, *, spawn: bool = True) -> Path | None:
+    """Send a log to the Rerun viewer, or write it to `save` (.rrd)."""
+    import rerun as rr
+
+    data: LogData = read_log(log)
+    exp = data.experiment
+    rec = rr.RecordingStream(
+        "coopgrasp",
+        recording_id=f"{data.metadata.get('coopgrasp', {}).get('experiment', 'run')}-{log.stem}",
+    )
+    if save is not None:
+        rec.save(str(save))
+    elif spawn:
+        rec.spawn()
+    rec.send_blueprint(_blueprint(data.robot_names))
+    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    times = rr.TimeColumn("time", duration=data.t_ns * 1e-9)
+
+    # 3-D: the robot trees from the transforms, geometry from the logged URDFs
+    static, parents, children, tf_ns, tf_rows = _read_tf(log)
+    edges = [(s["parent"], s["child"]) for s in static] + list(zip(parents, children, strict=True))
+    paths = _entity_paths(edges)
+    for s in static:
+        rec.log(
+            paths[s["child"]], rr.Transform3D(translation=s["t"], quaternion=s["q"]), static=True
+        )
+    tf_times = rr.TimeColumn("time", duration=tf_ns * 1e-9)
+    for j, child in enumerate(children):
+        if child == "object":
+            continue
+        base = f"transforms.{j}.transform."
+        trans = np.stack([tf_rows[f"{base}translation.{a}"] for a in "xyz"], axis=1)
+        quat = np.stack([tf_rows[f"{base}rotation.{a}"] for a in "xyzw"], axis=1)
+        rec.send_columns(
+            paths[child],
+            indexes=[tf_times],
+            columns=rr.Transform3D.columns(translation=trans, quaternion=quat),
+        )
+    for i, name in enumerate(data.robot_names):
+        urdf = data.attachments.get(f"{name}.urdf")
+        if urdf is not None:
+            _log_geometry(rr, rec, urdf.decode(), name, paths, COLORS[i % len(COLORS)])
+    size = exp.get("object", {}).get("shape", {}).get("size_m", [0.05, 0.06, 0.06])
+    rec.log(
+        "world/object",
+        rr.Boxes3D(half_sizes=[[s / 2 for s in size]], colors=[(235, 235, 220)], fill_mode="solid"),
+        static=True,
+    )
+    rec.send_columns(
+        "world/object", indexes=[times], columns=rr.Transform3D.columns(translation=data.object)
+    )
+
+    # force arrows at the fingertips, pointing along the approach (1 N = 2 cm)
+    for i, name in enumerate(data.robot_names):
+        approach = np.asarray(
+            exp.get("robots", {}).get(name, {}).get("approach_axis", [1, 0, 0]), float
+        )
+        vectors = data.force[:, i : i + 1] * approach[None, :] * 0.02
+        rec.send_columns(
+            f"world/forces/{name}",
+            indexes=[times],
+            columns=rr.Arrows3D.columns(
+                origins=data.x[:, i] - vectors,
+                vectors=vectors,
+                colors=np.tile(COLORS[i % len(COLORS)], (data.count, 1)),
+            ),
+        )
+
+    # plots
+    def series(entity: str, values: np.ndarray, label: str, width: float = 1.0) -> None:
+        rec.log(entity, rr.SeriesLines(names=label, widths=width), static=True)
+        rec.send_columns(entity, indexes=[times], columns=rr.Scalars.columns(scalars=values))
+
+    for i, name in enumerate(data.robot_names):
+        series(f"plots/force/{name}/measured", data.force[:, i], f"F {name}")
+        if np.isfinite(data.force_true[:, i]).all():
+            series(f"plots/force/{name}/true", data.force_true[:, i], f"F true {name}", 0.5)
+        series(f"plots/force/{name}/reference", data.force_ref[:, i], f"F_r {name}", 0.5)
+        for key, arr in (("X_d", data.x_d), ("X_c", data.x_c), ("X", data.x)):
+            series(f"plots/position/{name}/{key}", arr[:, i, 0], f"{key} {name} (m)")
+        series(f"plots/offset/{name}", data.x_r[:, i], f"X_r {name} (m)")
+    if data.separation is not None:
+        series("plots/separation/H", data.separation, "H (m)")
+        if data.width_m is not None:
+            series("plots/separation/W", np.full(data.count, data.width_m), "W (m)", 0.5)
+    if data.events:
+        ev_t = rr.TimeColumn("time", duration=[e.t_s for e in data.events])
+        texts = [
+            f"{e.name} " + " ".join(f"{k}={v}" for k, v in e.values.items()) for e in data.events
+        ]
+        levels = [
+            "ERROR" if e.level >= 2 else "WARN" if e.level == 1 else "INFO" for e in data.events
+        ]
+        rec.send_columns(
+            "events", indexes=[ev_t], columns=rr.TextLog.columns(text=texts, level=levels)
+        )
+        rec.log(
+            "plots/force/events",
+            rr.SeriesPoints(names="events", markers="diamond", marker_sizes=6),
+            static=True,
+        )
+        ev_force = [float(np.interp(e.t_s, data.t_s, data.force[:, 0])) for e in data.events]
+        rec.send_columns(
+            "plots/force/events", indexes=[ev_t], columns=rr.Scalars.columns(scalars=ev_force)
+        )
+    rec.flush()
+    if save is not None:
+        rec.disconnect()
+    return save
