@@ -67,5 +67,8 @@ def print_summary(console: Any, runtime: Any, result: Any, metrics: RunMetrics |
     )
     if metrics is not None:
         print_metrics(console, metrics)
+    for e in result.events:
+        if e.level >= 2:
+            console.print(f"[red]t = {e.t_s:.3f} s: {e.name}[/] {e.values.get('message', '')}")
     if result.log_path is not None:
         console.print(f"log: {result.log_path}")

@@ -11,7 +11,7 @@ import numpy as np
 
 from coopgrasp.pipeline.build import Runtime
 from coopgrasp.pipeline.events import EventRecord
-from coopgrasp.recording.recorder import Recorder, RobotLog
+from coopgrasp.recording.recorder import Recorder, RecorderError, RobotLog
 
 #: progress(ticks_done, ticks_total) is called about every `progress_period_s` of wall time.
 ProgressFn = Callable[[int, int], None]
@@ -143,6 +143,13 @@ def run(
     except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM turned into one by the CLI
         result.status = "interrupted"
         result.signal = getattr(exc, "signum", 2)
+    except RecorderError as exc:  # the log cannot be written: stop, say so, keep what is on disk
+        result.status = "failed"
+        result.error = str(exc)
+        result.exception = exc
+        result.events.append(
+            EventRecord(h.count * dt, "recorder.io_error", 2, {"message": str(exc)})
+        )
     except Exception as exc:  # a fault ends the run; the log is still finalised below
         result.status = "failed"
         result.error = f"{type(exc).__name__}: {exc}"
@@ -154,6 +161,13 @@ def run(
         try:
             if recorder is not None:
                 recorder.close(h.count)
+        except RecorderError as exc:
+            if result.status == "completed":
+                result.status = "failed"
+                result.error = str(exc)
+                result.events.append(
+                    EventRecord(h.count * dt, "recorder.io_error", 2, {"message": str(exc)})
+                )
         finally:
             backend.close()
         if progress is not None:

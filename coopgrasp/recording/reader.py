@@ -15,11 +15,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from mcap.reader import make_reader
-from mcap_ros2.decoder import DecoderFactory
 
 from coopgrasp.pipeline.events import EventRecord
 from coopgrasp.recording.cdr import FixedLayout
+from coopgrasp.recording.fastread import decoder_for, read_messages
 from coopgrasp.recording.recorder import CONTROLLER_STATE, GRASP, POSE, WORLD
 
 
@@ -68,64 +67,30 @@ class LogData:
         return yaml.safe_load(self.attachments.get("experiment.yaml", b"{}"))
 
 
-def _iter_records(f) -> tuple[Any, bool]:
-    reader = make_reader(f, decoder_factories=[DecoderFactory()])
-    try:
-        summary = reader.get_summary()
-    except Exception:  # a truncated file has no readable summary
-        summary = None
-    if summary is not None:
-        return reader, True
-    f.seek(0)
-    from mcap.reader import NonSeekingReader
-
-    return NonSeekingReader(f, decoder_factories=[DecoderFactory()]), False
-
-
 def read_log(path: str | Path) -> LogData:
-    """Read a coopgrasp MCAP log into arrays."""
+    """Read a coopgrasp MCAP log into arrays (warns and reads what is there if cut short)."""
     path = Path(path)
-    raw: dict[str, list[bytes]] = {}
+    msgs = read_messages(path)
+    if not msgs.complete:
+        warnings.warn(
+            f"{path} is unfinalized ({msgs.stopped}): read linearly up to its last complete "
+            "chunk; `coopgrasp log recover` writes a finalized copy",
+            UnfinalizedLogWarning,
+            stacklevel=2,
+        )
     events: list[EventRecord] = []
-    metadata: dict[str, dict[str, str]] = {}
-    attachments: dict[str, bytes] = {}
-    with open(path, "rb") as f:
-        reader, finalized = _iter_records(f)
-        if not finalized:
-            warnings.warn(
-                f"{path} is unfinalized (no summary): read linearly up to its last complete "
-                "record; `coopgrasp log recover` writes a finalized copy",
-                UnfinalizedLogWarning,
-                stacklevel=2,
-            )
-        decoders = DecoderFactory()
-        decode_event = None
-        try:
-            for schema, channel, message in reader.iter_messages(log_time_order=False):
-                if channel.topic != "/events":
-                    raw.setdefault(channel.topic, []).append(message.data)
-                    continue
-                if decode_event is None:
-                    decode_event = decoders.decoder_for(channel.message_encoding, schema)
-                decoded = decode_event(message.data)
-                t = decoded.header.stamp.sec + decoded.header.stamp.nanosec * 1e-9
-                for st in decoded.status:
-                    values = {kv.key: kv.value for kv in st.values}
-                    events.append(EventRecord(t, st.name, int(st.level), values))
-            f.seek(0)
-            metadata = {m.name: dict(m.metadata) for m in _iter_records(f)[0].iter_metadata()}
-            f.seek(0)
-            attachments = {a.name: bytes(a.data) for a in _iter_records(f)[0].iter_attachments()}
-        except Exception as exc:  # the tail of a cut-short file
-            if finalized:
-                raise
-            warnings.warn(
-                f"{path}: stopped at a damaged record ({exc})", UnfinalizedLogWarning, stacklevel=2
-            )
-    names = json.loads(metadata.get("coopgrasp", {}).get("robots", "[]"))
+    if msgs.data.get("/events"):
+        decode = decoder_for(msgs, "/events")
+        for raw in msgs.data["/events"]:
+            decoded = decode(raw)
+            t = decoded.header.stamp.sec + decoded.header.stamp.nanosec * 1e-9
+            for st in decoded.status:
+                values = {kv.key: kv.value for kv in st.values}
+                events.append(EventRecord(t, st.name, int(st.level), values))
+    names = json.loads(msgs.metadata.get("coopgrasp", {}).get("robots", "[]"))
     if not names:
-        names = [t.split("/")[1] for t in raw if t.endswith("/controller_state")]
-    return _assemble(path, names, raw, events, metadata, attachments, finalized)
+        names = [t.split("/")[1] for t in msgs.data if t.endswith("/controller_state")]
+    return _assemble(path, names, msgs.data, events, msgs.metadata, msgs.attachments, msgs.complete)
 
 
 def _decode(layout: FixedLayout, chunks: list[bytes]) -> np.ndarray:

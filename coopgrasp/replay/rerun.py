@@ -16,10 +16,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from mcap.reader import make_reader
-from mcap_ros2.decoder import DecoderFactory
 
 from coopgrasp.recording.cdr import FixedLayout
+from coopgrasp.recording.fastread import decoder_for, read_messages
 from coopgrasp.recording.reader import LogData, read_log
 from coopgrasp.recording.recorder import TF
 
@@ -28,31 +27,25 @@ COLORS = [(70, 130, 230), (230, 120, 50), (60, 170, 90), (180, 80, 180)]
 
 def _read_tf(path: Path) -> tuple[list[dict], list[str], list[str], np.ndarray, np.ndarray]:
     """(static transforms, /tf parents, /tf children, times ns, rows) from a log."""
+    msgs = read_messages(path, {"/tf", "/tf_static"})
     static: list[dict] = []
-    raw: list[bytes] = []
-    first = None
-    decoders = DecoderFactory()
-    with open(path, "rb") as f:
-        reader = make_reader(f)
-        for schema, channel, message in reader.iter_messages(topics=["/tf", "/tf_static"]):
-            if channel.topic == "/tf_static":
-                msg = decoders.decoder_for("cdr", schema)(message.data)
-                for tr in msg.transforms:
-                    t, q = tr.transform.translation, tr.transform.rotation
-                    static.append(
-                        {
-                            "parent": tr.header.frame_id,
-                            "child": tr.child_frame_id,
-                            "t": (t.x, t.y, t.z),
-                            "q": (q.x, q.y, q.z, q.w),
-                        }
-                    )
-                continue
-            if first is None:
-                first = decoders.decoder_for("cdr", schema)(message.data)
-            raw.append(message.data)
-    if first is None:
+    if msgs.data.get("/tf_static"):
+        decode = decoder_for(msgs, "/tf_static")
+        for raw in msgs.data["/tf_static"]:
+            for tr in decode(raw).transforms:
+                t, q = tr.transform.translation, tr.transform.rotation
+                static.append(
+                    {
+                        "parent": tr.header.frame_id,
+                        "child": tr.child_frame_id,
+                        "t": (t.x, t.y, t.z),
+                        "q": (q.x, q.y, q.z, q.w),
+                    }
+                )
+    raw = msgs.data.get("/tf", [])
+    if not raw:
         return static, [], [], np.zeros(0, np.int64), np.zeros(0)
+    first = decoder_for(msgs, "/tf")(raw[0])
     parents = [tr.header.frame_id for tr in first.transforms]
     children = [tr.child_frame_id for tr in first.transforms]
     proto = {
