@@ -41,8 +41,9 @@ def main() -> None:
             rates.append(log_info(log).messages / res.wall_s)
         ratio = statistics.median(b / a for a, b in zip(plain, logged, strict=True))
         print(
-            f"ideal_grasp 20 s: {statistics.median(plain):.2f} s unrecorded, {statistics.median(logged):.2f} s recorded "
-            f"-> recording costs {ratio - 1:+.0%} of the loop's time; {statistics.median(rates):,.0f} messages/s written"
+            f"ideal_grasp 20 s: {statistics.median(plain):.2f} s unrecorded, "
+            f"{statistics.median(logged):.2f} s recorded -> recording costs {ratio - 1:+.0%} "
+            f"of the loop's time; {statistics.median(rates):,.0f} messages/s written"
         )
         loaded = load_experiment(
             ROOT / "experiments/stable_grasp.yaml", registries, ["duration_s=60"]
