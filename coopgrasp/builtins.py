@@ -35,3 +35,9 @@ def register_builtins(registries: Registries) -> None:
     registries.event.register(
         c.SetObjectStiffnessConfig, "coopgrasp.pipeline.events:SetObjectStiffness"
     )
+    registries.event.register(c.SensorFaultConfig, "coopgrasp.pipeline.events:SensorFault")
+    registries.event.register(c.ContactLossConfig, "coopgrasp.pipeline.events:ContactLoss")
+    registries.event.register(c.TargetOffsetConfig, "coopgrasp.pipeline.events:TargetOffset")
+    registries.event.register(
+        c.SetObjectFrictionConfig, "coopgrasp.pipeline.events:SetObjectFriction"
+    )

@@ -146,6 +146,10 @@ def run(
         signum = result.signal or 2
         _err(f"interrupted (signal {signum}) at t = {result.sim_s:.3f} s; the log is finalised")
         raise typer.Exit(128 + signum)
+    if result.status == "safe_stop":
+        at = runtime.supervisor.stopped_at
+        _err(f"safe stop at t = {at:.3f} s: {result.error}; the log is finalised")
+        raise typer.Exit(EXIT_FAILED)
     if result.status == "failed":
         _err(f"error: run failed at t = {result.sim_s:.3f} s: {result.error}")
         if debug and result.exception is not None:

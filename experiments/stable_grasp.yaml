@@ -30,7 +30,7 @@ robots:
         - {t_s: 3.0, position_m: [-0.021, 0.25, 0.10]}   # pinch: separation 42 mm < W
   serial:
     spec: ../robots/planar_3r/robot.yaml
-    base: {position_m: [0.3378, 0.2669, 0.10], rpy_rad: [0, 0, 3.141592653589793]}
+    base: {position_m: [0.30311, 0.27152, 0.10], rpy_rad: [0, 0, 3.141592653589793]}
     approach_axis: [-1, 0, 0]
     sensor: {type: flexiforce_a201, range_n: 100.0, full_scale_n: 10.0, cutoff_hz: 30.0, adc_bits: 10}
     controller: {type: optimal_admittance, force_ref_n: 1.0, gamma: 0.001, alpha: 0.1, stiffness: 1.0}

@@ -51,6 +51,7 @@ class ConstantOffsetConfig(Config):
 class ConstantOffset:
     force_ref_n = 0.0
     last_error_n = 0.0
+    clamped = False
 
     def __init__(self, config, ctx):
         self.offset = config.offset_m

@@ -70,5 +70,8 @@ def print_summary(console: Any, runtime: Any, result: Any, metrics: RunMetrics |
     for e in result.events:
         if e.level >= 2:
             console.print(f"[red]t = {e.t_s:.3f} s: {e.name}[/] {e.values.get('message', '')}")
+    counts = getattr(runtime, "supervisor", None)
+    if counts is not None and counts.counts:
+        console.print("safety: " + ", ".join(f"{k} x{v}" for k, v in sorted(counts.counts.items())))
     if result.log_path is not None:
         console.print(f"log: {result.log_path}")

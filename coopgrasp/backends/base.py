@@ -16,6 +16,8 @@ import numpy as np
 PUSH_OBJECT = "push_object"
 WITHDRAW_SUPPORT = "withdraw_support"
 SET_OBJECT_STIFFNESS = "set_object_stiffness"
+SET_OBJECT_FRICTION = "set_object_friction"
+DISPLACE_OBJECT = "displace_object"
 
 
 @dataclass
@@ -92,6 +94,9 @@ class Backend(Protocol):
 
     def set_object_stiffness(self, stiffness_n_per_m: float) -> None:
         """Change the object's true contact stiffness."""
+
+    def displace_object(self, offset_m: np.ndarray) -> None:
+        """Move the object by offset_m at once (world, m): a contact-loss fault."""
 
     def close(self) -> None:
         """Release resources; safe to call twice."""

@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from coopgrasp.backends.base import (
+    DISPLACE_OBJECT,
     PUSH_OBJECT,
     SET_OBJECT_STIFFNESS,
     WITHDRAW_SUPPORT,
@@ -38,7 +39,7 @@ class IdealBackend:
     """Point end effectors pinching a rigid object through linear contact springs."""
 
     command_kind = EE_POSITION
-    supports = frozenset({PUSH_OBJECT, WITHDRAW_SUPPORT, SET_OBJECT_STIFFNESS})
+    supports = frozenset({PUSH_OBJECT, WITHDRAW_SUPPORT, SET_OBJECT_STIFFNESS, DISPLACE_OBJECT})
 
     def __init__(self, config: IdealBackendConfig, setup: BackendSetup) -> None:
         self.config = config
@@ -79,10 +80,13 @@ class IdealBackend:
         self.obj_v = 0.0  # velocity along the grasp axis (m/s)
         self.stiffness = self.initial_stiffness
         self.external = np.zeros(3)
+        self.present = True  # False once a contact-loss fault took the object out of the grasp
         self.depth[:] = self._depths()
         self._refresh(np.zeros(len(self.readings)))
 
     def _depths(self) -> np.ndarray:
+        if not self.present:
+            return np.full(len(self.readings), -1.0)
         centre = self.initial_object + self.axis * self.obj_s
         return self.half_width - np.einsum("ij,ij->i", centre - self.ee, self.approach)
 
@@ -116,7 +120,8 @@ class IdealBackend:
             accel = (push + self.external @ self.axis) / self.mass_kg
             self.obj_v += accel * dt
             self.obj_s += self.obj_v * dt
-        self.obj = self.initial_object + self.axis * self.obj_s
+        if self.present:
+            self.obj = self.initial_object + self.axis * self.obj_s
 
     def object_position(self) -> np.ndarray:
         """True object centre (world, m)."""
@@ -132,6 +137,19 @@ class IdealBackend:
     def set_object_stiffness(self, stiffness_n_per_m: float) -> None:
         """Change the true contact stiffness K_o (N/m)."""
         self.stiffness = float(stiffness_n_per_m)
+
+    def displace_object(self, offset_m: np.ndarray) -> None:
+        """Move the object: along the grasp axis it slides; across it, it leaves the grasp."""
+        offset = np.asarray(offset_m, float)
+        along = float(offset @ self.axis)
+        self.obj_s += along
+        if np.linalg.norm(offset - along * self.axis) > float(np.min(self.half_width)):
+            self.present = False
+        self.obj = (
+            self.initial_object
+            + self.axis * self.obj_s
+            + (offset - along * self.axis) * (not self.present)
+        )
 
     def close(self) -> None:
         """Nothing to release."""

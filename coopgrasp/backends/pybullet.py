@@ -23,7 +23,9 @@ from pathlib import Path
 import numpy as np
 
 from coopgrasp.backends.base import (
+    DISPLACE_OBJECT,
     PUSH_OBJECT,
+    SET_OBJECT_FRICTION,
     SET_OBJECT_STIFFNESS,
     WITHDRAW_SUPPORT,
     BackendSetup,
@@ -67,7 +69,9 @@ class PybulletBackend:
     """Robots and object in pybullet, stepped at the control rate."""
 
     command_kind = JOINT_TORQUE
-    supports = frozenset({PUSH_OBJECT, WITHDRAW_SUPPORT, SET_OBJECT_STIFFNESS})
+    supports = frozenset(
+        {PUSH_OBJECT, WITHDRAW_SUPPORT, SET_OBJECT_STIFFNESS, SET_OBJECT_FRICTION, DISPLACE_OBJECT}
+    )
 
     def __init__(self, config: PybulletBackendConfig, setup: BackendSetup) -> None:
         import pybullet
@@ -301,6 +305,18 @@ class PybulletBackend:
     def set_object_stiffness(self, stiffness_n_per_m: float) -> None:
         """Change the block's contact stiffness (N/m)."""
         self._set_contact(stiffness_n_per_m)
+
+    def set_object_friction(self, friction: float) -> None:
+        """Change the block's friction coefficient."""
+        self.client.changeDynamics(self.object, -1, lateralFriction=friction)
+
+    def displace_object(self, offset_m: np.ndarray) -> None:
+        """Teleport the block by offset_m (world, m), at rest: the grasp loses it."""
+        pos, orn = self.client.getBasePositionAndOrientation(self.object)
+        new = (np.asarray(pos) + np.asarray(offset_m, float)).tolist()
+        self.client.resetBasePositionAndOrientation(self.object, new, orn)
+        self.client.resetBaseVelocity(self.object, [0, 0, 0], [0, 0, 0])
+        self._refresh()
 
     def close(self) -> None:
         """Disconnect; safe to call twice."""

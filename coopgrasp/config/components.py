@@ -180,3 +180,39 @@ class PybulletBackendConfig(Config):
     support_friction: float = Field(0.3, ge=0)  # friction of the support's top
     floor: bool = True  # a ground plane at z = 0 catches a dropped object
     object_fixed: bool = False  # the object is static (a wall), e.g. to calibrate contacts
+
+
+# --- fault injection (events) ---------------------------------------------------------------
+
+
+class SensorFaultConfig(EventBase):
+    """A force-sensor fault on one robot, for a while (docs/safety.md)."""
+
+    type: Literal["sensor_fault"]  # event kind
+    robot: str  # which robot's sensor
+    fault: Literal["nan", "stuck", "dropout", "saturation", "spike"]  # what goes wrong
+    duration_s: float = Field(float("inf"), gt=0)  # how long (default: until the run ends)
+    magnitude_n: float = 0.0  # spike height (N); saturation: reading (0 = the sensor's range)
+
+
+class ContactLossConfig(EventBase):
+    """The object is pulled out of the grasp: moved by offset_m at once."""
+
+    type: Literal["contact_loss"]  # event kind
+    offset_m: Vec3 = (0.0, 0.0, 0.15)  # displacement of the object (world, m)
+
+
+class TargetOffsetConfig(EventBase):
+    """Adds an offset to one robot's X_d for a while (unreachable targets, joint limits)."""
+
+    type: Literal["target_offset"]  # event kind
+    robot: str  # which robot
+    offset_m: Vec3  # added to X_d (world, m)
+    duration_s: float = Field(float("inf"), gt=0)  # how long
+
+
+class SetObjectFrictionConfig(EventBase):
+    """Changes the object's friction (a slippery object: slip)."""
+
+    type: Literal["set_object_friction"]  # event kind
+    friction: float = Field(ge=0)  # new friction coefficient

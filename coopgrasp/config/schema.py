@@ -111,13 +111,6 @@ class EventBase(Config):
         return self
 
 
-class SafetyConfig(Config):
-    """Experiment-wide safety limits."""
-
-    max_force_n: float = Field(10.0, gt=0)  # maximum contact force before a safe stop
-    max_offset_m: float = Field(0.02, gt=0)  # maximum admittance offset |X_r|
-
-
 class RecordingConfig(Config):
     """What is written to the MCAP log and how often."""
 
@@ -128,6 +121,34 @@ class RecordingConfig(Config):
     compression: Literal["zstd", "lz4", "none"] = "zstd"  # chunk compression
 
 
+class SafetyConfig(Config):
+    """Safety limits (docs/safety.md); a robot's own `safety:` block replaces them for it."""
+
+    max_force_n: float = Field(10.0, gt=0)  # a measured force above this: SAFE_STOP
+    saturation_fraction: float = Field(0.95, gt=0, le=1)  # reading above this x sensor range: stop
+    max_offset_m: float = Field(0.02, gt=0)  # |X_r| clamped here, the integral frozen (anti-windup)
+    max_step_m: float = Field(0.002, gt=0)  # largest change of X_c in one tick: CLAMP
+    workspace_min_m: Vec3 | None = None  # X_c is clamped into the box [min, max] (world, m)
+    workspace_max_m: Vec3 | None = None  # ... (both or neither)
+    joint_margin_rad: float = Field(0.01, ge=0)  # measured q this close to a URDF limit: stop
+    max_joint_velocity_fraction: float = Field(1.0, gt=0)  # |dq| above this x URDF limit: stop
+    sensor_timeout_s: float = Field(0.05, gt=0)  # no fresh force sample: HOLD, then SAFE_STOP
+    unreachable_timeout_s: float = Field(0.2, gt=0)  # IK unreachable: HOLD, then SAFE_STOP
+    max_consecutive_overruns: int = Field(10, ge=1)  # wall-clock loops: late ticks in a row
+    stop_ramp_s: float = Field(1.0, gt=0)  # SAFE_STOP releases the grip over this time ...
+    stop_retreat_m: float = Field(0.01, ge=0)  # ... backing off this far along the approach
+
+    @model_validator(mode="after")
+    def _box(self) -> SafetyConfig:
+        if (self.workspace_min_m is None) != (self.workspace_max_m is None):
+            raise ValueError("give both workspace_min_m and workspace_max_m, or neither")
+        if self.workspace_min_m is not None and any(
+            lo >= hi for lo, hi in zip(self.workspace_min_m, self.workspace_max_m, strict=True)
+        ):
+            raise ValueError("workspace_min_m must be below workspace_max_m on every axis")
+        return self
+
+
 class RobotEntryBase(Config):
     """One robot of an experiment (the pluggable fields are added by `experiment_model`)."""
 
@@ -135,6 +156,7 @@ class RobotEntryBase(Config):
     base: BasePose = BasePose()  # base pose in the world
     approach_axis: Direction  # world direction the finger pushes into the object
     start_position_m: Vec3 | None = None  # initial end-effector position (None = home / X_d(0))
+    safety: SafetyConfig | None = None  # this robot's limits (None = the experiment's)
 
 
 class ExperimentBase(Config):

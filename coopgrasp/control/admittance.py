@@ -10,7 +10,7 @@ The integral form needs no numerical derivative of the (noisy) measured force.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 from coopgrasp.config.components import OptimalAdmittanceConfig
 
@@ -21,6 +21,7 @@ class AdmittanceParams(NamedTuple):
     force_ref_n: float  # desired force F_r (N)
     gain_m_per_n_s: float  # G = gamma * K (m per N*s)
     alpha_s: float  # weight of the error derivative (s)
+    offset_limit_m: float = math.inf  # |X_r| bound (the safety limit max_offset_m)
 
 
 class AdmittanceState(NamedTuple):
@@ -32,13 +33,22 @@ class AdmittanceState(NamedTuple):
 
 def admittance_step(
     params: AdmittanceParams, state: AdmittanceState, force_n: float, dt_s: float
-) -> tuple[float, float, AdmittanceState]:
-    """One control tick: measured force (N) -> (offset X_r in m, force error E in N, new state)."""
+) -> tuple[float, float, bool, AdmittanceState]:
+    """One control tick: measured force (N) -> (X_r in m, E in N, clamped, new state).
+
+    Anti-windup: while |X_r| would pass `offset_limit_m`, X_r is held at the limit and the
+    integral does not move (it resumes as soon as the error pulls X_r back inside).
+    """
     error = params.force_ref_n - force_n
     error0 = error if math.isnan(state.error0_n) else state.error0_n
     integral = state.integral_n_s + error * dt_s
     offset = params.gain_m_per_n_s * (integral + params.alpha_s * (error - error0))
-    return offset, error, AdmittanceState(integral, error0)
+    limit = params.offset_limit_m
+    if abs(offset) <= limit:
+        return offset, error, False, AdmittanceState(integral, error0)
+    held = params.gain_m_per_n_s * (state.integral_n_s + params.alpha_s * (error - error0))
+    offset = max(-limit, min(limit, held))
+    return offset, error, True, AdmittanceState(state.integral_n_s, error0)
 
 
 def time_constant_s(
@@ -52,12 +62,15 @@ def time_constant_s(
 class OptimalAdmittance:
     """Thin stateful shell around `admittance_step` for one robot's force axis."""
 
-    def __init__(self, config: OptimalAdmittanceConfig, ctx: object = None) -> None:
+    def __init__(self, config: OptimalAdmittanceConfig, ctx: Any = None) -> None:
+        safety = getattr(ctx, "safety", None)
+        limit = safety.max_offset_m if safety is not None else math.inf
         self.params = AdmittanceParams(
-            config.force_ref_n, config.gamma * config.stiffness, config.alpha
+            config.force_ref_n, config.gamma * config.stiffness, config.alpha, limit
         )
         self.state = AdmittanceState()
         self.last_error_n = 0.0
+        self.clamped = False  # the last step hit the offset limit
 
     @property
     def force_ref_n(self) -> float:
@@ -70,7 +83,7 @@ class OptimalAdmittance:
 
     def step(self, force_n: float, dt_s: float) -> float:
         """Measured force (N) -> offset X_r along the approach direction (m)."""
-        offset, self.last_error_n, self.state = admittance_step(
+        offset, self.last_error_n, self.clamped, self.state = admittance_step(
             self.params, self.state, force_n, dt_s
         )
         return offset

@@ -21,6 +21,7 @@ class EePositionMotion:
     def __init__(self, config: EePositionMotionConfig, ctx: Any = None) -> None:
         self._cmd = np.zeros(3)
         self.q_target = np.zeros(0)  # no joint target: the backend positions the end effector
+        self.last_ik = None  # no IK here
 
     def reset(self, reading: object) -> None:
         """Nothing to reset."""
@@ -50,6 +51,7 @@ class KinematicMotion:
         self.R = self.kin.orientation_for(self.approach) if self.kin.rot_rows else None
         self.q = self.kin.home_q[self.kin.act].copy()
         self.ik_failures = 0
+        self.last_ik = None
         self._cmd = np.zeros(3)
 
     @property
@@ -64,6 +66,7 @@ class KinematicMotion:
     def command(self, t_s: float, x_c: np.ndarray, reading: object, dt_s: float) -> np.ndarray:
         """The contact point of FK(IK(X_c)) (world, m)."""
         res = self.kin.ik(x_c - self.radius * self.approach, self.R, self.q)
+        self.last_ik = res
         if res.ok:
             self.q = res.q
         else:

@@ -12,8 +12,11 @@ import yaml
 from coopgrasp.backends.base import Backend, BackendSetup, BuildError, RobotSetup
 from coopgrasp.config.errors import ConfigError
 from coopgrasp.config.load import Loaded
+from coopgrasp.control.safety import Supervisor
 from coopgrasp.control.trajectory import SumTrajectory
 from coopgrasp.pipeline.clock import SimClock
+from coopgrasp.pipeline.events import World
+from coopgrasp.pipeline.faults import SensorFaults
 from coopgrasp.pipeline.history import History
 from coopgrasp.registry import Registries
 
@@ -28,6 +31,7 @@ class ComponentContext:
     rng: np.random.Generator  # seeded per robot and component: same seed, same run
     approach: np.ndarray | None = None  # the robot's unit approach direction (world)
     kinematics: Any = None  # the robot's Kinematics (None: a point end effector)
+    safety: Any = None  # the robot's SafetyConfig
 
 
 @dataclass
@@ -54,6 +58,8 @@ class Runtime:
     history: History
     resolved_yaml: str
     kinematics: list[Any]  # per robot: its Kinematics, or None for a point end effector
+    supervisor: Supervisor  # the safety supervisor (docs/safety.md)
+    world: World  # what events act on (backend, sensor faults, X_d offsets)
     grasp_axis: np.ndarray  # the first robot's approach direction
     grasp_width_m: float | None  # object width along the grasp axis (None with one robot)
     attachments: dict[str, bytes] = field(default_factory=dict)  # e.g. URDFs for the log
@@ -108,10 +114,12 @@ def _build(exp: Any, registries: Registries) -> Runtime:
             kin = Kinematics(model, entry.base.position_m, entry.base.rpy_rad)
             attachments[f"{name}.urdf"] = model.urdf_text.encode()
 
+        limits = entry.safety or exp.safety
+
         def ctx(
-            part: str, k: int, name=name, path=path, rngs=rngs, kin=kin, a=approach
+            part: str, k: int, name=name, path=path, rngs=rngs, kin=kin, a=approach, lim=limits
         ) -> ComponentContext:
-            return ComponentContext(name, (*path, part), dt, rngs[k], a, kin)
+            return ComponentContext(name, (*path, part), dt, rngs[k], a, kin, lim)
 
         channel = Channel(
             name=name,
@@ -140,9 +148,15 @@ def _build(exp: Any, registries: Registries) -> Runtime:
             )
     events = []
     for i, ev_cfg in enumerate(exp.events):
+        robot = getattr(ev_cfg, "robot", None)
+        if robot is not None and robot not in exp.robots:
+            raise BuildError(
+                ("events", i, "robot"),
+                f"no robot '{robot}' in this experiment; robots: {', '.join(exp.robots)}",
+            )
         ev_ctx = ComponentContext("", ("events", i), dt, np.random.default_rng(seeds.spawn(1)[0]))
         event = registries.event.create(ev_cfg, ev_ctx)
-        if event.requires not in backend.supports:
+        if event.requires and event.requires not in backend.supports:
             raise BuildError(
                 ("events", i, "type"),
                 f"backend '{exp.backend.type}' cannot do '{event.requires}' "
@@ -159,6 +173,31 @@ def _build(exp: Any, registries: Registries) -> Runtime:
         ch.motion.reset(reading)
 
     names = list(exp.robots)
+    # what a saturated sensor chain reads: the ADC's full scale, else the element's range
+    ranges = [
+        float(getattr(e.sensor, "full_scale_n", None) or getattr(e.sensor, "range_n", np.inf))
+        for e in exp.robots.values()
+    ]
+    supervisor = Supervisor(
+        [
+            (
+                ch.name,
+                e.safety or exp.safety,
+                ch.approach,
+                rng_n,
+                backend.read(i).ee_position_m.copy(),
+                s.kinematics,
+            )
+            for i, (ch, e, rng_n, s) in enumerate(
+                zip(channels, exp.robots.values(), ranges, setups, strict=True)
+            )
+        ]
+    )
+    world = World(
+        backend,
+        {n: SensorFaults(r) for n, r in zip(names, ranges, strict=True)},
+        {n: np.zeros(3) for n in names},
+    )
     grasp_axis = channels[0].approach
     width = exp.object.half_extent_along(tuple(grasp_axis)) * 2 if len(channels) >= 2 else None
     return Runtime(
@@ -175,6 +214,8 @@ def _build(exp: Any, registries: Registries) -> Runtime:
         ),
         resolved_yaml=resolved_yaml(exp),
         kinematics=[s.kinematics for s in setups],
+        supervisor=supervisor,
+        world=world,
         grasp_axis=grasp_axis,
         grasp_width_m=width,
         attachments=attachments,

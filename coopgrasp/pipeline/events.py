@@ -7,17 +7,34 @@ checked when the pipeline is built.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-from coopgrasp.backends.base import PUSH_OBJECT, SET_OBJECT_STIFFNESS, WITHDRAW_SUPPORT, Backend
+from coopgrasp.backends.base import (
+    DISPLACE_OBJECT,
+    PUSH_OBJECT,
+    SET_OBJECT_FRICTION,
+    SET_OBJECT_STIFFNESS,
+    WITHDRAW_SUPPORT,
+)
 from coopgrasp.config.components import (
     PushObjectConfig,
     SetObjectStiffnessConfig,
     WithdrawSupportConfig,
 )
 from coopgrasp.config.schema import EventBase
+
+
+@dataclass
+class World:
+    """What events act on: the backend, each robot's sensor line and X_d offset."""
+
+    backend: Any  # the Backend
+    faults: dict[str, Any]  # robot name -> SensorFaults
+    offsets: dict[str, np.ndarray]  # robot name -> offset added to X_d (world, m)
 
 
 @dataclass(frozen=True)
@@ -69,15 +86,15 @@ class PushObject:
         self.force = np.asarray(config.force_n, float)
         self.end_s: float | None = None
 
-    def update(self, t_s: float, forces_n: np.ndarray, backend: Backend) -> list[EventRecord]:
+    def update(self, t_s: float, forces_n: np.ndarray, world: World) -> list[EventRecord]:
         """Start the push when triggered, stop it after duration_s."""
         out = []
         if self.trigger.check(t_s, forces_n):
-            backend.add_object_force(self.force)
+            world.backend.add_object_force(self.force)
             self.end_s = t_s + self.config.duration_s
             out.append(EventRecord(t_s, "push_object.start", 0, _vec("force_n", self.force)))
         if self.end_s is not None and t_s >= self.end_s - 1e-12:
-            backend.add_object_force(-self.force)
+            world.backend.add_object_force(-self.force)
             self.end_s = None
             out.append(EventRecord(t_s, "push_object.end", 0, _vec("force_n", self.force)))
         return out
@@ -91,11 +108,11 @@ class WithdrawSupport:
     def __init__(self, config: WithdrawSupportConfig, ctx: object = None) -> None:
         self.trigger = Trigger(config)
 
-    def update(self, t_s: float, forces_n: np.ndarray, backend: Backend) -> list[EventRecord]:
+    def update(self, t_s: float, forces_n: np.ndarray, world: World) -> list[EventRecord]:
         """Withdraw once triggered."""
         if not self.trigger.check(t_s, forces_n):
             return []
-        backend.withdraw_support()
+        world.backend.withdraw_support()
         return [EventRecord(t_s, "withdraw_support", 0, _vec("forces_n", forces_n))]
 
 
@@ -108,13 +125,96 @@ class SetObjectStiffness:
         self.config = config
         self.trigger = Trigger(config)
 
-    def update(self, t_s: float, forces_n: np.ndarray, backend: Backend) -> list[EventRecord]:
+    def update(self, t_s: float, forces_n: np.ndarray, world: World) -> list[EventRecord]:
         """Apply the new stiffness once triggered."""
         if not self.trigger.check(t_s, forces_n):
             return []
-        backend.set_object_stiffness(self.config.stiffness_n_per_m)
+        world.backend.set_object_stiffness(self.config.stiffness_n_per_m)
         k = self.config.stiffness_n_per_m
         return [EventRecord(t_s, "set_object_stiffness", 0, {"stiffness_n_per_m": f"{k:g}"})]
+
+
+class _Timed:
+    """An event that starts on its trigger and, with a finite duration, ends by itself."""
+
+    requires = ""
+    name = ""
+
+    def __init__(self, config: Any, ctx: object = None) -> None:
+        self.config = config
+        self.trigger = Trigger(config)
+        self.end_s: float | None = None
+
+    def begin(self, t_s: float, world: World) -> dict[str, str]:
+        raise NotImplementedError
+
+    def finish(self, t_s: float, world: World) -> None:
+        """Undo what begin did (if the effect is temporary)."""
+
+    def update(self, t_s: float, forces_n: np.ndarray, world: World) -> list[EventRecord]:
+        """Start on the trigger, end after duration_s."""
+        out = []
+        if self.trigger.check(t_s, forces_n):
+            values = self.begin(t_s, world)
+            duration = getattr(self.config, "duration_s", math.inf)
+            self.end_s = t_s + duration if math.isfinite(duration) else None
+            out.append(EventRecord(t_s, f"{self.name}.start", 1, values))
+        if self.end_s is not None and t_s >= self.end_s - 1e-12:
+            self.end_s = None
+            self.finish(t_s, world)
+            out.append(EventRecord(t_s, f"{self.name}.end", 0, {}))
+        return out
+
+
+class SensorFault(_Timed):
+    """Corrupts one robot's force samples (NaN, stuck, dropout, saturation, spike)."""
+
+    name = "fault.sensor"
+
+    def begin(self, t_s: float, world: World) -> dict[str, str]:
+        c = self.config
+        world.faults[c.robot].start(c.fault, t_s, c.duration_s, c.magnitude_n)
+        return {
+            "robot": c.robot,
+            "fault": c.fault,
+            "magnitude_n": f"{c.magnitude_n:g}",
+            "duration_s": f"{c.duration_s:g}",
+        }
+
+
+class ContactLoss(_Timed):
+    """Pulls the object out of the grasp."""
+
+    name = "fault.contact_loss"
+    requires = DISPLACE_OBJECT
+
+    def begin(self, t_s: float, world: World) -> dict[str, str]:
+        world.backend.displace_object(np.asarray(self.config.offset_m, float))
+        return _vec("offset_m", np.asarray(self.config.offset_m))
+
+
+class TargetOffset(_Timed):
+    """Shifts one robot's X_d (an unreachable target, a joint driven to its limit)."""
+
+    name = "fault.target_offset"
+
+    def begin(self, t_s: float, world: World) -> dict[str, str]:
+        world.offsets[self.config.robot] += np.asarray(self.config.offset_m, float)
+        return {"robot": self.config.robot, **_vec("offset_m", np.asarray(self.config.offset_m))}
+
+    def finish(self, t_s: float, world: World) -> None:
+        world.offsets[self.config.robot] -= np.asarray(self.config.offset_m, float)
+
+
+class SetObjectFriction(_Timed):
+    """Makes the object slippery."""
+
+    name = "fault.object_friction"
+    requires = SET_OBJECT_FRICTION
+
+    def begin(self, t_s: float, world: World) -> dict[str, str]:
+        world.backend.set_object_friction(self.config.friction)
+        return {"friction": f"{self.config.friction:g}"}
 
 
 def _vec(name: str, v: np.ndarray) -> dict[str, str]:

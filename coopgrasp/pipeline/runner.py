@@ -21,7 +21,7 @@ ProgressFn = Callable[[int, int], None]
 class RunResult:
     """What a run produced."""
 
-    status: str  # 'completed', 'interrupted' or 'failed'
+    status: str  # 'completed', 'safe_stop', 'interrupted' or 'failed'
     ticks: int  # ticks executed
     wall_s: float  # wall-clock duration of the loop
     events: list[EventRecord] = field(default_factory=list)  # everything that happened
@@ -94,6 +94,13 @@ def run(
     recorder = open_recorder(runtime, log_path) if log_path is not None else None
     flush_ticks = max(1, int(round(exp.recording.flush_period_s * exp.rate_hz)))
     result = RunResult(status="completed", ticks=0, wall_s=0.0, log_path=log_path)
+    sup = runtime.supervisor
+    world = runtime.world
+    faults = [world.faults[ch.name] for ch in channels]
+    target_offsets = [world.offsets[ch.name] for ch in channels]
+    positions = [backend.read(i).ee_position_m for i in range(n)]  # live views, for the latch
+    offsets = np.zeros(n)
+    logged = 0  # events already passed to the recorder
     start = time.perf_counter()
     next_progress = start
     try:
@@ -102,13 +109,20 @@ def run(
             t = t_ns * 1e-9
             for i, ch in enumerate(channels):
                 r = backend.read(i)
-                f = ch.sensor.read(t, r.force_true_n)
+                f, age = faults[i].apply(t, ch.sensor.read(t, r.force_true_n))
                 forces[i] = f
                 ch.trajectory.position(t, xd[i])
-                offset = ch.controller.step(f, dt)
+                xd[i] += target_offsets[i]
+                if sup.sense(i, t, f, age, positions):  # else HOLD: X_r stays as it was
+                    raw = ch.controller.step(f, dt)
+                    offsets[i] = sup.offset(i, t, raw, ch.controller.clamped)
+                offset = offsets[i]
                 np.multiply(ch.approach, offset, out=xc[i])
                 xc[i] += xd[i]
+                xc[i] = sup.command(i, t, xc[i], positions)
                 backend.command(i, ch.motion.command(t, xc[i], r, dt))
+                ik = ch.motion.last_ik
+                sup.after_motion(i, t, ik is None or ik.ok, r.q_rad, r.dq_rad_s, positions)
                 h.q[i][k] = r.q_rad
                 h.dq[i][k] = r.dq_rad_s
                 h.tau[i][k] = r.tau_nm
@@ -127,10 +141,20 @@ def run(
                 h.separation[k] = abs(float((h.x[k, 1] - h.x[k, 0]) @ axis))
             h.count = k + 1
             for event in runtime.events:
-                for record in event.update(t, forces, backend):
+                for record in event.update(t, forces, world):
                     result.events.append(record)
                     if recorder is not None:
                         recorder.event(record)
+            if len(sup.events) > logged:
+                for record in sup.events[logged:]:
+                    result.events.append(record)
+                    if recorder is not None:
+                        recorder.event(record)
+                logged = len(sup.events)
+            if sup.finished(t):
+                result.status = "safe_stop"
+                result.error = sup.stop_reason
+                break
             backend.step()
             if recorder is not None and (k + 1) % flush_ticks == 0:
                 recorder.flush(k + 1)
@@ -140,6 +164,9 @@ def run(
                 if now >= next_progress:
                     progress(k + 1, n_ticks)
                     next_progress = now + progress_period_s
+        if sup.stopped and result.status == "completed":  # latched, and the run ended first
+            result.status = "safe_stop"
+            result.error = sup.stop_reason
     except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM turned into one by the CLI
         result.status = "interrupted"
         result.signal = getattr(exc, "signum", 2)

@@ -288,7 +288,9 @@ class Recorder:
             static.extend(rtf.static())
         w.channel("/tf_static", TF)
         w.write("/tf_static", {"transforms": static}, 0)
-        self._jobs: queue.Queue = queue.Queue()
+        # bounded: a simulation faster than the disk waits for the writer instead of queueing
+        # an ever longer backlog (and a long wait at the end)
+        self._jobs: queue.Queue = queue.Queue(maxsize=64)
         self._error: BaseException | None = None
         self._thread = threading.Thread(target=self._work, name="coopgrasp-recorder", daemon=True)
         self._thread.start()

@@ -6,4 +6,4 @@ tip_radius_m: 0.008
 tool_axis: [1, 0, 0]          # the last link points into the object
 actuated_joints: [joint1, joint2, joint3]
 task_axes: [x, y, yaw]        # the fingertip stays perpendicular to the block face
-home: {joint1: 0.6, joint2: -1.2, joint3: 0.6}
+home: {joint1: 0.8, joint2: -1.6, joint3: 0.8}

@@ -21,7 +21,7 @@ object:
 robots:
   serial:
     spec: {root}/robots/planar_3r/robot.yaml
-    base: {{position_m: [0.3378, 0.2669, 0.10], rpy_rad: [0, 0, 3.141592653589793]}}
+    base: {{position_m: [0.30311, 0.27152, 0.10], rpy_rad: [0, 0, 3.141592653589793]}}
     approach_axis: [-1, 0, 0]
     controller: {{type: optimal_admittance, force_ref_n: {f}, gamma: 0.002, alpha: 0.0}}
     motion: {{type: joint_pid, kp: [100.0, 60.0, 4.0], kd: [1.2, 0.4, 0.03], ki: [100.0, 60.0, 4.0]}}

@@ -26,7 +26,7 @@ def test_step_is_the_integral_form_of_eq_10() -> None:
     dt = 0.01
     errors = [1.0 - f for f in forces]
     for k, f in enumerate(forces):
-        offset, err, state = admittance_step(p, state, f, dt)
+        offset, err, _, state = admittance_step(p, state, f, dt)
         expected = 0.5 * (sum(e * dt for e in errors[: k + 1]) + 0.2 * (errors[k] - errors[0]))
         assert err == pytest.approx(errors[k])
         assert offset == pytest.approx(expected, rel=1e-12)
@@ -36,7 +36,7 @@ def test_no_force_means_the_finger_advances_at_gain_times_reference() -> None:
     p = AdmittanceParams(1.0, 0.001, 0.1)
     state = AdmittanceState()
     for _ in range(1000):
-        offset, _, state = admittance_step(p, state, 0.0, 0.001)
+        offset, _, _, state = admittance_step(p, state, 0.0, 0.001)
     assert offset == pytest.approx(0.001 * 1.0 * 1.0, rel=1e-9)  # G * F_r * t
 
 
@@ -71,3 +71,14 @@ def test_force_error_decays_with_the_closed_form_time_constant(
     assert worst < 0.01 * f_r, f"max |E - E0 exp(-t/tau)| = {worst:.4g} N (tau = {tau:.3f} s)"
     # and it really converged: the last error is a small fraction of the first
     assert abs(e[-1]) < abs(e0) * math.exp(-4.0)
+
+
+def test_offset_limit_freezes_the_integral_no_windup() -> None:
+    p = AdmittanceParams(1.0, 0.01, 0.1, offset_limit_m=0.002)
+    state = AdmittanceState()
+    for _ in range(5000):  # 5 s without contact: unbounded, X_r would reach 0.05 m
+        offset, _, clamped, state = admittance_step(p, state, 0.0, 0.001)
+    assert 0.002 - 1e-4 < offset <= 0.002 and clamped  # held at the last admissible integral
+    # contact comes back with a big force: X_r leaves the limit at once, no stored windup
+    offset, _, clamped, state = admittance_step(p, state, 3.0, 0.001)
+    assert not clamped and offset < 0.002

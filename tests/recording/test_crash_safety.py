@@ -57,13 +57,13 @@ def test_sigkill_leaves_every_flushed_record_recoverable(tmp_path) -> None:
         for t, (_, c) in rec.topics.items()
         if t.endswith(("controller_state", "/force", "/object/pose", "/grasp"))
     }
-    # every per-tick topic holds the same ticks: whole flush batches of 0.25 s (250 ticks)
-    assert len(set(counts.values())) == 1, counts
-    n = next(iter(counts.values()))
-    assert n > 0 and n % 250 == 0
-    assert rec.duration_s == pytest.approx((n - 1) / 1000)
+    # every per-tick topic holds the same ticks, but for the one a full chunk may have split
+    assert max(counts.values()) - min(counts.values()) <= 1, counts
+    n = min(counts.values())
+    assert n >= 250  # at least one whole flush batch (0.25 s) reached the disk
+    assert rec.duration_s == pytest.approx((max(counts.values()) - 1) / 1000)
     assert "experiment.yaml" in rec.attachments
-    assert read_log(out).count == n
+    assert read_log(out).count in (n, n + 1)
 
 
 @pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])

@@ -1,0 +1,99 @@
+"""The supervisor's checks, and a property: no input sequence yields a bad command."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from coopgrasp.config.components import OptimalAdmittanceConfig
+from coopgrasp.config.schema import SafetyConfig
+from coopgrasp.control.admittance import OptimalAdmittance
+from coopgrasp.control.safety import Action, Supervisor, check_force, check_joints, limit_command
+from coopgrasp.pipeline.build import ComponentContext
+
+LIM = SafetyConfig(
+    max_force_n=10.0,
+    max_offset_m=0.005,
+    max_step_m=0.001,
+    workspace_min_m=(-0.1, 0.2, 0.0),
+    workspace_max_m=(0.1, 0.3, 0.2),
+)
+
+
+def test_check_force_actions() -> None:
+    assert check_force(LIM, 1.0, 0.0, 100.0).action == Action.OK
+    assert check_force(LIM, math.nan, 0.0, 100.0).code == "force.not_finite"
+    assert check_force(LIM, math.inf, 0.0, 100.0).code == "force.not_finite"
+    assert check_force(LIM, 10.5, 0.0, 100.0).code == "force.over_limit"
+    assert check_force(LIM, 9.6, 0.0, 10.0).code == "force.saturated"
+    assert check_force(LIM, 1.0, 0.01, 100.0).action == Action.HOLD
+    assert check_force(LIM, 1.0, 0.06, 100.0).action == Action.SAFE_STOP
+
+
+def test_limit_command_clamps_steps_and_the_box() -> None:
+    prev = np.array([0.0, 0.25, 0.1])
+    out, d = limit_command(LIM, prev + [0.01, 0, 0], prev)
+    assert d.code == "command.step" and np.linalg.norm(out - prev) <= LIM.max_step_m + 1e-15
+    out, d = limit_command(
+        LIM, np.array([0.0995, 0.25, 0.1]) + [0.001, 0, 0], np.array([0.0995, 0.25, 0.1])
+    )
+    assert d.code == "command.workspace" and out[0] == 0.1
+    out, d = limit_command(LIM, np.array([math.nan, 0, 0]), prev)
+    assert d.action == Action.SAFE_STOP and np.array_equal(out, prev)
+
+
+def test_check_joints() -> None:
+    lo, hi, v = np.array([-1.0, -1.0]), np.array([1.0, 1.0]), np.array([2.0, 2.0])
+    assert check_joints(LIM, np.array([0.0, 0.5]), np.zeros(2), lo, hi, v).action == Action.OK
+    assert (
+        check_joints(LIM, np.array([0.0, 0.995]), np.zeros(2), lo, hi, v).code
+        == "joint.position[1]"
+    )
+    assert (
+        check_joints(LIM, np.zeros(2), np.array([0.0, -2.5]), lo, hi, v).code == "joint.velocity[1]"
+    )
+
+
+forces = st.one_of(
+    st.floats(0.0, 5.0),
+    st.sampled_from([math.nan, math.inf, -math.inf, -1.0, 9.9, 10.1, 1e9]),
+)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    seq=st.lists(
+        st.tuples(forces, st.sampled_from([0.0, 0.0, 0.0, 0.01, 0.2])), min_size=1, max_size=300
+    ),
+    start=st.floats(-0.2, 0.2),
+)
+def test_no_force_sequence_gives_a_non_finite_or_out_of_limit_command(seq, start) -> None:
+    x0 = np.array([start * 0.4, 0.25, 0.1])
+    sup = Supervisor([("r", LIM, np.array([1.0, 0.0, 0.0]), 10.0, x0, None)])
+    ctrl = OptimalAdmittance(
+        OptimalAdmittanceConfig(type="optimal_admittance", gamma=0.01, alpha=0.1),
+        ComponentContext("r", (), 0.001, np.random.default_rng(0), safety=LIM),
+    )
+    x_d = np.array([0.0, 0.25, 0.1])
+    positions = [x0.copy()]
+    offset = 0.0
+    previous = sup.state[0].previous.copy()
+    for k, (force, age) in enumerate(seq):
+        t = k * 0.001
+        if sup.sense(0, t, force, age, positions):
+            offset = sup.offset(0, t, ctrl.step(force, 0.001), ctrl.clamped)
+        assert math.isfinite(offset) and abs(offset) <= LIM.max_offset_m
+        x_c = sup.command(0, t, x_d + offset * np.array([1.0, 0.0, 0.0]), positions)
+        assert np.all(np.isfinite(x_c))
+        assert np.linalg.norm(x_c - previous) <= LIM.max_step_m + 1e-12 or sup.stopped
+        if not sup.stopped:
+            assert np.all(x_c >= np.array(LIM.workspace_min_m) - 1e-12)
+            assert np.all(x_c <= np.array(LIM.workspace_max_m) + 1e-12)
+        previous = x_c
+        positions[0][:] = x_c
+    bad = [f for f, _ in seq if not (math.isfinite(f) and f <= LIM.max_force_n and f < 0.95 * 10.0)]
+    if bad:
+        assert sup.stopped
