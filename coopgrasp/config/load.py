@@ -165,15 +165,17 @@ def validate_doc(doc: LocatedDoc, model: type[BaseModel]) -> Any:
         raise ConfigError(problems_from_validation(exc, doc, model)) from None
 
 
+def _experiment(doc: LocatedDoc, registries: Registries, overrides: Sequence[str]) -> Loaded:
+    for i, arg in enumerate(overrides, start=1):
+        apply_override(doc, arg, i)
+    return Loaded(validate_doc(doc, experiment_model(registries)), doc)
+
+
 def load_experiment(
     path: str | Path, registries: Registries, overrides: Sequence[str] = ()
 ) -> Loaded:
     """Parse, override (`--set` strings) and validate an experiment file."""
-    doc = parse_file(Path(path))
-    for i, arg in enumerate(overrides, start=1):
-        apply_override(doc, arg, i)
-    model = experiment_model(registries)
-    return Loaded(validate_doc(doc, model), doc)
+    return _experiment(parse_file(Path(path)), registries, overrides)
 
 
 def load_robot_spec(path: str | Path) -> Loaded:
@@ -187,6 +189,4 @@ def load_any(path: str | Path, registries: Registries, overrides: Sequence[str] 
     doc = parse_file(Path(path))
     if isinstance(doc.data, dict) and "urdf" in doc.data and "robots" not in doc.data:
         return Loaded(validate_doc(doc, RobotSpec), doc)
-    for i, arg in enumerate(overrides, start=1):
-        apply_override(doc, arg, i)
-    return Loaded(validate_doc(doc, experiment_model(registries)), doc)
+    return _experiment(doc, registries, overrides)

@@ -68,24 +68,31 @@ def check_force(lim: SafetyConfig, force_n: float, age_s: float, range_n: float)
 def limit_command(
     lim: SafetyConfig, x_c: np.ndarray, previous: np.ndarray
 ) -> tuple[np.ndarray, Decision]:
-    """X_c (world, m) cut to the step limit and the workspace box; NaN is a SAFE_STOP."""
-    if not np.all(np.isfinite(x_c)):
+    """X_c (world, m) cut to the step limit and the workspace box; NaN is a SAFE_STOP.
+
+    Scalar math on purpose: on 3-vectors, numpy's per-call overhead is most of the cost.
+    """
+    x, y, z = x_c.tolist()
+    px, py, pz = previous.tolist()
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
         return previous.copy(), Decision(Action.SAFE_STOP, "command.not_finite", math.nan, 0.0)
-    step = x_c - previous
-    norm = float(np.linalg.norm(step))
+    dx, dy, dz = x - px, y - py, z - pz
+    norm = math.sqrt(dx * dx + dy * dy + dz * dz)
     decision = OK
-    out = x_c
     if norm > lim.max_step_m:
-        out = previous + step * (lim.max_step_m / norm)
+        k = lim.max_step_m / norm
+        x, y, z = px + dx * k, py + dy * k, pz + dz * k
         decision = Decision(Action.CLAMP, "command.step", norm, lim.max_step_m)
     if lim.workspace_min_m is not None:
-        boxed = np.clip(out, lim.workspace_min_m, lim.workspace_max_m)
-        if not np.array_equal(boxed, out):
-            decision = Decision(
-                Action.CLAMP, "command.workspace", float(np.max(np.abs(boxed - out))), 0.0
-            )
-            out = boxed
-    return out, decision
+        (lx, ly, lz), (hx, hy, hz) = lim.workspace_min_m, lim.workspace_max_m
+        bx, by, bz = min(max(x, lx), hx), min(max(y, ly), hy), min(max(z, lz), hz)
+        if (bx, by, bz) != (x, y, z):
+            moved = max(abs(bx - x), abs(by - y), abs(bz - z))
+            decision = Decision(Action.CLAMP, "command.workspace", moved, 0.0)
+            x, y, z = bx, by, bz
+    if decision is OK:
+        return x_c, OK
+    return np.array([x, y, z]), decision
 
 
 def check_joints(
@@ -99,23 +106,17 @@ def check_joints(
     """Measured joints within their limits? (rad, rad/s; URDF limits of the actuated joints)."""
     if q.size == 0:
         return OK
-    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
-        return Decision(Action.SAFE_STOP, "joint.not_finite", math.nan, 0.0)
     margin = lim.joint_margin_rad
-    over = np.maximum(lower + margin - q, q - (upper - margin))
-    if np.any(over > 0):
-        i = int(np.argmax(over))
-        return Decision(
-            Action.SAFE_STOP,
-            f"joint.position[{i}]",
-            float(q[i]),
-            float(upper[i] if q[i] > 0 else lower[i]),
-        )
-    vmax = lim.max_joint_velocity_fraction * velocity
-    fast = np.abs(dq) - vmax
-    if np.any(fast > 0):
-        i = int(np.argmax(fast))
-        return Decision(Action.SAFE_STOP, f"joint.velocity[{i}]", float(dq[i]), float(vmax[i]))
+    scale = lim.max_joint_velocity_fraction
+    for i, (qi, vi, lo, hi, vmax) in enumerate(
+        zip(q.tolist(), dq.tolist(), lower.tolist(), upper.tolist(), velocity.tolist(), strict=True)
+    ):
+        if not (math.isfinite(qi) and math.isfinite(vi)):
+            return Decision(Action.SAFE_STOP, "joint.not_finite", math.nan, 0.0)
+        if qi < lo + margin or qi > hi - margin:
+            return Decision(Action.SAFE_STOP, f"joint.position[{i}]", qi, hi if qi > 0 else lo)
+        if abs(vi) > scale * vmax:
+            return Decision(Action.SAFE_STOP, f"joint.velocity[{i}]", vi, scale * vmax)
     return OK
 
 
@@ -190,8 +191,10 @@ class Supervisor:
             )
 
     def _clear(self, i: int, code: str) -> None:
-        for action in (Action.CLAMP, Action.HOLD):
-            self.state[i].active.pop(f"{action.name}:{code}", None)
+        active = self.state[i].active
+        if active:  # nearly always empty: skip the key building
+            for action in (Action.CLAMP, Action.HOLD):
+                active.pop(f"{action.name}:{code}", None)
 
     def _stop(self, i: int, t: float, d: Decision, positions: list[np.ndarray]) -> None:
         if self.stopped_at is None:
@@ -257,7 +260,7 @@ class Supervisor:
             else:
                 self._clear(i, "command.step")
                 self._clear(i, "command.workspace")
-        st.previous = out.copy()
+        st.previous[:] = out
         return out
 
     def after_motion(
