@@ -34,9 +34,8 @@ def main() -> None:
             sup.after_motion(0, t, True, q, dq, positions)
             xc = out
         runs.append((time.perf_counter() - t0) / TICKS * 1e6)
-    print(
-        f"supervisor: {statistics.median(runs):.1f} us per robot per tick (median of {RUNS} x {TICKS})"
-    )
+    median = statistics.median(runs)
+    print(f"supervisor: {median:.1f} us per robot per tick (median of {RUNS} x {TICKS})")
 
 
 if __name__ == "__main__":
