@@ -194,7 +194,13 @@ def report(
         Path | None, typer.Option("--out", "-o", help="Output folder (default: <log>-report/).")
     ] = None,
 ) -> None:
-    """Metrics (metrics.json) and the paper's figures (PNG) from a log."""
+    """Metrics (metrics.json) and the paper's figures (PNG) from a log, or a sweep folder's maps."""
+    if log.is_dir() and (log / "summary.csv").is_file():
+        from coopgrasp.analysis.sweep_report import sweep_report
+
+        paths, region = sweep_report(log)
+        typer.echo(f"{log}: {len(paths)} maps and report.md; {region}")
+        return
     if not log.is_file():
         _err(f"error: no such log: {log}")
         raise typer.Exit(EXIT_CONFIG)
@@ -246,6 +252,76 @@ def replay(
         _err(f"warning: {w.message}")
     where = f"wrote {save}" if save is not None else "sent to the Rerun viewer"
     typer.echo(f"{log}: {where} in {time.perf_counter() - t0:.2f} s")
+
+
+@app.command()
+def sweep(
+    sweep_file: Annotated[Path, typer.Argument(help="Sweep YAML: a base experiment and axes.")],
+    workers: Annotated[int, typer.Option("--workers", "-j", help="Parallel runs.")] = 1,
+    executor: Annotated[
+        str, typer.Option("--executor", help="local (processes) or ray.")
+    ] = "local",
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="Output folder (default logs/sweeps/<name>).")
+    ] = None,
+) -> None:
+    """Run every point of a sweep (resumable) and write summary.csv and the maps."""
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeRemainingColumn,
+    )
+
+    from coopgrasp.analysis.sweep import SweepConfig, expand, run_sweep, validate_points
+    from coopgrasp.analysis.sweep_report import sweep_report
+    from coopgrasp.config.errors import ConfigError
+    from coopgrasp.config.load import validate_doc
+    from coopgrasp.config.yamldoc import parse_file
+
+    if executor not in ("local", "ray"):
+        _err(f"error: --executor must be local or ray, not {executor!r}")
+        raise typer.Exit(EXIT_CONFIG)
+    registries = _registries()
+    try:
+        config = validate_doc(parse_file(sweep_file), SweepConfig)
+        points = expand(config)
+    except ConfigError as exc:
+        _err(str(exc))
+        raise typer.Exit(EXIT_CONFIG) from None
+    except ValueError as exc:
+        _err(f"{sweep_file}: error: {exc}")
+        raise typer.Exit(EXIT_CONFIG) from None
+    problems = validate_points(config, points, registries)
+    if problems:
+        for p in problems:
+            _err(p)
+        raise typer.Exit(EXIT_CONFIG)
+    folder = out if out is not None else Path("logs") / "sweeps" / config.name
+    console = Console(stderr=True)
+    with Progress(
+        TextColumn(f"[bold]{config.name}[/]"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        console=console,
+        transient=True,
+    ) as bar:
+        task = bar.add_task("sweep", total=len(points))
+        rows = run_sweep(
+            config,
+            folder,
+            workers=workers,
+            executor=executor,
+            progress=lambda done, total: bar.update(task, completed=done, total=total),
+        )
+    failed = [r for r in rows if r.get("status") == "failed"]
+    _, region = sweep_report(folder)
+    typer.echo(f"{len(rows)} runs in {folder} (summary.csv, map_*.png, report.md): {region}")
+    for r in failed:
+        typer.echo(f"  failed: point {r['point']}: {r.get('error', '')}", err=True)
 
 
 @log_app.command("info")

@@ -1,0 +1,284 @@
+"""Robustness sweeps: one base experiment, axes over any config path, many independent runs.
+
+A sweep file names a base experiment and axes; every point becomes `--set path=value`
+overrides of the base, validated before anything runs. Points run in a process pool (or as Ray
+tasks); each finished point is appended to `points.jsonl` at once, so an interrupted sweep
+resumes where it stopped, and `summary.csv` is rewritten from it at the end.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import os
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from coopgrasp.config.base import Config, FilePath
+
+
+class Linspace(Config):
+    """Evenly spaced values."""
+
+    start: float  # first value
+    stop: float  # last value (included)
+    num: int = Field(ge=1)  # how many
+
+
+class Uniform(Config):
+    """Random values, uniform in [low, high], from the sweep's seed."""
+
+    low: float  # lower bound
+    high: float  # upper bound
+    n: int = Field(ge=1)  # how many
+
+
+class Axis(Config):
+    """One swept config path and its values."""
+
+    path: str  # dotted config path, list items as [i]: object.position_m[0]
+    values: list[Any] | None = None  # explicit values ...
+    linspace: Linspace | None = None  # ... or evenly spaced ...
+    uniform: Uniform | None = None  # ... or random
+    scale: float = 1.0  # every value is multiplied by this (e.g. 800 for "x nominal stiffness")
+    label: str | None = None  # column name in the summary (default: the path)
+
+    @model_validator(mode="after")
+    def _one(self) -> Axis:
+        given = [x is not None for x in (self.values, self.linspace, self.uniform)]
+        if sum(given) != 1:
+            raise ValueError("give exactly one of values, linspace or uniform")
+        return self
+
+
+class SweepConfig(Config):
+    """A sweep file."""
+
+    name: str = Field(pattern=r"^[A-Za-z][A-Za-z0-9_]*$")  # sweep name (output folder)
+    base: FilePath  # the experiment every point starts from (relative to this file)
+    overrides: list[str] = []  # `path=value` applied to every point
+    axes: list[Axis] = Field(min_length=1)  # the swept paths
+    mode: Literal["grid", "zip"] = "grid"  # every combination, or the axes side by side
+    seed: int = 0  # seed of uniform axes
+    keep_logs: bool = False  # write an MCAP log per point (off: large sweeps)
+
+
+def axis_values(axis: Axis, rng: np.random.Generator) -> list[Any]:
+    """The values of one axis, scaled."""
+    if axis.values is not None:
+        raw = list(axis.values)
+    elif axis.linspace is not None:
+        raw = np.linspace(axis.linspace.start, axis.linspace.stop, axis.linspace.num).tolist()
+    else:
+        assert axis.uniform is not None
+        raw = rng.uniform(axis.uniform.low, axis.uniform.high, axis.uniform.n).tolist()
+    if axis.scale != 1.0:
+        raw = [v * axis.scale for v in raw]
+    return raw
+
+
+@dataclass(frozen=True)
+class Point:
+    """One run of a sweep."""
+
+    index: int
+    values: dict[str, Any]  # axis label -> value
+    overrides: list[str]  # every --set of this run
+
+    @property
+    def key(self) -> str:
+        """A stable id of the point's overrides (for resuming)."""
+        return hashlib.sha1("\n".join(self.overrides).encode()).hexdigest()[:12]
+
+
+def _set_path(path: str, value: Any) -> str:
+    """`object.position_m[0]` with 0.004 -> an override that sets one list item."""
+    return f"{path}={json.dumps(value)}"
+
+
+def expand(sweep: SweepConfig) -> list[Point]:
+    """Every point of a sweep, in order."""
+    rng = np.random.default_rng(sweep.seed)
+    columns = [axis_values(a, rng) for a in sweep.axes]
+    labels = [a.label or a.path for a in sweep.axes]
+    if sweep.mode == "grid":
+        combos: Iterator[tuple] = itertools.product(*columns)
+    else:
+        if len({len(c) for c in columns}) != 1:
+            raise ValueError("mode zip needs axes of equal length")
+        combos = zip(*columns, strict=True)
+    points = []
+    for i, combo in enumerate(combos):
+        overrides = list(sweep.overrides)
+        overrides += [_set_path(a.path, v) for a, v in zip(sweep.axes, combo, strict=True)]
+        points.append(Point(i, dict(zip(labels, combo, strict=True)), overrides))
+    return points
+
+
+def row_from_run(point: Point, runtime: Any, result: Any) -> dict[str, Any]:
+    """The summary row of one finished run."""
+    from coopgrasp.analysis.metrics import compute_metrics
+
+    row: dict[str, Any] = {"point": point.index, "key": point.key, **point.values}
+    row["status"] = result.status
+    row["error"] = result.error or ""
+    if runtime.history.count:
+        m = compute_metrics(runtime.history, result.events, runtime.grasp_width_m)
+        settle = [f.settling_time_s for f in m.forces]
+        row["grasp_held"] = bool(m.grasp_held and result.status == "completed")
+        row["settling_time_s"] = max(settle) if all(s is not None for s in settle) else math.nan
+        row["peak_force_n"] = max(f.peak_force_n for f in m.forces)
+        row["steady_state_error_n"] = max(abs(f.steady_state_error_n) for f in m.forces)
+        row["slip_mm"] = m.slip_m * 1e3
+        row["first_contact_s"] = max((f.first_contact_s or math.nan) for f in m.forces)
+    return row
+
+
+def run_point(base: str, point: Point, log_dir: str | None) -> dict[str, Any]:
+    """Run one point in this process (what a worker executes); never raises."""
+    try:
+        from coopgrasp.config.load import load_experiment
+        from coopgrasp.pipeline.build import build
+        from coopgrasp.pipeline.runner import run
+        from coopgrasp.registry import default_registries
+
+        registries = default_registries()
+        runtime = build(load_experiment(base, registries, point.overrides), registries)
+        log = Path(log_dir) / f"point{point.index:05d}.mcap" if log_dir else None
+        result = run(runtime, log_path=log)
+        return row_from_run(point, runtime, result)
+    except Exception as exc:  # a failed point is a row, not a failed sweep
+        return {
+            "point": point.index,
+            "key": point.key,
+            **point.values,
+            "status": "failed",
+            "error": f"{type(exc).__name__}: {exc}",
+        }
+
+
+def validate_points(sweep: SweepConfig, points: list[Point], registries: Any) -> list[str]:
+    """Every point's config checked before anything runs: the problems, with path and values."""
+    from coopgrasp.config.errors import ConfigError
+    from coopgrasp.config.load import load_experiment
+
+    problems = []
+    for p in points:
+        try:
+            load_experiment(sweep.base, registries, p.overrides)
+        except ConfigError as exc:
+            where = ", ".join(f"{k}={v!r}" for k, v in p.values.items())
+            problems += [f"point {p.index} ({where}): {prob}" for prob in exc.problems]
+    return problems
+
+
+def done_points(out: Path) -> dict[str, dict[str, Any]]:
+    """Rows already finished (points.jsonl), by point key."""
+    path = out / "points.jsonl"
+    rows = {}
+    if path.exists():
+        for line in path.read_text().splitlines():
+            try:
+                row = json.loads(line)
+            except json.JSONDecodeError:  # a line cut by an interrupted write
+                continue
+            rows[row["key"]] = row
+    return rows
+
+
+def write_summary(out: Path, rows: list[dict[str, Any]]) -> Path:
+    """summary.csv (and summary.parquet if pyarrow is there) from the rows, in point order."""
+    import csv
+
+    rows = sorted(rows, key=lambda r: r["point"])
+    fields: list[str] = []
+    for r in rows:
+        fields += [k for k in r if k not in fields]
+    path = out / "summary.csv"
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=fields)
+        w.writeheader()
+        w.writerows(rows)
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        pq.write_table(
+            pa.Table.from_pylist([{k: r.get(k) for k in fields} for r in rows]),
+            out / "summary.parquet",
+        )
+    except ImportError:
+        pass
+    return path
+
+
+def run_sweep(
+    sweep: SweepConfig,
+    out: Path,
+    *,
+    workers: int = 1,
+    executor: str = "local",
+    progress: Callable[[int, int], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Run every point not already done; returns all rows (old and new)."""
+    out.mkdir(parents=True, exist_ok=True)
+    points = expand(sweep)
+    done = done_points(out)
+    todo = [p for p in points if p.key not in done]
+    log_dir = str(out / "logs") if sweep.keep_logs else None
+    if log_dir:
+        os.makedirs(log_dir, exist_ok=True)
+    rows = [done[p.key] for p in points if p.key in done]
+    finished = len(rows)
+    if progress:
+        progress(finished, len(points))
+    with open(out / "points.jsonl", "a") as sink:
+
+        def keep(row: dict[str, Any]) -> None:
+            nonlocal finished
+            sink.write(json.dumps(row, default=float) + "\n")
+            sink.flush()
+            rows.append(row)
+            finished += 1
+            if progress:
+                progress(finished, len(points))
+
+        for row in _execute(executor, workers, str(sweep.base), todo, log_dir):
+            keep(row)
+    write_summary(out, rows)
+    return rows
+
+
+def _execute(executor: str, workers: int, base: str, todo: list[Point], log_dir: str | None):
+    if executor == "ray":
+        try:
+            import ray
+        except ImportError as exc:
+            raise RuntimeError("executor 'ray' needs Ray: pip install 'coopgrasp[ray]'") from exc
+        if not ray.is_initialized():
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        task = ray.remote(run_point)
+        pending = [task.remote(base, p, log_dir) for p in todo]
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            yield ray.get(ready[0])
+        return
+    if workers <= 1:
+        for p in todo:
+            yield run_point(base, p, log_dir)
+        return
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    # fresh interpreters: no pybullet or thread state carried over from this process
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+        futures = [pool.submit(run_point, base, p, log_dir) for p in todo]
+        for f in as_completed(futures):
+            yield f.result()

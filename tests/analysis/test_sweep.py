@@ -1,0 +1,119 @@
+"""Sweeps: expansion, validation up front, isolated failures, resume, the map."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+
+import pytest
+
+from coopgrasp.analysis.sweep import SweepConfig, expand, run_sweep, validate_points
+from coopgrasp.config.load import validate_doc
+from coopgrasp.config.yamldoc import parse_file
+from tests.conftest import ROOT
+
+SWEEP = f"""
+name: small
+base: {ROOT}/experiments/ideal_grasp.yaml
+overrides: [duration_s=3, "events=[]"]
+axes:
+  - {{path: object.stiffness_n_per_m, values: [0.5, 1.0, 6.0], scale: 800.0, label: k}}
+  - {{path: "object.position_m[0]", linspace: {{start: -0.004, stop: 0.004, num: 2}}, label: dx}}
+"""
+
+
+def _load(write, text=SWEEP):
+    return validate_doc(parse_file(write("sweep.yaml", text)), SweepConfig)
+
+
+def test_grid_expansion_and_overrides(write) -> None:
+    points = expand(_load(write))
+    assert len(points) == 6
+    assert points[0].values == {"k": 400.0, "dx": -0.004}
+    assert points[0].overrides[-2:] == [
+        "object.stiffness_n_per_m=400.0",
+        "object.position_m[0]=-0.004",
+    ]
+    assert len({p.key for p in points}) == 6
+
+
+def test_a_bad_combination_is_reported_up_front_with_its_values(write, registries) -> None:
+    sweep = _load(write, SWEEP.replace("values: [0.5, 1.0, 6.0]", "values: [0.5, -1.0]"))
+    problems = validate_points(sweep, expand(sweep), registries)
+    assert problems and all("k=-800.0" in p and "object.stiffness_n_per_m" in p for p in problems)
+
+
+def test_run_resume_and_summary(write, tmp_path) -> None:
+    sweep = _load(write)
+    out = tmp_path / "out"
+    rows = run_sweep(sweep, out, workers=2)
+    assert len(rows) == 6
+    with open(out / "summary.csv") as f:
+        table = list(csv.DictReader(f))
+    assert [int(r["point"]) for r in table] == list(range(6))
+    by = {(float(r["k"]), float(r["dx"])): r for r in table}
+    assert (
+        by[(800.0, 0.004)]["status"] == "completed" and by[(800.0, 0.004)]["grasp_held"] == "True"
+    )
+    assert by[(4800.0, -0.004)]["status"] == "safe_stop"  # too stiff for this pinch: over max_force
+    # interrupted sweep: forget two points, rerun, only those two run again
+    lines = (out / "points.jsonl").read_text().splitlines()
+    (out / "points.jsonl").write_text("\n".join(lines[:4]) + "\n")
+    calls = []
+    rows = run_sweep(sweep, out, workers=1, progress=lambda done, total: calls.append(done))
+    assert len(rows) == 6 and calls[0] == 4 and calls[-1] == 6
+    assert len((out / "points.jsonl").read_text().splitlines()) == 6
+    keys = [json.loads(line)["key"] for line in (out / "points.jsonl").read_text().splitlines()]
+    assert len(set(keys)) == 6
+
+
+def test_a_failing_point_is_isolated(write, tmp_path) -> None:
+    text = SWEEP.replace(
+        'overrides: [duration_s=3, "events=[]"]',
+        'overrides: [duration_s=3, "events=[]", "robots.serial.start_position_m=[0.5, 0.25, 0.1]"]',
+    )
+    sweep = _load(write, text)
+    rows = run_sweep(sweep, tmp_path / "o", workers=1)
+    assert len(rows) == 6  # every point has a row whatever happened to it
+
+
+def test_cli_sweep_and_map(write, tmp_path) -> None:
+    path = write("sweep.yaml", SWEEP)
+    out = tmp_path / "cli"
+    proc = subprocess.run(
+        [sys.executable, "-m", "coopgrasp.cli", "sweep", str(path), "-j", "2", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "6 runs" in proc.stdout and "the grasp held in 4 of 6 runs" in proc.stdout
+    assert {p.name for p in out.glob("map_*.png")} == {
+        "map_grasp_held.png",
+        "map_settling_time_s.png",
+        "map_peak_force_n.png",
+        "map_steady_state_error_n.png",
+    }
+    assert (out / "summary.parquet").exists() and (out / "report.md").exists()
+    again = subprocess.run(
+        [sys.executable, "-m", "coopgrasp.cli", "report", str(out)], capture_output=True, text=True
+    )
+    assert again.returncode == 0 and "4 maps" in again.stdout
+
+
+@pytest.mark.slow
+def test_pybullet_4x4_grid(write, tmp_path) -> None:
+    text = f"""
+name: pb
+base: {ROOT}/experiments/stable_grasp.yaml
+overrides: [duration_s=14, "events=[{{type: withdraw_support, when: {{all_forces_above_n: 0.8, hold_s: 0.5}}}}]"]
+axes:
+  - {{path: object.stiffness_n_per_m, values: [0.3, 0.8, 1.5, 3.0], scale: 800.0, label: k}}
+  - {{path: "object.position_m[0]", values: [-0.002, 0.001, 0.004, 0.008], label: x}}
+"""
+    rows = run_sweep(_load(write, text), tmp_path / "pb", workers=2)
+    assert len(rows) == 16
+    assert all(r["status"] == "completed" for r in rows), [r.get("error") for r in rows]
+    assert all(r["grasp_held"] for r in rows)
