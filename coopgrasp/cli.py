@@ -178,6 +178,14 @@ def validate(
             loaded = load_any(f, registries, list(set_ or []))
             if hasattr(loaded.model, "robots"):
                 build(loaded, registries).backend.close()
+            if hasattr(loaded.model, "axes"):  # a sweep: every point must validate too
+                from coopgrasp.analysis.sweep import expand, validate_points
+
+                problems = validate_points(loaded.model, expand(loaded.model), registries)
+                if problems:
+                    _err("\n".join(problems))
+                    failed = True
+                    continue
         except ConfigError as exc:
             _err(str(exc))
             failed = True

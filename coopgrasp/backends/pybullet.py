@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import os
+import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,21 +37,34 @@ from coopgrasp.config.components import PybulletBackendConfig
 from coopgrasp.control.motion import JOINT_TORQUE
 
 
+def _flush_c_stdout() -> None:
+    import ctypes
+
+    with contextlib.suppress(Exception):
+        ctypes.CDLL(None).fflush(None)
+
+
 @contextlib.contextmanager
 def _quiet_stdout():
-    """pybullet prints to the C stdout when it connects; keep the CLI's output clean."""
+    """pybullet prints its build time and argv on import and connect (C stdout and stderr);
+    keep the CLI's output clean."""
     try:
-        fd = os.dup(1)
-    except OSError:  # no stdout at all
+        saved = [os.dup(1), os.dup(2)]
+    except OSError:  # no stdout or stderr at all
         yield
         return
+    sys.stdout.flush()
+    sys.stderr.flush()
     with open(os.devnull, "w") as devnull:
         os.dup2(devnull.fileno(), 1)
+        os.dup2(devnull.fileno(), 2)
         try:
             yield
         finally:
-            os.dup2(fd, 1)
-            os.close(fd)
+            _flush_c_stdout()  # what pybullet buffered goes to /dev/null, not to the terminal
+            for fd, target in zip(saved, (1, 2), strict=True):
+                os.dup2(fd, target)
+                os.close(fd)
 
 
 @dataclass
@@ -74,8 +88,9 @@ class PybulletBackend:
     )
 
     def __init__(self, config: PybulletBackendConfig, setup: BackendSetup) -> None:
-        import pybullet
-        from pybullet_utils.bullet_client import BulletClient
+        with _quiet_stdout():
+            import pybullet
+            from pybullet_utils.bullet_client import BulletClient
 
         self.p = pybullet
         self.config = config

@@ -185,8 +185,14 @@ def load_robot_spec(path: str | Path) -> Loaded:
 
 
 def load_any(path: str | Path, registries: Registries, overrides: Sequence[str] = ()) -> Loaded:
-    """Validate a file as whatever it is: an experiment, or a robot spec (has `urdf:`)."""
+    """Validate a file as whatever it is: an experiment, a robot spec (has `urdf:`) or a sweep
+    (has `axes:`)."""
     doc = parse_file(Path(path))
-    if isinstance(doc.data, dict) and "urdf" in doc.data and "robots" not in doc.data:
+    data = doc.data if isinstance(doc.data, dict) else {}
+    if "urdf" in data and "robots" not in data:
         return Loaded(validate_doc(doc, RobotSpec), doc)
+    if "axes" in data and "robots" not in data:
+        from coopgrasp.analysis.sweep import SweepConfig
+
+        return Loaded(validate_doc(doc, SweepConfig), doc)
     return _experiment(doc, registries, overrides)

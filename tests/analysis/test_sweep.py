@@ -117,3 +117,46 @@ axes:
     assert len(rows) == 16
     assert all(r["status"] == "completed" for r in rows), [r.get("error") for r in rows]
     assert all(r["grasp_held"] for r in rows)
+
+
+def test_ray_executor_gives_the_same_rows_as_local(write, tmp_path) -> None:
+    pytest.importorskip("ray", reason="the ray extra is not installed")  # the test extra has it
+    sweep = _load(write)
+    local = run_sweep(sweep, tmp_path / "local", workers=2, executor="local")
+    remote = run_sweep(sweep, tmp_path / "ray", workers=2, executor="ray")
+    import ray
+
+    ray.shutdown()
+
+    def key(rows):
+        return sorted(json.dumps(r, sort_keys=True, default=float) for r in rows)
+
+    assert key(local) == key(remote)
+
+
+@pytest.mark.slow
+def test_the_shipped_10x10_robustness_map(tmp_path) -> None:
+    out = tmp_path / "map"
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "coopgrasp.cli",
+            "sweep",
+            str(ROOT / "experiments/robustness_sweep.yaml"),
+            "-j",
+            "2",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert proc.returncode == 0, proc.stderr
+    with open(out / "summary.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 100 and all(r["status"] in ("completed", "safe_stop") for r in rows)
+    held = [r for r in rows if r["grasp_held"] == "True"]
+    assert len(held) >= 70  # the paper's claim: robust over most of the map
+    assert len(list(out.glob("map_*.png"))) == 4
