@@ -4,7 +4,8 @@
 name: robustness
 base: ideal_grasp.yaml
 overrides:
-  - duration_s=30
+  - duration_s=15
+  - events=[]          # no push: the map is about first contact, settling and the force limit
 axes:
   - {path: object.stiffness_n_per_m, linspace: {start: 0.2, stop: 5.0, num: 10}, scale: 800.0, label: stiffness_n_per_m}
   - {path: "object.position_m[0]", linspace: {start: -0.010, stop: 0.010, num: 10}, label: position_error_m}

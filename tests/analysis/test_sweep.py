@@ -108,7 +108,7 @@ def test_pybullet_4x4_grid(write, tmp_path) -> None:
     text = f"""
 name: pb
 base: {ROOT}/experiments/stable_grasp.yaml
-overrides: [duration_s=14, "events=[{{type: withdraw_support, when: {{all_forces_above_n: 0.8, hold_s: 0.5}}}}]"]
+overrides: [duration_s=9, "events=[{{type: withdraw_support, when: {{all_forces_above_n: 0.8, hold_s: 0.5}}}}]"]
 axes:
   - {{path: object.stiffness_n_per_m, values: [0.3, 0.8, 1.5, 3.0], scale: 800.0, label: k}}
   - {{path: "object.position_m[0]", values: [-0.002, 0.001, 0.004, 0.008], label: x}}
