@@ -104,9 +104,14 @@ class _RobotTf:
     def __init__(self, robot: RobotLog, urdf_text: str) -> None:
         import pinocchio as pin
 
+        from coopgrasp.robots.kinematics import Kinematics
+
         self.pin = pin
         self.robot = robot
-        self.kin = robot.kinematics
+        # its own Kinematics (own Pinocchio Data and warm start): this runs in the writer
+        # thread while the control loop solves IK with the robot's
+        kin = robot.kinematics
+        self.kin = Kinematics(kin.robot, robot.base_position_m, robot.base_rpy_rad)
         self.description, joints = prefixed_urdf(urdf_text, robot.name)
         model = self.kin.model
         self.frame = {f.name: i for i, f in enumerate(model.frames) if f.type == pin.FrameType.BODY}
@@ -382,17 +387,13 @@ class Recorder:
         for cid, layout, columns in self.streams:
             data = layout.encode({**stamps, **columns(rows)}, n)
             batches.append((cid, layout.size, data))
+        self.writer.write_ticks(batches, t_ns)
         tf_rows = [k for k in range(self.done, upto) if k % self.tf_every == 0]
-        tf_data = self._tf_batch(tf_rows)
-        write = self.writer.write_cdr
-        size = self.tf_layout.size
-        j = 0
-        for k, t in enumerate(t_ns.tolist()):
-            for cid, s, data in batches:
-                write(cid, data[k * s : (k + 1) * s], t)
-            if j < len(tf_rows) and tf_rows[j] == self.done + k:
-                write(self.tf_channel, tf_data[j * size : (j + 1) * size], t)
-                j += 1
+        if tf_rows:
+            self.writer.write_ticks(
+                [(self.tf_channel, self.tf_layout.size, self._tf_batch(tf_rows))],
+                self.history.t_ns[tf_rows],
+            )
         self.done = upto
         self.writer.flush()
 

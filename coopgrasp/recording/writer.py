@@ -5,6 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, BinaryIO
 
+import numpy as np
+from mcap.records import MessageIndex
 from mcap.well_known import SchemaEncoding
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
@@ -29,6 +31,7 @@ class LogWriter:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file: BinaryIO = open(self.path, "wb")  # noqa: SIM115 - closed in finish()
+        self._chunk_size = chunk_size
         self._mcap = McapWriter(
             self._file, chunk_size=chunk_size, compression=_COMPRESSION[compression]
         )
@@ -66,6 +69,80 @@ class LogWriter:
         )
         self._seq[channel_id] = seq + 1
         self.messages += 1
+
+    def write_ticks(self, streams: list[tuple[int, int, bytes]], t_ns: np.ndarray) -> None:
+        """Write n ticks of fixed-size messages, one per stream per tick, in time order.
+
+        `streams`: (channel id, message size, n messages back to back). The Message records of
+        a whole batch are built in one numpy array (all sizes are fixed) and appended to the
+        MCAP chunk with their index entries: about 1 us a message instead of mcap's ~8 us.
+        Uses the mcap Writer's chunk builder (mcap 1.x); without it, falls back to add_message.
+        """
+        n = len(t_ns)
+        mcap = self._mcap
+        chunk = getattr(mcap, "_Writer__chunk_builder", None)
+        stats = getattr(mcap, "_Writer__statistics", None)
+        finalize = getattr(mcap, "_Writer__maybe_finalize_chunk", None)
+        if n == 0:
+            return
+        if chunk is None or stats is None or finalize is None:
+            for k, t in enumerate(t_ns.tolist()):
+                for cid, size, data in streams:
+                    self.write_cdr(cid, data[k * size : (k + 1) * size], t)
+            return
+        fields: list[tuple[str, str]] = []
+        for j, (_, size, _) in enumerate(streams):
+            fields += [
+                (f"op{j}", "u1"),
+                (f"len{j}", "<u8"),
+                (f"ch{j}", "<u2"),
+                (f"seq{j}", "<u4"),
+                (f"log{j}", "<u8"),
+                (f"pub{j}", "<u8"),
+                (f"data{j}", f"V{size}"),
+            ]
+        dtype = np.dtype(fields)  # packed: MCAP records have no padding
+        block = np.zeros(n, dtype)
+        ticks = np.asarray(t_ns, dtype=np.uint64)
+        for j, (cid, size, data) in enumerate(streams):
+            block[f"op{j}"] = 0x05  # Message
+            block[f"len{j}"] = 2 + 4 + 8 + 8 + size
+            block[f"ch{j}"] = cid
+            block[f"seq{j}"] = (self._seq[cid] + np.arange(n)) & 0xFFFFFFFF
+            block[f"log{j}"] = ticks
+            block[f"pub{j}"] = ticks
+            block[f"data{j}"] = np.frombuffer(data, dtype=f"V{size}")
+            self._seq[cid] += n
+        starts = [dtype.fields[f"op{j}"][1] for j in range(len(streams))]
+        per_tick = dtype.itemsize
+        times = ticks.tolist()
+        k = 0
+        while k < n:
+            room = max(1, (self._chunk_size - chunk.count) // per_tick)
+            m = min(n - k, room)
+            base = chunk.count
+            chunk.record_writer.write(block[k : k + m].tobytes())
+            for (cid, _, _), start in zip(streams, starts, strict=True):
+                index = chunk.message_indices.get(cid)
+                if index is None:
+                    index = chunk.message_indices[cid] = MessageIndex(channel_id=cid, records=[])
+                offsets = range(base + start, base + start + m * per_tick, per_tick)
+                index.records.extend(zip(times[k : k + m], offsets, strict=True))
+                stats.channel_message_counts[cid] += m
+            first, last = times[k], times[k + m - 1]
+            chunk.message_start_time = (
+                first if chunk.num_messages == 0 else min(chunk.message_start_time, first)
+            )
+            chunk.message_end_time = max(chunk.message_end_time, last)
+            chunk.num_messages += m * len(streams)
+            stats.message_start_time = (
+                first if stats.message_count == 0 else min(stats.message_start_time, first)
+            )
+            stats.message_end_time = max(stats.message_end_time, last)
+            stats.message_count += m * len(streams)
+            self.messages += m * len(streams)
+            finalize()
+            k += m
 
     def metadata(self, name: str, data: dict[str, str]) -> None:
         """Add a metadata record."""
