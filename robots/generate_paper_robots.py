@@ -27,59 +27,65 @@ def box_inertia(m: float, x: float, y: float, z: float) -> tuple[float, float, f
 TRIM = 0.025  # collision boxes stop this short of a bar's far end, so only the fingertip touches
 
 
+def link(
+    name: str,
+    mass: str,
+    inertia: tuple[float, float, float],
+    inertial_origin: str,
+    visual: tuple[str, str, str] | None,
+    collision: tuple[str, str] | None,
+) -> str:
+    """A <link>: mass and diagonal inertia at an origin, optional (origin, geometry, material)
+    visual and (origin, geometry) collision; origins are xyz strings, '' for none."""
+
+    def origin(xyz: str) -> str:
+        return f'\n      <origin xyz="{xyz}"/>' if xyz else ""
+
+    ixx, iyy, izz = inertia
+    out = f"""
+  <link name="{name}">
+    <inertial>{origin(inertial_origin)}
+      <mass value="{mass}"/>
+      <inertia ixx="{ixx:.6g}" ixy="0" ixz="0" iyy="{iyy:.6g}" iyz="0" izz="{izz:.6g}"/>
+    </inertial>"""
+    if visual is not None:
+        out += f"""
+    <visual>{origin(visual[0])}
+      <geometry>{visual[1]}</geometry>
+      <material name="{visual[2]}"/>
+    </visual>"""
+    if collision is not None:
+        out += f"""
+    <collision>{origin(collision[0])}
+      <geometry>{collision[1]}</geometry>
+    </collision>"""
+    return out + "\n  </link>"
+
+
 def bar_link(name: str, length: float, z: float = 0.0, color: str = "grey") -> str:
     m = RHO * length * WIDTH * THICK
-    ixx, iyy, izz = box_inertia(m, length, WIDTH, THICK)
-    geom = f'<box size="{length:.6g} {WIDTH} {THICK}"/>'
     hit = length - TRIM
-    hit_geom = f'<box size="{hit:.6g} {WIDTH} {THICK}"/>'
-    return f"""
-  <link name="{name}">
-    <inertial>
-      <origin xyz="{length / 2:.6g} 0 {z:.6g}"/>
-      <mass value="{m:.6g}"/>
-      <inertia ixx="{ixx:.6g}" ixy="0" ixz="0" iyy="{iyy:.6g}" iyz="0" izz="{izz:.6g}"/>
-    </inertial>
-    <visual>
-      <origin xyz="{length / 2:.6g} 0 {z:.6g}"/>
-      <geometry>{geom}</geometry>
-      <material name="{color}"/>
-    </visual>
-    <collision>
-      <origin xyz="{hit / 2:.6g} 0 {z:.6g}"/>
-      <geometry>{hit_geom}</geometry>
-    </collision>
-  </link>"""
+    centre = f"{length / 2:.6g} 0 {z:.6g}"
+    return link(
+        name,
+        f"{m:.6g}",
+        box_inertia(m, length, WIDTH, THICK),
+        centre,
+        (centre, f'<box size="{length:.6g} {WIDTH} {THICK}"/>', color),
+        (f"{hit / 2:.6g} 0 {z:.6g}", f'<box size="{hit:.6g} {WIDTH} {THICK}"/>'),
+    )
 
 
 def fingertip_link(name: str) -> str:
     """The silicone tip over the force sensor: a sphere centred on the frame origin."""
     i = 2 / 5 * TIP_MASS * TIP_R**2
-    return f"""
-  <link name="{name}">
-    <inertial>
-      <mass value="{TIP_MASS}"/>
-      <inertia ixx="{i:.6g}" ixy="0" ixz="0" iyy="{i:.6g}" iyz="0" izz="{i:.6g}"/>
-    </inertial>
-    <visual>
-      <geometry><sphere radius="{TIP_R}"/></geometry>
-      <material name="silicone"/>
-    </visual>
-    <collision>
-      <geometry><sphere radius="{TIP_R}"/></geometry>
-    </collision>
-  </link>"""
+    sphere = f'<sphere radius="{TIP_R}"/>'
+    return link(name, f"{TIP_MASS}", (i, i, i), "", ("", sphere, "silicone"), ("", sphere))
 
 
 def marker_link(name: str) -> str:
     """A frame-only link. It still gets a tiny inertia: pybullet gives a link without one 1 kg."""
-    return f"""
-  <link name="{name}">
-    <inertial>
-      <mass value="1e-5"/>
-      <inertia ixx="1e-12" ixy="0" ixz="0" iyy="1e-12" iyz="0" izz="1e-12"/>
-    </inertial>
-  </link>"""
+    return link(name, "1e-5", (1e-12, 1e-12, 1e-12), "", None, None)
 
 
 def revolute(
@@ -113,21 +119,15 @@ def fixed(name: str, parent: str, child: str, xyz: tuple[float, float, float]) -
 
 
 def base_link(size: tuple[float, float, float], mass: float) -> str:
-    ixx, iyy, izz = box_inertia(mass, *size)
     geom = f'<box size="{size[0]} {size[1]} {size[2]}"/>'
-    return f"""
-  <link name="base_link">
-    <inertial>
-      <origin xyz="0 0 {-size[2] / 2}"/>
-      <mass value="{mass}"/>
-      <inertia ixx="{ixx:.6g}" ixy="0" ixz="0" iyy="{iyy:.6g}" iyz="0" izz="{izz:.6g}"/>
-    </inertial>
-    <visual>
-      <origin xyz="0 0 {-size[2] / 2 - THICK}"/>
-      <geometry>{geom}</geometry>
-      <material name="dark"/>
-    </visual>
-  </link>"""
+    return link(
+        "base_link",
+        f"{mass}",
+        box_inertia(mass, *size),
+        f"0 0 {-size[2] / 2}",
+        (f"0 0 {-size[2] / 2 - THICK}", geom, "dark"),
+        None,
+    )
 
 
 MATERIALS = """

@@ -233,28 +233,16 @@ class Recorder:
                     )
                 )
             names = [f"{name}/{j}" for j in robot.joint_names]
+            if history.q[i].shape[1]:
+                arrays = {
+                    "position": history.q[i],
+                    "velocity": history.dq[i],
+                    "effort": history.tau[i],
+                }
+                self._joint_stream(f"/{name}/joint_states", names, arrays)
+            if history.q_d[i].shape[1]:
+                self._joint_stream(f"/{name}/joint_command", names, {"position": history.q_d[i]})
             nq = history.q[i].shape[1]
-            if nq:
-                proto = {
-                    "header": {"frame_id": ""},
-                    "name": names,
-                    "position": [0] * nq,
-                    "velocity": [0] * nq,
-                    "effort": [0] * nq,
-                }
-                cid = w.channel(f"/{name}/joint_states", JOINT_STATE)
-                self.streams.append((cid, FixedLayout(JOINT_STATE, proto), self._joints(i)))
-            nd = history.q_d[i].shape[1]
-            if nd:
-                proto = {
-                    "header": {"frame_id": ""},
-                    "name": names,
-                    "position": [0] * nd,
-                    "velocity": [],
-                    "effort": [],
-                }
-                cid = w.channel(f"/{name}/joint_command", JOINT_STATE)
-                self.streams.append((cid, FixedLayout(JOINT_STATE, proto), self._command(i)))
             urdf = attachments.get(f"{name}.urdf")
             if robot.kinematics is not None and urdf is not None and nq:
                 self.tfs.append((i, _RobotTf(robot, urdf.decode())))
@@ -324,25 +312,22 @@ class Recorder:
     def _wrench(source: np.ndarray, i: int):
         return lambda rows: {"wrench.force.z": source[rows, i]}
 
-    def _joints(self, i: int):
-        h = self.history
+    def _joint_stream(self, topic: str, names: list[str], arrays: dict[str, np.ndarray]) -> None:
+        """A JointState topic whose position / velocity / effort come from history arrays
+        (a field without an array stays empty)."""
+        proto = {"header": {"frame_id": ""}, "name": names}
+        for field_name in ("position", "velocity", "effort"):
+            proto[field_name] = [0] * arrays[field_name].shape[1] if field_name in arrays else []
 
         def cols(rows: slice) -> dict[str, Any]:
-            out: dict[str, Any] = {}
-            for field_name, arr in (
-                ("position", h.q[i]),
-                ("velocity", h.dq[i]),
-                ("effort", h.tau[i]),
-            ):
-                for j in range(arr.shape[1]):
-                    out[f"{field_name}.{j}"] = arr[rows, j]
-            return out
+            return {
+                f"{field_name}.{j}": arr[rows, j]
+                for field_name, arr in arrays.items()
+                for j in range(arr.shape[1])
+            }
 
-        return cols
-
-    def _command(self, i: int):
-        q_d = self.history.q_d[i]
-        return lambda rows: {f"position.{j}": q_d[rows, j] for j in range(q_d.shape[1])}
+        cid = self.writer.channel(topic, JOINT_STATE)
+        self.streams.append((cid, FixedLayout(JOINT_STATE, proto), cols))
 
     def _pose(self, rows: slice) -> dict[str, Any]:
         obj = self.history.object[rows]
