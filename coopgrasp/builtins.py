@@ -16,6 +16,12 @@ def register_builtins(registries: Registries) -> None:
         c.PybulletBackendConfig, "coopgrasp.backends.pybullet:PybulletBackend"
     )
     registries.backend.register(c.IdealBackendConfig, "coopgrasp.backends.ideal:IdealBackend")
+    registries.backend.register(
+        c.HardwareBackendConfig, "coopgrasp.backends.hardware.backend:HardwareBackend"
+    )
+    registries.driver.register(
+        c.SerialDriverConfig, "coopgrasp.backends.hardware.serial_driver:SerialDriver"
+    )
     registries.sensor.register(c.IdealSensorConfig, "coopgrasp.sensors.ideal:IdealSensor")
     registries.sensor.register(
         c.FlexiforceA201Config, "coopgrasp.sensors.flexiforce:FlexiforceA201"

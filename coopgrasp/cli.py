@@ -109,6 +109,7 @@ def run(
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
     console = Console(stderr=True)
+    wall = runtime.clock.wall
     _catch_signals()
     if quiet:
         result = run_loop(runtime, log_path=log_path)
@@ -121,6 +122,9 @@ def run(
             TimeRemainingColumn(),
             console=console,
             transient=True,
+            # a wall-clock loop draws the bar itself, between ticks: rich's refresh thread
+            # would take the GIL from it at random moments
+            auto_refresh=not wall,
         ) as bar:
             task = bar.add_task("run", total=exp.n_ticks, sim=0.0, total_s=exp.duration_s, rtf=0.0)
             import time
@@ -128,10 +132,17 @@ def run(
             t0 = time.perf_counter()
 
             def progress(done: int, total: int) -> None:
-                wall = max(time.perf_counter() - t0, 1e-9)
-                bar.update(task, completed=done, sim=done * exp.dt_s, rtf=done * exp.dt_s / wall)
+                spent = max(time.perf_counter() - t0, 1e-9)
+                bar.update(task, completed=done, sim=done * exp.dt_s, rtf=done * exp.dt_s / spent)
+                if wall:
+                    bar.refresh()
 
-            result = run_loop(runtime, log_path=log_path, progress=progress)
+            result = run_loop(
+                runtime,
+                log_path=log_path,
+                progress=progress,
+                progress_period_s=0.5 if wall else 0.1,
+            )
     metrics = run_metrics(runtime, result)
     print_summary(console, runtime, result, metrics)
     if result.status == "completed" and metrics is not None:
@@ -177,7 +188,7 @@ def validate(
         try:
             loaded = load_any(f, registries, list(set_ or []))
             if hasattr(loaded.model, "robots"):
-                build(loaded, registries).backend.close()
+                build(loaded, registries, connect=False).backend.close()
             if hasattr(loaded.model, "axes"):  # a sweep: every point must validate too
                 from coopgrasp.analysis.sweep import expand, validate_points
 
@@ -378,6 +389,102 @@ def log_recover_cmd(
         f"({'finalized' if before.finalized else 'unfinalized'} source; "
         f"{len(after.attachments)} attachments)"
     )
+
+
+@app.command()
+def emulate(
+    experiment: Annotated[Path, typer.Argument(help="Hardware experiment YAML file.")],
+    robot: Annotated[
+        list[str] | None,
+        typer.Option("--robot", help="Emulate only this robot (repeatable; default: all)."),
+    ] = None,
+    port: Annotated[
+        list[str] | None,
+        typer.Option("--port", help="NAME=PATH: link robot NAME's pty here (repeatable)."),
+    ] = None,
+    fault: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--fault",
+            help="Inject KIND[:ROBOT]@START[+DURATION][%PERCENT] (disconnect, stall, drop, crc, "
+            "stuck; seconds after ENABLE), e.g. crc@5+1%20 (repeatable).",
+        ),
+    ] = None,
+    set_: Annotated[
+        list[str] | None,
+        typer.Option("--set", help="Override a config value: path.to.key=value (repeatable)."),
+    ] = None,
+    free_run: Annotated[
+        bool, typer.Option("--free-run", help="Devices tick on their own clock, not on commands.")
+    ] = False,
+    watchdog_ms: Annotated[
+        int, typer.Option("--watchdog-ms", help="Device watchdog: motors off after this.")
+    ] = 50,
+    duration: Annotated[
+        float | None, typer.Option("--duration", help="Stop after this many seconds.")
+    ] = None,
+    protocol_version: Annotated[int, typer.Option("--protocol-version", hidden=True)] = 1,
+) -> None:
+    """Emulate the experiment's robot boards on ptys, with pybullet behind them."""
+    import math
+    import signal
+
+    from coopgrasp.backends.base import BuildError
+    from coopgrasp.backends.hardware.emulator import Emulator, parse_fault
+    from coopgrasp.config.errors import ConfigError
+    from coopgrasp.config.load import load_experiment
+
+    registries = _registries()
+    try:
+        faults = [parse_fault(f) for f in fault or []]
+        ports = dict(p.split("=", 1) for p in port or [])
+    except ValueError as exc:
+        _err(f"error: {exc}")
+        raise typer.Exit(EXIT_CONFIG) from None
+    try:
+        loaded = load_experiment(experiment, registries, list(set_ or []))
+        emu = Emulator(
+            loaded.model,
+            registries,
+            robots=list(robot or []) or None,
+            ports=ports,
+            faults=faults,
+            free_run=free_run,
+            watchdog_ms=watchdog_ms,
+            protocol_version=protocol_version,
+            log=lambda line: typer.echo(line) or sys.stdout.flush(),
+        )
+    except ConfigError as exc:
+        _err(str(exc))
+        raise typer.Exit(EXIT_CONFIG) from None
+    except BuildError as exc:
+        _err(str(ConfigError([loaded.problem(exc.path, exc.message)])))
+        raise typer.Exit(EXIT_CONFIG) from None
+    stop = []
+    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+    try:
+        emu.open()
+    except OSError as exc:
+        emu.close()
+        _err(f"error: {exc}")
+        raise typer.Exit(EXIT_FAILED) from None
+    try:
+        mode = "free-running" if free_run else "command-synchronous"
+        for d in emu.devices:
+            typer.echo(f"{d.name}: {d.pty_name} linked at {d.link} ({mode}, {d.baud} baud)")
+        if emu.object_fixed:
+            typer.echo("the object is clamped in place (not every robot is emulated here)")
+        typer.echo("ready")
+        sys.stdout.flush()
+        emu.serve(duration if duration is not None else math.inf, lambda: bool(stop))
+    finally:
+        emu.close()
+    for d in emu.devices:
+        typer.echo(
+            f"{d.name}: {d.commands} commands, {d.frames_sent} frames sent, "
+            f"{emu.steps} physics ticks"
+        )
 
 
 @app.command()

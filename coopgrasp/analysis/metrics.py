@@ -119,6 +119,8 @@ def compute_metrics(data: Any, events: list[Any], width_m: float | None) -> RunM
     obj = data.object[:n]
     z0 = float(obj[np.argmax(hold), 2]) if n else 0.0
     slip = max(0.0, z0 - float(np.min(obj[hold, 2]))) if hold.any() else 0.0
+    if n and not np.isfinite(obj).all():  # hardware: nobody measures the object
+        slip = float("nan")
 
     def stat(fn, mask) -> float | None:
         return float(fn(sep[mask])) if sep is not None and mask.any() else None
@@ -133,6 +135,6 @@ def compute_metrics(data: Any, events: list[Any], width_m: float | None) -> RunM
         width_m=width_m,
         slip_m=slip,
         object_displacement_m=float(np.linalg.norm(obj[-1] - obj[0])) if n else 0.0,
-        grasp_held=bool(n and contact[-1] and slip < 0.005),
+        grasp_held=bool(n and contact[-1] and not slip >= 0.005),
         perturbations_s=perturb,
     )

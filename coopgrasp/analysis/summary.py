@@ -51,6 +51,9 @@ def print_metrics(console: Any, metrics: RunMetrics) -> None:
             f"W {_fmt(metrics.width_m, 'mm', 1e3, 1)}"
         )
     held = "[green]held[/]" if metrics.grasp_held else "[red]NOT held[/]"
+    if metrics.slip_m != metrics.slip_m:  # NaN: the object is not observed (hardware)
+        console.print(f"grasp {held} (by contact: the object itself is not observed)")
+        return
     console.print(
         f"grasp {held}: slip {metrics.slip_m * 1e3:.2f} mm, "
         f"object moved {metrics.object_displacement_m * 1e3:.2f} mm"
@@ -73,5 +76,18 @@ def print_summary(console: Any, runtime: Any, result: Any, metrics: RunMetrics |
     counts = getattr(runtime, "supervisor", None)
     if counts is not None and counts.counts:
         console.print("safety: " + ", ".join(f"{k} x{v}" for k, v in sorted(counts.counts.items())))
+    if runtime.clock.wall:
+        from coopgrasp.analysis.timing import loop_timing
+
+        h = runtime.history
+        timing = loop_timing(h.wall_ns[: h.count], h.busy_ns[: h.count], exp.rate_hz)
+        if timing is not None:
+            console.print(timing.line())
+    for link in getattr(runtime.backend, "link_stats", list)():
+        console.print(
+            f"link {link['port']}: {link['states']} states, {link['commands']} commands, "
+            f"{link['crc_errors']} CRC errors, {link['rejected']} rejected, "
+            f"{link['sequence_gaps']} missing"
+        )
     if result.log_path is not None:
         console.print(f"log: {result.log_path}")

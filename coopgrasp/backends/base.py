@@ -7,6 +7,7 @@ the backend updates in place; commands are arrays whose meaning is the backend's
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -29,6 +30,10 @@ class RobotReading:
     tau_nm: np.ndarray  # applied actuated joint torques
     ee_position_m: np.ndarray = field(default_factory=lambda: np.zeros(3))  # fingertip, world
     force_true_n: float = 0.0  # true compressive contact force along the sensor axis
+    force_n: float = math.nan  # the robot's own force reading (hardware; NaN in simulation)
+    age_s: float = 0.0  # how old this reading is (0: fresh this tick)
+    fault: str = ""  # a link failure, naming the port (hardware); empty while healthy
+    fault_code: str = ""  # its event code, e.g. 'link.disconnected'
 
     @classmethod
     def empty(cls, n_joints: int) -> RobotReading:
@@ -54,6 +59,8 @@ class BackendSetup:
     experiment: Any  # the validated experiment
     robots: list[RobotSetup]  # in loop order
     dt_s: float  # control period
+    registries: Any = None  # the plugin registries (hardware drivers are plugins)
+    connect: bool = True  # False: validate only, do not open hardware ports
 
 
 class BuildError(Exception):

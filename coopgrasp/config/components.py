@@ -216,3 +216,50 @@ class SetObjectFrictionConfig(EventBase):
 
     type: Literal["set_object_friction"]  # event kind
     friction: float = Field(ge=0)  # new friction coefficient
+
+
+# --- hardware ---------------------------------------------------------------------------------
+
+
+class HardwareBackendConfig(Config):
+    """Real robots through their drivers (each robot's `driver:`), on the wall clock."""
+
+    type: Literal["hardware"]  # backend kind
+    reply_wait_fraction: float = Field(0.5, ge=0, le=0.9)  # wait at most this x the period for
+    # the device's fresh state at the start of a tick (a late frame is used next tick)
+    link_timeout_s: float = Field(0.02, gt=0)  # no frame from a device for this long: SAFE_STOP
+    link_report_period_s: float = Field(1.0, gt=0)  # link errors are logged at most this often
+    emulator: PybulletBackendConfig = PybulletBackendConfig(type="pybullet")  # the physics
+    # behind `coopgrasp emulate` (not used by `coopgrasp run`)
+
+
+class ForceCalibrationConfig(Config):
+    """Two-point calibration of the force channel: two (ADC counts, force) pairs on a line."""
+
+    adc_counts: tuple[float, float] = (0.0, 1023.0)  # raw readings at the two loads
+    force_n: tuple[float, float] = (0.0, 10.0)  # the loads (N)
+
+    @model_validator(mode="after")
+    def _distinct(self) -> ForceCalibrationConfig:
+        if self.adc_counts[0] == self.adc_counts[1]:
+            raise ValueError("the two calibration points need different adc_counts")
+        return self
+
+
+class SerialDriverConfig(Config):
+    """A microcontroller board speaking the coopgrasp serial protocol (docs/hardware-protocol)."""
+
+    type: Literal["serial"]  # driver kind
+    port: str  # serial device, e.g. /dev/ttyACM0 (coopgrasp emulate links a pty here)
+    baud: int = Field(1_000_000, gt=0)  # line rate; a 1 kHz loop needs >= 1 Mbaud
+    low_latency: bool = True  # ask the adapter for low-latency mode where it supports it
+    handshake_timeout_s: float = Field(2.0, gt=0)  # wait this long for HELLO_ACK
+    counts_per_rev: float = Field(4000.0, gt=0)  # encoder counts per motor turn (1000 ppr x4)
+    gear_ratio: list[float] | None = None  # motor turns per joint turn, per joint (None: 1)
+    direction: list[Literal[-1, 1]] | None = None  # encoder and motor sign per joint (None: +1)
+    zero_rad: list[float] | None = None  # joint angle at count 0 (None: the spec's home pose)
+    torque_full_scale_nm: list[float] | None = None  # joint torque at command 1000 (None: the
+    # URDF effort limits)
+    adc_bits: int = Field(10, ge=1, le=16)  # the force channel's ADC resolution
+    force_calibration: ForceCalibrationConfig = ForceCalibrationConfig()  # ADC counts -> N
+    velocity_cutoff_hz: float = Field(150.0, gt=0)  # low-pass of the encoder-difference velocity

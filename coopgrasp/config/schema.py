@@ -119,6 +119,8 @@ class RecordingConfig(Config):
     chunk_size_kib: int = Field(128, ge=64, le=256)  # MCAP chunk size
     tf_rate_hz: float = Field(100.0, gt=0)  # rate of /tf (robot links and the object)
     compression: Literal["zstd", "lz4", "none"] = "zstd"  # chunk compression
+    writer: Literal["process", "thread"] = "process"  # where encoding and I/O run: a separate
+    # process (the loop never waits for it) or a thread of the loop's (no start-up cost)
 
 
 class SafetyConfig(Config):
@@ -241,6 +243,11 @@ def _experiment_model(key: tuple[tuple[str, tuple[type, ...]], ...]) -> type[Exp
             Field(default_factory=classes["motion"][0]),
         ),
         trajectory=(_trajectory_union(classes["trajectory"]), ...),
+        # how the hardware backend reaches this robot; simulators ignore it
+        driver=(
+            tagged_union(classes["driver"], "driver") | None if classes["driver"] else None,
+            None,
+        ),
     )
     return create_model(
         "Experiment",

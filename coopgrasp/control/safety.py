@@ -43,6 +43,7 @@ class Decision:
     code: str = ""
     value: float = math.nan
     limit: float = math.nan
+    detail: str = ""  # a sentence for the user, when code, value and limit do not say enough
 
 
 OK = Decision(Action.OK)
@@ -185,7 +186,8 @@ class Supervisor:
                         "code": d.code,
                         "value": f"{d.value:.6g}",
                         "limit": f"{d.limit:.6g}",
-                        "message": f"{self.names[i]}: {d.code} {d.value:.4g} (limit {d.limit:.4g})",
+                        "message": f"{self.names[i]}: "
+                        + (d.detail or f"{d.code} {d.value:.4g} (limit {d.limit:.4g})"),
                     },
                 )
             )
@@ -199,7 +201,9 @@ class Supervisor:
     def _stop(self, i: int, t: float, d: Decision, positions: list[np.ndarray]) -> None:
         if self.stopped_at is None:
             self.stopped_at = t
-            self.stop_reason = f"{self.names[i]}: {d.code} = {d.value:.4g} (limit {d.limit:.4g})"
+            self.stop_reason = f"{self.names[i]}: " + (
+                d.detail or f"{d.code} = {d.value:.4g} (limit {d.limit:.4g})"
+            )
             self._x_stop = [p.copy() for p in positions] or [s.previous.copy() for s in self.state]
         self._note(i, t, d)
 
@@ -231,6 +235,24 @@ class Supervisor:
             return False
         self._clear(i, "sensor.stale")
         return not self.stopped
+
+    def link(self, i: int, t: float, code: str, message: str, positions: list[np.ndarray]) -> None:
+        """A robot's link failed (hardware): SAFE_STOP at once, with the driver's message."""
+        self._stop(i, t, Decision(Action.SAFE_STOP, code, math.nan, math.nan, message), positions)
+
+    def overruns(self, t: float, consecutive: int, positions: list[np.ndarray]) -> None:
+        """The wall-clock loop missed `consecutive` deadlines in a row: SAFE_STOP past the limit."""
+        limit = min(s.limits.max_consecutive_overruns for s in self.state)
+        if consecutive >= limit and self.stopped_at is None:
+            d = Decision(
+                Action.SAFE_STOP,
+                "loop.overruns",
+                consecutive,
+                limit,
+                f"the control loop missed {consecutive} deadlines in a row (limit {limit}): "
+                "lower rate_hz or unload the machine",
+            )
+            self._stop(0, t, d, positions)
 
     def offset(self, i: int, t: float, offset_m: float, controller_clamped: bool) -> float:
         """X_r within +-max_offset_m (the controller's anti-windup, enforced here as well)."""

@@ -14,7 +14,7 @@ from coopgrasp.config.errors import ConfigError
 from coopgrasp.config.load import Loaded
 from coopgrasp.control.safety import Supervisor
 from coopgrasp.control.trajectory import SumTrajectory
-from coopgrasp.pipeline.clock import SimClock
+from coopgrasp.pipeline.clock import SimClock, WallClock
 from coopgrasp.pipeline.events import World
 from coopgrasp.pipeline.faults import SensorFaults
 from coopgrasp.pipeline.history import History
@@ -81,21 +81,34 @@ def _trajectory(registries: Registries, config: Any, ctx: ComponentContext) -> A
     return registries.trajectory.create(config, ctx)
 
 
+def robot_kinematics(entry: Any, path: tuple[str | int, ...]) -> Any:
+    """The Kinematics of a robot entry at its base pose (None for a point end effector)."""
+    if entry.spec is None:
+        return None
+    from coopgrasp.robots.kinematics import Kinematics
+    from coopgrasp.robots.model import load_robot_model
+
+    model = load_robot_model(entry.spec, (*path, "spec"))
+    return Kinematics(model, entry.base.position_m, entry.base.rpy_rad)
+
+
 def resolved_yaml(experiment: Any) -> str:
     """The validated experiment with every default filled in, as YAML."""
     data = experiment.model_dump(mode="json")
     return yaml.safe_dump(data, sort_keys=False)
 
 
-def build(loaded: Loaded, registries: Registries) -> Runtime:
-    """Build and reset every component of a validated experiment; raise located ConfigError."""
+def build(loaded: Loaded, registries: Registries, connect: bool = True) -> Runtime:
+    """Build and reset every component of a validated experiment; raise located ConfigError.
+
+    With connect=False (`coopgrasp validate`) hardware backends do not open their ports."""
     try:
-        return _build(loaded.model, registries)
+        return _build(loaded.model, registries, connect)
     except BuildError as exc:
         raise ConfigError([loaded.problem(exc.path, exc.message)]) from None
 
 
-def _build(exp: Any, registries: Registries) -> Runtime:
+def _build(exp: Any, registries: Registries, connect: bool = True) -> Runtime:
     dt = exp.dt_s
     channels: list[Channel] = []
     setups: list[RobotSetup] = []
@@ -105,14 +118,9 @@ def _build(exp: Any, registries: Registries) -> Runtime:
         path = ("robots", name)
         rngs = [np.random.default_rng(s) for s in seeds.spawn(4)]
         approach = np.asarray(entry.approach_axis, float)
-        kin = None
-        if entry.spec is not None:
-            from coopgrasp.robots.kinematics import Kinematics
-            from coopgrasp.robots.model import load_robot_model
-
-            model = load_robot_model(entry.spec, (*path, "spec"))
-            kin = Kinematics(model, entry.base.position_m, entry.base.rpy_rad)
-            attachments[f"{name}.urdf"] = model.urdf_text.encode()
+        kin = robot_kinematics(entry, path)
+        if kin is not None:
+            attachments[f"{name}.urdf"] = kin.robot.urdf_text.encode()
 
         limits = entry.safety or exp.safety
 
@@ -138,7 +146,27 @@ def _build(exp: Any, registries: Registries) -> Runtime:
         setups.append(RobotSetup(name, entry, path, initial, kin))
         channels.append(channel)
 
-    backend = registries.backend.create(exp.backend, BackendSetup(exp, setups, dt))
+    backend = registries.backend.create(
+        exp.backend, BackendSetup(exp, setups, dt, registries, connect)
+    )
+    try:
+        return _assemble(exp, registries, backend, channels, setups, attachments, seeds)
+    except BaseException:
+        backend.close()  # ports and physics clients are released even when assembly fails
+        raise
+
+
+def _assemble(
+    exp: Any,
+    registries: Registries,
+    backend: Backend,
+    channels: list[Channel],
+    setups: list[RobotSetup],
+    attachments: dict[str, bytes],
+    seeds: np.random.SeedSequence,
+) -> Runtime:
+    dt = exp.dt_s
+    simulated = getattr(backend, "simulated", True)
     for ch, setup in zip(channels, setups, strict=True):
         if ch.motion.command_kind != backend.command_kind:
             raise BuildError(
@@ -165,6 +193,11 @@ def _build(exp: Any, registries: Registries) -> Runtime:
         events.append(event)
 
     backend.reset()
+    if not simulated:  # the robots' own sensors replace the simulated sensor models
+        from coopgrasp.sensors.measured import MeasuredForce
+
+        for i, ch in enumerate(channels):
+            ch.sensor = MeasuredForce(backend.read(i))
     for i, ch in enumerate(channels):
         ch.sensor.reset()
         ch.controller.reset()
@@ -176,7 +209,9 @@ def _build(exp: Any, registries: Registries) -> Runtime:
     # what a saturated sensor chain reads: the ADC's full scale, else the element's range
     ranges = [
         float(getattr(e.sensor, "full_scale_n", None) or getattr(e.sensor, "range_n", np.inf))
-        for e in exp.robots.values()
+        if simulated
+        else backend.sensor_range_n(i)
+        for i, e in enumerate(exp.robots.values())
     ]
     supervisor = Supervisor(
         [
@@ -205,7 +240,7 @@ def _build(exp: Any, registries: Registries) -> Runtime:
         backend=backend,
         channels=channels,
         events=events,
-        clock=SimClock(exp.rate_hz),
+        clock=SimClock(exp.rate_hz) if simulated else WallClock(exp.rate_hz),
         history=History(
             exp.n_ticks,
             names,
@@ -219,7 +254,7 @@ def _build(exp: Any, registries: Registries) -> Runtime:
         grasp_axis=grasp_axis,
         grasp_width_m=width,
         attachments=attachments,
-        simulated=getattr(backend, "simulated", True),
+        simulated=simulated,
     )
 
 

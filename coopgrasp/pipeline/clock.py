@@ -8,8 +8,15 @@ import time
 class SimClock:
     """Simulation time: advances one period per tick and never sleeps (deterministic)."""
 
+    wall = False  # ticks are not tied to real time
+    consecutive_overruns = 0  # a simulation is never late
+
     def __init__(self, rate_hz: float) -> None:
         self.period_ns = int(round(1e9 / rate_hz))
+        self.tick = 0
+
+    def start(self) -> None:
+        """The loop begins now (tick 0)."""
         self.tick = 0
 
     @property
@@ -25,10 +32,20 @@ class SimClock:
 class WallClock(SimClock):
     """Real time with absolute deadlines: tick k is due at start + k * period, never drifting."""
 
+    wall = True
+
     def __init__(self, rate_hz: float) -> None:
         super().__init__(rate_hz)
         self.start_ns = time.perf_counter_ns()
+        self.overruns = 0  # ticks whose work ran past the next deadline
+        self.consecutive_overruns = 0  # ... in a row, up to now
+
+    def start(self) -> None:
+        """Tick 0 is due now; every later deadline is counted from here."""
+        super().start()
+        self.start_ns = time.perf_counter_ns()
         self.overruns = 0
+        self.consecutive_overruns = 0
 
     def wait_next(self) -> None:
         """Sleep until the next absolute deadline; count an overrun when already past it."""
@@ -37,5 +54,7 @@ class WallClock(SimClock):
         remaining = deadline - time.perf_counter_ns()
         if remaining < 0:
             self.overruns += 1
+            self.consecutive_overruns += 1
         else:
+            self.consecutive_overruns = 0
             time.sleep(remaining / 1e9)

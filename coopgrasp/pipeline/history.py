@@ -1,8 +1,66 @@
-"""Preallocated per-tick sample buffers: the loop writes rows, nothing else happens per tick."""
+"""Preallocated per-tick sample buffers: the loop writes rows, nothing else happens per tick.
+
+The arrays live in one block of memory, laid out by `History.layout`: by default a private
+one, or a shared file mapping (`History.shared`) that the recorder's writer process maps too,
+so the loop hands samples to the writer without copying or pickling anything.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import mmap
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
 import numpy as np
+
+_ALIGN = 64  # every array starts on a cache line
+
+
+@dataclass(frozen=True)
+class HistoryShape:
+    """Everything that fixes the layout of a History (what a writer process needs to map it)."""
+
+    n_ticks: int
+    robot_names: tuple[str, ...]
+    joints: tuple[int, ...]  # measured joints per robot
+    targets: tuple[int, ...]  # motion-target joints per robot
+
+
+def _fields(s: HistoryShape) -> list[tuple[str, tuple[int, ...], type]]:
+    t, n = s.n_ticks, len(s.robot_names)
+    f64, i64 = np.float64, np.int64
+    fields: list[tuple[str, tuple[int, ...], type]] = [
+        ("t_ns", (t,), i64),
+        ("x", (t, n, 3), f64),
+        ("x_d", (t, n, 3), f64),
+        ("x_c", (t, n, 3), f64),
+        ("x_r", (t, n), f64),
+        ("force", (t, n), f64),
+        ("force_true", (t, n), f64),
+        ("force_ref", (t, n), f64),
+        ("error", (t, n), f64),
+        ("object", (t, 3), f64),
+        ("separation", (t,), f64),
+        ("wall_ns", (t,), i64),
+        ("busy_ns", (t,), i64),
+    ]
+    for i, j in enumerate(s.joints):
+        fields += [(f"q.{i}", (t, j), f64), (f"dq.{i}", (t, j), f64), (f"tau.{i}", (t, j), f64)]
+    for i, j in enumerate(s.targets):
+        fields.append((f"q_d.{i}", (t, j), f64))
+    return fields
+
+
+def _offsets(s: HistoryShape) -> tuple[list[tuple[str, tuple[int, ...], type, int]], int]:
+    out, offset = [], 0
+    for name, shape, dtype in _fields(s):
+        out.append((name, shape, dtype, offset))
+        size = int(np.prod(shape)) * np.dtype(dtype).itemsize
+        offset += -(-size // _ALIGN) * _ALIGN
+    return out, max(offset, _ALIGN)
 
 
 class History:
@@ -14,29 +72,77 @@ class History:
         robot_names: list[str],
         joints: list[int] | None = None,
         targets: list[int] | None = None,
+        buffer: memoryview | mmap.mmap | None = None,
     ) -> None:
         n = len(robot_names)
-        joints = joints or [0] * n
-        targets = targets or [0] * n
+        self.shape = HistoryShape(
+            n_ticks, tuple(robot_names), tuple(joints or [0] * n), tuple(targets or [0] * n)
+        )
         self.robot_names = robot_names
         self.capacity = n_ticks
         self.count = 0  # rows written so far
-        self.t_ns = np.zeros(n_ticks, np.int64)
-        self.x = np.zeros((n_ticks, n, 3))  # end-effector position X (world, m)
-        self.x_d = np.zeros((n_ticks, n, 3))  # desired X_d
-        self.x_c = np.zeros((n_ticks, n, 3))  # commanded X_c
-        self.x_r = np.zeros((n_ticks, n))  # admittance offset X_r along the approach (m)
-        self.force = np.zeros((n_ticks, n))  # measured force F (N)
-        self.force_true = np.zeros((n_ticks, n))  # true force (N)
-        self.force_ref = np.zeros((n_ticks, n))  # F_r (N)
-        self.error = np.zeros((n_ticks, n))  # E = F_r - F (N)
-        self.object = np.zeros((n_ticks, 3))  # true object centre (world, m)
-        self.separation = np.zeros(n_ticks)  # H: fingertip distance along the grasp axis (m)
+        layout, size = _offsets(self.shape)
+        self.nbytes = size
+        self._buffer = buffer if buffer is not None else bytearray(size)  # zeros
+        self.shared_path: Path | None = None  # the mapped file, for a writer process
+        arrays = {
+            name: np.ndarray(shape, dtype, buffer=self._buffer, offset=offset)
+            for name, shape, dtype, offset in layout
+        }
+        self.t_ns = arrays["t_ns"]  # tick time stamps (ns)
+        self.x = arrays["x"]  # end-effector position X (world, m)
+        self.x_d = arrays["x_d"]  # desired X_d
+        self.x_c = arrays["x_c"]  # commanded X_c
+        self.x_r = arrays["x_r"]  # admittance offset X_r along the approach (m)
+        self.force = arrays["force"]  # measured force F (N)
+        self.force_true = arrays["force_true"]  # true force (N)
+        self.force_ref = arrays["force_ref"]  # F_r (N)
+        self.error = arrays["error"]  # E = F_r - F (N)
+        self.object = arrays["object"]  # true object centre (world, m)
+        self.separation = arrays["separation"]  # H: fingertip distance along the grasp axis (m)
+        # loop timing, wall clock (ns since the loop's start): when each tick began, and how
+        # long its work took
+        self.wall_ns = arrays["wall_ns"]
+        self.busy_ns = arrays["busy_ns"]
         # per robot (joint counts differ): measured q, dq, tau and the motion's target q_d
-        self.q = [np.zeros((n_ticks, j)) for j in joints]  # rad
-        self.dq = [np.zeros((n_ticks, j)) for j in joints]  # rad/s
-        self.tau = [np.zeros((n_ticks, j)) for j in joints]  # N*m
-        self.q_d = [np.zeros((n_ticks, j)) for j in targets]  # rad
+        self.q = [arrays[f"q.{i}"] for i in range(n)]  # rad
+        self.dq = [arrays[f"dq.{i}"] for i in range(n)]  # rad/s
+        self.tau = [arrays[f"tau.{i}"] for i in range(n)]  # N*m
+        self.q_d = [arrays[f"q_d.{i}"] for i in range(n)]  # rad
+
+    @classmethod
+    def shared(cls, shape: HistoryShape, directory: str | None = None) -> History:
+        """An empty History in a file mapping that another process can map (`attach`)."""
+        size = _offsets(shape)[1]
+        base = directory or ("/dev/shm" if os.path.isdir("/dev/shm") else None)
+        fd, name = tempfile.mkstemp(prefix="coopgrasp-history-", dir=base)
+        try:
+            os.ftruncate(fd, size)
+            buf = mmap.mmap(fd, size)
+        finally:
+            os.close(fd)
+        h = cls(
+            shape.n_ticks, list(shape.robot_names), list(shape.joints), list(shape.targets), buf
+        )
+        h.shared_path = Path(name)
+        return h
+
+    @classmethod
+    def attach(cls, shape: HistoryShape, path: Path) -> History:
+        """Map a shared History made by `shared` in another process."""
+        size = _offsets(shape)[1]
+        with open(path, "r+b") as f:
+            buf = mmap.mmap(f.fileno(), size)
+        return cls(
+            shape.n_ticks, list(shape.robot_names), list(shape.joints), list(shape.targets), buf
+        )
+
+    def release(self) -> None:
+        """Remove the shared file's name (the mappings stay valid); safe to call twice."""
+        if self.shared_path is not None:
+            with contextlib.suppress(FileNotFoundError):
+                self.shared_path.unlink()
+            self.shared_path = None
 
     @property
     def t_s(self) -> np.ndarray:

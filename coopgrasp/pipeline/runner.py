@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+import gc
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -11,7 +14,13 @@ import numpy as np
 
 from coopgrasp.pipeline.build import Runtime
 from coopgrasp.pipeline.events import EventRecord
+from coopgrasp.pipeline.history import History
+from coopgrasp.recording.process import ProcessRecorder
 from coopgrasp.recording.recorder import Recorder, RecorderError, RobotLog
+
+#: GIL switch interval during wall-clock runs (s): how long another thread may keep the loop
+#: waiting past a deadline.
+WALL_SWITCH_INTERVAL_S = 0.0002
 
 #: progress(ticks_done, ticks_total) is called about every `progress_period_s` of wall time.
 ProgressFn = Callable[[int, int], None]
@@ -38,23 +47,33 @@ class RunResult:
     sim_s: float = 0.0  # simulated duration
 
 
-def open_recorder(runtime: Runtime, path: Path) -> Recorder:
-    """The log writer for one runtime."""
+def open_recorder(runtime: Runtime, path: Path) -> Recorder | ProcessRecorder:
+    """The log writer for one runtime (a writer process moves the History to shared memory)."""
     exp = runtime.experiment
     rec = exp.recording
     robots = [
         RobotLog(
             name=name,
             joint_names=list(entry.spec.actuated_joints) if entry.spec is not None else [],
-            kinematics=kin,
+            spec=entry.spec,
             base_position_m=entry.base.position_m,
             base_rpy_rad=entry.base.rpy_rad,
         )
-        for (name, entry), kin in zip(exp.robots.items(), runtime.kinematics, strict=True)
+        for name, entry in exp.robots.items()
     ]
-    return Recorder(
+    options: dict = {}
+    kind: type[Recorder] | type[ProcessRecorder] = Recorder
+    if rec.writer == "process":
+        try:
+            runtime.history = History.shared(runtime.history.shape)
+            kind = ProcessRecorder
+            options["wait_ready"] = runtime.clock.wall
+        except OSError:  # no room for the shared buffers (a file-size limit): use a thread
+            pass
+    return kind(
         path,
         runtime.history,
+        **options,
         experiment_name=exp.name,
         resolved_yaml=runtime.resolved_yaml,
         seed=exp.seed,
@@ -67,6 +86,7 @@ def open_recorder(runtime: Runtime, path: Path) -> Recorder:
         tf_rate_hz=rec.tf_rate_hz,
         attachments=runtime.attachments,
         simulated=runtime.simulated,
+        wall_clock=runtime.clock.wall,
     )
 
 
@@ -82,6 +102,11 @@ def run(
     backend = runtime.backend
     channels = runtime.channels
     clock = runtime.clock
+    try:
+        recorder = open_recorder(runtime, log_path) if log_path is not None else None
+    except BaseException:
+        backend.close()
+        raise
     h = runtime.history
     dt = exp.dt_s
     n_ticks = h.capacity
@@ -91,7 +116,6 @@ def run(
     xc = np.zeros((n, 3))
     axis = runtime.grasp_axis
     two = n >= 2
-    recorder = open_recorder(runtime, log_path) if log_path is not None else None
     flush_ticks = max(1, int(round(exp.recording.flush_period_s * exp.rate_hz)))
     result = RunResult(status="completed", ticks=0, wall_s=0.0, log_path=log_path)
     sup = runtime.supervisor
@@ -101,15 +125,33 @@ def run(
     positions = [backend.read(i).ee_position_m for i in range(n)]  # live views, for the latch
     offsets = np.zeros(n)
     logged = 0  # events already passed to the recorder
+    link_events = getattr(backend, "events", None)  # a hardware backend's link reports
+    perf_ns = time.perf_counter_ns
     start = time.perf_counter()
     next_progress = start
+    switch = sys.getswitchinterval()
+    if clock.wall:
+        # another thread (the progress bar's) must not hold the GIL for CPython's default 5 ms
+        # when the loop wakes for a deadline
+        sys.setswitchinterval(WALL_SWITCH_INTERVAL_S)
+        # everything built so far is permanent: no collection pass walks it mid-run
+        gc.collect()
+        gc.freeze()
+    clock.start()
+    start_ns = perf_ns()
     try:
         for k in range(n_ticks):
+            tick_ns = perf_ns()
+            h.wall_ns[k] = tick_ns - start_ns
             t_ns = clock.now_ns
             t = t_ns * 1e-9
             for i, ch in enumerate(channels):
                 r = backend.read(i)
+                if r.fault:  # a hardware link failed: stop, naming the port
+                    sup.link(i, t, r.fault_code, r.fault, positions)
                 f, age = faults[i].apply(t, ch.sensor.read(t, r.force_true_n))
+                if r.age_s > age:
+                    age = r.age_s
                 forces[i] = f
                 ch.trajectory.position(t, xd[i])
                 xd[i] += target_offsets[i]
@@ -145,6 +187,12 @@ def run(
                     result.events.append(record)
                     if recorder is not None:
                         recorder.event(record)
+            if link_events:
+                for record in link_events:
+                    result.events.append(record)
+                    if recorder is not None:
+                        recorder.event(record)
+                link_events.clear()
             if len(sup.events) > logged:
                 for record in sup.events[logged:]:
                     result.events.append(record)
@@ -158,12 +206,15 @@ def run(
             backend.step()
             if recorder is not None and (k + 1) % flush_ticks == 0:
                 recorder.flush(k + 1)
-            clock.wait_next()
-            if progress is not None:
+            if progress is not None:  # in this tick's slack, before its deadline
                 now = time.perf_counter()
                 if now >= next_progress:
                     progress(k + 1, n_ticks)
                     next_progress = now + progress_period_s
+            h.busy_ns[k] = perf_ns() - tick_ns
+            clock.wait_next()
+            if clock.consecutive_overruns:
+                sup.overruns(t, clock.consecutive_overruns, positions)
         if sup.stopped and result.status == "completed":  # latched, and the run ended first
             result.status = "safe_stop"
             result.error = sup.stop_reason
@@ -182,11 +233,21 @@ def run(
         result.error = f"{type(exc).__name__}: {exc}"
         result.exception = exc
     finally:
+        sys.setswitchinterval(switch)
         result.ticks = h.count
         result.sim_s = h.count * dt
         result.wall_s = time.perf_counter() - start
         try:
             if recorder is not None:
+                for name, link in zip(
+                    runtime.history.robot_names,
+                    getattr(backend, "link_stats", list)(),
+                    strict=False,
+                ):
+                    stats = {"robot": name, **{k: str(v) for k, v in link.items()}}
+                    stats["message"] = f"{link['port']}: link counters at the end of the run"
+                    with contextlib.suppress(RecorderError):
+                        recorder.event(EventRecord(h.count * dt, "link.stats", 0, stats))
                 recorder.close(h.count)
         except RecorderError as exc:
             if result.status == "completed":

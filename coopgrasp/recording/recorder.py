@@ -35,6 +35,7 @@ GRASP = "coopgrasp_msgs/GraspState"
 DIAGNOSTICS = "diagnostic_msgs/DiagnosticArray"
 JOINT_STATE = "sensor_msgs/JointState"
 TF = "tf2_msgs/TFMessage"
+LOOP_TIMING = "coopgrasp_msgs/LoopTiming"
 STRING = "std_msgs/String"
 WORLD = {"header": {"frame_id": "world"}}
 
@@ -49,7 +50,7 @@ class RobotLog:
 
     name: str  # robot name (topic and frame prefix)
     joint_names: list[str]  # actuated joints, in q order
-    kinematics: Any  # Kinematics (None: a point end effector, no tf)
+    spec: Any  # the robot's RobotSpec (None: a point end effector, no tf)
     base_position_m: tuple[float, float, float]
     base_rpy_rad: tuple[float, float, float]
 
@@ -105,13 +106,15 @@ class _RobotTf:
         import pinocchio as pin
 
         from coopgrasp.robots.kinematics import Kinematics
+        from coopgrasp.robots.model import load_robot_model
 
         self.pin = pin
         self.robot = robot
-        # its own Kinematics (own Pinocchio Data and warm start): this runs in the writer
-        # thread while the control loop solves IK with the robot's
-        kin = robot.kinematics
-        self.kin = Kinematics(kin.robot, robot.base_position_m, robot.base_rpy_rad)
+        # its own model and Kinematics: this runs in the writer (a thread or a process) while
+        # the control loop solves IK with the robot's
+        self.kin = Kinematics(
+            load_robot_model(robot.spec), robot.base_position_m, robot.base_rpy_rad
+        )
         self.description, joints = prefixed_urdf(urdf_text, robot.name)
         model = self.kin.model
         self.frame = {f.name: i for i, f in enumerate(model.frames) if f.type == pin.FrameType.BODY}
@@ -178,8 +181,12 @@ def _transform(parent: str, child: str, t: Any, q: Any) -> dict:
     }
 
 
-class Recorder:
-    """Writes one run's log (DESIGN.md section 4, docs/log-format.md)."""
+class LogCore:
+    """Writes one run's log (DESIGN.md section 4, docs/log-format.md) from a History.
+
+    Not thread-aware: `Recorder` runs it in a writer thread, `ProcessRecorder`
+    (recording/process.py) in a writer process.
+    """
 
     def __init__(
         self,
@@ -198,8 +205,11 @@ class Recorder:
         tf_rate_hz: float,
         attachments: dict[str, bytes] | None = None,
         simulated: bool = True,
+        wall_clock: bool = False,
     ) -> None:
         self.history = history
+        self.rate_hz = rate_hz
+        self.wall_clock = wall_clock
         self.writer = LogWriter(path, chunk_size=chunk_size, compression=compression)
         self.path = self.writer.path
         self.done = 0
@@ -244,12 +254,20 @@ class Recorder:
                 self._joint_stream(f"/{name}/joint_command", names, {"position": history.q_d[i]})
             nq = history.q[i].shape[1]
             urdf = attachments.get(f"{name}.urdf")
-            if robot.kinematics is not None and urdf is not None and nq:
+            if robot.spec is not None and urdf is not None and nq:
                 self.tfs.append((i, _RobotTf(robot, urdf.decode())))
         self.streams.append((w.channel("/object/pose", POSE), FixedLayout(POSE, WORLD), self._pose))
         if grasp_width_m is not None:
             self.streams.append(
                 (w.channel("/grasp", GRASP), FixedLayout(GRASP, WORLD), self._grasp)
+            )
+        if wall_clock:
+            self.streams.append(
+                (
+                    w.channel("/loop/timing", LOOP_TIMING),
+                    FixedLayout(LOOP_TIMING, WORLD),
+                    self._timing,
+                )
             )
         w.channel("/events", DIAGNOSTICS)
         tf_proto = [e for _, rtf in self.tfs for e in rtf.prototype()]
@@ -281,12 +299,6 @@ class Recorder:
             static.extend(rtf.static())
         w.channel("/tf_static", TF)
         w.write("/tf_static", {"transforms": static}, 0)
-        # bounded: a simulation faster than the disk waits for the writer instead of queueing
-        # an ever longer backlog (and a long wait at the end)
-        self._jobs: queue.Queue = queue.Queue(maxsize=64)
-        self._error: BaseException | None = None
-        self._thread = threading.Thread(target=self._work, name="coopgrasp-recorder", daemon=True)
-        self._thread.start()
 
     # --- columns of each topic (rows: a slice of the history) ------------------------------
 
@@ -335,33 +347,26 @@ class Recorder:
         cols["pose.orientation.w"] = 1.0
         return cols
 
+    def _timing(self, rows: slice) -> dict[str, Any]:
+        h = self.history
+        wall = h.wall_ns[rows].astype(np.float64)
+        start = rows.start
+        previous = h.wall_ns[start - 1] if start > 0 else wall[0] - 1e9 / self.rate_hz
+        period = np.diff(wall, prepend=previous)
+        deadline = np.arange(start, rows.stop) * (1e9 / self.rate_hz)
+        return {
+            "period_s": period * 1e-9,
+            "lateness_s": (wall - deadline) * 1e-9,
+            "busy_s": h.busy_ns[rows] * 1e-9,
+        }
+
     def _grasp(self, rows: slice) -> dict[str, Any]:
         return {"separation_m": self.history.separation[rows], "width_m": self.width}
 
-    # --- the writer thread -----------------------------------------------------------------
+    # --- writing ------------------------------------------------------------------------------
 
-    def _work(self) -> None:
-        while True:
-            job, arg = self._jobs.get()
-            try:
-                if self._error is None:
-                    if job == "flush":
-                        self._write_rows(arg)
-                    elif job == "event":
-                        self._write_event(arg)
-                if job == "stop":
-                    return
-            except BaseException as exc:  # kept and re-raised in the loop's thread
-                self._error = exc
-            finally:
-                self._jobs.task_done()
-
-    def _check(self) -> None:
-        if self._error is not None:
-            err = self._error
-            raise RecorderError(f"cannot write the log {self.path}: {err}") from err
-
-    def _write_rows(self, upto: int) -> None:
+    def write_rows(self, upto: int) -> None:
+        """Encode and write rows [done, upto) of the History, then flush the file."""
         n = upto - self.done
         if n <= 0:
             return
@@ -405,7 +410,8 @@ class Recorder:
             cols.update(_stamps(f"transforms.{e}.header.", t_ns))
         return self.tf_layout.encode(cols, len(ticks))
 
-    def _write_event(self, record: EventRecord) -> None:
+    def write_event(self, record: EventRecord) -> None:
+        """Write one event to /events."""
         t_ns = int(round(record.t_s * 1e9))
         self.writer.write(
             "/events",
@@ -423,6 +429,57 @@ class Recorder:
             },
             t_ns,
         )
+
+    def finish(self) -> None:
+        """Loop statistics (wall-clock runs), footer and summary: the file is finalised."""
+        if self.wall_clock:
+            from coopgrasp.analysis.timing import loop_timing
+
+            h = self.history
+            stats = loop_timing(h.wall_ns[: self.done], h.busy_ns[: self.done], self.rate_hz)
+            if stats is not None:
+                data = {k: f"{v:.6g}" for k, v in stats.as_dict().items()}
+                self.writer.metadata("coopgrasp.loop_timing", data)
+        self.writer.finish()
+
+    def abandon(self) -> None:
+        """Close the file as it is (after a write error): recoverable, not finalised."""
+        self.writer.abandon()
+
+
+class Recorder:
+    """The log written by a thread of this process: the loop calls flush, event and close."""
+
+    def __init__(self, path: Path, history: History, **options: Any) -> None:
+        self.core = LogCore(path, history, **options)
+        self.path = self.core.path
+        # bounded: a simulation faster than the disk waits for the writer instead of queueing
+        # an ever longer backlog (and a long wait at the end)
+        self._jobs: queue.Queue = queue.Queue(maxsize=64)
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._work, name="coopgrasp-recorder", daemon=True)
+        self._thread.start()
+
+    def _work(self) -> None:
+        while True:
+            job, arg = self._jobs.get()
+            try:
+                if self._error is None:
+                    if job == "flush":
+                        self.core.write_rows(arg)
+                    elif job == "event":
+                        self.core.write_event(arg)
+                if job == "stop":
+                    return
+            except BaseException as exc:  # kept and re-raised in the loop's thread
+                self._error = exc
+            finally:
+                self._jobs.task_done()
+
+    def _check(self) -> None:
+        if self._error is not None:
+            err = self._error
+            raise RecorderError(f"cannot write the log {self.path}: {err}") from err
 
     # --- called from the control loop --------------------------------------------------------
 
@@ -443,8 +500,8 @@ class Recorder:
         self._thread.join()
         try:
             if self._error is None:
-                self.writer.finish()
+                self.core.finish()
             else:
-                self.writer.abandon()
+                self.core.abandon()
         finally:
             self._check()

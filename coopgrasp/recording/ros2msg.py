@@ -54,6 +54,13 @@ DEFINITIONS: dict[str, str] = {
         "geometry_msgs/Point commanded   # X_c = X_d + X_r * approach\n"
         "geometry_msgs/Point actual      # X, the fingertip position\n"
     ),
+    "coopgrasp_msgs/LoopTiming": (
+        "# One tick of a wall-clock loop (hardware): how it kept its deadline\n"
+        "std_msgs/Header header\n"
+        "float64 period_s         # from the previous tick's start to this one's\n"
+        "float64 lateness_s       # this tick's start after its deadline\n"
+        "float64 busy_s           # the work of this tick (sense, control, actuate, record)\n"
+    ),
     "coopgrasp_msgs/GraspState": (
         "# Finger separation H against the object width W\n"
         "std_msgs/Header header\n"

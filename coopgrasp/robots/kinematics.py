@@ -82,6 +82,9 @@ class Kinematics:
         self._rot_idx = np.array(self.rot_rows, dtype=int)
         self._jac_rows = np.array(self.pos_rows + [3 + r for r in self.rot_rows], dtype=int)
         self.closure_rows = sum(len(c.axes) for c in robot.closures)
+        self._closure_axes = [
+            (c.frame_a, c.frame_b, np.array(c.axes, dtype=int)) for c in robot.closures
+        ]
         self._err = np.zeros(self.n_task + self.closure_rows)  # IK buffers, reused every solve
         self._jac = np.zeros((self.n_task + self.closure_rows, robot.model.nv))
         self.act = robot.actuated
@@ -111,11 +114,16 @@ class Kinematics:
         pin.updateFramePlacements(self.model, self.data)
 
     def _closure_error(self) -> np.ndarray:
-        out = []
-        for c in self.robot.closures:
-            d = self.data.oMf[c.frame_a].translation - self.data.oMf[c.frame_b].translation
-            out.extend(d[list(c.axes)])
-        return np.asarray(out, float)
+        oMf = self.data.oMf
+        if len(self._closure_axes) == 1:  # the common case, without list building
+            ((fa, fb, axes),) = self._closure_axes
+            return (oMf[fa].translation - oMf[fb].translation)[axes]
+        return np.concatenate(
+            [
+                (oMf[fa].translation - oMf[fb].translation)[axes]
+                for fa, fb, axes in self._closure_axes
+            ]
+        )
 
     def _closure_jacobian(self) -> np.ndarray:
         pin = self._pin
@@ -130,10 +138,14 @@ class Kinematics:
         """Solve the closure for the passive joints, actuated fixed (Newton): (q, residual)."""
         q = q.copy()
         for _ in range(self.max_iter):
-            self._update(q, True)
+            # placements first: a warm start is usually closed already, and the joint
+            # Jacobians cost more than the check
+            self._update(q, False)
             err = self._closure_error()
-            if np.linalg.norm(err) < self.tol:
-                break
+            norm = math.sqrt(float(err @ err))
+            if norm < self.tol:
+                return q, norm
+            self._pin.computeJointJacobians(self.model, self.data, q)
             jp = self._closure_jacobian()[:, self.pas]
             if jp.shape[0] == jp.shape[1]:
                 dq = np.linalg.solve(jp, -err)
@@ -142,9 +154,9 @@ class Kinematics:
             q[self.pas] = np.clip(
                 q[self.pas] + dq, self.robot.lower[self.pas], self.robot.upper[self.pas]
             )
-        else:
-            self._update(q, False)
-        return q, float(np.linalg.norm(self._closure_error()))
+        self._update(q, False)
+        err = self._closure_error()
+        return q, math.sqrt(float(err @ err))
 
     def _task_error(self, target_p: np.ndarray, target_R: np.ndarray | None) -> np.ndarray:
         oMf = self.data.oMf[self.robot.ee_frame]
@@ -179,7 +191,8 @@ class Kinematics:
         """World position (m) and rotation of a frame (default: the end effector)."""
         q, _ = self.full_q(q_act)
         self.q = q
-        self._update(q, False)
+        if not self.closure_rows:  # the closure solve leaves the placements at q already
+            self._update(q, False)
         fid = self.robot.ee_frame if frame is None else self.model.getFrameId(frame)
         oMf = self.data.oMf[fid]
         return self.base_p + self.base_R @ oMf.translation, self.base_R @ oMf.rotation

@@ -97,3 +97,21 @@ def test_no_force_sequence_gives_a_non_finite_or_out_of_limit_command(seq, start
     bad = [f for f, _ in seq if not (math.isfinite(f) and f <= LIM.max_force_n and f < 0.95 * 10.0)]
     if bad:
         assert sup.stopped
+
+
+def test_overruns_stop_at_the_limit_and_a_link_fault_at_once() -> None:
+    lim = SafetyConfig(max_consecutive_overruns=5)
+    x0 = np.zeros(3)
+    sup = Supervisor([("a", lim, np.array([1.0, 0, 0]), 10.0, x0, None)])
+    for n in range(1, 5):
+        sup.overruns(0.01 * n, n, [x0])
+    assert not sup.stopped
+    sup.overruns(0.05, 5, [x0])
+    assert sup.stopped and sup.stopped_at == 0.05
+    assert "missed 5 deadlines in a row" in sup.stop_reason
+    assert sup.events[-1].values["code"] == "loop.overruns"
+
+    sup = Supervisor([("b", lim, np.array([1.0, 0, 0]), 10.0, x0, None)])
+    sup.link(0, 1.25, "link.disconnected", "/dev/ttyX: the device is gone", [x0])
+    assert sup.stopped and sup.stop_reason == "b: /dev/ttyX: the device is gone"
+    assert sup.events[-1].values["message"] == "b: /dev/ttyX: the device is gone"

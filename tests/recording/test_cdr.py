@@ -57,6 +57,7 @@ def _nest(flat: dict[str, object], proto: dict) -> dict:
         ("geometry_msgs/WrenchStamped", {"header": {"frame_id": "serial/sensor"}}),
         ("geometry_msgs/PoseStamped", {"header": {"frame_id": "w"}}),
         ("coopgrasp_msgs/GraspState", {"header": {"frame_id": "world!"}}),
+        ("coopgrasp_msgs/LoopTiming", {"header": {"frame_id": "world"}}),
         ("sensor_msgs/JointState", JOINTS),
         ("sensor_msgs/JointState", COMMAND),
         ("tf2_msgs/TFMessage", TF_PROTO),

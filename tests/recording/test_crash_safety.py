@@ -38,12 +38,42 @@ def _wait_for_data(log, minimum: int = 200_000) -> None:
     raise AssertionError("the run wrote nothing")
 
 
-def test_sigkill_leaves_every_flushed_record_recoverable(tmp_path) -> None:
+def _per_tick_counts(info) -> dict[str, int]:
+    return {
+        t: c
+        for t, (_, c) in info.topics.items()
+        if t.endswith(("controller_state", "/force", "/object/pose", "/grasp"))
+    }
+
+
+def test_sigkill_of_the_loop_leaves_a_finalized_log(tmp_path) -> None:
+    """The writer process outlives the loop's process and finishes the file with what was
+    flushed to it."""
     log = tmp_path / "killed.mcap"
     proc = _start(log)
     _wait_for_data(log)
     proc.kill()
     proc.wait(timeout=30)
+    deadline = time.monotonic() + 60
+    while not log_info(log).finalized:
+        assert time.monotonic() < deadline, "the writer did not finish the file"
+        time.sleep(0.1)
+    info = log_info(log)
+    counts = _per_tick_counts(info)
+    assert len(set(counts.values())) == 1, counts  # whole flush batches only
+    assert min(counts.values()) >= 250
+    assert "experiment.yaml" in info.attachments
+    assert read_log(log).count == min(counts.values())
+
+
+def test_sigkill_of_everything_leaves_every_flushed_record_recoverable(tmp_path) -> None:
+    """Loop and writer killed at once (the process group): nothing finalises the file."""
+    log = tmp_path / "killed.mcap"
+    proc = _start(log, start_new_session=True)
+    _wait_for_data(log)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=30)
+    time.sleep(0.2)  # the writer, killed too, is gone
     info = log_info(log)
     assert not info.finalized
     with pytest.warns(UnfinalizedLogWarning):
@@ -52,11 +82,7 @@ def test_sigkill_leaves_every_flushed_record_recoverable(tmp_path) -> None:
     out = tmp_path / "recovered.mcap"
     rec = recover(log, out)
     assert rec.finalized
-    counts = {
-        t: c
-        for t, (_, c) in rec.topics.items()
-        if t.endswith(("controller_state", "/force", "/object/pose", "/grasp"))
-    }
+    counts = _per_tick_counts(rec)
     # every per-tick topic holds the same ticks, but for the one a full chunk may have split
     assert max(counts.values()) - min(counts.values()) <= 1, counts
     n = min(counts.values())
@@ -95,3 +121,18 @@ def test_a_full_disk_stops_the_run_cleanly_and_leaves_a_recoverable_file(tmp_pat
     assert os.path.getsize(log) <= 300_000
     rec = recover(log, tmp_path / "rescued.mcap")
     assert rec.messages > 0
+
+
+def test_a_device_without_space_stops_the_run_cleanly(tmp_path) -> None:
+    """/dev/full refuses every write with ENOSPC: the writer process reports it, the run
+    safe-stops with the event and a message, and nothing hangs."""
+    proc = subprocess.Popen(
+        [*CLI, "run", IDEAL, "--out", "/dev/full", "-q", "--duration", "60"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1, err
+    assert "cannot write the log /dev/full" in err and "No space left" in err, err
+    assert "recorder.io_error" in err and "Traceback" not in err

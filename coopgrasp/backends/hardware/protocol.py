@@ -9,6 +9,7 @@ garbage, rejects (and counts) frames with a bad CRC, and reports sequence gaps.
 
 from __future__ import annotations
 
+import binascii
 import struct
 from dataclasses import dataclass, field
 from enum import IntEnum
@@ -41,13 +42,8 @@ class Status(IntEnum):
 
 
 def crc16(data: bytes, crc: int = 0xFFFF) -> int:
-    """CRC-16/CCITT-FALSE (check value of b'123456789' is 0x29B1)."""
-    for byte in data:
-        crc ^= byte << 8
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1021) if crc & 0x8000 else (crc << 1)
-            crc &= 0xFFFF
-    return crc
+    """CRC-16/CCITT-FALSE (check value of b'123456789' is 0x29B1); binascii's C loop."""
+    return binascii.crc_hqx(data, crc)
 
 
 def encode(frame_type: int, seq: int, payload: bytes = b"") -> bytes:

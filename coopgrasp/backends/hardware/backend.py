@@ -1,0 +1,211 @@
+"""The hardware backend: the Backend protocol over one driver per robot, on the wall clock.
+
+Each tick the loop's first `read` takes in what the devices sent, waiting at most
+`reply_wait_fraction` of a period for a fresh state (a device that answers every command
+answers within a wire round trip); `step` sends the torques. The end-effector position is
+forward kinematics of the measured joints. Nothing here knows the true force: the force is the
+robot's own sensor, calibrated by its driver.
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import time
+
+import numpy as np
+
+from coopgrasp.backends.base import BackendSetup, BuildError, RobotReading
+from coopgrasp.backends.hardware.driver import Driver, DriverContext
+from coopgrasp.config.components import HardwareBackendConfig
+from coopgrasp.control.motion import JOINT_TORQUE
+from coopgrasp.pipeline.events import EventRecord
+
+
+class HardwareBackend:
+    """Real robots (or `coopgrasp emulate`) behind their drivers."""
+
+    command_kind = JOINT_TORQUE
+    supports: frozenset[str] = frozenset()  # nothing acts on a real object from here
+    simulated = False
+
+    def __init__(self, config: HardwareBackendConfig, setup: BackendSetup) -> None:
+        self.config = config
+        self.dt_s = setup.dt_s
+        self.connected = setup.connect
+        self.wait_s = config.reply_wait_fraction * setup.dt_s
+        self.drivers: list[Driver] = []
+        self.readings: list[RobotReading] = []
+        self.kinematics = []
+        self.tips: list[tuple[float, np.ndarray]] = []
+        self.torque: list[np.ndarray] = []
+        self.events: list[EventRecord] = []  # link reports, drained by the loop
+        self._reported: list[int] = []
+        self.names: list[str] = []
+        self._next_report = 0.0
+        self._due = False
+        self._t_s = 0.0
+        self.waited_ns = 0
+        try:
+            for r in setup.robots:
+                self._add(r, setup)
+        except BaseException:
+            self.close()
+            raise
+
+    def _add(self, r, setup: BackendSetup) -> None:
+        kin = r.kinematics
+        if kin is None:
+            raise BuildError(
+                (*r.path, "spec"), "the hardware backend needs a robot spec (spec: robot.yaml)"
+            )
+        if r.entry.driver is None:
+            raise BuildError(
+                (*r.path, "driver"),
+                "the hardware backend needs a driver for every robot, e.g. "
+                "driver: {type: serial, port: /dev/ttyACM0}",
+            )
+        m = kin.robot
+        ctx = DriverContext(
+            robot=r.name,
+            path=(*r.path, "driver"),
+            n_joints=kin.n_actuated,
+            home_rad=kin.home_q[kin.act].copy(),
+            effort_nm=m.effort[m.actuated].copy(),
+            dt_s=setup.dt_s,
+        )
+        driver = setup.registries.driver.create(r.entry.driver, ctx)
+        self.drivers.append(driver)  # before open: close() releases it if open fails
+        if setup.connect:
+            driver.open()
+        n = kin.n_actuated
+        self.readings.append(RobotReading.empty(n))
+        self.kinematics.append(kin)
+        self.tips.append((m.spec.tip_radius_m, np.asarray(r.entry.approach_axis, float)))
+        self.torque.append(np.zeros(n))
+        self._reported.append(0)
+        self.names.append(r.name)
+
+    # --- the Backend protocol ----------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Wait for every device's first state (the robots stay where they are)."""
+        for d in self.drivers if self.connected else ():
+            if not d.wait_state(max(1.0, 20 * self.dt_s)) and not d.fault:
+                d.fault = f"{d.port}: the device sends no state after the handshake"
+                d.fault_code = "link.silent"
+        for t in self.torque:
+            t[:] = 0.0
+        self._refresh(time.perf_counter_ns())
+
+    def _take_in(self) -> None:
+        """Read what arrived; wait a little for devices that have not answered yet."""
+        now = time.perf_counter_ns()
+        pending = [d for d in self.drivers if not d.poll() and not d.fault]
+        deadline = now + int(self.wait_s * 1e9)
+        while pending:
+            remaining = (deadline - time.perf_counter_ns()) * 1e-9
+            if remaining <= 0:
+                break
+            select.select([d.fileno() for d in pending], [], [], remaining)
+            pending = [d for d in pending if not d.poll() and not d.fault]
+        done = time.perf_counter_ns()
+        self.waited_ns = done - now  # time this tick spent waiting for the devices
+        self._refresh(done)
+
+    def _refresh(self, now_ns: int) -> None:
+        for d, rd, kin, (radius, approach), tau in zip(
+            self.drivers, self.readings, self.kinematics, self.tips, self.torque, strict=True
+        ):
+            rd.q_rad[:] = d.q_rad
+            rd.dq_rad_s[:] = d.dq_rad_s
+            rd.tau_nm[:] = tau
+            rd.ee_position_m[:] = kin.fk(d.q_rad)
+            rd.ee_position_m += radius * approach
+            rd.force_n = d.force_n
+            age = (now_ns - d.received_ns) * 1e-9 if d.received_ns else math.inf
+            # a frame from within the last period is fresh; the supervisor HOLDs on older ones
+            rd.age_s = 0.0 if age <= 1.5 * self.dt_s else age
+            if d.fault:
+                rd.fault, rd.fault_code = d.fault, d.fault_code
+            elif age > self.config.link_timeout_s:
+                rd.fault_code = "link.stale"
+                rd.fault = (
+                    f"{d.port}: no state from the device for {age * 1e3:.0f} ms "
+                    f"(link_timeout_s {self.config.link_timeout_s:g})"
+                )
+
+    def read(self, index: int) -> RobotReading:
+        """The reading of robot `index` (the first read of a tick takes in the devices' data)."""
+        if self._due:
+            self._due = False
+            self._take_in()
+        return self.readings[index]
+
+    def command(self, index: int, cmd: np.ndarray) -> None:
+        """Actuated joint torques (N*m) for the next step."""
+        self.torque[index][:] = cmd
+
+    def step(self) -> None:
+        """Send every robot its torques; the next tick's first read takes in the answers."""
+        for d, tau in zip(self.drivers, self.torque, strict=True):
+            tau[:] = d.command(tau)
+        self._due = True
+        self._t_s += self.dt_s
+        if self._t_s >= self._next_report:
+            self._next_report = self._t_s + self.config.link_report_period_s
+            self._report()
+
+    def _report(self) -> None:
+        """One warning event per robot whose link errors grew since the last report."""
+        for i, d in enumerate(self.drivers):
+            errors = d.stats.errors
+            if errors > self._reported[i]:
+                self._reported[i] = errors
+                self.events.append(
+                    EventRecord(
+                        self._t_s,
+                        "link.errors",
+                        1,
+                        {
+                            "robot": self.names[i],
+                            "port": d.port,
+                            "message": f"{d.port}: frames dropped (CRC {d.stats.crc_errors}, "
+                            f"rejected {d.stats.rejected}, missing {d.stats.sequence_gaps})",
+                            **{k: str(v) for k, v in d.stats.as_dict().items()},
+                        },
+                    )
+                )
+
+    def sensor_range_n(self, index: int) -> float:
+        """The force the robot's ADC full scale stands for (N)."""
+        return self.drivers[index].scaling.force_range_n
+
+    def link_stats(self) -> list[dict[str, int | str]]:
+        """Per robot: port and link counters."""
+        return [{"port": d.port, **d.stats.as_dict()} for d in self.drivers]
+
+    def object_position(self) -> np.ndarray:
+        """Unknown on hardware: NaN."""
+        return np.full(3, math.nan)
+
+    def add_object_force(self, force_n: np.ndarray) -> None:
+        """Not available on hardware (events that need it are refused at build time)."""
+        raise NotImplementedError
+
+    def withdraw_support(self) -> None:
+        """Not available on hardware."""
+        raise NotImplementedError
+
+    def set_object_stiffness(self, stiffness_n_per_m: float) -> None:
+        """Not available on hardware."""
+        raise NotImplementedError
+
+    def displace_object(self, offset_m: np.ndarray) -> None:
+        """Not available on hardware."""
+        raise NotImplementedError
+
+    def close(self) -> None:
+        """Motors off, ports closed; safe to call twice."""
+        for d in self.drivers:
+            d.close()

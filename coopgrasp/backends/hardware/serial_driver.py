@@ -1,0 +1,230 @@
+"""The `serial` driver: one robot's board over the coopgrasp serial protocol (pyserial).
+
+Every frame is checked before it is used: CRC and length (by the decoder), joint count, ADC
+range, device time running forward. A rejected frame is counted and dropped, never used. A
+port that fails (unplugged, closed by the device) sets `fault`, which the backend turns into a
+SAFE_STOP naming the port.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from coopgrasp.backends.base import BuildError
+from coopgrasp.backends.hardware import convert
+from coopgrasp.backends.hardware import protocol as proto
+from coopgrasp.backends.hardware.driver import DriverContext, LinkStats
+from coopgrasp.config.components import SerialDriverConfig
+
+
+class SerialDriver:
+    """Host side of one serial link (see docs/hardware-protocol.md)."""
+
+    def __init__(self, config: SerialDriverConfig, ctx: DriverContext) -> None:
+        self.config = config
+        self.port = config.port
+        self.path = ctx.path
+        self.n = ctx.n_joints
+        self.scaling = convert.scaling(config, ctx.home_rad, ctx.effort_nm, ctx.path)
+        self.q_rad = np.array(ctx.home_rad, float)
+        self.dq_rad_s = np.zeros(self.n)
+        self.force_n = math.nan
+        self.status = 0
+        self.received_ns = 0  # host time (perf_counter_ns) of the last good STATE
+        self.fault = ""  # set once the link has failed: the message, naming the port
+        self.fault_code = ""
+        self.stats = LinkStats()
+        self.low_latency = False
+        self.ack: proto.HelloAck | None = None
+        self._decoder = proto.FrameDecoder()
+        self._seq = 0
+        self._enabled = False
+        self._last_time_us: int | None = None
+        self._velocity_tau_s = 1.0 / (2.0 * math.pi * config.velocity_cutoff_hz)
+        self._serial: Any = None
+
+    # --- link ------------------------------------------------------------------------------
+
+    def open(self) -> None:
+        """Open the port and shake hands; BuildError (located at the port) if that fails."""
+        import serial
+
+        where = (*self.path, "port")
+        try:
+            self._serial = serial.Serial(
+                self.port, self.config.baud, timeout=0, write_timeout=0.1, exclusive=True
+            )
+        except (serial.SerialException, OSError, ValueError) as exc:
+            hint = ""
+            if not Path(self.port).exists():
+                hint = (
+                    " (no such device: is the board plugged in? `coopgrasp emulate "
+                    "EXPERIMENT.yaml` puts an emulated one there)"
+                )
+            reason = getattr(exc, "strerror", None) or str(exc)
+            raise BuildError(where, f"cannot open {self.port}: {reason}{hint}") from None
+        if self.config.low_latency:
+            # FTDI/USB adapters buffer up to 16 ms by default; a pty or CDC port has no such
+            # setting, which is fine.
+            try:
+                self._serial.set_low_latency_mode(True)
+                self.low_latency = True
+            except (OSError, AttributeError, ValueError):
+                self.low_latency = False
+        self._serial.reset_input_buffer()
+        self._send(proto.FrameType.HELLO, proto.Hello(proto.PROTOCOL_VERSION, self.n).pack())
+        deadline = time.monotonic() + self.config.handshake_timeout_s
+        while self.ack is None:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                self.close()
+                raise BuildError(
+                    where,
+                    f"{self.port}: no answer to HELLO within {self.config.handshake_timeout_s:g} s "
+                    "(is the board powered, running coopgrasp firmware, at this baud rate?)",
+                )
+            self._wait(min(remaining, 0.05))
+            for frame in self._frames():
+                if frame.type == proto.FrameType.HELLO_ACK:
+                    self.ack = proto.HelloAck.unpack(frame.payload)
+        try:
+            proto.check_handshake(self.ack, self.n, self.port)
+        except ConnectionError as exc:
+            self.close()
+            raise BuildError(where, str(exc)) from None
+
+    def fileno(self) -> int:
+        """The port's file descriptor, for select()."""
+        return self._serial.fileno()
+
+    def _wait(self, timeout_s: float) -> None:
+        import select
+
+        select.select([self._serial.fileno()], [], [], max(0.0, timeout_s))
+
+    def _frames(self) -> list[proto.Frame]:
+        """Whatever complete frames arrived (non-blocking); a failed port sets `fault`."""
+        if self.fault:
+            return []
+        try:
+            data = self._serial.read(4096)
+        except Exception as exc:  # SerialException, OSError: the device is gone
+            self._fail("link.disconnected", f"{self.port}: the device is gone ({exc})")
+            return []
+        if not data:
+            return []
+        self.stats.bytes_in += len(data)
+        frames = self._decoder.feed(data)
+        d = self._decoder
+        self.stats.crc_errors = d.crc_errors
+        self.stats.sequence_gaps = d.sequence_gaps
+        self.stats.garbage_bytes = d.garbage_bytes
+        return frames
+
+    def _send(self, frame_type: int, payload: bytes = b"") -> None:
+        if self.fault or self._serial is None:
+            return
+        try:
+            self._serial.write(proto.encode(frame_type, self._seq, payload))
+        except Exception as exc:
+            self._fail("link.disconnected", f"{self.port}: cannot write to the device ({exc})")
+        self._seq = (self._seq + 1) & 0xFFFF
+
+    def _fail(self, code: str, message: str) -> None:
+        if not self.fault:
+            self.fault, self.fault_code = message, code
+
+    # --- state in ----------------------------------------------------------------------------
+
+    def poll(self) -> bool:
+        """Take in what arrived; True if a new, valid STATE was among it."""
+        fresh = False
+        for frame in self._frames():
+            if frame.type == proto.FrameType.STATE:
+                fresh = self._take_state(frame.payload) or fresh
+            elif frame.type == proto.FrameType.FAULT:
+                self.stats.device_faults += 1
+                text = frame.payload.decode("ascii", "replace") or "unspecified"
+                self._fail("link.device_fault", f"{self.port}: the device reports a fault: {text}")
+        return fresh
+
+    def _take_state(self, payload: bytes) -> bool:
+        try:
+            state = proto.State.unpack(payload)
+        except (ValueError, IndexError):
+            self.stats.rejected += 1
+            return False
+        s = self.scaling
+        if len(state.counts) != self.n or state.adc > s.adc_max:
+            self.stats.rejected += 1  # a well-formed frame with impossible content
+            return False
+        if self._last_time_us is not None:
+            dt_us = (state.time_us - self._last_time_us) & 0xFFFFFFFF
+            if dt_us == 0 or dt_us >= 0x80000000:  # repeated or running backwards
+                self.stats.rejected += 1
+                return False
+            dt = dt_us * 1e-6
+            q = convert.counts_to_rad(s, state.counts)
+            raw = (q - self.q_rad) / dt
+            # first-order low-pass of the encoder differences (exact discretisation)
+            blend = 1.0 - math.exp(-dt / self._velocity_tau_s)
+            self.dq_rad_s += blend * (raw - self.dq_rad_s)
+            self.q_rad[:] = q
+        else:
+            self.q_rad[:] = convert.counts_to_rad(s, state.counts)
+        self._last_time_us = state.time_us
+        self.status = state.status
+        self.force_n = (
+            math.nan
+            if state.status & proto.Status.ADC_FAULT
+            else convert.adc_to_force(s, state.adc)
+        )
+        if self._enabled and state.status & proto.Status.WATCHDOG:
+            self._fail(
+                "link.device_watchdog",
+                f"{self.port}: the device's watchdog turned the motors off (commands too late)",
+            )
+        self.received_ns = time.perf_counter_ns()
+        self.stats.states += 1
+        return True
+
+    def wait_state(self, timeout_s: float) -> bool:
+        """Block until a STATE arrives or timeout_s passes; True if one did."""
+        deadline = time.monotonic() + timeout_s
+        while not self.fault:
+            if self.poll():
+                return True
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return False
+            self._wait(min(remaining, 0.01))
+        return False
+
+    # --- commands out ----------------------------------------------------------------------
+
+    def command(self, tau_nm: np.ndarray) -> np.ndarray:
+        """Send joint torques (N*m); returns what the device was asked for (quantised)."""
+        if not self._enabled:
+            self._send(proto.FrameType.ENABLE)
+            self._enabled = True
+        values = convert.torque_to_command(self.scaling, tau_nm)
+        self._send(proto.FrameType.COMMAND, proto.Command(True, tuple(values)).pack())
+        self.stats.commands += 1
+        return convert.command_to_torque(self.scaling, values)
+
+    def close(self) -> None:
+        """Motors off and the port closed; safe to call twice."""
+        if self._serial is None:
+            return
+        if self._enabled:
+            self._send(proto.FrameType.DISABLE)
+            self._enabled = False
+        with contextlib.suppress(Exception):  # a port that is gone closes as well as it can
+            self._serial.close()
+        self._serial = None

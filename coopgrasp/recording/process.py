@@ -1,0 +1,200 @@
+"""The log written by a separate process: the control loop never waits for its GIL.
+
+The loop's History lives in a shared file mapping (`History.shared`); the writer process maps
+it and gets only "rows up to k are written" and the events through a pipe. Encoding, /tf
+forward kinematics, compression and file I/O all run there, on the other core. If the loop's
+process dies (even by SIGKILL), the pipe closes and the writer finalises the file with every
+row that had been flushed to it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import socket
+import subprocess
+import sys
+from multiprocessing.connection import Connection
+from pathlib import Path
+from typing import Any
+
+from coopgrasp.pipeline.events import EventRecord
+from coopgrasp.pipeline.history import History
+from coopgrasp.recording.recorder import RecorderError
+
+#: How long close() waits for the writer to finish the file (s); it has only the last flush
+#: period's rows left to write.
+CLOSE_TIMEOUT_S = 120.0
+#: The writer's scheduling niceness relative to the loop's process.
+WRITER_NICE = 10
+
+
+def _writer_main(conn: Any) -> None:
+    """The writer process: map the History, then write what the loop reports as flushed."""
+    try:
+        _, (path, shape, shared, options) = conn.recv()
+    except (EOFError, OSError):
+        return
+    # Ctrl-C reaches the whole process group: the loop stops and tells us; we finish the file
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    # the control loop comes first when the cores are busy; the writer only has to keep up
+    # on average (its backlog is bounded by the pipe)
+    with contextlib.suppress(OSError):
+        os.nice(WRITER_NICE)
+    from coopgrasp.recording.recorder import LogCore
+
+    history = History.attach(shape, Path(shared))
+    try:
+        core = LogCore(path, history, **options)
+    except BaseException as exc:  # noqa: BLE001 - reported to the loop, which stops
+        conn.send(("error", str(exc)))
+        return
+    conn.send(("ready", None))
+    upto = 0
+    failed = False
+    while True:
+        try:
+            job, arg = conn.recv()
+        except (EOFError, OSError):  # the loop's process is gone: keep what it flushed
+            job, arg = "orphaned", upto
+        try:
+            if failed:
+                if job in ("stop", "orphaned"):
+                    return
+                continue
+            if job == "flush":
+                core.write_rows(arg)
+                upto = arg
+            elif job == "event":
+                core.write_event(arg)
+            elif job in ("stop", "orphaned"):
+                core.write_rows(arg)
+                core.finish()
+                if job == "stop":
+                    conn.send(("done", None))
+                return
+        except BaseException as exc:  # noqa: BLE001 - a full disk, say: report, keep the file
+            failed = True
+            with contextlib.suppress(Exception):
+                core.abandon()
+            with contextlib.suppress(Exception):
+                conn.send(("error", str(exc)))
+            if job in ("stop", "orphaned"):
+                return
+
+
+class ProcessRecorder:
+    """The loop's handle on a writer process (same calls as `Recorder`)."""
+
+    def __init__(
+        self, path: Path, history: History, wait_ready: bool = False, **options: Any
+    ) -> None:
+        """Start the writer; with `wait_ready`, return only once it has opened the log (a
+        wall-clock loop must not share its first ticks with the writer's start-up)."""
+        if history.shared_path is None:
+            raise ValueError("ProcessRecorder needs a History made by History.shared")
+        self.path = Path(path)
+        self.history = history
+        # fail here, in the loop's process, on a path the writer could not create either
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.path.open("wb").close()
+        except OSError as exc:
+            raise RecorderError(f"cannot write the log {self.path}: {exc}") from exc
+        # A fresh interpreter running this module (not multiprocessing's spawn, which would
+        # re-run the caller's __main__, and not fork, which would copy the loop's threads),
+        # talking over a socket pair.
+        ours, theirs = socket.socketpair()
+        self._proc = subprocess.Popen(
+            [sys.executable, "-m", "coopgrasp.recording.process", str(theirs.fileno())],
+            pass_fds=(theirs.fileno(),),
+            stdin=subprocess.DEVNULL,
+        )
+        theirs.close()
+        self._conn = Connection(ours.detach())
+        self._error: str | None = None
+        self._closed = False
+        self._send(("open", (self.path, history.shape, str(history.shared_path), options)))
+        if wait_ready:
+            self._wait_ready()
+
+    def _wait_ready(self) -> None:
+        if not self._conn.poll(CLOSE_TIMEOUT_S):
+            raise RecorderError(f"cannot write the log {self.path}: the writer did not start")
+        kind, arg = self._conn.recv()
+        if kind == "error":
+            self._error = arg
+            self._check()
+
+    def _poll(self) -> None:
+        while self._conn.poll():
+            kind, arg = self._conn.recv()
+            if kind == "error" and self._error is None:
+                self._error = arg
+
+    def _check(self) -> None:
+        try:
+            self._poll()
+        except (EOFError, OSError):
+            if self._error is None:
+                self._error = "the writer process ended unexpectedly"
+        if self._error is not None:
+            raise RecorderError(f"cannot write the log {self.path}: {self._error}")
+
+    def _send(self, message: tuple[str, Any]) -> None:
+        try:
+            self._conn.send(message)
+        except (BrokenPipeError, OSError) as exc:
+            self._check()
+            raise RecorderError(f"cannot write the log {self.path}: the writer is gone") from exc
+
+    # --- called from the control loop --------------------------------------------------------
+
+    def flush(self, upto: int) -> None:
+        """Tell the writer that rows [.., upto) are complete."""
+        self._check()
+        self._send(("flush", upto))
+
+    def event(self, record: EventRecord) -> None:
+        """Send one event for /events."""
+        self._check()
+        self._send(("event", record))
+
+    def close(self, upto: int) -> None:
+        """Write what is left, finalise the file, end the writer process."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            with contextlib.suppress(RecorderError):
+                self._send(("stop", upto))
+            finished = False
+            while not finished:
+                if not self._conn.poll(CLOSE_TIMEOUT_S):
+                    self._error = self._error or "the writer did not finish in time"
+                    self._proc.kill()
+                    break
+                try:
+                    kind, arg = self._conn.recv()
+                except (EOFError, OSError):
+                    self._error = self._error or "the writer process ended unexpectedly"
+                    break
+                if kind == "error":
+                    self._error = self._error or arg
+                    finished = True
+                finished = finished or kind == "done"
+            try:
+                self._proc.wait(timeout=CLOSE_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                self._proc.kill()
+        finally:
+            self._conn.close()
+            self.history.release()
+        if self._error is not None:
+            raise RecorderError(f"cannot write the log {self.path}: {self._error}")
+
+
+if __name__ == "__main__":
+    _writer_main(Connection(int(sys.argv[1])))

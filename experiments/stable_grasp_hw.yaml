@@ -1,0 +1,74 @@
+# Paper section 6.2 on real robots (or on `coopgrasp emulate`, which puts two boards that speak
+# docs/hardware-protocol.md on ptys linked at the ports below, with pybullet behind them):
+#
+#   coopgrasp emulate experiments/stable_grasp_hw.yaml &      # or one process per robot:
+#   coopgrasp run experiments/stable_grasp_hw.yaml            #   emulate ... --robot parallel
+#
+# The same experiment as stable_grasp.yaml but for `backend:` and each robot's `driver:`. With
+# your own boards, set each `port:` to its device (e.g. /dev/ttyACM0) and the encoder and force
+# calibration to yours. Nothing on this side can withdraw the support or push the block: you do
+# (there are no events). The loop runs at 500 Hz on the wall clock: one wire round trip plus
+# the host's IK of both robots (~0.5 ms here) does not fit in 1 ms on a 2-core machine; a
+# faster host makes rate_hz: 1000 possible (see docs/hardware.md).
+name: stable_grasp_hw
+description: Stable grasp on the hardware backend (paper section 6.2)
+duration_s: 40.0
+rate_hz: 500
+seed: 7
+backend:
+  type: hardware
+  emulator: {type: pybullet, time_step_s: 0.001}  # what `coopgrasp emulate` simulates
+object:
+  shape: {type: box, size_m: [0.05, 0.06, 0.06]}   # W = 0.05 m along the grasp axis (x)
+  mass_kg: 0.03
+  friction: 0.5
+  stiffness_n_per_m: 800          # true K_o, unknown to the controllers
+  damping_n_s_per_m: 0.5
+  position_m: [0.003, 0.25, 0.10]        # true pose ...
+  nominal_position_m: [0.0, 0.25, 0.10]  # ... and what the planner believes
+robots:
+  parallel:
+    spec: ../robots/five_bar/robot.yaml
+    base: {position_m: [-0.24179, 0.25, 0.094], rpy_rad: [0, 0, -1.5707963267948966]}
+    approach_axis: [1, 0, 0]
+    sensor: {type: flexiforce_a201, range_n: 100.0, full_scale_n: 10.0, cutoff_hz: 30.0, adc_bits: 10}
+    controller: {type: optimal_admittance, force_ref_n: 1.0, gamma: 0.00022, alpha: 0.1, stiffness: 1.0}
+    driver:
+      type: serial
+      port: /tmp/coopgrasp/parallel.tty   # coopgrasp emulate links its pty here
+      baud: 1000000
+      counts_per_rev: 4000                # 1000 ppr optical encoders, quadrature
+      gear_ratio: [19, 19]
+      force_calibration: {adc_counts: [0, 1023], force_n: [0.0, 10.0]}
+    motion: {type: joint_pid, kp: [100.0, 100.0], kd: [0.3, 0.3], ki: [100.0, 100.0]}
+    trajectory:
+      type: waypoints
+      points:
+        - {t_s: 0.0, at: start}                      # home, near the object
+        - {t_s: 3.0, position_m: [-0.021, 0.25, 0.10]}   # pinch: separation 42 mm < W
+  serial:
+    spec: ../robots/planar_3r/robot.yaml
+    base: {position_m: [0.30311, 0.27152, 0.10], rpy_rad: [0, 0, 3.141592653589793]}
+    approach_axis: [-1, 0, 0]
+    sensor: {type: flexiforce_a201, range_n: 100.0, full_scale_n: 10.0, cutoff_hz: 30.0, adc_bits: 10}
+    controller: {type: optimal_admittance, force_ref_n: 1.0, gamma: 0.001, alpha: 0.1, stiffness: 1.0}
+    driver:
+      type: serial
+      port: /tmp/coopgrasp/serial.tty
+      baud: 1000000
+      counts_per_rev: 4000
+      gear_ratio: [19, 19, 19]
+      force_calibration: {adc_counts: [0, 1023], force_n: [0.0, 10.0]}
+    motion: {type: joint_pid, kp: [100.0, 60.0, 4.0], kd: [1.2, 0.4, 0.03], ki: [100.0, 60.0, 4.0]}
+    trajectory:
+      type: waypoints
+      points:
+        - {t_s: 0.0, at: start}
+        - {t_s: 3.0, position_m: [0.021, 0.25, 0.10]}
+events: []   # on hardware, the support and the push are yours
+safety:
+  max_force_n: 10.0
+  max_offset_m: 0.02
+  # 50 ms of late ticks in a row (as long as the force sensor may be stale): the emulators
+  # share this machine's two cores with the loop and its writer, real boards do not
+  max_consecutive_overruns: 25

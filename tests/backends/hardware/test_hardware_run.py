@@ -1,0 +1,120 @@
+"""stable_grasp on the hardware backend against two emulator processes on ptys, end to end."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+
+import pytest
+
+from coopgrasp.analysis.metrics import compute_metrics
+from coopgrasp.recording.reader import read_log
+from coopgrasp.recording.tools import log_info
+from tests.backends.hardware.conftest import CLI, HW, emulate, port_overrides
+from tests.conftest import ROOT
+
+pytestmark = pytest.mark.slow
+SIM = ROOT / "experiments" / "stable_grasp.yaml"
+DT = 1 / 500
+
+
+# The emulated boards are command-synchronous: a late host tick pauses their physics too, so
+# lateness cannot change what these tests check; the overrun stop (the machine's load, not
+# the code under test) is tested on its own in tests/pipeline/test_clock.py.
+NO_OVERRUN_STOP = ["--set", "safety.max_consecutive_overruns=1000000"]
+
+
+def _run(ports, log, *args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [*CLI, "run", str(HW), "--out", str(log), *port_overrides(ports), *NO_OVERRUN_STOP]
+        + list(args),
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+def _two_emulators(tmp_path, parallel_args=(), serial_args=()):
+    return (
+        emulate(tmp_path, ["parallel"], *parallel_args),
+        emulate(tmp_path, ["serial"], *serial_args),
+    )
+
+
+def test_stable_grasp_on_two_emulators_settles_like_the_simulated_run(tmp_path) -> None:
+    log = tmp_path / "hw.mcap"
+    a, b = _two_emulators(tmp_path)
+    with a as p, b as s:
+        out = _run({**p.ports, **s.ports}, log, "--duration", "16")
+    assert out.returncode == 0, out.stderr + out.stdout
+    # the simulated run of the same experiment: same rate, the object clamped as in the
+    # two emulators (each has only its own robot), no events
+    sim_log = tmp_path / "sim.mcap"
+    sim = subprocess.run(
+        [*CLI, "run", str(SIM), "--out", str(sim_log), "-q", "--duration", "16"]
+        + ["--set", "rate_hz=500", "--set", "events=[]", "--set", "backend.object_fixed=true"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert sim.returncode == 0, sim.stderr
+    hw, ref = read_log(log), read_log(sim_log)
+    m_hw = compute_metrics(hw, hw.events, hw.width_m)
+    m_ref = compute_metrics(ref, ref.events, ref.width_m)
+    for f_hw, f_ref in zip(m_hw.forces, m_ref.forces, strict=True):
+        assert f_hw.settling_time_s is not None, f_hw
+        assert abs(f_hw.steady_state_error_n) < 0.05 * f_hw.force_ref_n, f_hw
+        assert abs(f_hw.final_force_n - 1.0) < 0.05, f_hw
+        assert f_ref.settling_time_s is not None
+        # the same settling, within a second (quantised encoders and ADC, a real link)
+        assert f_hw.settling_time_s == pytest.approx(f_ref.settling_time_s, abs=1.0)
+    # the same topics, but for the true force (unknown on hardware) and the loop timing
+    hw_topics, ref_topics = set(log_info(log).topics), set(log_info(sim_log).topics)
+    expected = {t for t in ref_topics if not t.endswith("/force_true")} | {"/loop/timing"}
+    assert hw_topics == expected
+    info = log_info(log)
+    assert info.finalized
+    assert info.topics["/loop/timing"][1] == hw.count == 16 * 500
+    timing = hw.metadata["coopgrasp.loop_timing"]
+    assert float(timing["achieved_hz"]) == pytest.approx(500, rel=0.02)
+    assert float(timing["period_p50_ms"]) == pytest.approx(2.0, abs=0.05)
+    assert re.search(r"loop \d+\.\d Hz of 500 Hz", out.stdout + out.stderr)
+    links = [e for e in hw.events if e.name == "link.stats"]
+    assert {e.values["robot"] for e in links} == {"parallel", "serial"}
+    assert all(int(e.values["crc_errors"]) == 0 for e in links)
+
+
+def _stop_event(log):
+    data = read_log(log)
+    stops = [e for e in data.events if e.name == "safety.safe_stop"]
+    assert stops, [e.name for e in data.events]
+    return stops[0]
+
+
+def test_unplugging_a_robot_stops_safely_within_two_periods(tmp_path) -> None:
+    log = tmp_path / "unplugged.mcap"
+    a, b = _two_emulators(tmp_path, serial_args=("--fault", "disconnect@3"))
+    with a as p, b as s:
+        out = _run({**p.ports, **s.ports}, log, "--duration", "10", "-q")
+        s.read_until("disconnected", 5)
+    assert out.returncode == 1, out.stderr
+    port = str(s.ports["serial"])
+    assert port in out.stderr and "the device is gone" in out.stderr, out.stderr
+    assert "Traceback" not in out.stderr
+    assert log_info(log).finalized
+    stop = _stop_event(log)
+    assert stop.values["code"] == "link.disconnected" and stop.values["robot"] == "serial"
+    assert 3.0 - 1e-9 <= stop.t_s <= 3.0 + 2 * DT
+
+
+def test_a_stalled_device_trips_the_host_watchdog(tmp_path) -> None:
+    log = tmp_path / "stalled.mcap"
+    a, b = _two_emulators(tmp_path, parallel_args=("--fault", "stall@3+2"))
+    with a as p, b as s:
+        out = _run({**p.ports, **s.ports}, log, "--duration", "10", "-q")
+    assert out.returncode == 1, out.stderr
+    assert "no state from the device for" in out.stderr and str(p.ports["parallel"]) in out.stderr
+    stop = _stop_event(log)
+    assert stop.values["code"] == "link.stale" and stop.values["robot"] == "parallel"
+    assert 3.0 <= stop.t_s <= 3.0 + 0.02 + 2 * DT  # link_timeout_s 20 ms
+    assert log_info(log).finalized

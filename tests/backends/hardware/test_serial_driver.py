@@ -1,0 +1,149 @@
+"""The serial driver against `coopgrasp emulate` in its own process, over real ptys."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from coopgrasp.backends.base import BuildError
+from coopgrasp.backends.hardware.driver import DriverContext
+from coopgrasp.config.load import load_experiment
+from coopgrasp.pipeline.build import robot_kinematics
+from coopgrasp.registry import default_registries
+from tests.backends.hardware.conftest import HW, emulate
+
+
+def make_driver(robot: str, port: Path, n_joints: int | None = None, *overrides: str):
+    """The experiment's driver of `robot`, pointed at `port` (not opened)."""
+    reg = default_registries(plugins=False)
+    loaded = load_experiment(HW, reg, [f"robots.{robot}.driver.port={port}", *overrides])
+    entry = loaded.model.robots[robot]
+    kin = robot_kinematics(entry, ("robots", robot))
+    m = kin.robot
+    home = kin.home_q[kin.act].copy()
+    n = n_joints or kin.n_actuated
+    ctx = DriverContext(
+        robot, ("robots", robot, "driver"), n, home[:n], m.effort[m.actuated][:n], 0.002
+    )
+    return reg.driver.create(entry.driver, ctx), home
+
+
+def _command_for(driver, seconds: float, period_s: float = 0.002) -> None:
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        driver.poll()
+        driver.command(np.zeros(driver.n))
+        time.sleep(period_s)
+
+
+def test_handshake_then_states_at_home(tmp_path) -> None:
+    with emulate(tmp_path, ["serial"]) as emu:
+        driver, home = make_driver("serial", emu.ports["serial"])
+        driver.open()
+        try:
+            assert driver.ack.version == 1 and driver.ack.joints == 3
+            assert driver.ack.watchdog_ms == 50
+            assert driver.wait_state(2.0)
+            # the board counts from home: one encoder count of error at most
+            res = 2 * math.pi / (4000 * 19)
+            assert np.max(np.abs(driver.q_rad - home)) <= res
+            assert driver.force_n == pytest.approx(0.0, abs=0.02)
+            _command_for(driver, 0.3)
+            assert driver.stats.states > 100 and driver.stats.errors == 0
+            assert not driver.fault
+        finally:
+            driver.close()
+
+
+def test_a_different_protocol_version_is_refused_at_the_handshake(tmp_path) -> None:
+    with emulate(tmp_path, ["serial"], "--protocol-version", "2") as emu:
+        driver, _ = make_driver("serial", emu.ports["serial"])
+        with pytest.raises(BuildError) as err:
+            driver.open()
+    assert err.value.path == ("robots", "serial", "driver", "port")
+    assert "speaks protocol version 2" in err.value.message
+    assert str(emu.ports["serial"]) in err.value.message
+
+
+def test_a_different_joint_count_is_refused_at_the_handshake(tmp_path) -> None:
+    with emulate(tmp_path, ["serial"]) as emu:
+        driver, _ = make_driver(
+            "serial", emu.ports["serial"], 2, "robots.serial.driver.gear_ratio=[19, 19]"
+        )
+        with pytest.raises(BuildError, match="drives 3 joints, the robot spec has 2"):
+            driver.open()
+
+
+def test_a_missing_port_is_a_located_error(tmp_path) -> None:
+    driver, _ = make_driver("serial", tmp_path / "nothing.tty")
+    with pytest.raises(BuildError) as err:
+        driver.open()
+    assert "cannot open" in err.value.message and "nothing.tty" in err.value.message
+
+
+def test_corrupted_frames_are_counted_and_never_used(tmp_path) -> None:
+    with emulate(tmp_path, ["serial"], "--fault", "crc@0+100%30") as emu:
+        driver, home = make_driver("serial", emu.ports["serial"])
+        driver.open()
+        try:
+            used = []
+            end = time.monotonic() + 1.0
+            while time.monotonic() < end:
+                if driver.poll():
+                    used.append(driver.q_rad.copy())
+                driver.command(np.zeros(3))
+                time.sleep(0.002)
+            s = driver.stats
+            assert s.crc_errors > 50, s
+            assert s.states > 100, s
+            # a third of the frames is corrupt: were one used, q would jump (the flipped byte
+            # is in the time stamp or the counts)
+            q = np.array(used)
+            assert np.all(np.isfinite(q))
+            assert np.max(np.abs(q - home)) < 0.05
+            assert not driver.fault
+        finally:
+            driver.close()
+
+
+def test_the_device_watchdog_cuts_the_motors_when_commands_stop(tmp_path) -> None:
+    with emulate(tmp_path, ["serial"]) as emu:
+        driver, _ = make_driver("serial", emu.ports["serial"])
+        driver.open()
+        try:
+            _command_for(driver, 0.2)
+            assert not driver.fault
+            time.sleep(0.2)  # the host stalls past the device's 50 ms
+            driver.wait_state(0.2)
+            assert driver.fault_code == "link.device_watchdog"
+            assert str(emu.ports["serial"]) in driver.fault
+        finally:
+            driver.close()
+        emu.read_until("watchdog: no command for 50 ms", 5)
+
+
+def test_the_device_watchdog_turns_the_motors_off_when_the_host_dies(tmp_path) -> None:
+    with emulate(tmp_path, ["serial"]) as emu:
+        host = f"""
+import os, time, numpy as np
+from pathlib import Path
+from tests.backends.hardware.test_serial_driver import make_driver
+d, _ = make_driver("serial", Path({str(emu.ports["serial"])!r}))
+d.open()
+for _ in range(100):
+    d.poll(); d.command(np.full(3, 0.01)); time.sleep(0.002)
+print("commanded", flush=True)
+os._exit(0)  # dies: no DISABLE, no close
+"""
+        out = subprocess.run(
+            [sys.executable, "-c", host], capture_output=True, text=True, timeout=60
+        )
+        assert "commanded" in out.stdout, out.stderr
+        line = emu.read_until("watchdog:", 5)
+        assert "motors off" in line
