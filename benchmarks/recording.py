@@ -1,7 +1,9 @@
 """Recorder throughput (messages/s), its overhead on the loop, and seconds to replay a 60 s log.
 
-Uses the ideal backend (the cheapest loop, so the recorder's share is the largest) and a
-60 s pybullet stable_grasp log for the replay figure. Medians of several runs.
+Overhead: recorded (writer process, writer thread) and unrecorded runs alternated in one
+process, on pybullet stable_grasp and on the ideal backend (the cheapest loop, so the
+recorder's share is the largest); the loop's work per tick comes from its own timing columns.
+Replay: a 60 s pybullet stable_grasp log. Medians of several runs.
 
     python benchmarks/recording.py [repeats]
 """
@@ -24,27 +26,57 @@ from coopgrasp.replay.rerun import replay
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def _tick_us(runtime) -> float:
+    """Mean work per tick of the loop (us), from the run's own timing columns."""
+    h = runtime.history
+    return float(h.busy_ns[: h.count].mean()) / 1e3
+
+
+def overhead(registries, tmp: Path, experiment: str, seconds: float, repeats: int) -> None:
+    """Unrecorded, writer-process and writer-thread runs alternated in one process."""
+    loaded = {
+        mode: load_experiment(
+            ROOT / "experiments" / experiment,
+            registries,
+            [f"duration_s={seconds}", f"recording.writer={'process' if mode == 'none' else mode}"],
+        )
+        for mode in ("none", "process", "thread")
+    }
+    ticks: dict[str, list[float]] = {"none": [], "process": [], "thread": []}
+    walls: dict[str, list[float]] = {k: [] for k in ticks}
+    rates = []
+    for i in range(repeats):
+        for mode in ticks:
+            runtime = build(loaded[mode], registries)
+            log = None if mode == "none" else tmp / f"{experiment}-{mode}{i}.mcap"
+            res = run(runtime, log_path=log)
+            ticks[mode].append(_tick_us(runtime))
+            walls[mode].append(res.wall_s)
+            if mode == "process":
+                rates.append(log_info(log).messages / res.wall_s)
+    med = {k: statistics.median(v) for k, v in ticks.items()}
+    for mode in ("process", "thread"):
+        tick_ratio = statistics.median(
+            b / a for a, b in zip(ticks["none"], ticks[mode], strict=True)
+        )
+        wall_ratio = statistics.median(
+            b / a for a, b in zip(walls["none"], walls[mode], strict=True)
+        )
+        print(
+            f"{experiment} {seconds:g} s, writer {mode}: loop work {med['none']:.1f} -> "
+            f"{med[mode]:.1f} us/tick ({tick_ratio - 1:+.0%}); whole run incl. finishing the "
+            f"log {wall_ratio - 1:+.0%}"
+        )
+    print(f"{experiment}: {statistics.median(rates):,.0f} messages/s written (writer process)")
+
+
 def main() -> None:
     repeats = int(sys.argv[1]) if len(sys.argv) > 1 else 3
     registries = default_registries(plugins=False)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        plain, logged, rates = [], [], []
-        for i in range(repeats):
-            loaded = load_experiment(
-                ROOT / "experiments/ideal_grasp.yaml", registries, ["duration_s=20"]
-            )
-            plain.append(run(build(loaded, registries)).wall_s)
-            log = tmp / f"ideal{i}.mcap"
-            res = run(build(loaded, registries), log_path=log)
-            logged.append(res.wall_s)
-            rates.append(log_info(log).messages / res.wall_s)
-        ratio = statistics.median(b / a for a, b in zip(plain, logged, strict=True))
-        print(
-            f"ideal_grasp 20 s: {statistics.median(plain):.2f} s unrecorded, "
-            f"{statistics.median(logged):.2f} s recorded -> recording costs {ratio - 1:+.0%} "
-            f"of the loop's time; {statistics.median(rates):,.0f} messages/s written"
-        )
+        overhead(registries, tmp, "stable_grasp.yaml", 10.0, repeats)
+        overhead(registries, tmp, "ideal_grasp.yaml", 20.0, repeats)
         loaded = load_experiment(
             ROOT / "experiments/stable_grasp.yaml", registries, ["duration_s=60"]
         )

@@ -27,6 +27,7 @@ import re
 import select
 import time
 import tty
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -102,8 +103,9 @@ class Device:
     gone: bool = False  # disconnected for good
     enabled_at_s: float | None = None  # device time of the first ENABLE (fault clock)
     last_command_ns: int = 0
-    pending: tuple[int, ...] | None = None  # the latest COMMAND's values ...
-    usable_ns: int = 0  # ... usable from here (its wire time has passed)
+    # COMMANDs not yet applied, oldest first, each with the time its wire time has passed:
+    # a command-synchronous device ticks once per command, however late it reads them
+    pending: deque[tuple[tuple[int, ...], int]] = field(default_factory=deque)
     torque: np.ndarray = field(default_factory=lambda: np.zeros(0))
     adc_held: int | None = None  # the stuck ADC value
     outbox: list[tuple[int, bytes]] = field(default_factory=list)  # (due ns, frame)
@@ -307,7 +309,8 @@ class Emulator:
         ft = frame.type
         arrived = now_ns + d.wire_ns(len(frame.payload) + 8)
         if ft == proto.FrameType.HELLO:
-            d.connected, d.enabled, d.tripped, d.pending = True, False, False, None
+            d.connected, d.enabled, d.tripped = True, False, False
+            d.pending.clear()
             self.log(f"{d.name}: HELLO from the host")
             ack = proto.HelloAck(d.version, d.torque.size, d.rate_hz, d.watchdog_ns // 1_000_000)
             d.send(proto.FrameType.HELLO_ACK, ack.pack(), arrived)
@@ -316,7 +319,8 @@ class Emulator:
             if d.enabled_at_s is None:
                 d.enabled_at_s = self.sim_t
         elif ft == proto.FrameType.DISABLE:
-            d.enabled, d.pending = False, None
+            d.enabled = False
+            d.pending.clear()
             d.torque[:] = 0.0
         elif ft == proto.FrameType.COMMAND:
             try:
@@ -328,12 +332,14 @@ class Emulator:
             d.last_command_ns = now_ns
             d.commands += 1
             if d.enabled and not d.tripped and cmd.enable:
-                d.pending, d.usable_ns = cmd.values, arrived
+                if self.free_run:  # the latest command wins at the next tick
+                    d.pending.clear()
+                d.pending.append((cmd.values, arrived))
 
     def _watchdog(self, d: Device, now_ns: int) -> None:
         if d.enabled and not d.tripped and now_ns - d.last_command_ns > d.watchdog_ns:
             d.tripped = True  # motors off until the host enables them again
-            d.pending = None
+            d.pending.clear()
             d.torque[:] = 0.0
             self.log(
                 f"{d.name}: watchdog: no command for {d.watchdog_ns // 1_000_000} ms "
@@ -372,23 +378,31 @@ class Emulator:
             d.outbox[-1] = (due, bytes(bad))
 
     def _step(self, now_ns: int) -> None:
-        """One tick of the physics with every device's current torques, then the states."""
-        for d in self.devices:
-            if d.pending is not None and d.usable_ns <= now_ns:
+        """Ticks of the physics with every device's newest torques, then the states.
+
+        Every command is one tick of device time. A device that fell behind (several commands
+        usable at once: the emulator did not get the CPU) catches up: it applies the newest
+        torques and advances one tick per command, then answers once, so its time stays the
+        host's and its answer stays fresh."""
+        usable = [sum(1 for _, due in d.pending if due <= now_ns) for d in self.devices]
+        ticks = max(1, min((u for u in usable if u), default=1))
+        for d, u in zip(self.devices, usable, strict=True):
+            for _ in range(min(u, ticks)):
+                values, _ = d.pending.popleft()
                 if d.enabled and not d.tripped:
-                    d.torque[:] = convert.command_to_torque(d.scaling, d.pending)
-                d.pending = None
+                    d.torque[:] = convert.command_to_torque(d.scaling, values)
             if not d.enabled or d.tripped or d.gone:
                 d.torque[:] = 0.0
             self.world.command(d.index, d.torque)
-        self.world.step()
-        self.steps += 1
-        self.sim_t = self.steps * self.dt_s
+        for _ in range(ticks):
+            self.world.step()
+            self.steps += 1
+            self.sim_t = self.steps * self.dt_s
+            for d in self.devices:
+                if d.fault("disconnect", self.sim_t) and not d.gone:
+                    d.close()
+                    self.log(f"{d.name}: disconnected at t = {self.sim_t:.3f} s (fault)")
         for d in self.devices:
-            if d.fault("disconnect", self.sim_t) and not d.gone:
-                d.close()
-                self.log(f"{d.name}: disconnected at t = {self.sim_t:.3f} s (fault)")
-                continue
             self._state(d, now_ns)
 
     def _due(self, now_ns: int) -> bool:
@@ -401,11 +415,11 @@ class Emulator:
         driven = [d for d in driven if not d.fault("stall", self.sim_t)]
         if not driven:
             return False
-        ready = [d.pending is not None and d.usable_ns <= now_ns for d in driven]
+        ready = [bool(d.pending) and d.pending[0][1] <= now_ns for d in driven]
         if all(ready):
             return True
         # one link late: do not hold the world for it longer than a period
-        waiting = [d.usable_ns for d in driven if d.pending is not None]
+        waiting = [d.pending[0][1] for d in driven if d.pending]
         return bool(waiting) and now_ns - min(waiting) > self.period_ns
 
     def _synced(self) -> bool:
@@ -452,8 +466,8 @@ class Emulator:
         for d in self.devices:
             if d.outbox:
                 wake = min(wake, min(due for due, _ in d.outbox))
-            if d.pending is not None:
-                wake = min(wake, d.usable_ns)
+            if d.pending:
+                wake = min(wake, d.pending[0][1])
         timeout = max(0.0, (wake - now_ns) * 1e-9)
         fds = [d.master for d in self.devices if not d.gone and d.master >= 0]
         if fds:

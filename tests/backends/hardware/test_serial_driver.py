@@ -147,3 +147,15 @@ os._exit(0)  # dies: no DISABLE, no close
         assert "commanded" in out.stdout, out.stderr
         line = emu.read_until("watchdog:", 5)
         assert "motors off" in line
+
+
+def test_lost_frames_show_as_sequence_gaps(tmp_path) -> None:
+    with emulate(tmp_path, ["serial"], "--fault", "drop@0+100%25") as emu:
+        driver, _ = make_driver("serial", emu.ports["serial"])
+        driver.open()
+        try:
+            _command_for(driver, 1.0)
+            s = driver.stats
+            assert s.sequence_gaps > 20 and s.crc_errors == 0 and s.states > 100, s
+        finally:
+            driver.close()
