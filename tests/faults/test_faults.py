@@ -242,3 +242,30 @@ def test_faults_in_pybullet(registries, event, extra, expect) -> None:
         assert expect in codes
     else:  # a slippery block: it slides out of the grasp; the controller does not chase it forever
         assert h.object[n - 1, 2] < h.object[0, 2] - 0.005
+
+
+@pytest.mark.slow
+def test_a_joint_driven_towards_its_limit_safe_stops_at_the_margin(registries, tmp_path) -> None:
+    """X_d pulled 12 cm towards the arm's base folds its elbow to -2.59 rad (IK-reachable: the
+    URDF limit is -2.9); with a 0.5 rad margin the supervisor stops it at -2.4."""
+    log = tmp_path / "joint.mcap"
+    overrides = [
+        "duration_s=8",
+        "events=[{type: target_offset, robot: serial, t_s: 4, offset_m: [0.12, 0, 0]}]",
+        # X_c may move 0.2 m/s (the jump of X_d is clamped), so the joints stay below their
+        # velocity limit on the way
+        "robots.serial.safety={joint_margin_rad: 0.5, max_step_m: 0.0002}",
+    ]
+    runtime, result = _run(registries, STABLE, overrides, log)
+    assert result.status == "safe_stop"
+    stop = next(e for e in result.events if e.name == "safety.safe_stop")
+    assert stop.values["robot"] == "serial" and stop.values["code"] == "joint.position[1]"
+    assert 4.0 < stop.t_s < 5.0
+    assert float(stop.values["value"]) <= -2.4
+    h = runtime.history
+    n = h.count
+    assert np.min(h.q[1][:n, 1]) > -2.9  # never at the URDF limit itself
+    assert np.max(h.force_true[:n]) <= MAX_FORCE
+    assert log_info(log).finalized
+    logged = [e for e in read_log(log).events if e.name == "safety.safe_stop"]
+    assert logged[0].values["code"] == "joint.position[1]"
