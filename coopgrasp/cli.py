@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
@@ -66,6 +66,24 @@ def _registries() -> Registries:
         raise typer.Exit(EXIT_CONFIG) from None
 
 
+def _wall_progress(exp: Any) -> Any:
+    """A one-line status for wall-clock runs, drawn once a second by the loop between ticks
+    (a rich progress bar costs milliseconds a draw, and its thread takes the GIL at random).
+    Nothing is drawn when stderr is not a terminal."""
+    if not sys.stderr.isatty():
+        return None
+
+    def progress(done: int, total: int) -> None:
+        sys.stderr.write(
+            f"\r{exp.name}: {done * exp.dt_s:7.1f} / {exp.duration_s:.1f} s on the wall clock"
+        )
+        if done >= total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+    return progress
+
+
 @app.command()
 def run(
     experiment: Annotated[Path, typer.Argument(help="Experiment YAML file.")],
@@ -109,10 +127,14 @@ def run(
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
     console = Console(stderr=True)
-    wall = runtime.clock.wall
+    wall = runtime.clock.wall  # real time: the loop must not share its ticks with a drawing
     _catch_signals()
     if quiet:
         result = run_loop(runtime, log_path=log_path)
+    elif wall:
+        result = run_loop(
+            runtime, log_path=log_path, progress=_wall_progress(exp), progress_period_s=1.0
+        )
     else:
         with Progress(
             TextColumn(f"[bold]{exp.name}[/]"),
@@ -122,9 +144,6 @@ def run(
             TimeRemainingColumn(),
             console=console,
             transient=True,
-            # a wall-clock loop draws the bar itself, between ticks: rich's refresh thread
-            # would take the GIL from it at random moments
-            auto_refresh=not wall,
         ) as bar:
             task = bar.add_task("run", total=exp.n_ticks, sim=0.0, total_s=exp.duration_s, rtf=0.0)
             import time
@@ -134,15 +153,8 @@ def run(
             def progress(done: int, total: int) -> None:
                 spent = max(time.perf_counter() - t0, 1e-9)
                 bar.update(task, completed=done, sim=done * exp.dt_s, rtf=done * exp.dt_s / spent)
-                if wall:
-                    bar.refresh()
 
-            result = run_loop(
-                runtime,
-                log_path=log_path,
-                progress=progress,
-                progress_period_s=0.5 if wall else 0.1,
-            )
+            result = run_loop(runtime, log_path=log_path, progress=progress)
     metrics = run_metrics(runtime, result)
     print_summary(console, runtime, result, metrics)
     if result.status == "completed" and metrics is not None:

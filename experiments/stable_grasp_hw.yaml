@@ -1,8 +1,12 @@
 # Paper section 6.2 on real robots (or on `coopgrasp emulate`, which puts two boards that speak
 # docs/hardware-protocol.md on ptys linked at the ports below, with pybullet behind them):
 #
-#   coopgrasp emulate experiments/stable_grasp_hw.yaml &      # or one process per robot:
-#   coopgrasp run experiments/stable_grasp_hw.yaml            #   emulate ... --robot parallel
+#   coopgrasp emulate experiments/stable_grasp_hw.yaml --robot parallel &   # one board each,
+#   coopgrasp emulate experiments/stable_grasp_hw.yaml --robot serial &     # like real ones
+#   coopgrasp run experiments/stable_grasp_hw.yaml
+#
+# (one `coopgrasp emulate` for both boards simulates one world, the block free on its support,
+# but answers later: on two cores expect late ticks, see docs/hardware.md)
 #
 # The same experiment as stable_grasp.yaml but for `backend:` and each robot's `driver:`. With
 # your own boards, set each `port:` to its device (e.g. /dev/ttyACM0) and the encoder and force
@@ -17,6 +21,10 @@ rate_hz: 500
 seed: 7
 backend:
   type: hardware
+  # (the defaults, spelled out) better a late tick than a PID on a stale state: the 3-DOF
+  # arm's third joint does not tolerate a few ticks of delay in a row
+  reply_wait_fraction: 5.0
+  link_timeout_s: 0.05   # as long as the force may be stale (sensor_timeout_s)
   emulator: {type: pybullet, time_step_s: 0.001}  # what `coopgrasp emulate` simulates
 object:
   shape: {type: box, size_m: [0.05, 0.06, 0.06]}   # W = 0.05 m along the grasp axis (x)
@@ -69,6 +77,8 @@ events: []   # on hardware, the support and the push are yours
 safety:
   max_force_n: 10.0
   max_offset_m: 0.02
-  # 50 ms of late ticks in a row (as long as the force sensor may be stale): the emulators
-  # share this machine's two cores with the loop and its writer, real boards do not
-  max_consecutive_overruns: 25
+  # 200 ms of late ticks in a row: emulated boards share this machine's two cores with the loop
+  # and its log writer, and their physics waits for late commands, so lateness cannot hurt the
+  # grasp there. On real boards, whose motors do not wait, use the default (10, or about the
+  # 50 ms the force sensor may be stale).
+  max_consecutive_overruns: 100

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from coopgrasp.analysis.metrics import RunMetrics, compute_metrics
@@ -34,7 +35,14 @@ def print_metrics(console: Any, metrics: RunMetrics) -> None:
         ("steady error", lambda m: _fmt(m.steady_state_error_n, "N", digits=4)),
         ("steady RMS", lambda m: _fmt(m.steady_state_rms_n, "N", digits=4)),
         ("peak force", lambda m: _fmt(m.peak_force_n, "N", digits=2)),
-        ("final force (true)", lambda m: f"{m.final_force_n:.3f} ({m.final_true_force_n:.3f}) N"),
+        (
+            "final force (true)",
+            lambda m: (
+                f"{m.final_force_n:.3f} ({m.final_true_force_n:.3f}) N"
+                if math.isfinite(m.final_true_force_n)
+                else f"{m.final_force_n:.3f} N"
+            ),
+        ),
         (
             "recovery after push",
             lambda m: ", ".join(_fmt(r, "s", digits=2) for r in m.recovery_s) or "-",

@@ -225,8 +225,9 @@ class HardwareBackendConfig(Config):
     """Real robots through their drivers (each robot's `driver:`), on the wall clock."""
 
     type: Literal["hardware"]  # backend kind
-    reply_wait_fraction: float = Field(0.8, ge=0, le=0.95)  # wait at most this x the period for
-    # the device's fresh state at the start of a tick (a late frame is used next tick)
+    reply_wait_fraction: float = Field(5.0, ge=0, le=20)  # wait at most this x the period for
+    # the device's fresh state at the start of a tick: the loop would rather be late (the
+    # overrun limit watches that) than run its PID on an old state
     link_timeout_s: float = Field(0.02, gt=0)  # no frame from a device for this long: SAFE_STOP
     link_report_period_s: float = Field(1.0, gt=0)  # link errors are logged at most this often
     emulator: PybulletBackendConfig = PybulletBackendConfig(type="pybullet")  # the physics

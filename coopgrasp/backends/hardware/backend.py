@@ -79,7 +79,9 @@ class HardwareBackend:
         if setup.connect:
             driver.open()
         n = kin.n_actuated
-        self.readings.append(RobotReading.empty(n))
+        reading = RobotReading.empty(n)
+        reading.force_true_n = math.nan  # nobody knows the true force of a real contact
+        self.readings.append(reading)
         self.kinematics.append(kin)
         self.tips.append((m.spec.tip_radius_m, np.asarray(r.entry.approach_axis, float)))
         self.torque.append(np.zeros(n))
@@ -101,14 +103,19 @@ class HardwareBackend:
     def _take_in(self) -> None:
         """Read what arrived; wait a little for devices that have not answered yet."""
         now = time.perf_counter_ns()
-        pending = [d for d in self.drivers if not d.poll() and not d.fault]
+        for d in self.drivers:
+            d.poll()
+        # wait for the answer to the last command: a state that acknowledges it
+        pending = [d for d in self.drivers if not d.answered and not d.fault]
         deadline = now + int(self.wait_s * 1e9)
         while pending:
             remaining = (deadline - time.perf_counter_ns()) * 1e-9
             if remaining <= 0:
                 break
             select.select([d.fileno() for d in pending], [], [], remaining)
-            pending = [d for d in pending if not d.poll() and not d.fault]
+            for d in pending:
+                d.poll()
+            pending = [d for d in pending if not d.answered and not d.fault]
         done = time.perf_counter_ns()
         self.waited_ns = done - now  # time this tick spent waiting for the devices
         self._refresh(done)
@@ -124,8 +131,9 @@ class HardwareBackend:
             rd.ee_position_m += radius * approach
             rd.force_n = d.force_n
             age = (now_ns - d.received_ns) * 1e-9 if d.received_ns else math.inf
-            # a frame from within the last period is fresh; the supervisor HOLDs on older ones
-            rd.age_s = 0.0 if age <= 1.5 * self.dt_s else age
+            # fresh: the answer to the last command; the supervisor HOLDs on older states
+            fresh = d.answered
+            rd.age_s = 0.0 if fresh else age
             if d.fault:
                 rd.fault, rd.fault_code = d.fault, d.fault_code
             elif age > self.config.link_timeout_s:

@@ -105,12 +105,15 @@ class Device:
     last_command_ns: int = 0
     # COMMANDs not yet applied, oldest first, each with the time its wire time has passed:
     # a command-synchronous device ticks once per command, however late it reads them
-    pending: deque[tuple[tuple[int, ...], int]] = field(default_factory=deque)
+    pending: deque[tuple[tuple[int, ...], int, int]] = field(default_factory=deque)
+    ack: int = proto.NO_ACK  # sequence number of the last COMMAND applied
     torque: np.ndarray = field(default_factory=lambda: np.zeros(0))
     adc_held: int | None = None  # the stuck ADC value
     outbox: list[tuple[int, bytes]] = field(default_factory=list)  # (due ns, frame)
     frames_sent: int = 0
     commands: int = 0
+    commands_enabled: int = 0  # COMMANDs taken since the first ENABLE: the host's ticks
+    period_s: float = 0.001  # control period
 
     def open(self) -> None:
         """Create the pty and link it at the port path (replacing only a stale link)."""
@@ -131,7 +134,8 @@ class Device:
         """The active fault of this kind, if any."""
         if self.enabled_at_s is None:
             return None
-        rel = t_s - self.enabled_at_s
+        # time since ENABLE: the physics' or, when it lags, the host's (one command a tick)
+        rel = max(t_s - self.enabled_at_s, self.commands_enabled * self.period_s)
         for f in self.faults:
             if f.kind == kind and f.active(rel):
                 return f
@@ -254,6 +258,7 @@ class Emulator:
                     version=protocol_version,
                     watchdog_ns=watchdog_ms * 1_000_000,
                     rate_hz=int(round(exp.rate_hz)),
+                    period_s=exp.dt_s,
                     torque=np.zeros(kin.n_actuated),
                 )
             )
@@ -311,6 +316,7 @@ class Emulator:
         if ft == proto.FrameType.HELLO:
             d.connected, d.enabled, d.tripped = True, False, False
             d.pending.clear()
+            d.ack = proto.NO_ACK
             self.log(f"{d.name}: HELLO from the host")
             ack = proto.HelloAck(d.version, d.torque.size, d.rate_hz, d.watchdog_ns // 1_000_000)
             d.send(proto.FrameType.HELLO_ACK, ack.pack(), arrived)
@@ -331,10 +337,12 @@ class Emulator:
                 return
             d.last_command_ns = now_ns
             d.commands += 1
+            if d.enabled_at_s is not None:
+                d.commands_enabled += 1
             if d.enabled and not d.tripped and cmd.enable:
                 if self.free_run:  # the latest command wins at the next tick
                     d.pending.clear()
-                d.pending.append((cmd.values, arrived))
+                d.pending.append((cmd.values, arrived, frame.seq))
 
     def _watchdog(self, d: Device, now_ns: int) -> None:
         if d.enabled and not d.tripped and now_ns - d.last_command_ns > d.watchdog_ns:
@@ -364,7 +372,7 @@ class Emulator:
         )
         counts = tuple(convert.rad_to_counts(d.scaling, r.q_rad))
         time_us = int(round(self.sim_t * 1e6)) & 0xFFFFFFFF
-        payload = proto.State(time_us, counts, adc, int(status)).pack()
+        payload = proto.State(time_us, counts, adc, int(status), d.ack).pack()
         drop = d.fault("drop", self.sim_t)
         if drop and d.rng.random() < drop.fraction:
             d.seq = (d.seq + 1) & 0xFFFF  # the frame was sent and lost: the host sees a gap
@@ -378,31 +386,29 @@ class Emulator:
             d.outbox[-1] = (due, bytes(bad))
 
     def _step(self, now_ns: int) -> None:
-        """Ticks of the physics with every device's newest torques, then the states.
+        """One tick of the physics with every device's newest torques, then the states.
 
-        Every command is one tick of device time. A device that fell behind (several commands
-        usable at once: the emulator did not get the CPU) catches up: it applies the newest
-        torques and advances one tick per command, then answers once, so its time stays the
-        host's and its answer stays fresh."""
-        usable = [sum(1 for _, due in d.pending if due <= now_ns) for d in self.devices]
-        ticks = max(1, min((u for u in usable if u), default=1))
-        for d, u in zip(self.devices, usable, strict=True):
-            for _ in range(min(u, ticks)):
-                values, _ = d.pending.popleft()
-                if d.enabled and not d.tripped:
-                    d.torque[:] = convert.command_to_torque(d.scaling, values)
+        A device that fell behind (several commands usable at once: the emulator did not get
+        the CPU) applies the newest and drops the older ones, as firmware that reads its latest
+        command does; the physics then lags the host by the ticks dropped, but the fault clock
+        (`Device.fault`) counts commands, so faults land at the host's times."""
+        for d in self.devices:
+            newest = None
+            while d.pending and d.pending[0][1] <= now_ns:
+                newest, _, d.ack = d.pending.popleft()
+            if newest is not None and d.enabled and not d.tripped:
+                d.torque[:] = convert.command_to_torque(d.scaling, newest)
             if not d.enabled or d.tripped or d.gone:
                 d.torque[:] = 0.0
             self.world.command(d.index, d.torque)
-        for _ in range(ticks):
-            self.world.step()
-            self.steps += 1
-            self.sim_t = self.steps * self.dt_s
-            for d in self.devices:
-                if d.fault("disconnect", self.sim_t) and not d.gone:
-                    d.close()
-                    self.log(f"{d.name}: disconnected at t = {self.sim_t:.3f} s (fault)")
+        self.world.step()
+        self.steps += 1
+        self.sim_t = self.steps * self.dt_s
         for d in self.devices:
+            if d.fault("disconnect", self.sim_t) and not d.gone:
+                d.close()
+                self.log(f"{d.name}: disconnected at t = {self.sim_t:.3f} s (fault)")
+                continue
             self._state(d, now_ns)
 
     def _due(self, now_ns: int) -> bool:

@@ -18,6 +18,8 @@ SYNC = b"\xa5\x5a"
 PROTOCOL_VERSION = 1
 HEADER = struct.Struct("<BBH")  # type, length, seq
 MAX_JOINTS = 8
+NO_ACK = 0xFFFF  # a STATE's ack before the device applied any COMMAND (a sequence number
+# the host never sends: it numbers its frames 0 .. 0xFFFE)
 
 
 class FrameType(IntEnum):
@@ -97,18 +99,21 @@ class State:
     counts: tuple[int, ...]  # encoder counts per joint
     adc: int  # force channel, raw ADC counts
     status: int  # Status bits
+    ack: int = NO_ACK  # sequence number of the last COMMAND applied (NO_ACK: none yet)
 
     def pack(self) -> bytes:
         n = len(self.counts)
-        return struct.pack(f"<IB{n}iHB", self.time_us, n, *self.counts, self.adc, self.status)
+        return struct.pack(
+            f"<IB{n}iHBH", self.time_us, n, *self.counts, self.adc, self.status, self.ack
+        )
 
     @classmethod
     def unpack(cls, p: bytes) -> State:
         n = p[4]
-        if n > MAX_JOINTS or len(p) != 4 + 1 + 4 * n + 3:
+        if n > MAX_JOINTS or len(p) != 4 + 1 + 4 * n + 5:
             raise ValueError(f"STATE payload of {len(p)} bytes does not fit {n} joints")
-        values = struct.unpack(f"<IB{n}iHB", p)
-        return cls(values[0], tuple(values[2 : 2 + n]), values[2 + n], values[3 + n])
+        values = struct.unpack(f"<IB{n}iHBH", p)
+        return cls(values[0], tuple(values[2 : 2 + n]), values[2 + n], values[3 + n], values[4 + n])
 
 
 @dataclass(frozen=True)

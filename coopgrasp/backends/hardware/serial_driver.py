@@ -37,6 +37,9 @@ class SerialDriver:
         self.force_n = math.nan
         self.status = 0
         self.received_ns = 0  # host time (perf_counter_ns) of the last good STATE
+        self.commanded_ns = 0  # ... and of the last COMMAND sent
+        self.command_seq: int | None = None  # sequence number of the last COMMAND sent
+        self.acked = proto.NO_ACK  # the last COMMAND the device says it applied
         self.fault = ""  # set once the link has failed: the message, naming the port
         self.fault_code = ""
         self.stats = LinkStats()
@@ -134,7 +137,7 @@ class SerialDriver:
             self._serial.write(proto.encode(frame_type, self._seq, payload))
         except Exception as exc:
             self._fail("link.disconnected", f"{self.port}: cannot write to the device ({exc})")
-        self._seq = (self._seq + 1) & 0xFFFF
+        self._seq = (self._seq + 1) % proto.NO_ACK  # 0 .. 0xFFFE: NO_ACK is never ours
 
     def _fail(self, code: str, message: str) -> None:
         if not self.fault:
@@ -180,6 +183,7 @@ class SerialDriver:
             self.q_rad[:] = convert.counts_to_rad(s, state.counts)
         self._last_time_us = state.time_us
         self.status = state.status
+        self.acked = state.ack
         self.force_n = (
             math.nan
             if state.status & proto.Status.ADC_FAULT
@@ -206,6 +210,11 @@ class SerialDriver:
             self._wait(min(remaining, 0.01))
         return False
 
+    @property
+    def answered(self) -> bool:
+        """The latest state reflects the last command (or no command was sent yet)."""
+        return self.command_seq is None or self.acked == self.command_seq
+
     # --- commands out ----------------------------------------------------------------------
 
     def command(self, tau_nm: np.ndarray) -> np.ndarray:
@@ -214,7 +223,9 @@ class SerialDriver:
             self._send(proto.FrameType.ENABLE)
             self._enabled = True
         values = convert.torque_to_command(self.scaling, tau_nm)
+        self.command_seq = self._seq
         self._send(proto.FrameType.COMMAND, proto.Command(True, tuple(values)).pack())
+        self.commanded_ns = time.perf_counter_ns()
         self.stats.commands += 1
         return convert.command_to_torque(self.scaling, values)
 

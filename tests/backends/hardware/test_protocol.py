@@ -24,6 +24,7 @@ SAMPLES = [
     (FrameType.HELLO, Hello(PROTOCOL_VERSION, 3)),
     (FrameType.HELLO_ACK, HelloAck(PROTOCOL_VERSION, 2, 1000, 50)),
     (FrameType.STATE, State(123456789, (0, -2000, 2**31 - 1), 1023, 0x05)),
+    (FrameType.STATE, State(7, (1, 2), 3, 0x01, ack=0x1234)),
     (FrameType.COMMAND, Command(True, (1000, -1000, 0))),
 ]
 
@@ -83,9 +84,9 @@ def test_handshake_refuses_another_version_or_joint_count() -> None:
 
 def test_wire_time_fits_a_1khz_loop_only_at_megabaud() -> None:
     n = len(encode(FrameType.STATE, 0, State(0, (0, 0, 0), 0, 0).pack()))
-    assert n == 28
+    assert n == 30
     assert wire_time_s(n, 115_200) > 0.002  # 2.3 ms: too slow for 1 kHz
-    assert wire_time_s(n, 1_000_000) < 0.0003  # 0.28 ms at 1 Mbaud
+    assert wire_time_s(n, 1_000_000) <= 0.0003  # 0.30 ms at 1 Mbaud
 
 
 def test_malformed_payloads_are_rejected() -> None:
