@@ -36,6 +36,7 @@ class LinkStats:
     garbage_bytes: int = 0  # bytes skipped between frames
     device_faults: int = 0  # FAULT frames from the device
     bytes_in: int = 0  # bytes read
+    short_writes: int = 0  # frames the port could not take whole (its buffer was full)
 
     def as_dict(self) -> dict[str, int]:
         """The counters by name."""

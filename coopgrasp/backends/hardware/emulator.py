@@ -107,6 +107,7 @@ class Device:
     # a command-synchronous device ticks once per command, however late it reads them
     pending: deque[tuple[tuple[int, ...], int, int]] = field(default_factory=deque)
     ack: int = proto.NO_ACK  # sequence number of the last COMMAND applied
+    answer_ns: int = 0  # when the last applied COMMAND had fully arrived: its answer's start
     torque: np.ndarray = field(default_factory=lambda: np.zeros(0))
     adc_held: int | None = None  # the stuck ADC value
     outbox: list[tuple[int, bytes]] = field(default_factory=list)  # (due ns, frame)
@@ -342,6 +343,8 @@ class Emulator:
             if d.enabled and not d.tripped and cmd.enable:
                 if self.free_run:  # the latest command wins at the next tick
                     d.pending.clear()
+                # usable at once: the physics may run while the bytes arrive, since the answer
+                # leaves only after the command's wire time (answer_ns) plus its own
                 d.pending.append((cmd.values, arrived, frame.seq))
 
     def _watchdog(self, d: Device, now_ns: int) -> None:
@@ -392,10 +395,12 @@ class Emulator:
         the CPU) applies the newest and drops the older ones, as firmware that reads its latest
         command does; the physics then lags the host by the ticks dropped, but the fault clock
         (`Device.fault`) counts commands, so faults land at the host's times."""
+        newest_applied = [False] * len(self.devices)
         for d in self.devices:
             newest = None
-            while d.pending and d.pending[0][1] <= now_ns:
-                newest, _, d.ack = d.pending.popleft()
+            newest_applied[d.index] = bool(d.pending)
+            while d.pending:
+                newest, d.answer_ns, d.ack = d.pending.popleft()
             if newest is not None and d.enabled and not d.tripped:
                 d.torque[:] = convert.command_to_torque(d.scaling, newest)
             if not d.enabled or d.tripped or d.gone:
@@ -409,7 +414,9 @@ class Emulator:
                 d.close()
                 self.log(f"{d.name}: disconnected at t = {self.sim_t:.3f} s (fault)")
                 continue
-            self._state(d, now_ns)
+            # the answer to a command starts when the command has arrived, not when the
+            # emulator is done (a board samples at once; the physics is the emulator's cost)
+            self._state(d, d.answer_ns if newest_applied[d.index] else now_ns)
 
     def _due(self, now_ns: int) -> bool:
         """Is it time for a tick? Command-synchronous devices tick on their commands."""
@@ -421,7 +428,7 @@ class Emulator:
         driven = [d for d in driven if not d.fault("stall", self.sim_t)]
         if not driven:
             return False
-        ready = [bool(d.pending) and d.pending[0][1] <= now_ns for d in driven]
+        ready = [bool(d.pending) for d in driven]
         if all(ready):
             return True
         # one link late: do not hold the world for it longer than a period
@@ -473,7 +480,7 @@ class Emulator:
             if d.outbox:
                 wake = min(wake, min(due for due, _ in d.outbox))
             if d.pending:
-                wake = min(wake, d.pending[0][1])
+                wake = now_ns  # a command to apply
         timeout = max(0.0, (wake - now_ns) * 1e-9)
         fds = [d.master for d in self.devices if not d.gone and d.master >= 0]
         if fds:

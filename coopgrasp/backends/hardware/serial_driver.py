@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
+import select
 import time
 from pathlib import Path
 from typing import Any
@@ -61,7 +63,7 @@ class SerialDriver:
         where = (*self.path, "port")
         try:
             self._serial = serial.Serial(
-                self.port, self.config.baud, timeout=0, write_timeout=0.1, exclusive=True
+                self.port, self.config.baud, timeout=0, write_timeout=0, exclusive=True
             )
         except (serial.SerialException, OSError, ValueError) as exc:
             hint = ""
@@ -107,20 +109,30 @@ class SerialDriver:
         return self._serial.fileno()
 
     def _wait(self, timeout_s: float) -> None:
-        import select
-
         select.select([self._serial.fileno()], [], [], max(0.0, timeout_s))
 
     def _frames(self) -> list[proto.Frame]:
         """Whatever complete frames arrived (non-blocking); a failed port sets `fault`."""
         if self.fault:
             return []
+        # the port is open non-blocking: one read() call, no select while data flows
+        # (pyserial's read costs three system calls a tick)
+        fd = self._serial.fd
         try:
-            data = self._serial.read(4096)
-        except Exception as exc:  # SerialException, OSError: the device is gone
-            self._fail("link.disconnected", f"{self.port}: the device is gone ({exc})")
+            data = os.read(fd, 4096)
+            if not data:
+                # raw mode returns nothing when nothing is there; readable and still nothing
+                # is a hang-up (pyserial's test for an unplugged adapter)
+                if not select.select([fd], [], [], 0)[0]:
+                    return []
+                data = os.read(fd, 4096)
+                if not data:
+                    self._fail("link.disconnected", f"{self.port}: the device is gone (hang-up)")
+                    return []
+        except BlockingIOError:
             return []
-        if not data:
+        except OSError as exc:  # EIO: the other side of the line is gone
+            self._fail("link.disconnected", f"{self.port}: the device is gone ({exc})")
             return []
         self.stats.bytes_in += len(data)
         frames = self._decoder.feed(data)
@@ -133,9 +145,16 @@ class SerialDriver:
     def _send(self, frame_type: int, payload: bytes = b"") -> None:
         if self.fault or self._serial is None:
             return
+        frame = proto.encode(frame_type, self._seq, payload)
         try:
-            self._serial.write(proto.encode(frame_type, self._seq, payload))
-        except Exception as exc:
+            # non-blocking: a frame that does not fit the driver's buffer now would be late
+            # anyway; its lost tail makes a CRC error at the device, and the device watchdog
+            # sees the missing command
+            if os.write(self._serial.fd, frame) < len(frame):
+                self.stats.short_writes += 1
+        except BlockingIOError:
+            self.stats.short_writes += 1
+        except OSError as exc:
             self._fail("link.disconnected", f"{self.port}: cannot write to the device ({exc})")
         self._seq = (self._seq + 1) % proto.NO_ACK  # 0 .. 0xFFFE: NO_ACK is never ours
 
