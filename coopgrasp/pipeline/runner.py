@@ -131,8 +131,8 @@ def run(
     next_progress = start
     switch = sys.getswitchinterval()
     if clock.wall:
-        # another thread (the progress bar's) must not hold the GIL for CPython's default 5 ms
-        # when the loop wakes for a deadline
+        # another thread (a writer thread's, a plugin's) must not hold the GIL for CPython's
+        # default 5 ms when the loop wakes for a deadline
         sys.setswitchinterval(WALL_SWITCH_INTERVAL_S)
         # everything built so far is permanent: no collection pass walks it mid-run
         gc.collect()
@@ -234,6 +234,8 @@ def run(
         result.exception = exc
     finally:
         sys.setswitchinterval(switch)
+        if clock.wall:
+            gc.unfreeze()  # a caller's later work is collected as usual
         result.ticks = h.count
         result.sim_s = h.count * dt
         result.wall_s = time.perf_counter() - start

@@ -45,7 +45,6 @@ class HardwareBackend:
         self._next_report = 0.0
         self._due = False
         self._t_s = 0.0
-        self.waited_ns = 0
         try:
             for r in setup.robots:
                 self._add(r, setup)
@@ -116,9 +115,7 @@ class HardwareBackend:
             for d in pending:
                 d.poll()
             pending = [d for d in pending if not d.answered and not d.fault]
-        done = time.perf_counter_ns()
-        self.waited_ns = done - now  # time this tick spent waiting for the devices
-        self._refresh(done)
+        self._refresh(time.perf_counter_ns())
 
     def _refresh(self, now_ns: int) -> None:
         for d, rd, kin, (radius, approach), tau in zip(

@@ -56,7 +56,6 @@ class Driver(Protocol):
     dq_rad_s: np.ndarray  # latest joint velocities
     force_n: float  # latest force reading (NaN if the channel is faulty)
     received_ns: int  # perf_counter_ns of the latest good state
-    commanded_ns: int  # perf_counter_ns of the latest command sent
     answered: bool  # the latest state reflects the last command (the device acknowledged it)
     fault: str  # non-empty once the link failed: what happened, naming the port
     fault_code: str  # the event code of that failure, e.g. 'link.disconnected'

@@ -39,7 +39,6 @@ class SerialDriver:
         self.force_n = math.nan
         self.status = 0
         self.received_ns = 0  # host time (perf_counter_ns) of the last good STATE
-        self.commanded_ns = 0  # ... and of the last COMMAND sent
         self.command_seq: int | None = None  # sequence number of the last COMMAND sent
         self.acked = proto.NO_ACK  # the last COMMAND the device says it applied
         self.fault = ""  # set once the link has failed: the message, naming the port
@@ -244,7 +243,6 @@ class SerialDriver:
         values = convert.torque_to_command(self.scaling, tau_nm)
         self.command_seq = self._seq
         self._send(proto.FrameType.COMMAND, proto.Command(True, tuple(values)).pack())
-        self.commanded_ns = time.perf_counter_ns()
         self.stats.commands += 1
         return convert.command_to_torque(self.scaling, values)
 
