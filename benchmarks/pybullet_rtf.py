@@ -1,5 +1,8 @@
-"""Real-time factor of stable_grasp in pybullet at 1 kHz, with and without the log, and the
-us per tick of each stage (measured by wrapping the stage methods of a separate run).
+"""Real-time factor of stable_grasp in pybullet at 1 kHz, with and without the log, the us per
+tick of each stage (measured by wrapping the stage methods of a separate run), and the physics
+floor: the joint torques of a closed-loop run replayed open loop through the same backend (the
+same calls in the same order, so pybullet reproduces the run exactly, checked), which is what a
+tick costs with a control law that costs nothing.
 
     python benchmarks/pybullet_rtf.py [duration_s] [repeats]
 
@@ -67,6 +70,66 @@ def stages(registries, duration: float, log: Path) -> tuple[dict[str, float], fl
     return per_tick, result.wall_s / result.ticks * 1e6
 
 
+#: the backend methods events call: recorded in the closed-loop run, replayed at the same tick
+_EVENT_METHODS = (
+    "add_object_force",
+    "withdraw_support",
+    "set_object_stiffness",
+    "set_object_friction",
+    "displace_object",
+)
+
+
+def physics_floor(registries, duration: float) -> tuple[float, float, float]:
+    """(us per tick of stepSimulation, us per tick of the whole replayed tick, max |dF| in N
+    between the replay's true forces and the closed-loop run's)."""
+    rt = make(registries, duration)
+    calls: list[tuple[int, str, tuple]] = []
+    backend = rt.backend
+    for name in _EVENT_METHODS:
+        method = getattr(backend, name)
+
+        def record(*args, _name=name, _method=method):
+            calls.append((rt.history.count - 1, _name, args))
+            return _method(*args)
+
+        setattr(backend, name, record)
+    result = run(rt)
+    h, n = rt.history, result.ticks
+    torques = [h.tau[i][:n].copy() for i in range(len(rt.channels))]
+    forces = h.force_true[:n].copy()
+
+    replay = make(registries, duration).backend
+    step_ns = [0]
+    step_sim = replay._step_sim
+
+    def timed_step() -> None:
+        t0 = time.perf_counter_ns()
+        step_sim()
+        step_ns[0] += time.perf_counter_ns() - t0
+
+    replay._step_sim = timed_step
+    replay.reset()
+    # tau[k + 1] is what the loop applied at tick k (the reading after the step logs it)
+    pending = iter(calls)
+    nxt = next(pending, None)
+    worst = 0.0
+    t0 = time.perf_counter_ns()
+    for k in range(n - 1):
+        for i, tau in enumerate(torques):
+            replay.command(i, tau[k + 1])
+        while nxt is not None and nxt[0] == k:
+            getattr(replay, nxt[1])(*nxt[2])
+            nxt = next(pending, None)
+        replay.step()
+        for i in range(len(torques)):
+            worst = max(worst, abs(replay.read(i).force_true_n - forces[k + 1, i]))
+    total_ns = time.perf_counter_ns() - t0
+    replay.close()
+    ticks = n - 1
+    return step_ns[0] / 1e3 / ticks, total_ns / 1e3 / ticks, worst
+
+
 def main() -> None:
     duration = float(sys.argv[1]) if len(sys.argv) > 1 else 10.0
     repeats = int(sys.argv[2]) if len(sys.argv) > 2 else 3
@@ -79,6 +142,7 @@ def main() -> None:
                 run(make(registries, duration), log_path=Path(tmp) / f"{i}.mcap").real_time_factor
             )
         split, total_us = stages(registries, duration, Path(tmp) / "stages.mcap")
+    floors = [physics_floor(registries, duration) for _ in range(repeats)]
     rtf_plain, rtf_log = statistics.median(plain), statistics.median(logged)
     print(f"stable_grasp, pybullet, 1 kHz, {duration:g} s simulated, median of {repeats}:")
     print(f"  without log: {rtf_plain:5.2f}x real time ({1e6 / (rtf_plain * 1000):6.1f} us/tick)")
@@ -89,6 +153,16 @@ def main() -> None:
         print(f"    {name:<36} {us:7.1f}")
     rest = total_us - sum(split.values())
     print(f"    {'loop, history, events (rest)':<36} {rest:7.1f}")
+    step_us = statistics.median(f[0] for f in floors)
+    tick_us = statistics.median(f[1] for f in floors)
+    worst = max(f[2] for f in floors)
+    print("  physics floor (the run's torques replayed open loop, no control law):")
+    print(f"    pybullet stepSimulation alone        {step_us:7.1f} us/tick")
+    print(
+        f"    + torques and readings               {tick_us:7.1f} us/tick "
+        f"(caps the loop at {1e3 / tick_us:4.1f}x real time)"
+    )
+    print(f"    replay reproduces the run: max |F - F_run| = {worst:.3g} N")
 
 
 if __name__ == "__main__":

@@ -72,8 +72,7 @@ class _Robot:
     body: int  # pybullet body id
     joints: list[int]  # pybullet indices of the actuated joints, in spec order
     tip_link: int  # link index of the ee frame
-    radius: float  # fingertip radius
-    approach: np.ndarray  # unit approach direction (world)
+    tip_offset: np.ndarray  # from the tip link's origin to its contact point (world, m)
     effort: np.ndarray  # torque limits of the actuated joints
     reading: RobotReading
     torque: np.ndarray  # last applied torques
@@ -164,6 +163,7 @@ class PybulletBackend:
             c.changeDynamics(self.support, -1, lateralFriction=cfg.support_friction)
         for r in self.setup.robots:
             self.robots.append(self._load_robot(r))
+        self._tips = [(r.body, r.tip_link) for r in self.robots]
 
     def _set_contact(self, stiffness: float) -> None:
         damping = max(self.setup.experiment.object.damping_n_s_per_m, 1e-6)
@@ -240,8 +240,7 @@ class PybulletBackend:
             body=body,
             joints=joints,
             tip_link=tip,
-            radius=spec.tip_radius_m,
-            approach=np.asarray(r.entry.approach_axis, float),
+            tip_offset=spec.tip_radius_m * np.asarray(r.entry.approach_axis, float),
             effort=model.effort[model.actuated].copy(),
             reading=RobotReading.empty(n),
             torque=np.zeros(n),
@@ -252,6 +251,7 @@ class PybulletBackend:
     def reset(self) -> None:
         """Everything at its initial state (robots at home, object on its support)."""
         self.external = np.zeros(3)
+        self._pushing = False
         self._object_pos = self.object_start.copy()
         for r in self.robots:
             r.torque[:] = 0.0
@@ -260,19 +260,23 @@ class PybulletBackend:
     def _refresh(self) -> None:
         pos, _ = self._base_pose(self.object)
         self._object_pos[:] = pos
+        # one query for every contact of the block; each fingertip's is summed out of it
+        force = dict.fromkeys(self._tips, 0.0)
+        for cp in self._contacts(self.object):
+            tip = (cp[2], cp[4])  # (body, link) of the other body
+            if tip in force:
+                force[tip] += cp[9]  # normal force, >= 0
         for r in self.robots:
             states = self._joint_states(r.body, r.joints)
             rd = r.reading
-            for i, s in enumerate(states):
-                rd.q_rad[i] = s[0]
-                rd.dq_rad_s[i] = s[1]
+            rd.q_rad[:] = [s[0] for s in states]
+            rd.dq_rad_s[:] = [s[1] for s in states]
             rd.tau_nm[:] = r.torque
-            centre = self._link_state(r.body, r.tip_link, computeForwardKinematics=True)[4]
-            rd.ee_position_m[:] = centre
-            rd.ee_position_m += r.radius * r.approach
-            rd.force_true_n = sum(
-                cp[9] for cp in self._contacts(self.object, r.body, -1, r.tip_link)
-            )
+            rd.ee_position_m[:] = self._link_state(
+                r.body, r.tip_link, computeForwardKinematics=True
+            )[4]
+            rd.ee_position_m += r.tip_offset
+            rd.force_true_n = force[r.body, r.tip_link]
 
     def read(self, index: int) -> RobotReading:
         """The reading of robot `index`."""
@@ -281,26 +285,24 @@ class PybulletBackend:
     def command(self, index: int, cmd: np.ndarray) -> None:
         """Actuated joint torques (N*m), clipped to the URDF effort limits."""
         r = self.robots[index]
-        np.clip(cmd, -r.effort, r.effort, out=r.torque)
+        np.minimum(np.maximum(cmd, -r.effort, out=r.torque), r.effort, out=r.torque)
 
     def step(self) -> None:
         """Apply torques and external forces, advance one control period, refresh readings."""
-        c, p = self.client, self.p
+        torque_control = self.p.TORQUE_CONTROL
         for r in self.robots:
-            c.setJointMotorControlArray(
-                r.body, r.joints, p.TORQUE_CONTROL, forces=r.torque.tolist()
-            )
-        push = self.external.any()
+            self._motors(r.body, r.joints, torque_control, forces=r.torque.tolist())
+        push = self._pushing
         for _ in range(self.steps_per_tick):
             if push:
-                c.applyExternalForce(
+                self._push(
                     self.object,
                     -1,
                     self.external.tolist(),
                     self._object_pos.tolist(),
-                    p.WORLD_FRAME,
+                    self.p.WORLD_FRAME,
                 )
-            c.stepSimulation()
+            self._step_sim()
         self._refresh()
 
     def object_position(self) -> np.ndarray:
@@ -310,6 +312,7 @@ class PybulletBackend:
     def add_object_force(self, force_n: np.ndarray) -> None:
         """Add a force on the object's centre (world, N) until removed."""
         self.external = self.external + np.asarray(force_n, float)
+        self._pushing = bool(self.external.any())
 
     def withdraw_support(self) -> None:
         """Remove the support under the object."""

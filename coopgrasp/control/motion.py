@@ -47,7 +47,8 @@ class KinematicMotion:
             raise BuildError((*ctx.path, "type"), "motion 'kinematic' needs a robot spec (spec:)")
         self.kin = ctx.kinematics
         self.approach = ctx.approach
-        self.radius = self.kin.robot.spec.tip_radius_m
+        # the IK targets the tip's centre, a radius behind its leading point
+        self.tip_offset = self.kin.robot.spec.tip_radius_m * np.asarray(ctx.approach, float)
         self.R = self.kin.orientation_for(self.approach) if self.kin.rot_rows else None
         self.q = self.kin.home_q[self.kin.act].copy()
         self.ik_failures = 0
@@ -65,11 +66,11 @@ class KinematicMotion:
 
     def command(self, t_s: float, x_c: np.ndarray, reading: object, dt_s: float) -> np.ndarray:
         """The contact point of FK(IK(X_c)) (world, m)."""
-        res = self.kin.ik(x_c - self.radius * self.approach, self.R, self.q)
+        res = self.kin.ik(x_c - self.tip_offset, self.R, self.q)
         self.last_ik = res
         if res.ok:
             self.q = res.q
         else:
             self.ik_failures += 1
-        self._cmd[:] = self.kin.fk(self.q) + self.radius * self.approach
+        self._cmd[:] = self.kin.fk(self.q) + self.tip_offset
         return self._cmd

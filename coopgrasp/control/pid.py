@@ -33,7 +33,9 @@ def pid_step(
     The derivative is taken on the signals (dq_d - dq), not by differencing e.
     """
     e = q_d - q
-    integral = np.clip(integral + e * dt_s, -gains.integral_limit, gains.integral_limit)
+    limit = gains.integral_limit
+    # minimum/maximum: np.clip's dispatch costs several times the arithmetic at these sizes
+    integral = np.minimum(np.maximum(integral + e * dt_s, -limit), limit)
     tau = gains.kp * e + gains.kd * (dq_d - dq) + gains.ki * integral
     return tau, integral
 
@@ -63,7 +65,8 @@ class JointPidMotion:
         )
         self.gravity = config.gravity_compensation
         self.approach = ctx.approach
-        self.radius = kin.robot.spec.tip_radius_m
+        # the IK targets the tip's centre, a radius behind its leading point
+        self.tip_offset = kin.robot.spec.tip_radius_m * np.asarray(ctx.approach, float)
         self.R = kin.orientation_for(self.approach) if kin.rot_rows else None
         self.ik_failures = 0
         self.last_ik = None
@@ -83,7 +86,7 @@ class JointPidMotion:
 
     def command(self, t_s: float, x_c: np.ndarray, reading: Any, dt_s: float) -> np.ndarray:
         """Joint torques (N*m) driving the fingertip's leading point to X_c (world, m)."""
-        res = self.kin.ik(x_c - self.radius * self.approach, self.R, self.q_d)
+        res = self.kin.ik(x_c - self.tip_offset, self.R, self.q_d)
         self.last_ik = res
         previous = self.q_d
         if res.ok:

@@ -112,12 +112,15 @@ def check_joints(
     for i, (qi, vi, lo, hi, vmax) in enumerate(
         zip(q.tolist(), dq.tolist(), lower.tolist(), upper.tolist(), velocity.tolist(), strict=True)
     ):
+        # one chained comparison per limit: False for NaN as well, so a healthy joint costs
+        # two comparisons and only a failing one is told apart
+        if lo + margin <= qi <= hi - margin and -scale * vmax <= vi <= scale * vmax:
+            continue
         if not (math.isfinite(qi) and math.isfinite(vi)):
             return Decision(Action.SAFE_STOP, "joint.not_finite", math.nan, 0.0)
         if qi < lo + margin or qi > hi - margin:
             return Decision(Action.SAFE_STOP, f"joint.position[{i}]", qi, hi if qi > 0 else lo)
-        if abs(vi) > scale * vmax:
-            return Decision(Action.SAFE_STOP, f"joint.velocity[{i}]", vi, scale * vmax)
+        return Decision(Action.SAFE_STOP, f"joint.velocity[{i}]", vi, scale * vmax)
     return OK
 
 

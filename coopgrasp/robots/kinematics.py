@@ -12,7 +12,7 @@ robot's task plane is its own plane wherever its base is. Units: m, rad.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -20,8 +20,7 @@ from coopgrasp.config.schema import TASK_AXES
 from coopgrasp.robots.model import RobotModel
 
 
-@dataclass(frozen=True)
-class IkResult:
+class IkResult(NamedTuple):
     """Outcome of one IK solve. `ok` is False for an unreachable target, never a silent miss."""
 
     q: np.ndarray  # actuated joint angles (the best found, even when not ok)
@@ -85,8 +84,16 @@ class Kinematics:
         self._closure_axes = [
             (c.frame_a, c.frame_b, np.array(c.axes, dtype=int)) for c in robot.closures
         ]
+        self._ee = robot.ee_frame
         self._err = np.zeros(self.n_task + self.closure_rows)  # IK buffers, reused every solve
         self._jac = np.zeros((self.n_task + self.closure_rows, robot.model.nv))
+        self._eye = np.eye(len(self._err))  # of J J^T, for the damping
+        self._base_RT = np.ascontiguousarray(self.base_R.T)  # world -> base, for IK targets
+        self._llt = _llt_solver()
+        # the configuration (bytes of q) at which self.data holds placements *and* joint
+        # Jacobians: the last IK iteration leaves them at its solution, which is where the
+        # next tick's solve starts, so it need not recompute them
+        self._jacobians_at: bytes | None = None
         self.act = robot.actuated
         self.pas = robot.passive
         self.tol = spec.ik_tolerance_m
@@ -108,10 +115,16 @@ class Kinematics:
     def _update(self, q: np.ndarray, jacobians: bool) -> None:
         pin = self._pin
         if jacobians:
-            pin.computeJointJacobians(self.model, self.data, q)
+            self._jacobians(q)
         else:
             pin.forwardKinematics(self.model, self.data, q)
+            self._jacobians_at = None  # placements moved away from the stored Jacobians
         pin.updateFramePlacements(self.model, self.data)
+
+    def _jacobians(self, q: np.ndarray) -> None:
+        """Joint placements and Jacobians at q (frame placements are left to their readers)."""
+        self._pin.computeJointJacobians(self.model, self.data, q)
+        self._jacobians_at = q.tobytes()
 
     def _closure_error(self) -> np.ndarray:
         oMf = self.data.oMf
@@ -126,12 +139,15 @@ class Kinematics:
         )
 
     def _closure_jacobian(self) -> np.ndarray:
+        """d(frame_a - frame_b)/dq of the closure axes, from the stored joint Jacobians."""
         pin = self._pin
-        rows = []
-        for c in self.robot.closures:
-            ja = pin.getFrameJacobian(self.model, self.data, c.frame_a, pin.LOCAL_WORLD_ALIGNED)
-            jb = pin.getFrameJacobian(self.model, self.data, c.frame_b, pin.LOCAL_WORLD_ALIGNED)
-            rows.append((ja - jb)[list(c.axes)])
+        get, frame = pin.getFrameJacobian, pin.LOCAL_WORLD_ALIGNED
+        rows = [
+            (get(self.model, self.data, fa, frame) - get(self.model, self.data, fb, frame))[axes]
+            for fa, fb, axes in self._closure_axes
+        ]
+        if len(rows) == 1:
+            return rows[0]
         return np.vstack(rows) if rows else np.zeros((0, self.model.nv))
 
     def _close(self, q: np.ndarray) -> tuple[np.ndarray, float]:
@@ -157,15 +173,6 @@ class Kinematics:
         self._update(q, False)
         err = self._closure_error()
         return q, math.sqrt(float(err @ err))
-
-    def _task_error(self, target_p: np.ndarray, target_R: np.ndarray | None) -> np.ndarray:
-        oMf = self.data.oMf[self.robot.ee_frame]
-        e_p = (target_p - oMf.translation)[self._pos_idx]
-        if not self.rot_rows:
-            return e_p
-        assert target_R is not None
-        e_r = self._pin.log3(target_R @ oMf.rotation.T)[self._rot_idx]
-        return np.concatenate([e_p, e_r])
 
     def _task_jacobian_full(self) -> np.ndarray:
         pin = self._pin
@@ -237,17 +244,28 @@ class Kinematics:
         tool_w = R_home_w @ np.asarray(self.robot.spec.tool_axis)
         return self.base_R.T @ _align(tool_w, np.asarray(approach_world, float)) @ R_home_w
 
-    def _residual(self, q: np.ndarray, target: np.ndarray, target_R: np.ndarray | None) -> float:
-        """Fill self._err with [task error; -closure error] at q (base frame); return its norm."""
-        self._update(q, True)
-        err = self._err
-        err[: self.n_task] = self._task_error(target, target_R)
+    def _residual(self, target: np.ndarray, target_R: np.ndarray | None) -> float:
+        """Fill self._err with [task error; -closure error] at the stored joint placements (base
+        frame); return its norm. Updates only the frames it reads (one call each)."""
+        err, n_pos, pin = self._err, len(self.pos_rows), self._pin
+        m, d, place = self.model, self.data, pin.updateFramePlacement
+        ee = place(m, d, self._ee)
+        err[:n_pos] = (target - ee.translation)[self._pos_idx]
+        if self.rot_rows:
+            assert target_R is not None
+            err[n_pos : self.n_task] = pin.log3(target_R @ ee.rotation.T)[self._rot_idx]
         row = self.n_task
-        for c in self.robot.closures:
-            d = self.data.oMf[c.frame_b].translation - self.data.oMf[c.frame_a].translation
-            err[row : row + len(c.axes)] = d[list(c.axes)]
-            row += len(c.axes)
-        return math.sqrt(float(err @ err))
+        for fa, fb, axes in self._closure_axes:
+            gap = place(m, d, fb).translation - place(m, d, fa).translation
+            err[row : row + len(axes)] = gap[axes]
+            row += len(axes)
+        return math.sqrt(err.dot(err))
+
+    def _fill_jacobian(self) -> None:
+        """Fill self._jac with [task Jacobian; closure Jacobian] from the stored Jacobians."""
+        self._jac[: self.n_task] = self._task_jacobian_full()
+        if self.closure_rows:
+            self._jac[self.n_task :] = self._closure_jacobian()
 
     def ik(
         self,
@@ -259,28 +277,31 @@ class Kinematics:
 
         Damped least squares on the full configuration, the closure equations stacked under the
         task, joint limits enforced; warm-started from the last solution or `q_seed_act`.
+        Tracking a target that moves a little per tick takes one iteration.
         """
         if self.rot_rows and target_R_base is None:
             raise ValueError("this robot's task has orientation axes: give target_R_base")
-        target = self.base_R.T @ (np.asarray(target_world_m, float) - self.base_p)
+        target = self._base_RT @ (target_world_m - self.base_p)
         q = self.q.copy()
         if q_seed_act is not None:
             q[self.act] = q_seed_act
+        if q.tobytes() != self._jacobians_at:
+            self._jacobians(q)
         lower, upper = self.robot.lower, self.robot.upper
-        err, jac, n_task = self._err, self._jac, self.n_task
+        err, jac = self._err, self._jac
         iterations = 0
-        residual = self._residual(q, target, target_R_base)
+        residual = self._residual(target, target_R_base)
         while residual >= self.tol and iterations < self.max_iter:
             iterations += 1
-            jac[:n_task] = self._task_jacobian_full()
-            if self.closure_rows:
-                jac[n_task:] = self._closure_jacobian()
+            self._fill_jacobian()
             jjt = jac @ jac.T
-            jjt.flat[:: len(err) + 1] += 1e-12 + 1e-6 * residual * residual  # + lambda^2 I
-            q += jac.T @ np.linalg.solve(jjt, err)
-            np.clip(q, lower, upper, out=q)
-            residual = self._residual(q, target, target_R_base)
-        closure = float(np.linalg.norm(err[n_task:])) if self.closure_rows else 0.0
+            jjt += (1e-12 + 1e-6 * residual * residual) * self._eye  # + lambda^2 I: SPD
+            q += jac.T @ self._llt(jjt, err)
+            np.minimum(np.maximum(q, lower, out=q), upper, out=q)
+            self._jacobians(q)
+            residual = self._residual(target, target_R_base)
+        closure = err[self.n_task :]
+        closure_m = math.sqrt(closure.dot(closure))
         ok = residual < self.tol
         if ok:
             self.q = q
@@ -292,4 +313,17 @@ class Kinematics:
                 f"(target {np.round(target_world_m, 5).tolist()} m)"
             )
         )
-        return IkResult(q[self.act].copy(), ok, residual, closure, iterations, reason)
+        return IkResult(q[self.act], ok, residual, closure_m, iterations, reason)
+
+
+def _llt_solver():
+    """x = A^-1 b for a small symmetric positive definite A, by Eigen's Cholesky (eigenpy comes
+    with Pinocchio): a fifth of numpy.linalg.solve's per-call cost at these sizes."""
+    import eigenpy
+
+    llt = eigenpy.LLT
+
+    def solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return llt(a).solve(b)
+
+    return solve
