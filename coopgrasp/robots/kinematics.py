@@ -94,6 +94,8 @@ class Kinematics:
         # Jacobians: the last IK iteration leaves them at its solution, which is where the
         # next tick's solve starts, so it need not recompute them
         self._jacobians_at: bytes | None = None
+        # what self._err was last computed for: (q bytes, target position, target rotation)
+        self._err_for: tuple[bytes, np.ndarray, np.ndarray | None] | None = None
         self.act = robot.actuated
         self.pas = robot.passive
         self.tol = spec.ik_tolerance_m
@@ -285,12 +287,20 @@ class Kinematics:
         q = self.q.copy()
         if q_seed_act is not None:
             q[self.act] = q_seed_act
-        if q.tobytes() != self._jacobians_at:
+        key = q.tobytes()
+        if key != self._jacobians_at:
             self._jacobians(q)
         lower, upper = self.robot.lower, self.robot.upper
         err, jac = self._err, self._jac
         iterations = 0
-        residual = self._residual(target, target_R_base)
+        last = self._err_for
+        if last is not None and last[0] == key and last[2] is target_R_base:
+            # starting where the last solve ended: its error, shifted by how far the target
+            # moved (the task error is linear in the target position, the closure's is not in it)
+            err[: len(self.pos_rows)] += (target - last[1])[self._pos_idx]
+            residual = math.sqrt(err.dot(err))
+        else:
+            residual = self._residual(target, target_R_base)
         while residual >= self.tol and iterations < self.max_iter:
             iterations += 1
             self._fill_jacobian()
@@ -300,6 +310,7 @@ class Kinematics:
             np.minimum(np.maximum(q, lower, out=q), upper, out=q)
             self._jacobians(q)
             residual = self._residual(target, target_R_base)
+        self._err_for = (q.tobytes(), target, target_R_base)
         closure = err[self.n_task :]
         closure_m = math.sqrt(closure.dot(closure))
         ok = residual < self.tol

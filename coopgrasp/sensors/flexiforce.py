@@ -53,21 +53,24 @@ def flexiforce_step(
     p: FlexiParams, s: FlexiState, true_force_n: float, noise: float, dt_s: float
 ) -> tuple[float, float, FlexiState]:
     """One sample: true force -> (reading in N, ADC counts, new state). `noise` ~ N(0, 1)."""
-    f = min(max(true_force_n, 0.0), p.range_n)
-    x = f / p.range_n
-    f = f + p.linearity * p.range_n * 4.0 * x * (1.0 - x)
-    band = 0.1 * max(f, 0.01 * p.range_n)  # loading change that flips the direction fully
-    play = min(1.0, max(-1.0, s.play + (f - s.last_n) / band))
+    # unpacked once: a named field read costs as much as the arithmetic it feeds
+    range_n, full_scale_n, linearity, hysteresis, drift, noise_n, cutoff_hz, levels, vref_v = p
+    filtered_n, play, last_n, loaded_s = s
+    f = min(max(true_force_n, 0.0), range_n)
+    x = f / range_n
+    f = f + linearity * range_n * 4.0 * x * (1.0 - x)
+    band = 0.1 * max(f, 0.01 * range_n)  # loading change that flips the direction fully
+    play = min(1.0, max(-1.0, play + (f - last_n) / band))
     element = f
-    f = f * (1.0 + 0.5 * p.hysteresis * play)
-    loaded = s.loaded_s + dt_s if element > 1e-3 * p.range_n else 0.0
-    f = f * (1.0 + p.drift * math.log10(1.0 + loaded))
-    f = f + p.noise_n * noise
-    blend = 1.0 - math.exp(-2.0 * math.pi * p.cutoff_hz * dt_s)
-    filtered = s.filtered_n + blend * (f - s.filtered_n)
-    volts = min(max(filtered / p.full_scale_n * p.vref_v, 0.0), p.vref_v)
-    counts = float(round(volts / p.vref_v * p.levels))
-    reading = counts / p.levels * p.full_scale_n
+    f = f * (1.0 + 0.5 * hysteresis * play)
+    loaded = loaded_s + dt_s if element > 1e-3 * range_n else 0.0
+    f = f * (1.0 + drift * math.log10(1.0 + loaded))
+    f = f + noise_n * noise
+    blend = 1.0 - math.exp(-2.0 * math.pi * cutoff_hz * dt_s)
+    filtered = filtered_n + blend * (f - filtered_n)
+    volts = min(max(filtered / full_scale_n * vref_v, 0.0), vref_v)
+    counts = float(round(volts / vref_v * levels))
+    reading = counts / levels * full_scale_n
     return reading, counts, FlexiState(filtered, play, element, loaded)
 
 

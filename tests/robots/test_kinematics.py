@@ -215,3 +215,44 @@ def test_ik_round_trip_on_1000_random_reachable_targets(name: str) -> None:
         q0 = res.q
         done += 1
     del R
+
+
+@pytest.mark.parametrize("name", ["planar_3r", "five_bar"])
+def test_tracking_ik_reusing_the_last_solve_equals_solving_afresh(name: str) -> None:
+    """A control loop's IK: the target moves a little each tick and each solve starts where the
+    last ended, reusing its Jacobians and its error; a twin that recomputes everything every
+    tick must get the same answers. FK calls in between (the loop's other users of the same
+    Kinematics) must not leave stale placements behind."""
+    kin, twin = _kin(name), _kin(name)
+    approach = np.array([1.0, 0.0, 0.0])
+    R = kin.orientation_for(approach) if kin.rot_rows else None
+    start = kin.fk(kin.home_q[kin.act])
+    q = twin_q = kin.home_q[kin.act].copy()
+    evaluations = {"kin": 0, "twin": 0}
+
+    def counted(k, who):
+        residual = k._residual
+
+        def wrapper(*args):
+            evaluations[who] += 1
+            return residual(*args)
+
+        k._residual = wrapper
+
+    counted(kin, "kin")
+    counted(twin, "twin")
+    for k in range(400):
+        # 10 um a tick along a slow curve, as X_c moves in a grasp
+        s = 1e-5 * k
+        target = start + np.array([s, 0.3 * s * s / 0.004, 0.0])
+        res = kin.ik(target, R, q)
+        twin._err_for = None  # never reuse: the error from the placements, every tick
+        fresh = twin.ik(target, None if R is None else R.copy(), twin_q)
+        assert res.ok and fresh.ok, (res.reason, fresh.reason)
+        assert res.iterations == fresh.iterations
+        assert res.q == pytest.approx(fresh.q, abs=1e-12)
+        q, twin_q = res.q, fresh.q
+        if k % 50 == 25:  # another caller moves the placements elsewhere, then we check
+            assert np.linalg.norm(kin.fk(q) - target) < 1e-8
+    # the reuse did happen: one evaluation a tick saved, but after the FK calls
+    assert evaluations["kin"] <= evaluations["twin"] - 400 + 8
