@@ -87,7 +87,7 @@ class Kinematics:
         self._ee = robot.ee_frame
         self._err = np.zeros(self.n_task + self.closure_rows)  # IK buffers, reused every solve
         self._jac = np.zeros((self.n_task + self.closure_rows, robot.model.nv))
-        self._eye = np.eye(len(self._err))  # of J J^T, for the damping
+        self._eye = np.eye(len(self._err))  # of J J^T, for the damping (closure rows: a corner)
         self._base_RT = np.ascontiguousarray(self.base_R.T)  # world -> base, for IK targets
         self._llt = _llt_solver()
         # the configuration (bytes of q) at which self.data holds placements *and* joint
@@ -98,6 +98,7 @@ class Kinematics:
         self._err_for: tuple[bytes, np.ndarray, np.ndarray | None] | None = None
         self.act = robot.actuated
         self.pas = robot.passive
+        self._pas_lower, self._pas_upper = robot.lower[self.pas], robot.upper[self.pas]
         self.tol = spec.ik_tolerance_m
         self.max_iter = spec.ik_max_iterations
         self.q = robot.seed.copy()  # full configuration: the warm start of every solve
@@ -114,14 +115,10 @@ class Kinematics:
         """Number of actuated joints."""
         return len(self.act)
 
-    def _update(self, q: np.ndarray, jacobians: bool) -> None:
-        pin = self._pin
-        if jacobians:
-            self._jacobians(q)
-        else:
-            pin.forwardKinematics(self.model, self.data, q)
-            self._jacobians_at = None  # placements moved away from the stored Jacobians
-        pin.updateFramePlacements(self.model, self.data)
+    def _placements(self, q: np.ndarray) -> None:
+        """Joint placements at q (frame placements are left to their readers)."""
+        self._pin.forwardKinematics(self.model, self.data, q)
+        self._jacobians_at = None  # placements moved away from the stored Jacobians
 
     def _jacobians(self, q: np.ndarray) -> None:
         """Joint placements and Jacobians at q (frame placements are left to their readers)."""
@@ -129,13 +126,14 @@ class Kinematics:
         self._jacobians_at = q.tobytes()
 
     def _closure_error(self) -> np.ndarray:
-        oMf = self.data.oMf
+        """frame_a - frame_b along the closure axes, at the stored joint placements."""
+        m, d, place = self.model, self.data, self._pin.updateFramePlacement
         if len(self._closure_axes) == 1:  # the common case, without list building
             ((fa, fb, axes),) = self._closure_axes
-            return (oMf[fa].translation - oMf[fb].translation)[axes]
+            return (place(m, d, fa).translation - place(m, d, fb).translation)[axes]
         return np.concatenate(
             [
-                (oMf[fa].translation - oMf[fb].translation)[axes]
+                (place(m, d, fa).translation - place(m, d, fb).translation)[axes]
                 for fa, fb, axes in self._closure_axes
             ]
         )
@@ -152,35 +150,37 @@ class Kinematics:
             return rows[0]
         return np.vstack(rows) if rows else np.zeros((0, self.model.nv))
 
+    def _dls(self, jac: np.ndarray, err: np.ndarray, residual: float) -> np.ndarray:
+        """The damped least-squares step J^T (J J^T + lambda^2 I)^-1 err: Gauss-Newton away from
+        singularities, bounded at them; lambda shrinks with the residual."""
+        jjt = jac @ jac.T
+        jjt += (1e-12 + 1e-6 * residual * residual) * self._eye[: len(err), : len(err)]
+        return jac.T @ self._llt(jjt, err)
+
     def _close(self, q: np.ndarray) -> tuple[np.ndarray, float]:
-        """Solve the closure for the passive joints, actuated fixed (Newton): (q, residual)."""
+        """Solve the closure for the passive joints, actuated fixed (Newton): (q, residual).
+
+        Leaves the joint placements at the returned q."""
         q = q.copy()
+        pas, lower, upper = self.pas, self._pas_lower, self._pas_upper
         for _ in range(self.max_iter):
             # placements first: a warm start is usually closed already, and the joint
             # Jacobians cost more than the check
-            self._update(q, False)
+            self._placements(q)
             err = self._closure_error()
-            norm = math.sqrt(float(err @ err))
+            norm = math.sqrt(err.dot(err))
             if norm < self.tol:
                 return q, norm
-            self._pin.computeJointJacobians(self.model, self.data, q)
-            jp = self._closure_jacobian()[:, self.pas]
-            if jp.shape[0] == jp.shape[1]:
-                dq = np.linalg.solve(jp, -err)
-            else:
-                dq = np.linalg.lstsq(jp, -err, rcond=None)[0]
-            q[self.pas] = np.clip(
-                q[self.pas] + dq, self.robot.lower[self.pas], self.robot.upper[self.pas]
-            )
-        self._update(q, False)
+            self._jacobians(q)
+            step = self._dls(self._closure_jacobian()[:, pas], -err, norm)
+            q[pas] = np.minimum(np.maximum(q[pas] + step, lower), upper)
+        self._placements(q)
         err = self._closure_error()
-        return q, math.sqrt(float(err @ err))
+        return q, math.sqrt(err.dot(err))
 
     def _task_jacobian_full(self) -> np.ndarray:
         pin = self._pin
-        j = pin.getFrameJacobian(
-            self.model, self.data, self.robot.ee_frame, pin.LOCAL_WORLD_ALIGNED
-        )
+        j = pin.getFrameJacobian(self.model, self.data, self._ee, pin.LOCAL_WORLD_ALIGNED)
         return j[self._jac_rows]
 
     # --- public (actuated q, world frame) ---------------------------------------------------
@@ -201,9 +201,9 @@ class Kinematics:
         q, _ = self.full_q(q_act)
         self.q = q
         if not self.closure_rows:  # the closure solve leaves the placements at q already
-            self._update(q, False)
-        fid = self.robot.ee_frame if frame is None else self.model.getFrameId(frame)
-        oMf = self.data.oMf[fid]
+            self._placements(q)
+        fid = self._ee if frame is None else self.model.getFrameId(frame)
+        oMf = self._pin.updateFramePlacement(self.model, self.data, fid)
         return self.base_p + self.base_R @ oMf.translation, self.base_R @ oMf.rotation
 
     def fk(self, q_act: np.ndarray) -> np.ndarray:
@@ -217,7 +217,7 @@ class Kinematics:
         dq_p = -J_cp^+ J_ca dq_a.
         """
         q, _ = self.full_q(q_act)
-        self._update(q, True)
+        self._jacobians(q)
         jt = self._task_jacobian_full()
         if not self.closure_rows:
             return jt[:, self.act]
@@ -232,7 +232,7 @@ class Kinematics:
         through the closure (virtual work): tau_a = g_a + (dq_p/dq_a)^T g_p.
         """
         q, _ = self.full_q(q_act)
-        self._update(q, True)
+        self._jacobians(q)
         g = np.asarray(self._pin.computeGeneralizedGravity(self.model, self.data, q))
         if not self.closure_rows:
             return g[self.act]
@@ -256,11 +256,8 @@ class Kinematics:
         if self.rot_rows:
             assert target_R is not None
             err[n_pos : self.n_task] = pin.log3(target_R @ ee.rotation.T)[self._rot_idx]
-        row = self.n_task
-        for fa, fb, axes in self._closure_axes:
-            gap = place(m, d, fb).translation - place(m, d, fa).translation
-            err[row : row + len(axes)] = gap[axes]
-            row += len(axes)
+        if self.closure_rows:
+            np.negative(self._closure_error(), out=err[self.n_task :])
         return math.sqrt(err.dot(err))
 
     def _fill_jacobian(self) -> None:
@@ -304,9 +301,7 @@ class Kinematics:
         while residual >= self.tol and iterations < self.max_iter:
             iterations += 1
             self._fill_jacobian()
-            jjt = jac @ jac.T
-            jjt += (1e-12 + 1e-6 * residual * residual) * self._eye  # + lambda^2 I: SPD
-            q += jac.T @ self._llt(jjt, err)
+            q += self._dls(jac, err, residual)
             np.minimum(np.maximum(q, lower, out=q), upper, out=q)
             self._jacobians(q)
             residual = self._residual(target, target_R_base)
