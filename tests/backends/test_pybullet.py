@@ -59,3 +59,34 @@ def test_pybullet_needs_a_whole_number_of_steps_per_tick(registries, write) -> N
     )
     with pytest.raises(ConfigError, match="whole number of physics steps"):
         build(load_experiment(path, registries), registries)
+
+
+def test_same_experiment_and_seed_give_the_same_run_bit_for_bit(registries) -> None:
+    """Reproducibility: two runs of stable_grasp (physics, sensor noise, IK, events) in one
+    process, each with its own pybullet client, log identical joints, forces and positions; a
+    different seed changes only the sensor noise's draw."""
+
+    def history(seed: int):
+        loaded = load_experiment(
+            ROOT / "experiments" / "stable_grasp.yaml",
+            registries,
+            ["duration_s=3.0", f"seed={seed}", "recording.enabled=false"],
+        )
+        runtime = build(loaded, registries)
+        result = run(runtime)
+        assert result.status == "completed"
+        h = runtime.history
+        n = result.ticks
+        return {
+            "force": h.force[:n].copy(),
+            "force_true": h.force_true[:n].copy(),
+            "x": h.x[:n].copy(),
+            "q": np.concatenate([h.q[i][:n] for i in range(2)], axis=1),
+            "tau": np.concatenate([h.tau[i][:n] for i in range(2)], axis=1),
+        }
+
+    a, b, other = history(7), history(7), history(8)
+    for key in a:
+        assert np.array_equal(a[key], b[key]), key
+    assert a["force_true"].max() > 0.5  # in contact: the comparison covers the grasp
+    assert not np.array_equal(a["force"], other["force"])  # another noise draw
