@@ -79,6 +79,7 @@ def test_a_failing_point_is_isolated(write, tmp_path) -> None:
     assert len(rows) == 6  # every point has a row whatever happened to it
 
 
+@pytest.mark.slow
 def test_cli_sweep_and_map(write, tmp_path) -> None:
     path = write("sweep.yaml", SWEEP)
     out = tmp_path / "cli"
@@ -119,6 +120,7 @@ axes:
     assert all(r["grasp_held"] for r in rows)
 
 
+@pytest.mark.slow
 def test_ray_executor_gives_the_same_rows_as_local(write, tmp_path) -> None:
     pytest.importorskip("ray", reason="the ray extra is not installed")  # the test extra has it
     sweep = _load(write)

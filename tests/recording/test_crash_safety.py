@@ -46,6 +46,7 @@ def _per_tick_counts(info) -> dict[str, int]:
     }
 
 
+@pytest.mark.slow
 def test_sigkill_of_the_loop_leaves_a_finalized_log(tmp_path) -> None:
     """The writer process outlives the loop's process and finishes the file with what was
     flushed to it."""
