@@ -10,10 +10,10 @@ import sys
 import tempfile
 from pathlib import Path
 
+from coopgrasp.builtins import default_registries
 from coopgrasp.config.load import load_experiment
 from coopgrasp.pipeline.build import build
 from coopgrasp.pipeline.runner import run
-from coopgrasp.registry import default_registries
 
 ROOT = Path(__file__).resolve().parents[1]
 REPEATS = 5

@@ -18,11 +18,11 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
+from coopgrasp.builtins import default_registries
 from coopgrasp.config.load import load_experiment
 from coopgrasp.pipeline import runner as runner_mod
 from coopgrasp.pipeline.build import build
 from coopgrasp.pipeline.runner import run
-from coopgrasp.registry import default_registries
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -16,11 +16,11 @@ import tempfile
 import time
 from pathlib import Path
 
+from coopgrasp.builtins import default_registries
 from coopgrasp.config.load import load_experiment
 from coopgrasp.pipeline.build import build
 from coopgrasp.pipeline.runner import run
 from coopgrasp.recording.tools import log_info
-from coopgrasp.registry import default_registries
 from coopgrasp.replay.rerun import replay
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -1,4 +1,5 @@
-"""Registration of coopgrasp's own components (called by `default_registries`, never at import).
+"""The default registries: coopgrasp's own components (registered by `default_registries`, never
+at import) and the entry-point plugins.
 
 Factories are given as "module:attr" strings so that heavy modules (pybullet, Pinocchio) are
 imported only when an experiment uses them.
@@ -7,7 +8,8 @@ imported only when an experiment uses them.
 from __future__ import annotations
 
 from coopgrasp.config import components as c
-from coopgrasp.registry import Registries
+from coopgrasp.config.schema import SumTrajectoryConfig
+from coopgrasp.registry import Registries, load_entry_point_plugins
 
 
 def register_builtins(registries: Registries) -> None:
@@ -36,6 +38,9 @@ def register_builtins(registries: Registries) -> None:
     registries.motion.register(c.KinematicMotionConfig, "coopgrasp.control.motion:KinematicMotion")
     registries.trajectory.register(c.WaypointsConfig, "coopgrasp.control.trajectory:Waypoints")
     registries.trajectory.register(c.SinusoidConfig, "coopgrasp.control.trajectory:Sinusoid")
+    registries.trajectory.register(
+        SumTrajectoryConfig, "coopgrasp.control.trajectory:SumTrajectory"
+    )
     registries.event.register(c.PushObjectConfig, "coopgrasp.pipeline.events:PushObject")
     registries.event.register(c.WithdrawSupportConfig, "coopgrasp.pipeline.events:WithdrawSupport")
     registries.event.register(
@@ -47,3 +52,12 @@ def register_builtins(registries: Registries) -> None:
     registries.event.register(
         c.SetObjectFrictionConfig, "coopgrasp.pipeline.events:SetObjectFriction"
     )
+
+
+def default_registries(*, plugins: bool = True) -> Registries:
+    """A fresh set of registries with the built-in components (and entry-point plugins)."""
+    registries = Registries()
+    register_builtins(registries)
+    if plugins:
+        load_entry_point_plugins(registries)
+    return registries

@@ -30,17 +30,11 @@ log_app = typer.Typer(help="Look into and repair MCAP logs.", no_args_is_help=Tr
 app.add_typer(log_app, name="log")
 
 
-class Signalled(KeyboardInterrupt):
-    """SIGINT or SIGTERM during a run: finish the log, then exit 128 + signal."""
-
-    def __init__(self, signum: int) -> None:
-        super().__init__(signum)
-        self.signum = signum
-
-
 def _catch_signals() -> None:
     """Turn SIGINT and SIGTERM into a clean stop of the loop (once; a second one is ignored)."""
     import signal
+
+    from coopgrasp.core.errors import Signalled
 
     def handler(signum: int, frame: object) -> None:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -57,7 +51,8 @@ def _err(text: str) -> None:
 
 def _registries() -> Registries:
     """Built-ins plus entry-point plugins; a broken plugin stops the command loudly."""
-    from coopgrasp.registry import PluginError, RegistryError, default_registries
+    from coopgrasp.builtins import default_registries
+    from coopgrasp.registry import PluginError, RegistryError
 
     try:
         return default_registries()
@@ -192,6 +187,8 @@ def validate(
     """Check YAML files; print file:line:col: error: path: message for every problem."""
     from coopgrasp.config.errors import ConfigError
     from coopgrasp.config.load import load_any
+    from coopgrasp.config.schema import ExperimentBase
+    from coopgrasp.config.sweep import SweepConfig
     from coopgrasp.pipeline.build import build
 
     registries = _registries()
@@ -199,9 +196,9 @@ def validate(
     for f in files:
         try:
             loaded = load_any(f, registries, list(set_ or []))
-            if hasattr(loaded.model, "robots"):
+            if isinstance(loaded.model, ExperimentBase):
                 build(loaded, registries, connect=False).backend.close()
-            if hasattr(loaded.model, "axes"):  # a sweep: every point must validate too
+            if isinstance(loaded.model, SweepConfig):  # a sweep: every point must validate too
                 from coopgrasp.analysis.sweep import expand, validate_points
 
                 problems = validate_points(loaded.model, expand(loaded.model), registries)
@@ -306,10 +303,11 @@ def sweep(
         TimeRemainingColumn,
     )
 
-    from coopgrasp.analysis.sweep import SweepConfig, expand, run_sweep, validate_points
+    from coopgrasp.analysis.sweep import expand, run_sweep, validate_points
     from coopgrasp.analysis.sweep_report import sweep_report
     from coopgrasp.config.errors import ConfigError
     from coopgrasp.config.load import validate_doc
+    from coopgrasp.config.sweep import SweepConfig
     from coopgrasp.config.yamldoc import parse_file
 
     if executor not in ("local", "ray"):
@@ -441,10 +439,11 @@ def emulate(
     import math
     import signal
 
-    from coopgrasp.backends.base import BuildError
-    from coopgrasp.backends.hardware.emulator import Emulator, parse_fault
     from coopgrasp.config.errors import ConfigError
     from coopgrasp.config.load import load_experiment
+    from coopgrasp.core.errors import BuildError
+    from coopgrasp.emulate.faults import parse_fault
+    from coopgrasp.emulate.server import Emulator
 
     registries = _registries()
     try:

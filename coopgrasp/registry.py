@@ -1,8 +1,9 @@
 """Plugin registries: one per component kind, factories registered against config classes.
 
-Nothing registers at import time. `default_registries()` builds a fresh set with the built-in
-components and, optionally, every third-party plugin found under the `coopgrasp.plugins`
-entry-point group. A plugin entry point names a callable `register(registries) -> None`.
+Nothing registers at import time, and this module knows no component: `coopgrasp.builtins`
+assembles the default set (`default_registries()`: the built-in components and, optionally,
+every third-party plugin found under the `coopgrasp.plugins` entry-point group). A plugin entry
+point names a callable `register(registries) -> None`.
 """
 
 from __future__ import annotations
@@ -15,6 +16,10 @@ from importlib.metadata import entry_points
 from typing import Any
 
 from pydantic import BaseModel
+
+from coopgrasp.core import protocols
+from coopgrasp.core.errors import BuildError
+from coopgrasp.core.protocols import missing_members
 
 ENTRY_POINT_GROUP = "coopgrasp.plugins"
 
@@ -65,7 +70,7 @@ class Entry:
             return self.factory
         module_name, _, attr = self.factory.partition(":")
         try:
-            return getattr(importlib.import_module(module_name), attr)
+            return getattr(importlib.import_module(module_name), attr)  # getattr-ok: a factory
         except (ImportError, AttributeError) as exc:
             raise RegistryError(
                 f"{self.kind} type '{self.tag}': cannot load factory {self.factory!r}: {exc}"
@@ -83,9 +88,10 @@ class Entry:
 
 @dataclass
 class Registry:
-    """The registered types of one component kind."""
+    """The registered types of one component kind, checked against the kind's Protocol."""
 
     kind: str
+    protocol: type | None = None  # what every product must satisfy (coopgrasp.core.protocols)
     _entries: dict[str, Entry] = field(default_factory=dict)
     _by_cls: dict[type, Entry] = field(default_factory=dict)
 
@@ -121,36 +127,57 @@ class Registry:
         """The config classes, in registration order (for building the YAML unions)."""
         return tuple(e.config_cls for e in self._entries.values())
 
-    def create(self, config: BaseModel, *args: Any, **kwargs: Any) -> Any:
-        """Build the component for `config` with its registered factory."""
-        entry = self._by_cls.get(type(config))
+    def create(
+        self, config: BaseModel, *args: Any, at: tuple[str | int, ...] = (), **kwargs: Any
+    ) -> Any:
+        """Build the component for `config` with its registered factory, and check it against
+        the kind's Protocol: a product lacking a member is a BuildError located at the
+        component's `type:` (`at` is the component's config path)."""
+        # a config class narrowed by the experiment model (e.g. `sum` with the leaf union) is
+        # found through its registered base
+        entry = next((self._by_cls[c] for c in type(config).__mro__ if c in self._by_cls), None)
         if entry is None:
             raise RegistryError(f"no {self.kind} factory registered for {type(config).__name__}")
-        return entry.resolve()(config, *args, **kwargs)
+        product = entry.resolve()(config, *args, **kwargs)
+        if self.protocol is not None:
+            missing = missing_members(product, self.protocol)
+            if missing:
+                origin = "" if entry.origin == "coopgrasp" else f" of plugin '{entry.origin}'"
+                raise BuildError(
+                    (*at, "type"),
+                    f"{self.kind} type '{entry.tag}'{origin} builds a "
+                    f"{type(product).__name__} that lacks {', '.join(missing)} "
+                    f"(the {self.protocol.__name__} protocol, coopgrasp.core.protocols)",
+                )
+        return product
 
 
 @dataclass
 class Registries:
     """One Registry per component kind. Create with `default_registries()` or `Registries()`."""
 
-    backend: Registry = field(default_factory=lambda: Registry("backend"))
-    sensor: Registry = field(default_factory=lambda: Registry("sensor"))
-    controller: Registry = field(default_factory=lambda: Registry("controller"))
-    motion: Registry = field(default_factory=lambda: Registry("motion"))
-    trajectory: Registry = field(default_factory=lambda: Registry("trajectory"))
-    event: Registry = field(default_factory=lambda: Registry("event"))
-    driver: Registry = field(default_factory=lambda: Registry("driver"))
+    backend: Registry = field(default_factory=lambda: Registry("backend", protocols.Backend))
+    sensor: Registry = field(default_factory=lambda: Registry("sensor", protocols.Sensor))
+    controller: Registry = field(
+        default_factory=lambda: Registry("controller", protocols.Controller)
+    )
+    motion: Registry = field(default_factory=lambda: Registry("motion", protocols.Motion))
+    trajectory: Registry = field(
+        default_factory=lambda: Registry("trajectory", protocols.Trajectory)
+    )
+    event: Registry = field(default_factory=lambda: Registry("event", protocols.Event))
+    driver: Registry = field(default_factory=lambda: Registry("driver", protocols.Driver))
     plugins: list[str] = field(default_factory=list)  # names of loaded plugin entry points
 
     def kind(self, name: str) -> Registry:
         """The registry of one kind by name."""
         if name not in KINDS:
             raise RegistryError(f"unknown component kind {name!r}; kinds: {', '.join(KINDS)}")
-        return getattr(self, name)
+        return getattr(self, name)  # getattr-ok: one of its own fields
 
     def all(self) -> Iterator[Registry]:
         """Every registry, in KINDS order."""
-        return (getattr(self, k) for k in KINDS)
+        return (getattr(self, k) for k in KINDS)  # getattr-ok: its own fields
 
 
 def load_entry_point_plugins(registries: Registries) -> None:
@@ -164,14 +191,3 @@ def load_entry_point_plugins(registries: Registries) -> None:
                 f"plugin '{ep.name}' ({ep.value}) failed to load: {type(exc).__name__}: {exc}"
             ) from exc
         registries.plugins.append(ep.name)
-
-
-def default_registries(*, plugins: bool = True) -> Registries:
-    """A fresh set of registries with the built-in components (and entry-point plugins)."""
-    from coopgrasp.builtins import register_builtins
-
-    registries = Registries()
-    register_builtins(registries)
-    if plugins:
-        load_entry_point_plugins(registries)
-    return registries

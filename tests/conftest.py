@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from coopgrasp.registry import Registries, default_registries
+from coopgrasp.builtins import default_registries
+from coopgrasp.registry import Registries
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -46,3 +47,28 @@ robots:
     trajectory: {{type: waypoints, points: [{{t_s: 0, position_m: [{x0}, 0, 0]}}]}}
 recording: {{enabled: false}}
 """
+
+
+def run_cli(
+    *args: str, env: dict[str, str] | None = None, cwd: Path | None = None, timeout: float = 600
+):
+    """`coopgrasp ARGS...` in a subprocess, as a user runs it: CompletedProcess with text output.
+
+    The timeout only guards against a hang; it is never a time bound of the test."""
+    import subprocess
+    import sys
+
+    return subprocess.run(
+        [sys.executable, "-m", "coopgrasp.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=cwd,
+        timeout=timeout,
+    )
+
+
+@pytest.fixture
+def cli():
+    """cli('run', path, '-q', ...) -> CompletedProcess of `coopgrasp ...` (see run_cli)."""
+    return run_cli

@@ -32,10 +32,10 @@ def versions() -> dict[str, str]:
 
 def trace(name: str) -> dict[str, np.ndarray]:
     """Run experiments/<name>.yaml unrecorded and return its trace arrays."""
+    from coopgrasp.builtins import default_registries
     from coopgrasp.config.load import load_experiment
     from coopgrasp.pipeline.build import build
     from coopgrasp.pipeline.runner import run
-    from coopgrasp.registry import default_registries
 
     registries = default_registries(plugins=False)
     loaded = load_experiment(ROOT / "experiments" / f"{name}.yaml", registries, overrides=[])

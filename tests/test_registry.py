@@ -84,7 +84,7 @@ def _install_plugin(tmp_path, body: str) -> dict[str, str]:
     """A real distribution on sys.path (a dist-info with entry_points.txt)."""
     (tmp_path / "cg_testplugin.py").write_text(body)
     dist = tmp_path / "cg_testplugin-0.1.dist-info"
-    dist.mkdir()
+    dist.mkdir(exist_ok=True)
     (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: cg-testplugin\nVersion: 0.1\n")
     (dist / "entry_points.txt").write_text(
         "[coopgrasp.plugins]\ntestplugin = cg_testplugin:register\n"

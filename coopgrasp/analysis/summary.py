@@ -6,6 +6,7 @@ import math
 from typing import Any
 
 from coopgrasp.analysis.metrics import RunMetrics, compute_metrics
+from coopgrasp.core.protocols import LinkDiagnostics
 
 
 def run_metrics(runtime: Any, result: Any) -> RunMetrics | None:
@@ -81,17 +82,18 @@ def print_summary(console: Any, runtime: Any, result: Any, metrics: RunMetrics |
     for e in result.events:
         if e.level >= 2:
             console.print(f"[red]t = {e.t_s:.3f} s: {e.name}[/] {e.values.get('message', '')}")
-    counts = getattr(runtime, "supervisor", None)
-    if counts is not None and counts.counts:
-        console.print("safety: " + ", ".join(f"{k} x{v}" for k, v in sorted(counts.counts.items())))
+    counts = runtime.supervisor.counts
+    if counts:
+        console.print("safety: " + ", ".join(f"{k} x{v}" for k, v in sorted(counts.items())))
     if runtime.clock.wall:
-        from coopgrasp.analysis.timing import loop_timing
+        from coopgrasp.core.timing import loop_timing
 
         h = runtime.history
         timing = loop_timing(h.wall_ns[: h.count], h.busy_ns[: h.count], exp.rate_hz)
         if timing is not None:
             console.print(timing.line())
-    for link in getattr(runtime.backend, "link_stats", list)():
+    links = runtime.backend.link_stats() if isinstance(runtime.backend, LinkDiagnostics) else []
+    for link in links:
         console.print(
             f"link {link['port']}: {link['states']} states, {link['commands']} commands, "
             f"{link['crc_errors']} CRC errors, {link['rejected']} rejected, "

@@ -16,58 +16,11 @@ import os
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
-from pydantic import Field, model_validator
 
-from coopgrasp.config.base import Config, FilePath
-
-
-class Linspace(Config):
-    """Evenly spaced values."""
-
-    start: float  # first value
-    stop: float  # last value (included)
-    num: int = Field(ge=1)  # how many
-
-
-class Uniform(Config):
-    """Random values, uniform in [low, high], from the sweep's seed."""
-
-    low: float  # lower bound
-    high: float  # upper bound
-    n: int = Field(ge=1)  # how many
-
-
-class Axis(Config):
-    """One swept config path and its values."""
-
-    path: str  # dotted config path, list items as [i]: object.position_m[0]
-    values: list[Any] | None = None  # explicit values ...
-    linspace: Linspace | None = None  # ... or evenly spaced ...
-    uniform: Uniform | None = None  # ... or random
-    scale: float = 1.0  # every value is multiplied by this (e.g. 800 for "x nominal stiffness")
-    label: str | None = None  # column name in the summary (default: the path)
-
-    @model_validator(mode="after")
-    def _one(self) -> Axis:
-        given = [x is not None for x in (self.values, self.linspace, self.uniform)]
-        if sum(given) != 1:
-            raise ValueError("give exactly one of values, linspace or uniform")
-        return self
-
-
-class SweepConfig(Config):
-    """A sweep file."""
-
-    name: str = Field(pattern=r"^[A-Za-z][A-Za-z0-9_]*$")  # sweep name (output folder)
-    base: FilePath  # the experiment every point starts from (relative to this file)
-    overrides: list[str] = []  # `path=value` applied to every point
-    axes: list[Axis] = Field(min_length=1)  # the swept paths
-    mode: Literal["grid", "zip"] = "grid"  # every combination, or the axes side by side
-    seed: int = 0  # seed of uniform axes
-    keep_logs: bool = False  # write an MCAP log per point (off: large sweeps)
+from coopgrasp.config.sweep import Axis, SweepConfig
 
 
 def axis_values(axis: Axis, rng: np.random.Generator) -> list[Any]:
@@ -144,10 +97,10 @@ def row_from_run(point: Point, runtime: Any, result: Any) -> dict[str, Any]:
 def run_point(base: str, point: Point, log_dir: str | None) -> dict[str, Any]:
     """Run one point in this process (what a worker executes); never raises."""
     try:
+        from coopgrasp.builtins import default_registries
         from coopgrasp.config.load import load_experiment
         from coopgrasp.pipeline.build import build
         from coopgrasp.pipeline.runner import run
-        from coopgrasp.registry import default_registries
 
         registries = default_registries()
         runtime = build(load_experiment(base, registries, point.overrides), registries)

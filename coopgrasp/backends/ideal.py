@@ -1,8 +1,9 @@
 """The paper's own model (its sections 2.3-2.4): the fast reference backend.
 
 - Each end effector follows its commanded position through a first-order lag (0 = perfect).
-- The object is a rigid body that moves only along the grasp axis (the first robot's approach
-  direction), with its mass, on a frictionless support.
+- The object is a rigid body that translates, with its mass, on a frictionless support, in the
+  span of the robots' approach directions: along the grasp axis for two opposing fingers, in
+  their plane for three fingers at 120 degrees, in 3-D for any other set. It does not rotate.
 - Each contact is the linear spring of eq. 4, F = K_o * depth (plus optional damping), with the
   object's true stiffness and true position: depth = half-width - (o - x) . a.
 """
@@ -13,17 +14,11 @@ import math
 
 import numpy as np
 
-from coopgrasp.backends.base import (
-    DISPLACE_OBJECT,
-    PUSH_OBJECT,
-    SET_OBJECT_STIFFNESS,
-    WITHDRAW_SUPPORT,
-    BackendSetup,
-    BuildError,
-    RobotReading,
-)
 from coopgrasp.config.components import IdealBackendConfig
-from coopgrasp.control.motion import EE_POSITION
+from coopgrasp.core.commands import CommandKind
+from coopgrasp.core.errors import BuildError
+from coopgrasp.core.records import ContactForces, RobotReading
+from coopgrasp.core.setup import BackendSetup
 
 
 def contact_force_n(
@@ -35,11 +30,22 @@ def contact_force_n(
     return max(0.0, stiffness_n_per_m * depth_m + damping_n_s_per_m * depth_rate_m_s)
 
 
+def motion_basis(approach: np.ndarray) -> np.ndarray:
+    """Orthonormal rows spanning the approach directions (p x 3, unit rows), first row the first
+    approach: the directions the contact forces can move the object in."""
+    rows = [approach[0] / np.linalg.norm(approach[0])]
+    for a in approach[1:]:
+        rest = a - sum((a @ b) * b for b in rows)
+        norm = float(np.linalg.norm(rest))
+        if norm > 1e-9:
+            rows.append(rest / norm)
+    return np.array(rows)
+
+
 class IdealBackend:
     """Point end effectors pinching a rigid object through linear contact springs."""
 
-    command_kind = EE_POSITION
-    supports = frozenset({PUSH_OBJECT, WITHDRAW_SUPPORT, SET_OBJECT_STIFFNESS, DISPLACE_OBJECT})
+    command_kind = CommandKind.EE_POSITION
 
     def __init__(self, config: IdealBackendConfig, setup: BackendSetup) -> None:
         self.config = config
@@ -51,7 +57,11 @@ class IdealBackend:
         self.initial_object = np.asarray(obj.position_m, float)
         n = len(setup.robots)
         self.approach = np.array([r.entry.approach_axis for r in setup.robots], float)
-        self.axis = self.approach[0].copy()  # the grasp axis the object moves along
+        # an orthonormal basis of the directions the object can move in (rows, world); its
+        # first row is the first robot's approach, so two opposing fingers give the grasp axis
+        self.basis = motion_basis(self.approach)
+        # proj[i][k]: how much robot i's contact force pushes along basis row k
+        self.proj = [[float(a @ b) for b in self.basis] for a in self.approach]
         self.half_width = np.array([obj.half_extent_along(tuple(a)) for a in self.approach])
         starts = []
         for r in setup.robots:
@@ -76,8 +86,9 @@ class IdealBackend:
         self.ee[:] = self.initial_ee
         self.cmd[:] = self.initial_ee
         self.obj = self.initial_object.copy()
-        self.obj_s = 0.0  # displacement along the grasp axis (m)
-        self.obj_v = 0.0  # velocity along the grasp axis (m/s)
+        self.obj_s = np.zeros(len(self.basis))  # displacement, in basis coordinates (m)
+        self.obj_v = np.zeros(len(self.basis))  # velocity, in basis coordinates (m/s)
+        self.ticks = 0
         self.stiffness = self.initial_stiffness
         self.external = np.zeros(3)
         self.present = True  # False once a contact-loss fault took the object out of the grasp
@@ -87,7 +98,7 @@ class IdealBackend:
     def _depths(self) -> np.ndarray:
         if not self.present:
             return np.full(len(self.readings), -1.0)
-        centre = self.initial_object + self.axis * self.obj_s
+        centre = self.initial_object + self.basis.T @ self.obj_s
         return self.half_width - np.einsum("ij,ij->i", centre - self.ee, self.approach)
 
     def _refresh(self, depth_rate: np.ndarray) -> None:
@@ -114,21 +125,34 @@ class IdealBackend:
         rate = (self.depth - depth_prev) / dt
         self._refresh(rate)
         if not self.config.object_fixed:
-            push = sum(
-                r.force_true_n * (self.approach[i] @ self.axis) for i, r in enumerate(self.readings)
-            )
-            accel = (push + self.external @ self.axis) / self.mass_kg
-            self.obj_v += accel * dt
-            self.obj_s += self.obj_v * dt
+            for k, b in enumerate(self.basis):
+                push = sum(r.force_true_n * self.proj[i][k] for i, r in enumerate(self.readings))
+                accel = (push + self.external @ b) / self.mass_kg
+                self.obj_v[k] += accel * dt
+                self.obj_s[k] += self.obj_v[k] * dt
         if self.present:
-            self.obj = self.initial_object + self.axis * self.obj_s
+            self.obj = self.initial_object + self.basis.T @ self.obj_s
+        self.ticks += 1
 
     def object_position(self) -> np.ndarray:
         """True object centre (world, m)."""
         return self.obj
 
+    def simulated_time_s(self) -> float:
+        """Simulated time since reset (s)."""
+        return self.ticks * self.dt_s
+
+    def object_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """The object's centre (world, m) and orientation (it never rotates: identity)."""
+        return self.obj.copy(), np.array([0.0, 0.0, 0.0, 1.0])
+
+    def true_contact(self, index: int) -> ContactForces:
+        """Robot `index`'s contact: the spring's force, no friction in this model (N)."""
+        return ContactForces(self.readings[index].force_true_n, 0.0)
+
     def add_object_force(self, force_n: np.ndarray) -> None:
-        """Add an external force (world, N); only its grasp-axis component acts."""
+        """Add an external force (world, N); only its component in the object's directions of
+        motion acts."""
         self.external = self.external + np.asarray(force_n, float)
 
     def withdraw_support(self) -> None:
@@ -139,17 +163,15 @@ class IdealBackend:
         self.stiffness = float(stiffness_n_per_m)
 
     def displace_object(self, offset_m: np.ndarray) -> None:
-        """Move the object: along the grasp axis it slides; across it, it leaves the grasp."""
+        """Move the object: within its directions of motion it slides; across them, far enough,
+        it leaves the grasp."""
         offset = np.asarray(offset_m, float)
-        along = float(offset @ self.axis)
+        along = self.basis @ offset
         self.obj_s += along
-        if np.linalg.norm(offset - along * self.axis) > float(np.min(self.half_width)):
+        across = offset - self.basis.T @ along
+        if np.linalg.norm(across) > float(np.min(self.half_width)):
             self.present = False
-        self.obj = (
-            self.initial_object
-            + self.axis * self.obj_s
-            + (offset - along * self.axis) * (not self.present)
-        )
+        self.obj = self.initial_object + self.basis.T @ self.obj_s + across * (not self.present)
 
     def close(self) -> None:
         """Nothing to release."""

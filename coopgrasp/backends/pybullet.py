@@ -23,18 +23,11 @@ from pathlib import Path
 
 import numpy as np
 
-from coopgrasp.backends.base import (
-    DISPLACE_OBJECT,
-    PUSH_OBJECT,
-    SET_OBJECT_FRICTION,
-    SET_OBJECT_STIFFNESS,
-    WITHDRAW_SUPPORT,
-    BackendSetup,
-    BuildError,
-    RobotReading,
-)
 from coopgrasp.config.components import PybulletBackendConfig
-from coopgrasp.control.motion import JOINT_TORQUE
+from coopgrasp.core.commands import CommandKind
+from coopgrasp.core.errors import BuildError
+from coopgrasp.core.records import ContactForces, LinkContact, RobotReading
+from coopgrasp.core.setup import BackendSetup
 
 
 def _flush_c_stdout() -> None:
@@ -81,10 +74,7 @@ class _Robot:
 class PybulletBackend:
     """Robots and object in pybullet, stepped at the control rate."""
 
-    command_kind = JOINT_TORQUE
-    supports = frozenset(
-        {PUSH_OBJECT, WITHDRAW_SUPPORT, SET_OBJECT_STIFFNESS, SET_OBJECT_FRICTION, DISPLACE_OBJECT}
-    )
+    command_kind = CommandKind.JOINT_TORQUE
 
     def __init__(self, config: PybulletBackendConfig, setup: BackendSetup) -> None:
         with _quiet_stdout():
@@ -253,16 +243,20 @@ class PybulletBackend:
         self.external = np.zeros(3)
         self._pushing = False
         self._object_pos = self.object_start.copy()
+        self._object_quat: tuple[float, ...] = (0.0, 0.0, 0.0, 1.0)
+        self._ticks = 0
         for r in self.robots:
             r.torque[:] = 0.0
         self._refresh()
 
     def _refresh(self) -> None:
-        pos, _ = self._base_pose(self.object)
+        pos, self._object_quat = self._base_pose(self.object)
         self._object_pos[:] = pos
-        # one query for every contact of the block; each fingertip's is summed out of it
+        # one query for every contact of the block; each fingertip's is summed out of it (the
+        # list is kept for the capabilities that read more of it, on demand)
         force = dict.fromkeys(self._tips, 0.0)
-        for cp in self._contacts(self.object):
+        self._last_contacts = contacts = self._contacts(self.object)
+        for cp in contacts:
             tip = (cp[2], cp[4])  # (body, link) of the other body
             if tip in force:
                 force[tip] += cp[9]  # normal force, >= 0
@@ -303,11 +297,48 @@ class PybulletBackend:
                     self.p.WORLD_FRAME,
                 )
             self._step_sim()
+        self._ticks += 1
         self._refresh()
 
     def object_position(self) -> np.ndarray:
         """The object's true centre (world, m)."""
         return self._object_pos
+
+    # --- capabilities ---------------------------------------------------------------------
+
+    def simulated_time_s(self) -> float:
+        """Simulated time since reset (s)."""
+        return self._ticks * self.setup.dt_s
+
+    def object_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """The block's centre (world, m) and orientation (quaternion x, y, z, w)."""
+        return self._object_pos.copy(), np.asarray(self._object_quat, float)
+
+    def true_contact(self, index: int) -> ContactForces:
+        """Robot `index`'s fingertip contact with the block: normal and friction force (N)."""
+        r = self.robots[index]
+        normal, tangential = 0.0, np.zeros(3)
+        for cp in self._last_contacts:
+            if (cp[2], cp[4]) == (r.body, r.tip_link):
+                normal += cp[9]
+                tangential += cp[10] * np.asarray(cp[11]) + cp[12] * np.asarray(cp[13])
+        return ContactForces(normal, float(np.linalg.norm(tangential)))
+
+    def link_contacts(self, index: int) -> list[LinkContact]:
+        """Contacts of robot `index`'s links other than its fingertip with the block."""
+        r = self.robots[index]
+        by_link: dict[int, float] = {}
+        for cp in self._last_contacts:
+            if cp[2] == r.body and cp[4] != r.tip_link:
+                by_link[cp[4]] = by_link.get(cp[4], 0.0) + cp[9]
+        return [
+            LinkContact(self._link_name(r.body, link), f) for link, f in sorted(by_link.items())
+        ]
+
+    def _link_name(self, body: int, link: int) -> str:
+        if link < 0:
+            return self.client.getBodyInfo(body)[0].decode()
+        return self.client.getJointInfo(body, link)[12].decode()
 
     def add_object_force(self, force_n: np.ndarray) -> None:
         """Add a force on the object's centre (world, N) until removed."""

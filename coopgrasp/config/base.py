@@ -30,7 +30,7 @@ def _resolve_path(value: Any) -> Any:
     """Resolve a relative path against the directory of the YAML file it was written in."""
     if isinstance(value, str) and not value.startswith("package://"):
         path = Path(value).expanduser()
-        source = getattr(value, "source", None)
+        source = getattr(value, "source", None)  # getattr-ok: a str from YAML may carry its file
         if not path.is_absolute() and source is not None:
             path = source.parent / path
         return path

@@ -72,7 +72,7 @@ def _strip(tp: Any) -> Any:
 
 def _has_tag(cls: Any, tag: Any) -> bool:
     """Whether `cls` is a component model whose `type:` Literal is `tag`."""
-    fields = getattr(cls, "model_fields", {})
+    fields = getattr(cls, "model_fields", {})  # getattr-ok: any type of a union
     return "type" in fields and typing.get_args(fields["type"].annotation) == (tag,)
 
 
@@ -192,7 +192,7 @@ def load_any(path: str | Path, registries: Registries, overrides: Sequence[str] 
     if "urdf" in data and "robots" not in data:
         return Loaded(validate_doc(doc, RobotSpec), doc)
     if "axes" in data and "robots" not in data:
-        from coopgrasp.analysis.sweep import SweepConfig
+        from coopgrasp.config.sweep import SweepConfig
 
         return Loaded(validate_doc(doc, SweepConfig), doc)
     return _experiment(doc, registries, overrides)

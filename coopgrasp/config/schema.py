@@ -206,17 +206,40 @@ def tagged_union(classes: tuple[type, ...], kind: str) -> Any:
     return Annotated[Union[classes], Field(discriminator="type")]  # noqa: UP007
 
 
-def _trajectory_union(leaf_classes: tuple[type, ...]) -> Any:
-    """Leaf trajectories plus `sum`, the composition of leaves (X_d = sum of the terms)."""
+class SumTrajectoryConfig(Config):
+    """The sum of several trajectories, e.g. waypoints plus a sinusoid."""
+
+    type: Literal["sum"]
+    # the terms: any other registered trajectory types (the experiment model narrows this to
+    # their union, so each term is validated and located like a trajectory of its own)
+    terms: list[Any] = Field(min_length=1)
+
+
+def _trajectory_union(classes: tuple[type, ...]) -> Any:
+    """The registered trajectories; a composite one (`sum`) takes the union of the leaves."""
+    leaf_classes = tuple(c for c in classes if not issubclass(c, SumTrajectoryConfig))
     leaves = tagged_union(leaf_classes, "trajectory")
-    sum_cls = create_model(
-        "SumTrajectory",
-        __base__=Config,
-        __doc__="The sum of several trajectories, e.g. waypoints plus a sinusoid.",
-        type=(Literal["sum"], ...),
-        terms=(list[leaves], Field(min_length=1)),
-    )
-    return tagged_union((*leaf_classes, sum_cls), "trajectory")
+    union = []
+    for c in classes:
+        if issubclass(c, SumTrajectoryConfig):
+            c = create_model(
+                c.__name__, __base__=c, __doc__=c.__doc__, terms=(list[leaves], Field(min_length=1))
+            )
+        union.append(c)
+    return tagged_union(tuple(union), "trajectory")
+
+
+#: the `type:` a robot entry gets when it omits the block (a point finger's pass-throughs)
+DEFAULT_TYPES = {"sensor": "ideal", "motion": "ee_position"}
+
+
+def _default(classes: tuple[type, ...], kind: str) -> Any:
+    """The default of a robot's `sensor:` or `motion:` block: the type DEFAULT_TYPES names
+    (required where that type is not registered)."""
+    from coopgrasp.registry import type_tag
+
+    cls = next((c for c in classes if type_tag(c) == DEFAULT_TYPES[kind]), None)
+    return ... if cls is None else Field(default_factory=lambda: cls(type=DEFAULT_TYPES[kind]))
 
 
 def experiment_model(registries: Registries) -> type[ExperimentBase]:
@@ -233,15 +256,9 @@ def _experiment_model(key: tuple[tuple[str, tuple[type, ...]], ...]) -> type[Exp
         "RobotEntry",
         __base__=RobotEntryBase,
         __doc__="One robot of an experiment.",
-        sensor=(
-            tagged_union(classes["sensor"], "sensor"),
-            Field(default_factory=classes["sensor"][0]),
-        ),
+        sensor=(tagged_union(classes["sensor"], "sensor"), _default(classes["sensor"], "sensor")),
         controller=(tagged_union(classes["controller"], "controller"), ...),
-        motion=(
-            tagged_union(classes["motion"], "motion"),
-            Field(default_factory=classes["motion"][0]),
-        ),
+        motion=(tagged_union(classes["motion"], "motion"), _default(classes["motion"], "motion")),
         trajectory=(_trajectory_union(classes["trajectory"]), ...),
         # how the hardware backend reaches this robot; simulators ignore it
         driver=(

@@ -63,7 +63,7 @@ class OptimalAdmittance:
     """Thin stateful shell around `admittance_step` for one robot's force axis."""
 
     def __init__(self, config: OptimalAdmittanceConfig, ctx: Any = None) -> None:
-        safety = getattr(ctx, "safety", None)
+        safety = ctx.safety if ctx is not None else None
         limit = safety.max_offset_m if safety is not None else math.inf
         self.params = AdmittanceParams(
             config.force_ref_n, config.gamma * config.stiffness, config.alpha, limit

@@ -7,21 +7,18 @@ from typing import Any
 import numpy as np
 
 from coopgrasp.config.components import EePositionMotionConfig, KinematicMotionConfig
-
-#: Command kinds a motion controller can emit and a backend can take.
-EE_POSITION = "ee_position"  # a world position (m) the end effector should go to
-JOINT_TORQUE = "joint_torque"  # actuated joint torques (N*m)
+from coopgrasp.core.commands import CommandKind
 
 
 class EePositionMotion:
     """Passes X_c through: for backends that position the end effector themselves (ideal)."""
 
-    command_kind = EE_POSITION
+    command_kind = CommandKind.EE_POSITION
 
     def __init__(self, config: EePositionMotionConfig, ctx: Any = None) -> None:
         self._cmd = np.zeros(3)
         self.q_target = np.zeros(0)  # no joint target: the backend positions the end effector
-        self.last_ik = None  # no IK here
+        self.target_ok = True  # no IK here: every target is taken
 
     def reset(self, reading: object) -> None:
         """Nothing to reset."""
@@ -38,14 +35,14 @@ class KinematicMotion:
     An unreachable X_c keeps the last reachable configuration (counted in `ik_failures`).
     """
 
-    command_kind = EE_POSITION
+    command_kind = CommandKind.EE_POSITION
 
     def __init__(self, config: KinematicMotionConfig, ctx: Any) -> None:
-        from coopgrasp.backends.base import BuildError
+        from coopgrasp.core.errors import BuildError
 
         if ctx.kinematics is None:
             raise BuildError((*ctx.path, "type"), "motion 'kinematic' needs a robot spec (spec:)")
-        self.kin = ctx.kinematics
+        self.kin = ctx.kinematics.solver()  # its own warm start: nobody else moves it
         self.approach = ctx.approach
         # the IK targets the tip's centre, a radius behind its leading point
         self.tip_offset = self.kin.robot.spec.tip_radius_m * np.asarray(ctx.approach, float)
@@ -53,6 +50,7 @@ class KinematicMotion:
         self.q = self.kin.home_q[self.kin.act].copy()
         self.ik_failures = 0
         self.last_ik = None
+        self.target_ok = True
         self._cmd = np.zeros(3)
 
     @property
@@ -68,6 +66,7 @@ class KinematicMotion:
         """The contact point of FK(IK(X_c)) (world, m)."""
         res = self.kin.ik(x_c - self.tip_offset, self.R, self.q)
         self.last_ik = res
+        self.target_ok = res.ok
         if res.ok:
             self.q = res.q
         else:

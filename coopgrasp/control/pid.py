@@ -7,7 +7,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from coopgrasp.config.components import JointPidConfig
-from coopgrasp.control.motion import JOINT_TORQUE
+from coopgrasp.core.commands import CommandKind
 
 
 class PidGains(NamedTuple):
@@ -43,10 +43,10 @@ def pid_step(
 class JointPidMotion:
     """IK of the commanded position each tick, then joint PID torques."""
 
-    command_kind = JOINT_TORQUE
+    command_kind = CommandKind.JOINT_TORQUE
 
     def __init__(self, config: JointPidConfig, ctx: Any) -> None:
-        from coopgrasp.backends.base import BuildError
+        from coopgrasp.core.errors import BuildError
 
         kin = ctx.kinematics
         if kin is None:
@@ -56,7 +56,7 @@ class JointPidMotion:
             raise BuildError(
                 (*ctx.path, "kp"), f"give {n} gains (one per actuated joint), got {len(config.kp)}"
             )
-        self.kin = kin
+        self.kin = kin.solver()  # its own warm start: the recorder or a backend never moves it
         self.gains = PidGains(
             np.asarray(config.kp, float),
             np.asarray(config.kd, float),
@@ -70,6 +70,7 @@ class JointPidMotion:
         self.R = kin.orientation_for(self.approach) if kin.rot_rows else None
         self.ik_failures = 0
         self.last_ik = None
+        self.target_ok = True
         self.reset(None)
 
     @property
@@ -88,6 +89,7 @@ class JointPidMotion:
         """Joint torques (N*m) driving the fingertip's leading point to X_c (world, m)."""
         res = self.kin.ik(x_c - self.tip_offset, self.R, self.q_d)
         self.last_ik = res
+        self.target_ok = res.ok
         previous = self.q_d
         if res.ok:
             self.q_d = res.q

@@ -23,7 +23,7 @@ from enum import IntEnum
 import numpy as np
 
 from coopgrasp.config.schema import SafetyConfig
-from coopgrasp.pipeline.events import EventRecord
+from coopgrasp.core.records import EventRecord
 
 
 class Action(IntEnum):
@@ -103,8 +103,12 @@ def check_joints(
     lower: np.ndarray,
     upper: np.ndarray,
     velocity: np.ndarray,
+    names: tuple[str, ...] = (),
 ) -> Decision:
-    """Measured joints within their limits? (rad, rad/s; URDF limits of the actuated joints)."""
+    """Measured joints within their limits? (rad, rad/s; URDF limits of the actuated joints,
+    `names` the joints' URDF names for the messages; by index where not given).
+
+    The margin narrows the URDF's range: a joint may come within `joint_margin_rad` of a limit."""
     if q.size == 0:
         return OK
     margin = lim.joint_margin_rad
@@ -116,11 +120,14 @@ def check_joints(
         # two comparisons and only a failing one is told apart
         if lo + margin <= qi <= hi - margin and -scale * vmax <= vi <= scale * vmax:
             continue
+        name = names[i] if i < len(names) else str(i)
         if not (math.isfinite(qi) and math.isfinite(vi)):
-            return Decision(Action.SAFE_STOP, "joint.not_finite", math.nan, 0.0)
-        if qi < lo + margin or qi > hi - margin:
-            return Decision(Action.SAFE_STOP, f"joint.position[{i}]", qi, hi if qi > 0 else lo)
-        return Decision(Action.SAFE_STOP, f"joint.velocity[{i}]", vi, scale * vmax)
+            return Decision(Action.SAFE_STOP, f"joint.not_finite[{name}]", math.nan, 0.0)
+        if qi > hi - margin:
+            return Decision(Action.SAFE_STOP, f"joint.position[{name}]", qi, hi - margin)
+        if qi < lo + margin:
+            return Decision(Action.SAFE_STOP, f"joint.position[{name}]", qi, lo + margin)
+        return Decision(Action.SAFE_STOP, f"joint.velocity[{name}]", vi, scale * vmax)
     return OK
 
 
@@ -132,42 +139,51 @@ def stop_command(
     return x_stop - approach * (lim.stop_retreat_m * ramp)
 
 
+@dataclass(frozen=True)
+class SupervisedRobot:
+    """What the supervisor knows of one robot."""
+
+    name: str  # robot name (in every message)
+    limits: SafetyConfig  # its limits
+    approach: np.ndarray  # unit approach direction (world)
+    range_n: float  # where its force sensor saturates (N): the sensor's own `range_n`
+    initial_command_m: np.ndarray  # X_c before the first tick (world, m)
+    position_m: np.ndarray  # live view of its measured fingertip position (world, m)
+    lower_rad: np.ndarray = field(default_factory=lambda: np.zeros(0))  # actuated joint limits
+    upper_rad: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    velocity_rad_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    joint_names: tuple[str, ...] = ()  # the actuated joints' URDF names
+
+
 @dataclass
 class _RobotState:
-    limits: SafetyConfig
-    approach: np.ndarray
-    range_n: float
-    lower: np.ndarray
-    upper: np.ndarray
-    velocity: np.ndarray
+    robot: SupervisedRobot
     previous: np.ndarray  # last X_c sent
+    offset_m: float = 0.0  # the X_r in force (m)
     active: dict[str, bool] = field(default_factory=dict)  # "ACTION:code" conditions in force
     unreachable_since: float | None = None
 
 
 class Supervisor:
-    """Per-robot limits and one latch for the whole run."""
+    """Per-robot limits and one latch for the whole run.
 
-    def __init__(
-        self, robots: list[tuple[str, SafetyConfig, np.ndarray, float, np.ndarray, object]]
-    ) -> None:
-        """`robots`: (name, limits, approach, sensor range N, initial X_c, kinematics or None)."""
-        self.names = [r[0] for r in robots]
-        self.state: list[_RobotState] = []
-        for _, lim, approach, range_n, x0, kin in robots:
-            if kin is not None:
-                m = kin.robot
-                lower, upper, vel = m.lower[m.actuated], m.upper[m.actuated], m.velocity[m.actuated]
-            else:
-                lower = upper = vel = np.zeros(0)
-            self.state.append(
-                _RobotState(lim, approach, range_n, lower, upper, vel, np.array(x0, float))
-            )
+    Per robot and tick the loop calls it three times: `sense` (the force sample), `command`
+    (the offset and X_c), `check` (the IK and the measured joints)."""
+
+    def __init__(self, robots: list[SupervisedRobot]) -> None:
+        self.robots = robots
+        self.names = [r.name for r in robots]
+        self.state = [_RobotState(r, np.array(r.initial_command_m, float)) for r in robots]
         self.events: list[EventRecord] = []
         self.counts: dict[str, int] = {}
         self.stopped_at: float | None = None
         self.stop_reason = ""
         self._x_stop: list[np.ndarray] = []
+        self._ramp_s = max((r.limits.stop_ramp_s for r in robots), default=0.0)
+
+    def offset_m(self, i: int) -> float:
+        """Robot i's admittance offset X_r now in force (m, along its approach)."""
+        return self.state[i].offset_m
 
     # --- bookkeeping --------------------------------------------------------------------
 
@@ -201,13 +217,14 @@ class Supervisor:
             for action in (Action.CLAMP, Action.HOLD):
                 active.pop(f"{action.name}:{code}", None)
 
-    def _stop(self, i: int, t: float, d: Decision, positions: list[np.ndarray]) -> None:
+    def _stop(self, i: int, t: float, d: Decision) -> None:
         if self.stopped_at is None:
             self.stopped_at = t
             self.stop_reason = f"{self.names[i]}: " + (
                 d.detail or f"{d.code} = {d.value:.4g} (limit {d.limit:.4g})"
             )
-            self._x_stop = [p.copy() for p in positions] or [s.previous.copy() for s in self.state]
+            # the stop backs off from where each finger really is
+            self._x_stop = [r.position_m.copy() for r in self.robots]
         self._note(i, t, d)
 
     @property
@@ -219,19 +236,16 @@ class Supervisor:
         """The stop's ramp is over: the run can end."""
         if self.stopped_at is None:
             return False
-        ramp = max(s.limits.stop_ramp_s for s in self.state)
-        return t - self.stopped_at >= ramp + 0.1
+        return t - self.stopped_at >= self._ramp_s + 0.1
 
     # --- the per-tick checks --------------------------------------------------------------
 
-    def sense(
-        self, i: int, t: float, force_n: float, age_s: float, positions: list[np.ndarray]
-    ) -> bool:
+    def sense(self, i: int, t: float, force_n: float, age_s: float) -> bool:
         """Check a force sample; True if the controller may use it (else it HOLDs)."""
         st = self.state[i]
-        d = check_force(st.limits, force_n, age_s, st.range_n)
+        d = check_force(st.robot.limits, force_n, age_s, st.robot.range_n)
         if d.action == Action.SAFE_STOP:
-            self._stop(i, t, d, positions)
+            self._stop(i, t, d)
             return False
         if d.action == Action.HOLD:
             self._note(i, t, d)
@@ -239,13 +253,86 @@ class Supervisor:
         self._clear(i, "sensor.stale")
         return not self.stopped
 
-    def link(self, i: int, t: float, code: str, message: str, positions: list[np.ndarray]) -> None:
-        """A robot's link failed (hardware): SAFE_STOP at once, with the driver's message."""
-        self._stop(i, t, Decision(Action.SAFE_STOP, code, math.nan, math.nan, message), positions)
+    def command(
+        self,
+        i: int,
+        t: float,
+        offset_m: float | None,
+        controller_clamped: bool,
+        x_d: np.ndarray,
+        out: np.ndarray,
+    ) -> np.ndarray:
+        """X_c = X_d + X_r a into `out` (world, m): the controller's new offset (None: hold the
+        last one) within +-max_offset_m, the step and workspace limits, or the stop trajectory
+        once latched."""
+        st = self.state[i]
+        lim = st.robot.limits
+        if offset_m is not None:
+            st.offset_m = self._bounded_offset(i, t, offset_m, controller_clamped)
+        np.multiply(st.robot.approach, st.offset_m, out=out)
+        out += x_d
+        if self.stopped_at is not None:
+            out[:] = stop_command(lim, self._x_stop[i], st.robot.approach, t - self.stopped_at)
+        else:
+            limited, d = limit_command(lim, out, st.previous)
+            if d.action == Action.SAFE_STOP:
+                self._stop(i, t, d)
+                out[:] = stop_command(lim, self._x_stop[i], st.robot.approach, 0.0)
+            elif d.action == Action.CLAMP:
+                self._note(i, t, d)
+                out[:] = limited
+            else:
+                self._clear(i, "command.step")
+                self._clear(i, "command.workspace")
+        st.previous[:] = out
+        return out
 
-    def overruns(self, t: float, consecutive: int, positions: list[np.ndarray]) -> None:
+    def _bounded_offset(self, i: int, t: float, offset_m: float, controller_clamped: bool) -> float:
+        """X_r within +-max_offset_m (the controller's anti-windup, enforced here as well)."""
+        limit = self.state[i].robot.limits.max_offset_m
+        if not math.isfinite(offset_m):
+            self._stop(i, t, Decision(Action.SAFE_STOP, "offset.not_finite", offset_m, limit))
+            return self.state[i].offset_m
+        bounded = max(-limit, min(limit, offset_m))
+        if controller_clamped or bounded != offset_m:
+            self._note(i, t, Decision(Action.CLAMP, "offset.limit", offset_m, limit))
+        else:
+            self._clear(i, "offset.limit")
+        return bounded
+
+    def check(self, i: int, t: float, target_ok: bool, q: np.ndarray, dq: np.ndarray) -> None:
+        """Check the motion controller's target (IK) and the measured joints."""
+        st = self.state[i]
+        r = st.robot
+        if self.stopped_at is None:
+            d = check_joints(
+                r.limits, q, dq, r.lower_rad, r.upper_rad, r.velocity_rad_s, r.joint_names
+            )
+            if d.action == Action.SAFE_STOP:
+                self._stop(i, t, d)
+        if target_ok:
+            if st.unreachable_since is not None:
+                st.unreachable_since = None
+                self._clear(i, "ik.unreachable")
+            return
+        if st.unreachable_since is None:
+            st.unreachable_since = t
+        held = t - st.unreachable_since
+        timeout = r.limits.unreachable_timeout_s
+        if held > timeout and self.stopped_at is None:
+            self._stop(i, t, Decision(Action.SAFE_STOP, "ik.unreachable", held, timeout))
+        else:
+            self._note(i, t, Decision(Action.HOLD, "ik.unreachable", held, timeout))
+
+    # --- what happens outside the per-robot chain ----------------------------------------
+
+    def link(self, i: int, t: float, code: str, message: str) -> None:
+        """A robot's link failed (hardware): SAFE_STOP at once, with the driver's message."""
+        self._stop(i, t, Decision(Action.SAFE_STOP, code, math.nan, math.nan, message))
+
+    def overruns(self, t: float, consecutive: int) -> None:
         """The wall-clock loop missed `consecutive` deadlines in a row: SAFE_STOP past the limit."""
-        limit = min(s.limits.max_consecutive_overruns for s in self.state)
+        limit = min(s.robot.limits.max_consecutive_overruns for s in self.state)
         if consecutive >= limit and self.stopped_at is None:
             d = Decision(
                 Action.SAFE_STOP,
@@ -255,68 +342,4 @@ class Supervisor:
                 f"the control loop missed {consecutive} deadlines in a row (limit {limit}): "
                 "lower rate_hz or unload the machine",
             )
-            self._stop(0, t, d, positions)
-
-    def offset(self, i: int, t: float, offset_m: float, controller_clamped: bool) -> float:
-        """X_r within +-max_offset_m (the controller's anti-windup, enforced here as well)."""
-        limit = self.state[i].limits.max_offset_m
-        if not math.isfinite(offset_m):
-            self._stop(i, t, Decision(Action.SAFE_STOP, "offset.not_finite", offset_m, limit), [])
-            return 0.0
-        bounded = max(-limit, min(limit, offset_m))
-        if controller_clamped or bounded != offset_m:
-            self._note(i, t, Decision(Action.CLAMP, "offset.limit", offset_m, limit))
-        else:
-            self._clear(i, "offset.limit")
-        return bounded
-
-    def command(self, i: int, t: float, x_c: np.ndarray, positions: list[np.ndarray]) -> np.ndarray:
-        """The X_c to send (world, m): limited, or the stop trajectory once latched."""
-        st = self.state[i]
-        if self.stopped_at is not None:
-            out = stop_command(st.limits, self._x_stop[i], st.approach, t - self.stopped_at)
-        else:
-            out, d = limit_command(st.limits, x_c, st.previous)
-            if d.action == Action.SAFE_STOP:
-                self._stop(i, t, d, positions)
-                out = stop_command(st.limits, self._x_stop[i], st.approach, 0.0)
-            elif d.action == Action.CLAMP:
-                self._note(i, t, d)
-            else:
-                self._clear(i, "command.step")
-                self._clear(i, "command.workspace")
-        st.previous[:] = out
-        return out
-
-    def after_motion(
-        self,
-        i: int,
-        t: float,
-        ik_ok: bool,
-        q: np.ndarray,
-        dq: np.ndarray,
-        positions: list[np.ndarray],
-    ) -> None:
-        """Check the motion controller's IK and the measured joints."""
-        st = self.state[i]
-        if self.stopped_at is None:
-            d = check_joints(st.limits, q, dq, st.lower, st.upper, st.velocity)
-            if d.action == Action.SAFE_STOP:
-                self._stop(i, t, d, positions)
-        if ik_ok:
-            st.unreachable_since = None
-            self._clear(i, "ik.unreachable")
-            return
-        if st.unreachable_since is None:
-            st.unreachable_since = t
-        held = t - st.unreachable_since
-        d = Decision(Action.HOLD, "ik.unreachable", held, st.limits.unreachable_timeout_s)
-        if held > st.limits.unreachable_timeout_s and self.stopped_at is None:
-            self._stop(
-                i,
-                t,
-                Decision(Action.SAFE_STOP, "ik.unreachable", held, st.limits.unreachable_timeout_s),
-                positions,
-            )
-        else:
-            self._note(i, t, d)
+            self._stop(0, t, d)

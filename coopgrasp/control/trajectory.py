@@ -8,6 +8,8 @@ import math
 import numpy as np
 
 from coopgrasp.config.components import SinusoidConfig, WaypointsConfig
+from coopgrasp.config.schema import SumTrajectoryConfig
+from coopgrasp.core.setup import ComponentContext
 
 
 def min_jerk(s: float) -> float:
@@ -88,8 +90,13 @@ class Sinusoid:
 class SumTrajectory:
     """X_d = the sum of several trajectories (e.g. waypoints plus a sinusoid)."""
 
-    def __init__(self, terms: list) -> None:
-        self.terms = terms
+    def __init__(self, config: SumTrajectoryConfig, ctx: ComponentContext) -> None:
+        # each term is built by its own registered factory
+        self.terms = [
+            ctx.registries.trajectory.create(t, ctx, at=(*ctx.path, "terms", j))
+            for j, t in enumerate(config.terms)
+        ]
+        terms = self.terms
         self.needs_start = any(t.needs_start for t in terms)
         self._tmp = np.zeros(3)
 

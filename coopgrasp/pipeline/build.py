@@ -1,4 +1,7 @@
-"""Config -> Runtime: every component built by its registered factory, nothing by type name."""
+"""Config -> Runtime: every component built by its registered factory, nothing by type name.
+
+What only some backends can do is asked for with their capability Protocols
+(coopgrasp.core.protocols) here, once, never guessed at run time."""
 
 from __future__ import annotations
 
@@ -9,29 +12,30 @@ from typing import Any
 import numpy as np
 import yaml
 
-from coopgrasp.backends.base import Backend, BackendSetup, BuildError, RobotSetup
 from coopgrasp.config.errors import ConfigError
 from coopgrasp.config.load import Loaded
-from coopgrasp.control.safety import Supervisor
-from coopgrasp.control.trajectory import SumTrajectory
+from coopgrasp.control.safety import SupervisedRobot, Supervisor
+from coopgrasp.core.errors import BuildError
+from coopgrasp.core.history import History
+from coopgrasp.core.protocols import (
+    Backend,
+    Controller,
+    Event,
+    Motion,
+    OwnForceSensors,
+    Sensor,
+    Simulated,
+    Trajectory,
+    capabilities_of,
+)
+from coopgrasp.core.setup import BackendSetup, ComponentContext, RobotSetup
 from coopgrasp.pipeline.clock import SimClock, WallClock
 from coopgrasp.pipeline.events import World
 from coopgrasp.pipeline.faults import SensorFaults
-from coopgrasp.pipeline.history import History
 from coopgrasp.registry import Registries
 
-
-@dataclass(frozen=True)
-class ComponentContext:
-    """What a component factory gets besides its config."""
-
-    robot: str  # robot name ('' for experiment-wide components)
-    path: tuple[str | int, ...]  # config path of the component, for located errors
-    dt_s: float  # control period
-    rng: np.random.Generator  # seeded per robot and component: same seed, same run
-    approach: np.ndarray | None = None  # the robot's unit approach direction (world)
-    kinematics: Any = None  # the robot's Kinematics (None: a point end effector)
-    safety: Any = None  # the robot's SafetyConfig
+#: two approach directions this opposed (cosine) make an opposing pair: a pinch
+OPPOSED_COS = -0.99
 
 
 @dataclass
@@ -40,10 +44,10 @@ class Channel:
 
     name: str
     approach: np.ndarray  # unit approach direction (world)
-    sensor: Any
-    controller: Any
-    motion: Any
-    trajectory: Any
+    sensor: Sensor
+    controller: Controller
+    motion: Motion
+    trajectory: Trajectory
 
 
 @dataclass
@@ -53,17 +57,17 @@ class Runtime:
     experiment: Any
     backend: Backend
     channels: list[Channel]
-    events: list[Any]
+    events: list[Event]
     clock: SimClock
     history: History
     resolved_yaml: str
     kinematics: list[Any]  # per robot: its Kinematics, or None for a point end effector
     supervisor: Supervisor  # the safety supervisor (docs/safety.md)
     world: World  # what events act on (backend, sensor faults, X_d offsets)
-    grasp_axis: np.ndarray  # the first robot's approach direction
-    grasp_width_m: float | None  # object width along the grasp axis (None with one robot)
+    grasp_pair: tuple[int, int] | None  # the first two robots that pinch (opposed approaches)
+    grasp_width_m: float | None  # the object's width along that pair's axis (None without one)
     attachments: dict[str, bytes] = field(default_factory=dict)  # e.g. URDFs for the log
-    simulated: bool = True  # the backend knows the true force (simulation)
+    simulated: bool = True  # the backend's time is simulated and knows the true force
 
 
 def contact_point(
@@ -71,14 +75,6 @@ def contact_point(
 ) -> np.ndarray:
     """X: the fingertip's leading point along the approach (world, m) from its centre."""
     return ee_position_m + tip_radius_m * approach
-
-
-def _trajectory(registries: Registries, config: Any, ctx: ComponentContext) -> Any:
-    # `sum` is the schema's own composition of registered trajectories, not a plugin type.
-    terms = getattr(config, "terms", None)
-    if getattr(config, "type", None) == "sum" and terms is not None:
-        return SumTrajectory([registries.trajectory.create(t, ctx) for t in terms])
-    return registries.trajectory.create(config, ctx)
 
 
 def robot_kinematics(entry: Any, path: tuple[str | int, ...]) -> Any:
@@ -98,6 +94,15 @@ def resolved_yaml(experiment: Any) -> str:
     return yaml.safe_dump(data, sort_keys=False)
 
 
+def grasp_pair(approaches: list[np.ndarray]) -> tuple[int, int] | None:
+    """The first two robots whose approach directions oppose (a pinch), if any."""
+    for i, a in enumerate(approaches):
+        for j in range(i + 1, len(approaches)):
+            if float(a @ approaches[j]) < OPPOSED_COS:
+                return i, j
+    return None
+
+
 def build(loaded: Loaded, registries: Registries, connect: bool = True) -> Runtime:
     """Build and reset every component of a validated experiment; raise located ConfigError.
 
@@ -108,52 +113,90 @@ def build(loaded: Loaded, registries: Registries, connect: bool = True) -> Runti
         raise ConfigError([loaded.problem(exc.path, exc.message)]) from None
 
 
+def _channel(
+    exp: Any,
+    registries: Registries,
+    name: str,
+    entry: Any,
+    kin: Any,
+    rngs: list[np.random.Generator],
+) -> Channel:
+    """One robot's components, each built by its registered factory."""
+    path = ("robots", name)
+    approach = np.asarray(entry.approach_axis, float)
+    limits = entry.safety or exp.safety
+
+    def create(kind: str, config: Any) -> Any:
+        rng = rngs[["sensor", "controller", "motion", "trajectory"].index(kind)]
+        ctx = ComponentContext(
+            name, (*path, kind), exp.dt_s, rng, approach, kin, limits, registries
+        )
+        return registries.kind(kind).create(config, ctx, at=(*path, kind))
+
+    return Channel(
+        name=name,
+        approach=approach,
+        sensor=create("sensor", entry.sensor),
+        controller=create("controller", entry.controller),
+        motion=create("motion", entry.motion),
+        trajectory=create("trajectory", entry.trajectory),
+    )
+
+
 def _build(exp: Any, registries: Registries, connect: bool = True) -> Runtime:
-    dt = exp.dt_s
     channels: list[Channel] = []
     setups: list[RobotSetup] = []
-    seeds = np.random.SeedSequence(exp.seed)
     attachments: dict[str, bytes] = {}
+    seeds = np.random.SeedSequence(exp.seed)
     for name, entry in exp.robots.items():
         path = ("robots", name)
         rngs = [np.random.default_rng(s) for s in seeds.spawn(4)]
-        approach = np.asarray(entry.approach_axis, float)
         kin = robot_kinematics(entry, path)
         if kin is not None:
             attachments[f"{name}.urdf"] = kin.robot.urdf_text.encode()
-
-        limits = entry.safety or exp.safety
-
-        def ctx(
-            part: str, k: int, name=name, path=path, rngs=rngs, kin=kin, a=approach, lim=limits
-        ) -> ComponentContext:
-            return ComponentContext(name, (*path, part), dt, rngs[k], a, kin, lim)
-
-        channel = Channel(
-            name=name,
-            approach=approach,
-            sensor=registries.sensor.create(entry.sensor, ctx("sensor", 0)),
-            controller=registries.controller.create(entry.controller, ctx("controller", 1)),
-            motion=registries.motion.create(entry.motion, ctx("motion", 2)),
-            trajectory=_trajectory(registries, entry.trajectory, ctx("trajectory", 3)),
-        )
+        channel = _channel(exp, registries, name, entry, kin, rngs)
         if entry.start_position_m is not None:
             initial = np.asarray(entry.start_position_m, float)
         elif kin is not None:  # a real robot starts at home: its fingertip's leading point
-            initial = contact_point(kin.fk(kin.home_q[kin.act]), approach, entry.spec.tip_radius_m)
+            home = kin.fk(kin.home_q[kin.act])
+            initial = contact_point(home, channel.approach, entry.spec.tip_radius_m)
         else:
             initial = channel.trajectory.initial_position()
         setups.append(RobotSetup(name, entry, path, initial, kin))
         channels.append(channel)
 
     backend = registries.backend.create(
-        exp.backend, BackendSetup(exp, setups, dt, registries, connect)
+        exp.backend, BackendSetup(exp, setups, exp.dt_s, registries, connect), at=("backend",)
     )
     try:
         return _assemble(exp, registries, backend, channels, setups, attachments, seeds)
     except BaseException:
         backend.close()  # ports and physics clients are released even when assembly fails
         raise
+
+
+def _events(exp: Any, registries: Registries, backend: Backend, seeds: Any) -> list[Event]:
+    """The declared events, each refused at build if the backend lacks what it acts through."""
+    events = []
+    for i, ev_cfg in enumerate(exp.events):
+        robot = ev_cfg.robot if "robot" in type(ev_cfg).model_fields else None
+        if robot is not None and robot not in exp.robots:
+            raise BuildError(
+                ("events", i, "robot"),
+                f"no robot '{robot}' in this experiment; robots: {', '.join(exp.robots)}",
+            )
+        rng = np.random.default_rng(seeds.spawn(1)[0])
+        ev_ctx = ComponentContext("", ("events", i), exp.dt_s, rng, registries=registries)
+        event = registries.event.create(ev_cfg, ev_ctx, at=("events", i))
+        if event.requires is not None and not isinstance(backend, event.requires):
+            has = ", ".join(capabilities_of(backend)) or "nothing"
+            raise BuildError(
+                ("events", i, "type"),
+                f"backend '{exp.backend.type}' cannot do '{ev_cfg.type}': it lacks the "
+                f"{event.requires.__name__} capability (it has: {has})",
+            )
+        events.append(event)
+    return events
 
 
 def _assemble(
@@ -163,10 +206,8 @@ def _assemble(
     channels: list[Channel],
     setups: list[RobotSetup],
     attachments: dict[str, bytes],
-    seeds: np.random.SeedSequence,
+    seeds: Any,
 ) -> Runtime:
-    dt = exp.dt_s
-    simulated = getattr(backend, "simulated", True)
     for ch, setup in zip(channels, setups, strict=True):
         if ch.motion.command_kind != backend.command_kind:
             raise BuildError(
@@ -174,30 +215,14 @@ def _assemble(
                 f"motion type '{setup.entry.motion.type}' emits {ch.motion.command_kind} commands "
                 f"but backend '{exp.backend.type}' takes {backend.command_kind}",
             )
-    events = []
-    for i, ev_cfg in enumerate(exp.events):
-        robot = getattr(ev_cfg, "robot", None)
-        if robot is not None and robot not in exp.robots:
-            raise BuildError(
-                ("events", i, "robot"),
-                f"no robot '{robot}' in this experiment; robots: {', '.join(exp.robots)}",
-            )
-        ev_ctx = ComponentContext("", ("events", i), dt, np.random.default_rng(seeds.spawn(1)[0]))
-        event = registries.event.create(ev_cfg, ev_ctx)
-        if event.requires and event.requires not in backend.supports:
-            raise BuildError(
-                ("events", i, "type"),
-                f"backend '{exp.backend.type}' cannot do '{event.requires}' "
-                f"(it supports: {', '.join(sorted(backend.supports)) or 'nothing'})",
-            )
-        events.append(event)
+    events = _events(exp, registries, backend, seeds)
 
     backend.reset()
-    if not simulated:  # the robots' own sensors replace the simulated sensor models
+    if isinstance(backend, OwnForceSensors):  # the robots' own sensors replace the models
         from coopgrasp.sensors.measured import MeasuredForce
 
         for i, ch in enumerate(channels):
-            ch.sensor = MeasuredForce(backend.read(i))
+            ch.sensor = MeasuredForce(backend.read(i), backend.sensor_range_n(i))
     for i, ch in enumerate(channels):
         ch.sensor.reset()
         ch.controller.reset()
@@ -206,35 +231,22 @@ def _assemble(
         ch.motion.reset(reading)
 
     names = list(exp.robots)
-    # what a saturated sensor chain reads: the ADC's full scale, else the element's range
-    ranges = [
-        float(getattr(e.sensor, "full_scale_n", None) or getattr(e.sensor, "range_n", np.inf))
-        if simulated
-        else backend.sensor_range_n(i)
-        for i, e in enumerate(exp.robots.values())
-    ]
     supervisor = Supervisor(
         [
-            (
-                ch.name,
-                e.safety or exp.safety,
-                ch.approach,
-                rng_n,
-                backend.read(i).ee_position_m.copy(),
-                s.kinematics,
-            )
-            for i, (ch, e, rng_n, s) in enumerate(
-                zip(channels, exp.robots.values(), ranges, setups, strict=True)
-            )
+            _supervised(exp, backend, i, ch, s)
+            for i, (ch, s) in enumerate(zip(channels, setups, strict=True))
         ]
     )
     world = World(
         backend,
-        {n: SensorFaults(r) for n, r in zip(names, ranges, strict=True)},
+        {ch.name: SensorFaults(ch.sensor.range_n) for ch in channels},
         {n: np.zeros(3) for n in names},
     )
-    grasp_axis = channels[0].approach
-    width = exp.object.half_extent_along(tuple(grasp_axis)) * 2 if len(channels) >= 2 else None
+    pair = grasp_pair([ch.approach for ch in channels])
+    width = None
+    if pair is not None:
+        width = exp.object.half_extent_along(tuple(channels[pair[0]].approach)) * 2
+    simulated = isinstance(backend, Simulated)
     return Runtime(
         experiment=exp,
         backend=backend,
@@ -251,10 +263,33 @@ def _assemble(
         kinematics=[s.kinematics for s in setups],
         supervisor=supervisor,
         world=world,
-        grasp_axis=grasp_axis,
+        grasp_pair=pair,
         grasp_width_m=width,
         attachments=attachments,
         simulated=simulated,
+    )
+
+
+def _supervised(exp: Any, backend: Backend, i: int, ch: Channel, s: RobotSetup) -> SupervisedRobot:
+    """What the supervisor must know of robot i: its limits, its sensor's range, its joints."""
+    reading = backend.read(i)
+    joints: dict[str, Any] = {}
+    if s.kinematics is not None:
+        m = s.kinematics.robot
+        joints = {
+            "lower_rad": m.lower[m.actuated],
+            "upper_rad": m.upper[m.actuated],
+            "velocity_rad_s": m.velocity[m.actuated],
+            "joint_names": tuple(m.spec.actuated_joints),
+        }
+    return SupervisedRobot(
+        name=ch.name,
+        limits=s.entry.safety or exp.safety,
+        approach=ch.approach,
+        range_n=float(ch.sensor.range_n),
+        initial_command_m=reading.ee_position_m.copy(),
+        position_m=reading.ee_position_m,
+        **joints,
     )
 
 

@@ -1,31 +1,33 @@
 """Events declared in YAML: things that happen to the world at a time or once a condition holds.
 
 An event object knows its trigger and what it does to the backend; the runner calls `update`
-every tick and logs whatever it returns. Each event declares the backend action it `requires`,
-checked when the pipeline is built.
+every tick and logs whatever it returns. Each event declares the backend capability it
+`requires` (a Protocol of coopgrasp.core.protocols), checked with isinstance when the pipeline
+is built, so a backend gains an event by implementing that capability alone.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from coopgrasp.backends.base import (
-    DISPLACE_OBJECT,
-    PUSH_OBJECT,
-    SET_OBJECT_FRICTION,
-    SET_OBJECT_STIFFNESS,
-    WITHDRAW_SUPPORT,
-)
 from coopgrasp.config.components import (
     PushObjectConfig,
     SetObjectStiffnessConfig,
     WithdrawSupportConfig,
 )
 from coopgrasp.config.schema import EventBase
+from coopgrasp.core.protocols import (
+    ChangesObjectFriction,
+    ChangesObjectStiffness,
+    DisplacesObject,
+    PushesObject,
+    WithdrawsSupport,
+)
+from coopgrasp.core.records import EventRecord
 
 
 @dataclass
@@ -35,16 +37,6 @@ class World:
     backend: Any  # the Backend
     faults: dict[str, Any]  # robot name -> SensorFaults
     offsets: dict[str, np.ndarray]  # robot name -> offset added to X_d (world, m)
-
-
-@dataclass(frozen=True)
-class EventRecord:
-    """One thing that happened, for the log and the summary."""
-
-    t_s: float  # simulation time
-    name: str  # event code, e.g. 'push_object.start'
-    level: int  # 0 OK, 1 WARN, 2 ERROR (diagnostic_msgs levels)
-    values: dict[str, str] = field(default_factory=dict)  # what exactly happened
 
 
 class Trigger:
@@ -78,7 +70,7 @@ class Trigger:
 class PushObject:
     """An external force on the object for a while."""
 
-    requires = PUSH_OBJECT
+    requires: type | None = PushesObject
 
     def __init__(self, config: PushObjectConfig, ctx: object = None) -> None:
         self.config = config
@@ -103,7 +95,7 @@ class PushObject:
 class WithdrawSupport:
     """Removes the object's support."""
 
-    requires = WITHDRAW_SUPPORT
+    requires: type | None = WithdrawsSupport
 
     def __init__(self, config: WithdrawSupportConfig, ctx: object = None) -> None:
         self.trigger = Trigger(config)
@@ -119,7 +111,7 @@ class WithdrawSupport:
 class SetObjectStiffness:
     """Changes the object's true stiffness."""
 
-    requires = SET_OBJECT_STIFFNESS
+    requires: type | None = ChangesObjectStiffness
 
     def __init__(self, config: SetObjectStiffnessConfig, ctx: object = None) -> None:
         self.config = config
@@ -137,8 +129,9 @@ class SetObjectStiffness:
 class _Timed:
     """An event that starts on its trigger and, with a finite duration, ends by itself."""
 
-    requires = ""
+    requires: type | None = None
     name = ""
+    timed = False  # the config has a duration_s after which the effect ends
 
     def __init__(self, config: Any, ctx: object = None) -> None:
         self.config = config
@@ -156,7 +149,7 @@ class _Timed:
         out = []
         if self.trigger.check(t_s, forces_n):
             values = self.begin(t_s, world)
-            duration = getattr(self.config, "duration_s", math.inf)
+            duration = self.config.duration_s if self.timed else math.inf
             self.end_s = t_s + duration if math.isfinite(duration) else None
             out.append(EventRecord(t_s, f"{self.name}.start", 1, values))
         if self.end_s is not None and t_s >= self.end_s - 1e-12:
@@ -170,6 +163,7 @@ class SensorFault(_Timed):
     """Corrupts one robot's force samples (NaN, stuck, dropout, saturation, spike)."""
 
     name = "fault.sensor"
+    timed = True
 
     def begin(self, t_s: float, world: World) -> dict[str, str]:
         c = self.config
@@ -186,7 +180,7 @@ class ContactLoss(_Timed):
     """Pulls the object out of the grasp."""
 
     name = "fault.contact_loss"
-    requires = DISPLACE_OBJECT
+    requires: type | None = DisplacesObject
 
     def begin(self, t_s: float, world: World) -> dict[str, str]:
         world.backend.displace_object(np.asarray(self.config.offset_m, float))
@@ -197,6 +191,7 @@ class TargetOffset(_Timed):
     """Shifts one robot's X_d (an unreachable target, a joint driven to its limit)."""
 
     name = "fault.target_offset"
+    timed = True
 
     def begin(self, t_s: float, world: World) -> dict[str, str]:
         world.offsets[self.config.robot] += np.asarray(self.config.offset_m, float)
@@ -210,7 +205,7 @@ class SetObjectFriction(_Timed):
     """Makes the object slippery."""
 
     name = "fault.object_friction"
-    requires = SET_OBJECT_FRICTION
+    requires: type | None = ChangesObjectFriction
 
     def begin(self, t_s: float, world: World) -> dict[str, str]:
         world.backend.set_object_friction(self.config.friction)

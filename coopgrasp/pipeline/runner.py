@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import gc
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -12,15 +10,16 @@ from pathlib import Path
 
 import numpy as np
 
+from coopgrasp.core.errors import Signalled
+from coopgrasp.core.history import History
+from coopgrasp.core.protocols import LinkDiagnostics
+from coopgrasp.core.records import EventRecord
 from coopgrasp.pipeline.build import Runtime
-from coopgrasp.pipeline.events import EventRecord
-from coopgrasp.pipeline.history import History
+from coopgrasp.pipeline.drain import EventDrain
+from coopgrasp.pipeline.step import robot_step
+from coopgrasp.pipeline.tuning import wall_clock_tuning
 from coopgrasp.recording.process import ProcessRecorder
 from coopgrasp.recording.recorder import Recorder, RecorderError, RobotLog
-
-#: GIL switch interval during wall-clock runs (s): how long another thread may keep the loop
-#: waiting past a deadline.
-WALL_SWITCH_INTERVAL_S = 0.0002
 
 #: progress(ticks_done, ticks_total) is called about every `progress_period_s` of wall time.
 ProgressFn = Callable[[int, int], None]
@@ -38,17 +37,17 @@ class RunResult:
     error: str | None = None  # what failed, if anything
     exception: BaseException | None = None  # the failure itself, for --debug
     signal: int | None = None  # the signal that interrupted the run
+    sim_s: float = 0.0  # simulated duration
 
     @property
     def real_time_factor(self) -> float:
         """Simulated seconds per wall second."""
         return 0.0 if self.wall_s <= 0 else self.sim_s / self.wall_s
 
-    sim_s: float = 0.0  # simulated duration
 
-
-def open_recorder(runtime: Runtime, path: Path) -> Recorder | ProcessRecorder:
-    """The log writer for one runtime (a writer process moves the History to shared memory)."""
+def open_recorder(runtime: Runtime, path: Path) -> tuple[Recorder | ProcessRecorder, History]:
+    """The log writer for one runtime, and the History the loop must write into: a writer
+    process reads it from shared memory, so it is a new, shared one then."""
     exp = runtime.experiment
     rec = exp.recording
     robots = [
@@ -61,18 +60,19 @@ def open_recorder(runtime: Runtime, path: Path) -> Recorder | ProcessRecorder:
         )
         for name, entry in exp.robots.items()
     ]
+    history = runtime.history
     options: dict = {}
     kind: type[Recorder] | type[ProcessRecorder] = Recorder
     if rec.writer == "process":
         try:
-            runtime.history = History.shared(runtime.history.shape)
+            history = History.shared(history.shape)
             kind = ProcessRecorder
             options["wait_ready"] = runtime.clock.wall
         except OSError:  # no room for the shared buffers (a file-size limit): use a thread
             pass
-    return kind(
+    recorder = kind(
         path,
-        runtime.history,
+        history,
         **options,
         experiment_name=exp.name,
         resolved_yaml=runtime.resolved_yaml,
@@ -88,6 +88,7 @@ def open_recorder(runtime: Runtime, path: Path) -> Recorder | ProcessRecorder:
         simulated=runtime.simulated,
         wall_clock=runtime.clock.wall,
     )
+    return recorder, history
 
 
 def run(
@@ -98,168 +99,141 @@ def run(
     progress_period_s: float = 0.1,
 ) -> RunResult:
     """Run the experiment to its end (or until interrupted); the log is finalised in any case."""
-    exp = runtime.experiment
-    backend = runtime.backend
-    channels = runtime.channels
-    clock = runtime.clock
-    try:
-        recorder = open_recorder(runtime, log_path) if log_path is not None else None
-    except BaseException:
-        backend.close()
-        raise
-    h = runtime.history
-    dt = exp.dt_s
-    n_ticks = h.capacity
-    n = len(channels)
-    forces = np.zeros(n)
-    xd = np.zeros((n, 3))
-    xc = np.zeros((n, 3))
-    axis = runtime.grasp_axis
-    two = n >= 2
-    flush_ticks = max(1, int(round(exp.recording.flush_period_s * exp.rate_hz)))
+    recorder = None
+    if log_path is not None:
+        try:
+            recorder, runtime.history = open_recorder(runtime, log_path)
+        except BaseException:
+            runtime.backend.close()
+            raise
     result = RunResult(status="completed", ticks=0, wall_s=0.0, log_path=log_path)
-    sup = runtime.supervisor
-    world = runtime.world
-    faults = [world.faults[ch.name] for ch in channels]
-    target_offsets = [world.offsets[ch.name] for ch in channels]
-    positions = [backend.read(i).ee_position_m for i in range(n)]  # live views, for the latch
-    offsets = np.zeros(n)
-    logged = 0  # events already passed to the recorder
-    link_events = getattr(backend, "events", None)  # a hardware backend's link reports
-    perf_ns = time.perf_counter_ns
     start = time.perf_counter()
-    next_progress = start
-    switch = sys.getswitchinterval()
-    if clock.wall:
-        # another thread (a writer thread's, a plugin's) must not hold the GIL for CPython's
-        # default 5 ms when the loop wakes for a deadline
-        sys.setswitchinterval(WALL_SWITCH_INTERVAL_S)
-        # everything built so far is permanent: no collection pass walks it mid-run
-        gc.collect()
-        gc.freeze()
-    clock.start()
-    start_ns = perf_ns()
     try:
-        for k in range(n_ticks):
-            tick_ns = perf_ns()
-            h.wall_ns[k] = tick_ns - start_ns
-            t_ns = clock.now_ns
-            t = t_ns * 1e-9
-            for i, ch in enumerate(channels):
-                r = backend.read(i)
-                if r.fault:  # a hardware link failed: stop, naming the port
-                    sup.link(i, t, r.fault_code, r.fault, positions)
-                f, age = faults[i].apply(t, ch.sensor.read(t, r.force_true_n))
-                if r.age_s > age:
-                    age = r.age_s
-                forces[i] = f
-                ch.trajectory.position(t, xd[i])
-                xd[i] += target_offsets[i]
-                if sup.sense(i, t, f, age, positions):  # else HOLD: X_r stays as it was
-                    raw = ch.controller.step(f, dt)
-                    offsets[i] = sup.offset(i, t, raw, ch.controller.clamped)
-                offset = offsets[i]
-                np.multiply(ch.approach, offset, out=xc[i])
-                xc[i] += xd[i]
-                xc[i] = sup.command(i, t, xc[i], positions)
-                backend.command(i, ch.motion.command(t, xc[i], r, dt))
-                ik = ch.motion.last_ik
-                sup.after_motion(i, t, ik is None or ik.ok, r.q_rad, r.dq_rad_s, positions)
-                h.q[i][k] = r.q_rad
-                h.dq[i][k] = r.dq_rad_s
-                h.tau[i][k] = r.tau_nm
-                h.q_d[i][k] = ch.motion.q_target
-                h.x[k, i] = r.ee_position_m
-                h.force_true[k, i] = r.force_true_n
-                h.x_r[k, i] = offset
-                h.force_ref[k, i] = ch.controller.force_ref_n
-                h.error[k, i] = ch.controller.last_error_n
-            h.t_ns[k] = t_ns
-            h.force[k] = forces
-            h.x_d[k] = xd
-            h.x_c[k] = xc
-            h.object[k] = backend.object_position()
-            if two:
-                h.separation[k] = abs(float((h.x[k, 1] - h.x[k, 0]) @ axis))
-            h.count = k + 1
-            for event in runtime.events:
-                for record in event.update(t, forces, world):
-                    result.events.append(record)
-                    if recorder is not None:
-                        recorder.event(record)
-            if link_events:
-                for record in link_events:
-                    result.events.append(record)
-                    if recorder is not None:
-                        recorder.event(record)
-                link_events.clear()
-            if len(sup.events) > logged:
-                for record in sup.events[logged:]:
-                    result.events.append(record)
-                    if recorder is not None:
-                        recorder.event(record)
-                logged = len(sup.events)
-            if sup.finished(t):
-                result.status = "safe_stop"
-                result.error = sup.stop_reason
-                break
-            backend.step()
-            if recorder is not None and (k + 1) % flush_ticks == 0:
-                recorder.flush(k + 1)
-            if progress is not None:  # in this tick's slack, before its deadline
-                now = time.perf_counter()
-                if now >= next_progress:
-                    progress(k + 1, n_ticks)
-                    next_progress = now + progress_period_s
-            h.busy_ns[k] = perf_ns() - tick_ns
-            clock.wait_next()
-            if clock.consecutive_overruns:
-                sup.overruns(t, clock.consecutive_overruns, positions)
-        if sup.stopped and result.status == "completed":  # latched, and the run ended first
-            result.status = "safe_stop"
-            result.error = sup.stop_reason
+        with wall_clock_tuning(runtime.clock.wall):
+            _loop(runtime, recorder, result, progress, progress_period_s)
     except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM turned into one by the CLI
         result.status = "interrupted"
-        result.signal = getattr(exc, "signum", 2)
+        result.signal = exc.signum if isinstance(exc, Signalled) else 2
     except RecorderError as exc:  # the log cannot be written: stop, say so, keep what is on disk
-        result.status = "failed"
-        result.error = str(exc)
-        result.exception = exc
-        result.events.append(
-            EventRecord(h.count * dt, "recorder.io_error", 2, {"message": str(exc)})
-        )
+        _fail(result, str(exc), exc, runtime, record=True)
     except Exception as exc:  # a fault ends the run; the log is still finalised below
-        result.status = "failed"
-        result.error = f"{type(exc).__name__}: {exc}"
-        result.exception = exc
+        _fail(result, f"{type(exc).__name__}: {exc}", exc, runtime)
     finally:
-        sys.setswitchinterval(switch)
-        if clock.wall:
-            gc.unfreeze()  # a caller's later work is collected as usual
+        h = runtime.history
         result.ticks = h.count
-        result.sim_s = h.count * dt
+        result.sim_s = h.count * runtime.experiment.dt_s
         result.wall_s = time.perf_counter() - start
         try:
             if recorder is not None:
-                for name, link in zip(
-                    runtime.history.robot_names,
-                    getattr(backend, "link_stats", list)(),
-                    strict=False,
-                ):
-                    stats = {"robot": name, **{k: str(v) for k, v in link.items()}}
-                    stats["message"] = f"{link['port']}: link counters at the end of the run"
-                    with contextlib.suppress(RecorderError):
-                        recorder.event(EventRecord(h.count * dt, "link.stats", 0, stats))
-                recorder.close(h.count)
-        except RecorderError as exc:
-            if result.status == "completed":
-                result.status = "failed"
-                result.error = str(exc)
-                result.events.append(
-                    EventRecord(h.count * dt, "recorder.io_error", 2, {"message": str(exc)})
-                )
+                _close_log(runtime, recorder, result)
         finally:
-            backend.close()
+            runtime.backend.close()
         if progress is not None:
-            progress(h.count, n_ticks)
+            progress(h.count, h.capacity)
     return result
+
+
+def _fail(
+    result: RunResult, message: str, exc: BaseException, runtime: Runtime, record: bool = False
+) -> None:
+    result.status = "failed"
+    result.error = message
+    result.exception = exc
+    if record:
+        t = runtime.history.count * runtime.experiment.dt_s
+        result.events.append(EventRecord(t, "recorder.io_error", 2, {"message": message}))
+
+
+def _loop(
+    runtime: Runtime,
+    recorder: Recorder | ProcessRecorder | None,
+    result: RunResult,
+    progress: ProgressFn | None,
+    progress_period_s: float,
+) -> None:
+    exp, backend, clock = runtime.experiment, runtime.backend, runtime.clock
+    sup = runtime.supervisor
+    h = runtime.history
+    n = len(runtime.channels)
+    forces, x_d, x_c = np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3))
+    world = runtime.world
+    steps = [
+        robot_step(
+            i,
+            ch,
+            backend,
+            sup,
+            world.faults[ch.name],
+            world.offsets[ch.name],
+            h,
+            x_d[i],
+            x_c[i],
+            exp.dt_s,
+        )
+        for i, ch in enumerate(runtime.channels)
+    ]
+    indices = range(n)
+
+    def emit(record: EventRecord) -> None:
+        result.events.append(record)
+        if recorder is not None:
+            recorder.event(record)
+
+    link = backend if isinstance(backend, LinkDiagnostics) else None
+    drain = EventDrain(runtime.events, world, sup, link, emit)
+    readings = [backend.read(i) for i in indices]  # live views
+    pair = runtime.grasp_pair
+    approach = [ch.approach for ch in runtime.channels]
+    flush_ticks = max(1, int(round(exp.recording.flush_period_s * exp.rate_hz)))
+    perf_ns = time.perf_counter_ns
+    next_progress = time.perf_counter()
+    clock.start()
+    start_ns = perf_ns()
+    for k in range(h.capacity):
+        tick_ns = perf_ns()
+        h.wall_ns[k] = tick_ns - start_ns
+        t_ns = clock.now_ns
+        t = t_ns * 1e-9
+        for i in indices:
+            forces[i] = steps[i](k, t)
+        obj = backend.object_position()
+        for i in indices:  # each contact point's distance from the object's centre
+            h.gap[k, i] = (obj - readings[i].ee_position_m) @ approach[i]
+        h.record(k, t_ns, forces, x_d, x_c, obj, pair)
+        drain(t, forces)
+        if sup.finished(t):
+            result.status = "safe_stop"
+            result.error = sup.stop_reason
+            break
+        backend.step()
+        if recorder is not None and (k + 1) % flush_ticks == 0:
+            recorder.flush(k + 1)
+        if progress is not None:  # in this tick's slack, before its deadline
+            now = time.perf_counter()
+            if now >= next_progress:
+                progress(k + 1, h.capacity)
+                next_progress = now + progress_period_s
+        h.busy_ns[k] = perf_ns() - tick_ns
+        clock.wait_next()
+        if clock.consecutive_overruns:
+            sup.overruns(t, clock.consecutive_overruns)
+    if sup.stopped and result.status == "completed":  # latched, and the run ended first
+        result.status = "safe_stop"
+        result.error = sup.stop_reason
+
+
+def _close_log(runtime: Runtime, recorder: Recorder | ProcessRecorder, result: RunResult) -> None:
+    """The backend's link counters as a last event, then finalise the file."""
+    h, backend = runtime.history, runtime.backend
+    t = h.count * runtime.experiment.dt_s
+    try:
+        if isinstance(backend, LinkDiagnostics):
+            for name, link in zip(h.robot_names, backend.link_stats(), strict=False):
+                stats = {"robot": name, **{k: str(v) for k, v in link.items()}}
+                stats["message"] = f"{link['port']}: link counters at the end of the run"
+                with contextlib.suppress(RecorderError):
+                    recorder.event(EventRecord(t, "link.stats", 0, stats))
+        recorder.close(h.count)
+    except RecorderError as exc:
+        if result.status == "completed":
+            _fail(result, str(exc), exc, runtime, record=True)

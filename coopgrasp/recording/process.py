@@ -19,8 +19,8 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
-from coopgrasp.pipeline.events import EventRecord
-from coopgrasp.pipeline.history import History
+from coopgrasp.core.history import History
+from coopgrasp.core.records import EventRecord
 from coopgrasp.recording.recorder import RecorderError
 
 #: How long close() waits for the writer to finish the file (s); it has only the last flush

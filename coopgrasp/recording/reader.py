@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from coopgrasp.pipeline.events import EventRecord
+from coopgrasp.core.records import EventRecord
 from coopgrasp.recording.cdr import FixedLayout
 from coopgrasp.recording.fastread import decoder_for, read_messages
 from coopgrasp.recording.recorder import CONTROLLER_STATE, GRASP, POSE, WORLD

@@ -23,8 +23,8 @@ from typing import Any
 import numpy as np
 
 from coopgrasp import __version__
-from coopgrasp.pipeline.events import EventRecord
-from coopgrasp.pipeline.history import History
+from coopgrasp.core.history import History
+from coopgrasp.core.records import EventRecord
 from coopgrasp.recording.cdr import FixedLayout
 from coopgrasp.recording.writer import LogWriter
 
@@ -433,7 +433,7 @@ class LogCore:
     def finish(self) -> None:
         """Loop statistics (wall-clock runs), footer and summary: the file is finalised."""
         if self.wall_clock:
-            from coopgrasp.analysis.timing import loop_timing
+            from coopgrasp.core.timing import loop_timing
 
             h = self.history
             stats = loop_timing(h.wall_ns[: self.done], h.busy_ns[: self.done], self.rate_hz)

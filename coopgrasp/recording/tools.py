@@ -60,9 +60,8 @@ def log_info(path: str | Path) -> LogInfo:
         f.seek(0)
         records, damaged = _records(f)
     header = next((r for r in records if type(r).__name__ == "Header"), None)
-    info = LogInfo(
-        path, summary is not None, getattr(header, "profile", ""), getattr(header, "library", "")
-    )
+    profile, library = ("", "") if header is None else (header.profile, header.library)
+    info = LogInfo(path, summary is not None, profile, library)
     schemas = {r.id: r.name for r in records if isinstance(r, Schema)}
     channels = {
         r.id: (r.topic, schemas.get(r.schema_id, "")) for r in records if isinstance(r, Channel)
@@ -96,8 +95,8 @@ def recover(src: str | Path, dst: str | Path, *, chunk_size: int = 128 * 1024) -
     with open(dst, "wb") as out:
         w = Writer(out, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         w.start(
-            profile=getattr(header, "profile", "ros2"),
-            library=getattr(header, "library", "coopgrasp"),
+            profile="ros2" if header is None else header.profile,
+            library="coopgrasp" if header is None else header.library,
         )
         schema_ids: dict[int, int] = {}
         channel_ids: dict[int, int] = {}

@@ -13,6 +13,7 @@ from mcap.writer import Writer as McapWriter
 from mcap_ros2._dynamic import serialize_dynamic
 
 from coopgrasp import __version__
+from coopgrasp.recording.mcap_chunk import ChunkAccess
 from coopgrasp.recording.ros2msg import schema_name, schema_text
 
 _COMPRESSION = {
@@ -36,6 +37,7 @@ class LogWriter:
             self._file, chunk_size=chunk_size, compression=_COMPRESSION[compression]
         )
         self._mcap.start(profile="ros2", library=f"coopgrasp {__version__}")
+        self._chunk_access = ChunkAccess.of(self._mcap)
         self._schemas: dict[str, tuple[int, Any]] = {}
         self._channels: dict[str, tuple[int, Any]] = {}
         self._seq: dict[int, int] = {}
@@ -76,20 +78,22 @@ class LogWriter:
         `streams`: (channel id, message size, n messages back to back). The Message records of
         a whole batch are built in one numpy array (all sizes are fixed) and appended to the
         MCAP chunk with their index entries: about 1 us a message instead of mcap's ~8 us.
-        Uses the mcap Writer's chunk builder (mcap 1.x); without it, falls back to add_message.
+        Uses the mcap Writer's chunk builder (recording/mcap_chunk.py); without it, falls back to
+        add_message.
         """
         n = len(t_ns)
-        mcap = self._mcap
-        chunk = getattr(mcap, "_Writer__chunk_builder", None)
-        stats = getattr(mcap, "_Writer__statistics", None)
-        finalize = getattr(mcap, "_Writer__maybe_finalize_chunk", None)
         if n == 0:
             return
-        if chunk is None or stats is None or finalize is None:
+        if self._chunk_access is None:
             for k, t in enumerate(t_ns.tolist()):
                 for cid, size, data in streams:
                     self.write_cdr(cid, data[k * size : (k + 1) * size], t)
             return
+        chunk, stats, finalize = (
+            self._chunk_access.chunk,
+            self._chunk_access.statistics,
+            self._chunk_access.finalize,
+        )
         fields: list[tuple[str, str]] = []
         for j, (_, size, _) in enumerate(streams):
             fields += [

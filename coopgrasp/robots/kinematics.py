@@ -68,6 +68,7 @@ class Kinematics:
         self.data = robot.model.createData()
         self.base_p = np.asarray(base_position_m, float)
         self.base_R = _rpy_matrix(base_rpy_rad)
+        self._base_rpy = tuple(base_rpy_rad)
         # gravity is given in the world; the model's world is the robot's base frame
         self.model.gravity.linear = self.base_R.T @ np.array([0.0, 0.0, -9.81])
         spec = robot.spec
@@ -107,6 +108,12 @@ class Kinematics:
             self.q[self.act] = robot.home[self.act]
             self.home_q, _ = self._close(self.q)
         self.q = self.home_q.copy()
+
+    def solver(self) -> Kinematics:
+        """A Kinematics of the same robot and base pose with its own solver state (Pinocchio
+        data, warm start, buffers): what a motion controller owns, so that nobody else's FK
+        moves its IK's starting point."""
+        return Kinematics(self.robot, tuple(self.base_p), self._base_rpy)
 
     # --- low level (full q, base frame) -----------------------------------------------------
 

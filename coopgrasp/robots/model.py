@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from coopgrasp.backends.base import BuildError
 from coopgrasp.config.schema import RobotSpec
+from coopgrasp.core.errors import BuildError
 
 Path_ = tuple[str | int, ...]
 _AXES = {"x": 0, "y": 1, "z": 2}

@@ -89,6 +89,8 @@ class FlexiforceA201:
             2**config.adc_bits - 1,
             config.vref_v,
         )
+        # what the saturated chain reads: the ADC's full scale (the supervisor's limit)
+        self.range_n = self.params.full_scale_n
         self.dt_s = ctx.dt_s
         self.delay = int(round(config.latency_s / ctx.dt_s))
         self.rng: np.random.Generator = ctx.rng

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from coopgrasp.config.components import IdealSensorConfig
 
 
@@ -10,6 +12,7 @@ class IdealSensor:
 
     def __init__(self, config: IdealSensorConfig, ctx: object = None) -> None:
         self.config = config
+        self.range_n = math.inf  # it never saturates
 
     def reset(self) -> None:
         """No state."""

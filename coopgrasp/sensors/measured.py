@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
-from coopgrasp.backends.base import RobotReading
+from coopgrasp.core.records import RobotReading
 
 
 class MeasuredForce:
     """Reads the backend's calibrated force (N); the true force is unknown on hardware."""
 
-    def __init__(self, reading: RobotReading) -> None:
+    def __init__(self, reading: RobotReading, range_n: float) -> None:
         self.reading = reading  # updated in place by the backend every tick
+        self.range_n = range_n  # where the robot's own sensor chain saturates (N)
 
     def reset(self) -> None:
         """No state."""

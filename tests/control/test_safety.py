@@ -5,14 +5,22 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from coopgrasp.config.components import OptimalAdmittanceConfig
 from coopgrasp.config.schema import SafetyConfig
 from coopgrasp.control.admittance import OptimalAdmittance
-from coopgrasp.control.safety import Action, Supervisor, check_force, check_joints, limit_command
-from coopgrasp.pipeline.build import ComponentContext
+from coopgrasp.control.safety import (
+    Action,
+    SupervisedRobot,
+    Supervisor,
+    check_force,
+    check_joints,
+    limit_command,
+)
+from coopgrasp.core.setup import ComponentContext
 
 LIM = SafetyConfig(
     max_force_n=10.0,
@@ -55,6 +63,20 @@ def test_check_joints() -> None:
     assert (
         check_joints(LIM, np.zeros(2), np.array([0.0, -2.5]), lo, hi, v).code == "joint.velocity[1]"
     )
+    # named joints, and the bound that was crossed (the margin inside the URDF's limit), also
+    # for a range that does not span 0
+    lo2, hi2 = np.array([0.2, 0.5]), np.array([1.0, 1.5])
+    d = check_joints(LIM, np.array([0.5, 0.5]), np.zeros(2), lo2, hi2, v, ("elbow", "wrist"))
+    assert d.code == "joint.position[wrist]"
+    assert d.limit == pytest.approx(0.5 + LIM.joint_margin_rad)
+    d = check_joints(LIM, np.array([0.999, 1.0]), np.zeros(2), lo2, hi2, v, ("elbow", "wrist"))
+    assert d.code == "joint.position[elbow]" and d.limit == pytest.approx(
+        1.0 - LIM.joint_margin_rad
+    )
+
+
+def _robot(name: str, lim: SafetyConfig, x0: np.ndarray) -> SupervisedRobot:
+    return SupervisedRobot(name, lim, np.array([1.0, 0.0, 0.0]), 10.0, x0.copy(), x0.copy())
 
 
 forces = st.one_of(
@@ -72,28 +94,28 @@ forces = st.one_of(
 )
 def test_no_force_sequence_gives_a_non_finite_or_out_of_limit_command(seq, start) -> None:
     x0 = np.array([start * 0.4, 0.25, 0.1])
-    sup = Supervisor([("r", LIM, np.array([1.0, 0.0, 0.0]), 10.0, x0, None)])
+    sup = Supervisor([_robot("r", LIM, x0)])
+    position = sup.robots[0].position_m
     ctrl = OptimalAdmittance(
         OptimalAdmittanceConfig(type="optimal_admittance", gamma=0.01, alpha=0.1),
         ComponentContext("r", (), 0.001, np.random.default_rng(0), safety=LIM),
     )
     x_d = np.array([0.0, 0.25, 0.1])
-    positions = [x0.copy()]
-    offset = 0.0
     previous = sup.state[0].previous.copy()
+    x_c = np.zeros(3)
     for k, (force, age) in enumerate(seq):
         t = k * 0.001
-        if sup.sense(0, t, force, age, positions):
-            offset = sup.offset(0, t, ctrl.step(force, 0.001), ctrl.clamped)
+        raw = ctrl.step(force, 0.001) if sup.sense(0, t, force, age) else None
+        sup.command(0, t, raw, ctrl.clamped, x_d, x_c)
+        offset = sup.offset_m(0)
         assert math.isfinite(offset) and abs(offset) <= LIM.max_offset_m
-        x_c = sup.command(0, t, x_d + offset * np.array([1.0, 0.0, 0.0]), positions)
         assert np.all(np.isfinite(x_c))
         assert np.linalg.norm(x_c - previous) <= LIM.max_step_m + 1e-12 or sup.stopped
         if not sup.stopped:
             assert np.all(x_c >= np.array(LIM.workspace_min_m) - 1e-12)
             assert np.all(x_c <= np.array(LIM.workspace_max_m) + 1e-12)
-        previous = x_c
-        positions[0][:] = x_c
+        previous = x_c.copy()
+        position[:] = x_c
     bad = [f for f, _ in seq if not (math.isfinite(f) and f <= LIM.max_force_n and f < 0.95 * 10.0)]
     if bad:
         assert sup.stopped
@@ -102,16 +124,16 @@ def test_no_force_sequence_gives_a_non_finite_or_out_of_limit_command(seq, start
 def test_overruns_stop_at_the_limit_and_a_link_fault_at_once() -> None:
     lim = SafetyConfig(max_consecutive_overruns=5)
     x0 = np.zeros(3)
-    sup = Supervisor([("a", lim, np.array([1.0, 0, 0]), 10.0, x0, None)])
+    sup = Supervisor([_robot("a", lim, x0)])
     for n in range(1, 5):
-        sup.overruns(0.01 * n, n, [x0])
+        sup.overruns(0.01 * n, n)
     assert not sup.stopped
-    sup.overruns(0.05, 5, [x0])
+    sup.overruns(0.05, 5)
     assert sup.stopped and sup.stopped_at == 0.05
     assert "missed 5 deadlines in a row" in sup.stop_reason
     assert sup.events[-1].values["code"] == "loop.overruns"
 
-    sup = Supervisor([("b", lim, np.array([1.0, 0, 0]), 10.0, x0, None)])
-    sup.link(0, 1.25, "link.disconnected", "/dev/ttyX: the device is gone", [x0])
+    sup = Supervisor([_robot("b", lim, x0)])
+    sup.link(0, 1.25, "link.disconnected", "/dev/ttyX: the device is gone")
     assert sup.stopped and sup.stop_reason == "b: /dev/ttyX: the device is gone"
     assert sup.events[-1].values["message"] == "b: /dev/ttyX: the device is gone"

@@ -259,13 +259,15 @@ def test_a_joint_driven_towards_its_limit_safe_stops_at_the_margin(registries, t
     runtime, result = _run(registries, STABLE, overrides, log)
     assert result.status == "safe_stop"
     stop = next(e for e in result.events if e.name == "safety.safe_stop")
-    assert stop.values["robot"] == "serial" and stop.values["code"] == "joint.position[1]"
+    # named by the URDF's joint name, with the bound crossed: the margin inside the limit
+    assert stop.values["robot"] == "serial" and stop.values["code"] == "joint.position[joint2]"
     assert 4.0 < stop.t_s < 5.0
     assert float(stop.values["value"]) <= -2.4
+    assert float(stop.values["limit"]) == pytest.approx(-2.4, abs=0.01)
     h = runtime.history
     n = h.count
     assert np.min(h.q[1][:n, 1]) > -2.9  # never at the URDF limit itself
     assert np.max(h.force_true[:n]) <= MAX_FORCE
     assert log_info(log).finalized
     logged = [e for e in read_log(log).events if e.name == "safety.safe_stop"]
-    assert logged[0].values["code"] == "joint.position[1]"
+    assert logged[0].values["code"] == "joint.position[joint2]"

@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 
-from coopgrasp.analysis.timing import loop_timing
+from coopgrasp.core.timing import loop_timing
 from coopgrasp.pipeline.clock import SimClock, WallClock
 
 

@@ -36,4 +36,3 @@ def test_ideal_grasp_reproduces_its_trace() -> None:
 @pytest.mark.parametrize("name", ["stable_grasp", "transport"])
 def test_pybullet_experiments_reproduce_their_traces(name: str) -> None:
     _compare(name)
-

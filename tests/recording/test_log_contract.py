@@ -31,7 +31,7 @@ PER_TICK = {
 @pytest.fixture(scope="module")
 def stable_log(tmp_path_factory) -> tuple[Path, object]:
     """3 s of stable_grasp in pybullet, recorded (the push moved into the run)."""
-    from coopgrasp.registry import default_registries
+    from coopgrasp.builtins import default_registries
 
     registries = default_registries(plugins=False)
     loaded = load_experiment(

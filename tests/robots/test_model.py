@@ -8,9 +8,9 @@ import subprocess
 import numpy as np
 import pytest
 
-from coopgrasp.backends.base import BuildError
 from coopgrasp.config.errors import ConfigError
 from coopgrasp.config.load import load_robot_spec
+from coopgrasp.core.errors import BuildError
 from coopgrasp.robots.model import load_robot_model, resolved_urdf_text
 from tests.conftest import ROOT
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from coopgrasp.config.components import FlexiforceA201Config
-from coopgrasp.pipeline.build import ComponentContext
+from coopgrasp.core.setup import ComponentContext
 from coopgrasp.sensors.flexiforce import FlexiforceA201
 
 DT = 0.001

@@ -15,19 +15,19 @@ import time
 
 import numpy as np
 
-from coopgrasp.backends.base import BackendSetup, BuildError, RobotReading
-from coopgrasp.backends.hardware.driver import Driver, DriverContext
+from coopgrasp.backends.hardware.driver import DriverContext
 from coopgrasp.config.components import HardwareBackendConfig
-from coopgrasp.control.motion import JOINT_TORQUE
-from coopgrasp.pipeline.events import EventRecord
+from coopgrasp.core.commands import CommandKind
+from coopgrasp.core.errors import BuildError
+from coopgrasp.core.protocols import Driver
+from coopgrasp.core.records import EventRecord, RobotReading
+from coopgrasp.core.setup import BackendSetup
 
 
 class HardwareBackend:
     """Real robots (or `coopgrasp emulate`) behind their drivers."""
 
-    command_kind = JOINT_TORQUE
-    supports: frozenset[str] = frozenset()  # nothing acts on a real object from here
-    simulated = False
+    command_kind = CommandKind.JOINT_TORQUE
 
     def __init__(self, config: HardwareBackendConfig, setup: BackendSetup) -> None:
         self.config = config
@@ -186,6 +186,11 @@ class HardwareBackend:
         """The force the robot's ADC full scale stands for (N)."""
         return self.drivers[index].scaling.force_range_n
 
+    def drain_link_events(self) -> list[EventRecord]:
+        """The link reports since the last call."""
+        out, self.events = self.events, []
+        return out
+
     def link_stats(self) -> list[dict[str, int | str]]:
         """Per robot: port and link counters."""
         return [{"port": d.port, **d.stats.as_dict()} for d in self.drivers]
@@ -193,22 +198,6 @@ class HardwareBackend:
     def object_position(self) -> np.ndarray:
         """Unknown on hardware: NaN."""
         return np.full(3, math.nan)
-
-    def add_object_force(self, force_n: np.ndarray) -> None:
-        """Not available on hardware (events that need it are refused at build time)."""
-        raise NotImplementedError
-
-    def withdraw_support(self) -> None:
-        """Not available on hardware."""
-        raise NotImplementedError
-
-    def set_object_stiffness(self, stiffness_n_per_m: float) -> None:
-        """Not available on hardware."""
-        raise NotImplementedError
-
-    def displace_object(self, offset_m: np.ndarray) -> None:
-        """Not available on hardware."""
-        raise NotImplementedError
 
     def close(self) -> None:
         """Motors off, ports closed; safe to call twice."""

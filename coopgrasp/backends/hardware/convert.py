@@ -11,8 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coopgrasp.backends.base import BuildError
 from coopgrasp.config.components import SerialDriverConfig
+from coopgrasp.core.errors import BuildError
 
 #: A command of +-1000 per mille is the driver's full scale.
 COMMAND_FULL_SCALE = 1000
@@ -45,7 +45,7 @@ def scaling(
     n = home_rad.size
 
     def per_joint(name: str, default: np.ndarray) -> np.ndarray:
-        values = getattr(config, name)
+        values = getattr(config, name)  # getattr-ok: a config field by name
         if values is None:
             return default.astype(float)
         if len(values) != n:

@@ -1,13 +1,12 @@
 """What a hardware driver is: the interface the hardware backend drives, and its link counters.
 
 A driver plugin registers its config class against a factory `(config, DriverContext)`; the
-object it builds has the attributes and methods of `Driver`.
+object it builds has the attributes and methods of `coopgrasp.core.protocols.Driver`.
 """
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import Protocol
 
 import numpy as np
 
@@ -46,36 +45,3 @@ class LinkStats:
     def errors(self) -> int:
         """Everything that went wrong on the wire."""
         return self.crc_errors + self.rejected + self.sequence_gaps + self.device_faults
-
-
-class Driver(Protocol):
-    """One robot's connection."""
-
-    port: str  # where the robot is (named in every message)
-    q_rad: np.ndarray  # latest joint angles
-    dq_rad_s: np.ndarray  # latest joint velocities
-    force_n: float  # latest force reading (NaN if the channel is faulty)
-    received_ns: int  # perf_counter_ns of the latest good state
-    answered: bool  # the latest state reflects the last command (the device acknowledged it)
-    fault: str  # non-empty once the link failed: what happened, naming the port
-    fault_code: str  # the event code of that failure, e.g. 'link.disconnected'
-    stats: LinkStats  # link counters
-    scaling: object  # unit conversions (convert.Scaling)
-
-    def open(self) -> None:
-        """Connect and check the device; raise BuildError located at the driver's config."""
-
-    def fileno(self) -> int:
-        """A file descriptor that becomes readable when data arrives."""
-
-    def poll(self) -> bool:
-        """Take in what arrived without blocking; True if a new state arrived."""
-
-    def wait_state(self, timeout_s: float) -> bool:
-        """Block until a new state arrives (True) or timeout_s passes (False)."""
-
-    def command(self, tau_nm: np.ndarray) -> np.ndarray:
-        """Send joint torques (N*m); return the torques the device was actually given."""
-
-    def close(self) -> None:
-        """Motors off, link closed; safe to call twice."""

@@ -18,11 +18,11 @@ from typing import Any
 
 import numpy as np
 
-from coopgrasp.backends.base import BuildError
 from coopgrasp.backends.hardware import convert
 from coopgrasp.backends.hardware import protocol as proto
 from coopgrasp.backends.hardware.driver import DriverContext, LinkStats
 from coopgrasp.config.components import SerialDriverConfig
+from coopgrasp.core.errors import BuildError
 
 
 class SerialDriver:
@@ -71,7 +71,7 @@ class SerialDriver:
                     " (no such device: is the board plugged in? `coopgrasp emulate "
                     "EXPERIMENT.yaml` puts an emulated one there)"
                 )
-            reason = getattr(exc, "strerror", None) or str(exc)
+            reason = getattr(exc, "strerror", None) or str(exc)  # getattr-ok: an OSError's
             raise BuildError(where, f"cannot open {self.port}: {reason}{hint}") from None
         if self.config.low_latency:
             # FTDI/USB adapters buffer up to 16 ms by default; a pty or CDC port has no such

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from coopgrasp.backends.base import BuildError
 from coopgrasp.backends.hardware import convert
 from coopgrasp.config.components import SerialDriverConfig
+from coopgrasp.core.errors import BuildError
 
 
 def _scaling(**kw) -> convert.Scaling:

@@ -7,7 +7,7 @@ import subprocess
 
 import pytest
 
-from coopgrasp.backends.hardware.emulator import EmulatorFault, parse_fault
+from coopgrasp.emulate.faults import EmulatorFault, parse_fault
 from tests.backends.hardware.conftest import CLI
 from tests.conftest import ROOT
 

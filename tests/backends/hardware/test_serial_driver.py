@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from coopgrasp.backends.base import BuildError
 from coopgrasp.backends.hardware.driver import DriverContext
+from coopgrasp.builtins import default_registries
 from coopgrasp.config.load import load_experiment
+from coopgrasp.core.errors import BuildError
 from coopgrasp.pipeline.build import robot_kinematics
-from coopgrasp.registry import default_registries
 from tests.backends.hardware.conftest import HW, emulate
 
 

@@ -43,6 +43,7 @@ def _fields(s: HistoryShape) -> list[tuple[str, tuple[int, ...], type]]:
         ("force_ref", (t, n), f64),
         ("error", (t, n), f64),
         ("object", (t, 3), f64),
+        ("gap", (t, n), f64),
         ("separation", (t,), f64),
         ("wall_ns", (t,), i64),
         ("busy_ns", (t,), i64),
@@ -99,7 +100,12 @@ class History:
         self.force_ref = arrays["force_ref"]  # F_r (N)
         self.error = arrays["error"]  # E = F_r - F (N)
         self.object = arrays["object"]  # true object centre (world, m)
-        self.separation = arrays["separation"]  # H: fingertip distance along the grasp axis (m)
+        # per robot: its contact point's distance from the object's centre along its approach
+        # (m; half the object's width when it just touches a centred object)
+        self.gap = arrays["gap"]
+        # H: gap_i + gap_j of the grasp's opposing pair, the fingertips' distance (m; NaN
+        # without an opposing pair, e.g. one finger or three at 120 degrees)
+        self.separation = arrays["separation"]
         # loop timing, wall clock (ns since the loop's start): when each tick began, and how
         # long its work took
         self.wall_ns = arrays["wall_ns"]
@@ -143,6 +149,30 @@ class History:
             with contextlib.suppress(FileNotFoundError):
                 self.shared_path.unlink()
             self.shared_path = None
+
+    def record(
+        self,
+        k: int,
+        t_ns: int,
+        forces_n: np.ndarray,
+        x_d: np.ndarray,
+        x_c: np.ndarray,
+        object_m: np.ndarray,
+        pair: tuple[int, int] | None,
+    ) -> None:
+        """Row k's experiment-wide signals (the robots' own rows are written by their steps and
+        `gap` before this); the row then counts as written."""
+        self.t_ns[k] = t_ns
+        self.force[k] = forces_n
+        self.x_d[k] = x_d
+        self.x_c[k] = x_c
+        self.object[k] = object_m
+        if pair is None:
+            self.separation[k] = np.nan
+        else:
+            i, j = pair
+            self.separation[k] = self.gap[k, i] + self.gap[k, j]
+        self.count = k + 1
 
     @property
     def t_s(self) -> np.ndarray:

@@ -1,0 +1,61 @@
+"""Records that cross layers: what happened (EventRecord) and what a robot reads (RobotReading)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class EventRecord:
+    """One thing that happened, for the log and the summary."""
+
+    t_s: float  # simulation time
+    name: str  # event code, e.g. 'push_object.start'
+    level: int  # 0 OK, 1 WARN, 2 ERROR (diagnostic_msgs levels)
+    values: dict[str, str] = field(default_factory=dict)  # what exactly happened
+
+
+@dataclass
+class RobotReading:
+    """One robot's state at the current tick, updated in place by the backend."""
+
+    q_rad: np.ndarray  # actuated joint positions
+    dq_rad_s: np.ndarray  # actuated joint velocities
+    tau_nm: np.ndarray  # applied actuated joint torques
+    ee_position_m: np.ndarray = field(default_factory=lambda: np.zeros(3))  # fingertip, world
+    force_true_n: float = 0.0  # true compressive contact force along the sensor axis
+    force_n: float = math.nan  # the robot's own force reading (hardware; NaN in simulation)
+    age_s: float = 0.0  # how old this reading is (0: fresh this tick)
+    fault: str = ""  # a link failure, naming the port (hardware); empty while healthy
+    fault_code: str = ""  # its event code, e.g. 'link.disconnected'
+
+    @classmethod
+    def empty(cls, n_joints: int) -> RobotReading:
+        """A zeroed reading for a robot with `n_joints` actuated joints."""
+        return cls(np.zeros(n_joints), np.zeros(n_joints), np.zeros(n_joints))
+
+
+@dataclass(frozen=True)
+class ContactForces:
+    """The true contact between one robot's tool and the object (simulation only).
+
+    normal_n is compressive (>= 0); tangential_n is the friction force's magnitude; both N."""
+
+    normal_n: float
+    tangential_n: float
+
+    @property
+    def cone_ratio(self) -> float:
+        """|f_t| / f_n: the friction the contact uses (compare with mu); NaN without contact."""
+        return self.tangential_n / self.normal_n if self.normal_n > 0.0 else math.nan
+
+
+@dataclass(frozen=True)
+class LinkContact:
+    """A contact between a robot link (not its sensing tool) and the object."""
+
+    link: str  # the link's name in the robot's URDF
+    normal_n: float  # compressive force (N)

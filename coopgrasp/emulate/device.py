@@ -1,0 +1,124 @@
+"""One emulated board: a pty linked at the driver's port, the wire's timing, the board's faults."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tty
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from coopgrasp.backends.hardware import convert
+from coopgrasp.backends.hardware import protocol as proto
+from coopgrasp.emulate.faults import EmulatorFault
+
+
+@dataclass
+class Device:
+    """One emulated board."""
+
+    name: str
+    index: int  # robot index in the physics
+    link: Path  # where the pty is linked (the driver's port)
+    baud: int
+    scaling: convert.Scaling
+    sensor: Any  # the robot's sensor model (true force -> measured force)
+    faults: list[EmulatorFault]
+    rng: np.random.Generator
+    version: int = proto.PROTOCOL_VERSION
+    watchdog_ns: int = 50_000_000
+    rate_hz: int = 1000
+    master: int = -1
+    slave: int = -1
+    pty_name: str = ""
+    decoder: proto.FrameDecoder = field(default_factory=proto.FrameDecoder)
+    seq: int = 0
+    connected: bool = False  # a HELLO came
+    enabled: bool = False  # motors on
+    tripped: bool = False  # the watchdog turned the motors off
+    gone: bool = False  # disconnected for good
+    enabled_at_s: float | None = None  # device time of the first ENABLE (fault clock)
+    last_command_ns: int = 0
+    # COMMANDs not yet applied, oldest first, each with the time its wire time has passed:
+    # a command-synchronous device ticks once per command, however late it reads them
+    pending: deque[tuple[tuple[int, ...], int, int]] = field(default_factory=deque)
+    ack: int = proto.NO_ACK  # sequence number of the last COMMAND applied
+    answer_ns: int = 0  # when the last applied COMMAND had fully arrived: its answer's start
+    torque: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    adc_held: int | None = None  # the stuck ADC value
+    outbox: list[tuple[int, bytes]] = field(default_factory=list)  # (due ns, frame)
+    frames_sent: int = 0
+    commands: int = 0
+    commands_enabled: int = 0  # COMMANDs taken since the first ENABLE: the host's ticks
+    period_s: float = 0.001  # control period
+
+    def open(self) -> None:
+        """Create the pty and link it at the port path (replacing only a stale link)."""
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.slave)  # no echo, no line discipline: a byte pipe like a UART
+        os.set_blocking(self.master, False)
+        self.pty_name = os.ttyname(self.slave)
+        if self.link.is_symlink():
+            self.link.unlink()
+        elif self.link.exists():
+            raise FileExistsError(
+                f"{self.link} exists and is not a link: give the emulator another port path"
+            )
+        self.link.parent.mkdir(parents=True, exist_ok=True)
+        self.link.symlink_to(self.pty_name)
+
+    def fault(self, kind: str, t_s: float) -> EmulatorFault | None:
+        """The active fault of this kind, if any."""
+        if self.enabled_at_s is None:
+            return None
+        # time since ENABLE: the physics' or, when it lags, the host's (one command a tick)
+        rel = max(t_s - self.enabled_at_s, self.commands_enabled * self.period_s)
+        for f in self.faults:
+            if f.kind == kind and f.active(rel):
+                return f
+        return None
+
+    def wire_ns(self, n_bytes: int) -> int:
+        """Time n_bytes take on the line (8N1)."""
+        return int(proto.wire_time_s(n_bytes, self.baud) * 1e9)
+
+    def send(self, frame_type: int, payload: bytes, ready_ns: int) -> None:
+        """Queue a frame; it leaves when its wire time from `ready_ns` has passed."""
+        frame = proto.encode(frame_type, self.seq, payload)
+        self.seq = (self.seq + 1) & 0xFFFF
+        self.outbox.append((ready_ns + self.wire_ns(len(frame)), frame))
+
+    def flush(self, now_ns: int) -> None:
+        """Write the frames that are due; a full pty (nobody reading) drops them, as a UART."""
+        if not self.outbox or self.gone:
+            return
+        keep = []
+        for due, frame in self.outbox:
+            if due > now_ns:
+                keep.append((due, frame))
+                continue
+            try:
+                os.write(self.master, frame)
+                self.frames_sent += 1
+            except BlockingIOError:
+                pass
+            except OSError:
+                pass
+        self.outbox = keep
+
+    def close(self) -> None:
+        """Pull the cable: close the pty and remove the link."""
+        self.gone = True
+        self.outbox.clear()
+        for fd in (self.master, self.slave):
+            if fd >= 0:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+        self.master = self.slave = -1
+        with contextlib.suppress(OSError):
+            if self.link.is_symlink():
+                self.link.unlink()
