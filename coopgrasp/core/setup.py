@@ -42,3 +42,13 @@ class BackendSetup:
     dt_s: float  # control period
     registries: Any = None  # the plugin registries (hardware drivers are plugins)
     connect: bool = True  # False: validate only, do not open hardware ports
+
+
+def component_rng(seed: int, owner: str, part: str) -> np.random.Generator:
+    """The named random stream of one component (`owner` a robot or '', `part` e.g. 'sensor'
+    or 'events[2]'): the same seed and names give the same stream whatever else the experiment
+    holds, so adding a robot or an event changes no other component's noise."""
+    import zlib
+
+    key = zlib.crc32(f"{owner}/{part}".encode())
+    return np.random.default_rng(np.random.SeedSequence([seed, key]))

@@ -33,7 +33,7 @@ from coopgrasp.backends.hardware import convert
 from coopgrasp.backends.hardware import protocol as proto
 from coopgrasp.config.components import HardwareBackendConfig, SerialDriverConfig
 from coopgrasp.core.errors import BuildError
-from coopgrasp.core.setup import BackendSetup, ComponentContext, RobotSetup
+from coopgrasp.core.setup import BackendSetup, ComponentContext, RobotSetup, component_rng
 from coopgrasp.emulate.device import Device
 from coopgrasp.emulate.faults import EmulatorFault
 from coopgrasp.pipeline.build import robot_kinematics
@@ -79,8 +79,7 @@ class Emulator:
         self.free_run = free_run
         setups = []
         self.devices: list[Device] = []
-        seeds = np.random.SeedSequence(exp.seed).spawn(len(names))
-        for index, (name, seed) in enumerate(zip(names, seeds, strict=True)):
+        for index, name in enumerate(names):
             entry = exp.robots[name]
             path = ("robots", name)
             driver = entry.driver
@@ -97,7 +96,9 @@ class Emulator:
                 m.effort[m.actuated].copy(),
                 (*path, "driver"),
             )
-            rng_sensor, rng_faults = (np.random.default_rng(s) for s in seed.spawn(2))
+            # the board's sensor draws the noise the simulated run of this robot draws
+            rng_sensor = component_rng(exp.seed, name, "sensor")
+            rng_faults = component_rng(exp.seed, name, "emulator.faults")
             ctx = ComponentContext(name, (*path, "sensor"), self.dt_s, rng_sensor)
             self.devices.append(
                 Device(

@@ -28,7 +28,7 @@ from coopgrasp.core.protocols import (
     Trajectory,
     capabilities_of,
 )
-from coopgrasp.core.setup import BackendSetup, ComponentContext, RobotSetup
+from coopgrasp.core.setup import BackendSetup, ComponentContext, RobotSetup, component_rng
 from coopgrasp.pipeline.clock import SimClock, WallClock
 from coopgrasp.pipeline.events import World
 from coopgrasp.pipeline.faults import SensorFaults
@@ -119,7 +119,6 @@ def _channel(
     name: str,
     entry: Any,
     kin: Any,
-    rngs: list[np.random.Generator],
 ) -> Channel:
     """One robot's components, each built by its registered factory."""
     path = ("robots", name)
@@ -127,7 +126,7 @@ def _channel(
     limits = entry.safety or exp.safety
 
     def create(kind: str, config: Any) -> Any:
-        rng = rngs[["sensor", "controller", "motion", "trajectory"].index(kind)]
+        rng = component_rng(exp.seed, name, kind)
         ctx = ComponentContext(
             name, (*path, kind), exp.dt_s, rng, approach, kin, limits, registries
         )
@@ -147,14 +146,12 @@ def _build(exp: Any, registries: Registries, connect: bool = True) -> Runtime:
     channels: list[Channel] = []
     setups: list[RobotSetup] = []
     attachments: dict[str, bytes] = {}
-    seeds = np.random.SeedSequence(exp.seed)
     for name, entry in exp.robots.items():
         path = ("robots", name)
-        rngs = [np.random.default_rng(s) for s in seeds.spawn(4)]
         kin = robot_kinematics(entry, path)
         if kin is not None:
             attachments[f"{name}.urdf"] = kin.robot.urdf_text.encode()
-        channel = _channel(exp, registries, name, entry, kin, rngs)
+        channel = _channel(exp, registries, name, entry, kin)
         if entry.start_position_m is not None:
             initial = np.asarray(entry.start_position_m, float)
         elif kin is not None:  # a real robot starts at home: its fingertip's leading point
@@ -169,13 +166,13 @@ def _build(exp: Any, registries: Registries, connect: bool = True) -> Runtime:
         exp.backend, BackendSetup(exp, setups, exp.dt_s, registries, connect), at=("backend",)
     )
     try:
-        return _assemble(exp, registries, backend, channels, setups, attachments, seeds)
+        return _assemble(exp, registries, backend, channels, setups, attachments)
     except BaseException:
         backend.close()  # ports and physics clients are released even when assembly fails
         raise
 
 
-def _events(exp: Any, registries: Registries, backend: Backend, seeds: Any) -> list[Event]:
+def _events(exp: Any, registries: Registries, backend: Backend) -> list[Event]:
     """The declared events, each refused at build if the backend lacks what it acts through."""
     events = []
     for i, ev_cfg in enumerate(exp.events):
@@ -185,7 +182,7 @@ def _events(exp: Any, registries: Registries, backend: Backend, seeds: Any) -> l
                 ("events", i, "robot"),
                 f"no robot '{robot}' in this experiment; robots: {', '.join(exp.robots)}",
             )
-        rng = np.random.default_rng(seeds.spawn(1)[0])
+        rng = component_rng(exp.seed, "", f"events[{i}]")
         ev_ctx = ComponentContext("", ("events", i), exp.dt_s, rng, registries=registries)
         event = registries.event.create(ev_cfg, ev_ctx, at=("events", i))
         if event.requires is not None and not isinstance(backend, event.requires):
@@ -206,7 +203,6 @@ def _assemble(
     channels: list[Channel],
     setups: list[RobotSetup],
     attachments: dict[str, bytes],
-    seeds: Any,
 ) -> Runtime:
     for ch, setup in zip(channels, setups, strict=True):
         if ch.motion.command_kind != backend.command_kind:
@@ -215,7 +211,7 @@ def _assemble(
                 f"motion type '{setup.entry.motion.type}' emits {ch.motion.command_kind} commands "
                 f"but backend '{exp.backend.type}' takes {backend.command_kind}",
             )
-    events = _events(exp, registries, backend, seeds)
+    events = _events(exp, registries, backend)
 
     backend.reset()
     if isinstance(backend, OwnForceSensors):  # the robots' own sensors replace the models
