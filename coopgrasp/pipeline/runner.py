@@ -19,7 +19,8 @@ from coopgrasp.pipeline.drain import EventDrain
 from coopgrasp.pipeline.step import robot_step
 from coopgrasp.pipeline.tuning import wall_clock_tuning
 from coopgrasp.recording.process import ProcessRecorder
-from coopgrasp.recording.recorder import Recorder, RecorderError, RobotLog
+from coopgrasp.recording.recorder import RecorderError, RobotLog
+from coopgrasp.recording.thread import Recorder
 
 #: progress(ticks_done, ticks_total) is called about every `progress_period_s` of wall time.
 ProgressFn = Callable[[int, int], None]

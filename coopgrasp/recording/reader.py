@@ -19,7 +19,17 @@ import numpy as np
 from coopgrasp.core.records import EventRecord
 from coopgrasp.recording.cdr import FixedLayout
 from coopgrasp.recording.fastread import decoder_for, read_messages
-from coopgrasp.recording.recorder import CONTROLLER_STATE, GRASP, POSE, WORLD
+from coopgrasp.recording.topics import (
+    CONTROLLER_STATE,
+    EVENTS,
+    GRASP,
+    GRASP_TOPIC,
+    OBJECT_POSE,
+    POSE,
+    WORLD,
+    robot_of,
+    robot_topic,
+)
 
 
 class UnfinalizedLogWarning(UserWarning):
@@ -79,9 +89,9 @@ def read_log(path: str | Path) -> LogData:
             stacklevel=2,
         )
     events: list[EventRecord] = []
-    if msgs.data.get("/events"):
-        decode = decoder_for(msgs, "/events")
-        for raw in msgs.data["/events"]:
+    if msgs.data.get(EVENTS):
+        decode = decoder_for(msgs, EVENTS)
+        for raw in msgs.data[EVENTS]:
             decoded = decode(raw)
             t = decoded.header.stamp.sec + decoded.header.stamp.nanosec * 1e-9
             for st in decoded.status:
@@ -89,7 +99,9 @@ def read_log(path: str | Path) -> LogData:
                 events.append(EventRecord(t, st.name, int(st.level), values))
     names = json.loads(msgs.metadata.get("coopgrasp", {}).get("robots", "[]"))
     if not names:
-        names = [t.split("/")[1] for t in msgs.data if t.endswith("/controller_state")]
+        names = [
+            robot_of(t) for t in msgs.data if t == robot_topic(robot_of(t), "controller_state")
+        ]
     return _assemble(path, names, msgs.data, events, msgs.metadata, msgs.attachments, msgs.complete)
 
 
@@ -99,7 +111,7 @@ def _decode(layout: FixedLayout, chunks: list[bytes]) -> np.ndarray:
 
 def _assemble(path, names, raw, events, metadata, attachments, finalized) -> LogData:
     state = FixedLayout(CONTROLLER_STATE, WORLD)
-    cols = [_decode(state, raw.get(f"/{n}/controller_state", [])) for n in names]
+    cols = [_decode(state, raw.get(robot_topic(n, "controller_state"), [])) for n in names]
     n = min((c.size for c in cols), default=0)
     cols = [c[:n] for c in cols]
 
@@ -117,13 +129,13 @@ def _assemble(path, names, raw, events, metadata, attachments, finalized) -> Log
         if cols
         else np.zeros(0, np.int64)
     )
-    pose = _decode(FixedLayout(POSE, WORLD), raw.get("/object/pose", []))[:n]
+    pose = _decode(FixedLayout(POSE, WORLD), raw.get(OBJECT_POSE, []))[:n]
     obj = (
         np.stack([pose[f"pose.position.{a}"] for a in "xyz"], axis=1)
         if pose.size
         else np.zeros((n, 3))
     )
-    grasp_raw = raw.get("/grasp")
+    grasp_raw = raw.get(GRASP_TOPIC)
     separation = width = None
     if grasp_raw:
         g = _decode(FixedLayout(GRASP, WORLD), grasp_raw)[:n]

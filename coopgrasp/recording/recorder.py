@@ -1,21 +1,18 @@
 """Turns the run's sample buffers into log messages, off the control loop.
 
-The loop only fills `History` rows and calls `flush(upto)` / `event(record)`, which queue work
-for a writer thread: it encodes every row written since the previous flush in one vectorised
-batch per topic, writes them in time order, closes the MCAP chunk and flushes the file, so a
-crash loses at most one flush period. Errors of the writer (a full disk) surface at the next
-call from the loop as `RecorderError`.
+`LogCore` encodes every History row written since the previous flush in one vectorised batch
+per topic, writes them in time order, closes the MCAP chunk and flushes the file, so a crash
+loses at most one flush period. It runs in a writer process (recording/process.py) or a writer
+thread (recording/thread.py); errors of the writer (a full disk) surface at the next call from
+the loop as `RecorderError`. Topic names: recording/topics.py; /tf: recording/tf.py.
 """
 
 from __future__ import annotations
 
 import json
 import platform
-import queue
 import subprocess
-import threading
 import time
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,18 +23,27 @@ from coopgrasp import __version__
 from coopgrasp.core.history import History
 from coopgrasp.core.records import EventRecord
 from coopgrasp.recording.cdr import FixedLayout
+from coopgrasp.recording.tf import RobotTf
+from coopgrasp.recording.topics import (
+    CONTROLLER_STATE,
+    DIAGNOSTICS,
+    EVENTS,
+    GRASP,
+    GRASP_TOPIC,
+    JOINT_STATE,
+    LOOP_TIMING,
+    LOOP_TIMING_TOPIC,
+    OBJECT_POSE,
+    POSE,
+    STRING,
+    TF,
+    TF_STATIC,
+    TF_TOPIC,
+    WORLD,
+    WRENCH,
+    robot_topic,
+)
 from coopgrasp.recording.writer import LogWriter
-
-CONTROLLER_STATE = "coopgrasp_msgs/ControllerState"
-WRENCH = "geometry_msgs/WrenchStamped"
-POSE = "geometry_msgs/PoseStamped"
-GRASP = "coopgrasp_msgs/GraspState"
-DIAGNOSTICS = "diagnostic_msgs/DiagnosticArray"
-JOINT_STATE = "sensor_msgs/JointState"
-TF = "tf2_msgs/TFMessage"
-LOOP_TIMING = "coopgrasp_msgs/LoopTiming"
-STRING = "std_msgs/String"
-WORLD = {"header": {"frame_id": "world"}}
 
 
 class RecorderError(RuntimeError):
@@ -81,106 +87,6 @@ def git_revision() -> str:
     return out.stdout.strip() if out.returncode == 0 else ""
 
 
-def prefixed_urdf(urdf_text: str, prefix: str) -> tuple[str, list[tuple[str, str, str, str]]]:
-    """The URDF with every link and joint name prefixed `<prefix>/`, and its joints as
-    (name, type, parent link, child link), unprefixed."""
-    root = ET.fromstring(urdf_text)
-    joints = []
-    for j in root.iter("joint"):
-        parent, child = j.find("parent"), j.find("child")
-        joints.append((j.get("name"), j.get("type"), parent.get("link"), child.get("link")))
-        j.set("name", f"{prefix}/{j.get('name')}")
-        parent.set("link", f"{prefix}/{parent.get('link')}")
-        child.set("link", f"{prefix}/{child.get('link')}")
-    for link in root.iter("link"):
-        link.set("name", f"{prefix}/{link.get('name')}")
-    for mimic in root.iter("mimic"):
-        mimic.set("joint", f"{prefix}/{mimic.get('joint')}")
-    return ET.tostring(root, encoding="unicode"), joints
-
-
-class _RobotTf:
-    """Parent -> child transforms of one robot's URDF tree from Pinocchio FK."""
-
-    def __init__(self, robot: RobotLog, urdf_text: str) -> None:
-        import pinocchio as pin
-
-        from coopgrasp.robots.kinematics import Kinematics
-        from coopgrasp.robots.model import load_robot_model
-
-        self.pin = pin
-        self.robot = robot
-        # its own model and Kinematics: this runs in the writer (a thread or a process) while
-        # the control loop solves IK with the robot's
-        self.kin = Kinematics(
-            load_robot_model(robot.spec), robot.base_position_m, robot.base_rpy_rad
-        )
-        self.description, joints = prefixed_urdf(urdf_text, robot.name)
-        model = self.kin.model
-        self.frame = {f.name: i for i, f in enumerate(model.frames) if f.type == pin.FrameType.BODY}
-        self.movable = [(p, c) for _, t, p, c in joints if t != "fixed"]
-        self.fixed = [(p, c) for _, t, p, c in joints if t == "fixed"]
-        children = {c for _, _, _, c in joints}
-        self.root = next(
-            (p for _, _, p, _ in joints if p not in children), next(iter(self.frame), "base_link")
-        )
-        self.data = model.createData()
-
-    def _relative(
-        self, q: np.ndarray, pairs: list[tuple[str, str]]
-    ) -> list[tuple[np.ndarray, np.ndarray]]:
-        pin = self.pin
-        model = self.kin.model
-        pin.framesForwardKinematics(model, self.data, q)
-        out = []
-        for parent, child in pairs:
-            rel = self.data.oMf[self.frame[parent]].actInv(self.data.oMf[self.frame[child]])
-            out.append((np.array(rel.translation), np.array(pin.Quaternion(rel.rotation).coeffs())))
-        return out
-
-    def static(self) -> list[dict]:
-        """world -> base and every fixed joint (at home)."""
-        pin = self.pin
-        R = pin.rpy.rpyToMatrix(*self.robot.base_rpy_rad)
-        base_q = pin.Quaternion(R).coeffs()
-        name = self.robot.name
-        out = [_transform("world", f"{name}/{self.root}", self.robot.base_position_m, base_q)]
-        for (p, c), (t, q) in zip(
-            self.fixed, self._relative(self.kin.home_q, self.fixed), strict=True
-        ):
-            out.append(_transform(f"{name}/{p}", f"{name}/{c}", t, q))
-        return out
-
-    def prototype(self) -> list[dict]:
-        """The /tf entries of this robot (movable joints), for the fixed layout."""
-        name = self.robot.name
-        return [
-            {"header": {"frame_id": f"{name}/{p}"}, "child_frame_id": f"{name}/{c}"}
-            for p, c in self.movable
-        ]
-
-    def columns(self, q_act: np.ndarray, offset: int, cols: dict[str, list[float]]) -> None:
-        """Append this tick's movable-joint transforms (from actuated q) to the column lists."""
-        q, _ = self.kin.full_q(q_act)
-        for j, (t, quat) in enumerate(self._relative(q, self.movable)):
-            base = f"transforms.{offset + j}.transform."
-            for a, v in zip("xyz", t, strict=True):
-                cols[f"{base}translation.{a}"].append(v)
-            for a, v in zip("xyzw", quat, strict=True):
-                cols[f"{base}rotation.{a}"].append(v)
-
-
-def _transform(parent: str, child: str, t: Any, q: Any) -> dict:
-    return {
-        "header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": parent},
-        "child_frame_id": child,
-        "transform": {
-            "translation": {"x": float(t[0]), "y": float(t[1]), "z": float(t[2])},
-            "rotation": {"x": float(q[0]), "y": float(q[1]), "z": float(q[2]), "w": float(q[3])},
-        },
-    }
-
-
 class LogCore:
     """Writes one run's log (DESIGN.md section 4, docs/log-format.md) from a History.
 
@@ -220,16 +126,20 @@ class LogCore:
         # (channel id, layout, columns(rows) -> dict) per per-tick topic, in write order
         self.streams: list[tuple[int, FixedLayout, Any]] = []
         state = FixedLayout(CONTROLLER_STATE, WORLD)
-        self.tfs: list[tuple[int, _RobotTf]] = []
+        self.tfs: list[tuple[int, RobotTf]] = []
         for i, robot in enumerate(robots):
             name = robot.name
             self.streams.append(
-                (w.channel(f"/{name}/controller_state", CONTROLLER_STATE), state, self._state(i))
+                (
+                    w.channel(robot_topic(name, "controller_state"), CONTROLLER_STATE),
+                    state,
+                    self._state(i),
+                )
             )
             sensor = {"header": {"frame_id": f"{name}/sensor"}}
             self.streams.append(
                 (
-                    w.channel(f"/{name}/force", WRENCH),
+                    w.channel(robot_topic(name, "force"), WRENCH),
                     FixedLayout(WRENCH, sensor),
                     self._wrench(history.force, i),
                 )
@@ -237,7 +147,7 @@ class LogCore:
             if simulated:
                 self.streams.append(
                     (
-                        w.channel(f"/{name}/force_true", WRENCH),
+                        w.channel(robot_topic(name, "force_true"), WRENCH),
                         FixedLayout(WRENCH, sensor),
                         self._wrench(history.force_true, i),
                     )
@@ -249,31 +159,33 @@ class LogCore:
                     "velocity": history.dq[i],
                     "effort": history.tau[i],
                 }
-                self._joint_stream(f"/{name}/joint_states", names, arrays)
+                self._joint_stream(robot_topic(name, "joint_states"), names, arrays)
             if history.q_d[i].shape[1]:
-                self._joint_stream(f"/{name}/joint_command", names, {"position": history.q_d[i]})
+                self._joint_stream(
+                    robot_topic(name, "joint_command"), names, {"position": history.q_d[i]}
+                )
             nq = history.q[i].shape[1]
             urdf = attachments.get(f"{name}.urdf")
             if robot.spec is not None and urdf is not None and nq:
-                self.tfs.append((i, _RobotTf(robot, urdf.decode())))
-        self.streams.append((w.channel("/object/pose", POSE), FixedLayout(POSE, WORLD), self._pose))
+                self.tfs.append((i, RobotTf(robot, urdf.decode())))
+        self.streams.append((w.channel(OBJECT_POSE, POSE), FixedLayout(POSE, WORLD), self._pose))
         if grasp_width_m is not None:
             self.streams.append(
-                (w.channel("/grasp", GRASP), FixedLayout(GRASP, WORLD), self._grasp)
+                (w.channel(GRASP_TOPIC, GRASP), FixedLayout(GRASP, WORLD), self._grasp)
             )
         if wall_clock:
             self.streams.append(
                 (
-                    w.channel("/loop/timing", LOOP_TIMING),
+                    w.channel(LOOP_TIMING_TOPIC, LOOP_TIMING),
                     FixedLayout(LOOP_TIMING, WORLD),
                     self._timing,
                 )
             )
-        w.channel("/events", DIAGNOSTICS)
+        w.channel(EVENTS, DIAGNOSTICS)
         tf_proto = [e for _, rtf in self.tfs for e in rtf.prototype()]
         tf_proto.append({"header": {"frame_id": "world"}, "child_frame_id": "object"})
         self.tf_layout = FixedLayout(TF, {"transforms": tf_proto})
-        self.tf_channel = w.channel("/tf", TF)
+        self.tf_channel = w.channel(TF_TOPIC, TF)
         w.metadata(
             "coopgrasp",
             {
@@ -294,11 +206,11 @@ class LogCore:
             w.attach(name, "application/xml", data)
         static = []
         for _, rtf in self.tfs:
-            w.channel(f"/{rtf.robot.name}/robot_description", STRING)
-            w.write(f"/{rtf.robot.name}/robot_description", {"data": rtf.description}, 0)
+            w.channel(robot_topic(rtf.robot.name, "robot_description"), STRING)
+            w.write(robot_topic(rtf.robot.name, "robot_description"), {"data": rtf.description}, 0)
             static.extend(rtf.static())
-        w.channel("/tf_static", TF)
-        w.write("/tf_static", {"transforms": static}, 0)
+        w.channel(TF_STATIC, TF)
+        w.write(TF_STATIC, {"transforms": static}, 0)
 
     # --- columns of each topic (rows: a slice of the history) ------------------------------
 
@@ -414,7 +326,7 @@ class LogCore:
         """Write one event to /events."""
         t_ns = int(round(record.t_s * 1e9))
         self.writer.write(
-            "/events",
+            EVENTS,
             {
                 "header": {"stamp": _stamp(t_ns), "frame_id": "world"},
                 "status": [
@@ -445,63 +357,3 @@ class LogCore:
     def abandon(self) -> None:
         """Close the file as it is (after a write error): recoverable, not finalised."""
         self.writer.abandon()
-
-
-class Recorder:
-    """The log written by a thread of this process: the loop calls flush, event and close."""
-
-    def __init__(self, path: Path, history: History, **options: Any) -> None:
-        self.core = LogCore(path, history, **options)
-        self.path = self.core.path
-        # bounded: a simulation faster than the disk waits for the writer instead of queueing
-        # an ever longer backlog (and a long wait at the end)
-        self._jobs: queue.Queue = queue.Queue(maxsize=64)
-        self._error: BaseException | None = None
-        self._thread = threading.Thread(target=self._work, name="coopgrasp-recorder", daemon=True)
-        self._thread.start()
-
-    def _work(self) -> None:
-        while True:
-            job, arg = self._jobs.get()
-            try:
-                if self._error is None:
-                    if job == "flush":
-                        self.core.write_rows(arg)
-                    elif job == "event":
-                        self.core.write_event(arg)
-                if job == "stop":
-                    return
-            except BaseException as exc:  # kept and re-raised in the loop's thread
-                self._error = exc
-            finally:
-                self._jobs.task_done()
-
-    def _check(self) -> None:
-        if self._error is not None:
-            err = self._error
-            raise RecorderError(f"cannot write the log {self.path}: {err}") from err
-
-    # --- called from the control loop --------------------------------------------------------
-
-    def flush(self, upto: int) -> None:
-        """Queue rows [done, upto) for encoding and writing."""
-        self._check()
-        self._jobs.put(("flush", upto))
-
-    def event(self, record: EventRecord) -> None:
-        """Queue one event for /events."""
-        self._check()
-        self._jobs.put(("event", record))
-
-    def close(self, upto: int) -> None:
-        """Write what is left, finalise the file and stop the writer thread."""
-        self._jobs.put(("flush", upto))
-        self._jobs.put(("stop", None))
-        self._thread.join()
-        try:
-            if self._error is None:
-                self.core.finish()
-            else:
-                self.core.abandon()
-        finally:
-            self._check()

@@ -20,18 +20,18 @@ import numpy as np
 from coopgrasp.recording.cdr import FixedLayout
 from coopgrasp.recording.fastread import decoder_for, read_messages
 from coopgrasp.recording.reader import LogData, read_log
-from coopgrasp.recording.recorder import TF
+from coopgrasp.recording.topics import TF, TF_STATIC, TF_TOPIC
 
 COLORS = [(70, 130, 230), (230, 120, 50), (60, 170, 90), (180, 80, 180)]
 
 
 def _read_tf(path: Path) -> tuple[list[dict], list[str], list[str], np.ndarray, np.ndarray]:
     """(static transforms, /tf parents, /tf children, times ns, rows) from a log."""
-    msgs = read_messages(path, {"/tf", "/tf_static"})
+    msgs = read_messages(path, {TF_TOPIC, TF_STATIC})
     static: list[dict] = []
-    if msgs.data.get("/tf_static"):
-        decode = decoder_for(msgs, "/tf_static")
-        for raw in msgs.data["/tf_static"]:
+    if msgs.data.get(TF_STATIC):
+        decode = decoder_for(msgs, TF_STATIC)
+        for raw in msgs.data[TF_STATIC]:
             for tr in decode(raw).transforms:
                 t, q = tr.transform.translation, tr.transform.rotation
                 static.append(
@@ -42,10 +42,10 @@ def _read_tf(path: Path) -> tuple[list[dict], list[str], list[str], np.ndarray, 
                         "q": (q.x, q.y, q.z, q.w),
                     }
                 )
-    raw = msgs.data.get("/tf", [])
+    raw = msgs.data.get(TF_TOPIC, [])
     if not raw:
         return static, [], [], np.zeros(0, np.int64), np.zeros(0)
-    first = decoder_for(msgs, "/tf")(raw[0])
+    first = decoder_for(msgs, TF_TOPIC)(raw[0])
     parents = [tr.header.frame_id for tr in first.transforms]
     children = [tr.child_frame_id for tr in first.transforms]
     proto = {
