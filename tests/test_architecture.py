@@ -97,3 +97,17 @@ def test_every_builtin_satisfies_its_protocol(kind, registries) -> None:
         ]  # getattr-ok: a test
         missing = [m for m in methods if not callable(getattr(cls, m, None))]  # getattr-ok
         assert not missing, f"{entry.tag}: {missing}"
+
+
+def test_no_function_over_60_lines_in_the_loop_control_and_recording() -> None:
+    """Each piece reads top to bottom: no function over 60 lines in pipeline/, control/,
+    recording/ (split by job instead)."""
+    long = []
+    for sub in ("pipeline", "control", "recording"):
+        for path in sorted((PACKAGE / sub).rglob("*.py")):
+            for node in ast.walk(ast.parse(path.read_text())):
+                if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                    lines = node.end_lineno - node.lineno + 1
+                    if lines > 60:
+                        long.append(f"{path.relative_to(ROOT)}:{node.lineno}: {node.name} {lines}")
+    assert not long, "\n".join(long)

@@ -212,20 +212,7 @@ def _assemble(
                 f"but backend '{exp.backend.type}' takes {backend.command_kind}",
             )
     events = _events(exp, registries, backend)
-
-    backend.reset()
-    if isinstance(backend, OwnForceSensors):  # the robots' own sensors replace the models
-        from coopgrasp.sensors.measured import MeasuredForce
-
-        for i, ch in enumerate(channels):
-            ch.sensor = MeasuredForce(backend.read(i), backend.sensor_range_n(i))
-    for i, ch in enumerate(channels):
-        ch.sensor.reset()
-        ch.controller.reset()
-        reading = backend.read(i)
-        ch.trajectory.bind_start(reading.ee_position_m.copy())
-        ch.motion.reset(reading)
-
+    _reset(backend, channels)
     names = list(exp.robots)
     supervisor = Supervisor(
         [
@@ -264,6 +251,23 @@ def _assemble(
         attachments=attachments,
         simulated=simulated,
     )
+
+
+def _reset(backend: Backend, channels: list[Channel]) -> None:
+    """The backend and every robot's chain at their initial state (the robots' own sensors in
+    place of the models on a backend that has them)."""
+    backend.reset()
+    if isinstance(backend, OwnForceSensors):
+        from coopgrasp.sensors.measured import MeasuredForce
+
+        for i, ch in enumerate(channels):
+            ch.sensor = MeasuredForce(backend.read(i), backend.sensor_range_n(i))
+    for i, ch in enumerate(channels):
+        ch.sensor.reset()
+        ch.controller.reset()
+        reading = backend.read(i)
+        ch.trajectory.bind_start(reading.ee_position_m.copy())
+        ch.motion.reset(reading)
 
 
 def _supervised(exp: Any, backend: Backend, i: int, ch: Channel, s: RobotSetup) -> SupervisedRobot:

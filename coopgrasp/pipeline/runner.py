@@ -157,22 +157,7 @@ def _loop(
     h = runtime.history
     n = len(runtime.channels)
     forces, x_d, x_c = np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3))
-    world = runtime.world
-    steps = [
-        robot_step(
-            i,
-            ch,
-            backend,
-            sup,
-            world.faults[ch.name],
-            world.offsets[ch.name],
-            h,
-            x_d[i],
-            x_c[i],
-            exp.dt_s,
-        )
-        for i, ch in enumerate(runtime.channels)
-    ]
+    steps = _robot_steps(runtime, x_d, x_c)
     indices = range(n)
 
     def emit(record: EventRecord) -> None:
@@ -181,7 +166,7 @@ def _loop(
             recorder.event(record)
 
     link = backend if isinstance(backend, LinkDiagnostics) else None
-    drain = EventDrain(runtime.events, world, sup, link, emit)
+    drain = EventDrain(runtime.events, runtime.world, sup, link, emit)
     readings = [backend.read(i) for i in indices]  # live views
     pair = runtime.grasp_pair
     approach = [ch.approach for ch in runtime.channels]
@@ -209,11 +194,9 @@ def _loop(
         backend.step()
         if recorder is not None and (k + 1) % flush_ticks == 0:
             recorder.flush(k + 1)
-        if progress is not None:  # in this tick's slack, before its deadline
-            now = time.perf_counter()
-            if now >= next_progress:
-                progress(k + 1, h.capacity)
-                next_progress = now + progress_period_s
+        if progress is not None and time.perf_counter() >= next_progress:  # in this tick's slack
+            progress(k + 1, h.capacity)
+            next_progress = time.perf_counter() + progress_period_s
         h.busy_ns[k] = perf_ns() - tick_ns
         clock.wait_next()
         if clock.consecutive_overruns:
@@ -221,6 +204,26 @@ def _loop(
     if sup.stopped and result.status == "completed":  # latched, and the run ended first
         result.status = "safe_stop"
         result.error = sup.stop_reason
+
+
+def _robot_steps(runtime: Runtime, x_d: np.ndarray, x_c: np.ndarray) -> list:
+    """Each robot's tick function, over its rows of the loop's X_d and X_c buffers."""
+    world = runtime.world
+    return [
+        robot_step(
+            i,
+            ch,
+            runtime.backend,
+            runtime.supervisor,
+            world.faults[ch.name],
+            world.offsets[ch.name],
+            runtime.history,
+            x_d[i],
+            x_c[i],
+            runtime.experiment.dt_s,
+        )
+        for i, ch in enumerate(runtime.channels)
+    ]
 
 
 def _close_log(runtime: Runtime, recorder: Recorder | ProcessRecorder, result: RunResult) -> None:

@@ -121,71 +121,64 @@ class LogCore:
         self.done = 0
         self.width = grasp_width_m
         self.tf_every = max(1, int(round(rate_hz / tf_rate_hz)))
-        w = self.writer
         attachments = attachments or {}
         # (channel id, layout, columns(rows) -> dict) per per-tick topic, in write order
         self.streams: list[tuple[int, FixedLayout, Any]] = []
-        state = FixedLayout(CONTROLLER_STATE, WORLD)
         self.tfs: list[tuple[int, RobotTf]] = []
         for i, robot in enumerate(robots):
-            name = robot.name
-            self.streams.append(
-                (
-                    w.channel(robot_topic(name, "controller_state"), CONTROLLER_STATE),
-                    state,
-                    self._state(i),
-                )
-            )
-            sensor = {"header": {"frame_id": f"{name}/sensor"}}
-            self.streams.append(
-                (
-                    w.channel(robot_topic(name, "force"), WRENCH),
-                    FixedLayout(WRENCH, sensor),
-                    self._wrench(history.force, i),
-                )
-            )
-            if simulated:
-                self.streams.append(
-                    (
-                        w.channel(robot_topic(name, "force_true"), WRENCH),
-                        FixedLayout(WRENCH, sensor),
-                        self._wrench(history.force_true, i),
-                    )
-                )
-            names = [f"{name}/{j}" for j in robot.joint_names]
-            if history.q[i].shape[1]:
-                arrays = {
-                    "position": history.q[i],
-                    "velocity": history.dq[i],
-                    "effort": history.tau[i],
-                }
-                self._joint_stream(robot_topic(name, "joint_states"), names, arrays)
-            if history.q_d[i].shape[1]:
-                self._joint_stream(
-                    robot_topic(name, "joint_command"), names, {"position": history.q_d[i]}
-                )
-            nq = history.q[i].shape[1]
-            urdf = attachments.get(f"{name}.urdf")
-            if robot.spec is not None and urdf is not None and nq:
-                self.tfs.append((i, RobotTf(robot, urdf.decode())))
-        self.streams.append((w.channel(OBJECT_POSE, POSE), FixedLayout(POSE, WORLD), self._pose))
-        if grasp_width_m is not None:
-            self.streams.append(
-                (w.channel(GRASP_TOPIC, GRASP), FixedLayout(GRASP, WORLD), self._grasp)
-            )
+            self._robot_streams(i, robot, simulated, attachments.get(f"{robot.name}.urdf"))
+        self._experiment_streams(grasp_width_m is not None, wall_clock)
+        self._describe(experiment_name, seed, backend, robots, resolved_yaml, attachments)
+
+    def _stream(self, topic: str, msg_type: str, layout: FixedLayout, columns: Any) -> None:
+        self.streams.append((self.writer.channel(topic, msg_type), layout, columns))
+
+    def _robot_streams(self, i: int, robot: RobotLog, simulated: bool, urdf: bytes | None) -> None:
+        """Robot i's per-tick topics, and its /tf if it has a URDF and measured joints."""
+        h, name = self.history, robot.name
+        state = FixedLayout(CONTROLLER_STATE, WORLD)
+        self._stream(robot_topic(name, "controller_state"), CONTROLLER_STATE, state, self._state(i))
+        sensor = FixedLayout(WRENCH, {"header": {"frame_id": f"{name}/sensor"}})
+        self._stream(robot_topic(name, "force"), WRENCH, sensor, self._wrench(h.force, i))
+        if simulated:
+            true = self._wrench(h.force_true, i)
+            self._stream(robot_topic(name, "force_true"), WRENCH, sensor, true)
+        names = [f"{name}/{j}" for j in robot.joint_names]
+        if h.q[i].shape[1]:
+            arrays = {"position": h.q[i], "velocity": h.dq[i], "effort": h.tau[i]}
+            self._joint_stream(robot_topic(name, "joint_states"), names, arrays)
+        if h.q_d[i].shape[1]:
+            command = {"position": h.q_d[i]}
+            self._joint_stream(robot_topic(name, "joint_command"), names, command)
+        if robot.spec is not None and urdf is not None and h.q[i].shape[1]:
+            self.tfs.append((i, RobotTf(robot, urdf.decode())))
+
+    def _experiment_streams(self, grasp: bool, wall_clock: bool) -> None:
+        """The object's pose, H against W, loop timing, events and /tf."""
+        self._stream(OBJECT_POSE, POSE, FixedLayout(POSE, WORLD), self._pose)
+        if grasp:
+            self._stream(GRASP_TOPIC, GRASP, FixedLayout(GRASP, WORLD), self._grasp)
         if wall_clock:
-            self.streams.append(
-                (
-                    w.channel(LOOP_TIMING_TOPIC, LOOP_TIMING),
-                    FixedLayout(LOOP_TIMING, WORLD),
-                    self._timing,
-                )
-            )
-        w.channel(EVENTS, DIAGNOSTICS)
+            layout = FixedLayout(LOOP_TIMING, WORLD)
+            self._stream(LOOP_TIMING_TOPIC, LOOP_TIMING, layout, self._timing)
+        self.writer.channel(EVENTS, DIAGNOSTICS)
         tf_proto = [e for _, rtf in self.tfs for e in rtf.prototype()]
         tf_proto.append({"header": {"frame_id": "world"}, "child_frame_id": "object"})
         self.tf_layout = FixedLayout(TF, {"transforms": tf_proto})
-        self.tf_channel = w.channel(TF_TOPIC, TF)
+        self.tf_channel = self.writer.channel(TF_TOPIC, TF)
+
+    def _describe(
+        self,
+        experiment_name: str,
+        seed: int,
+        backend: str,
+        robots: list[RobotLog],
+        resolved_yaml: str,
+        attachments: dict[str, bytes],
+    ) -> None:
+        """What made the log: metadata, the resolved YAML and the URDFs, robot descriptions and
+        /tf_static."""
+        w = self.writer
         w.metadata(
             "coopgrasp",
             {
@@ -196,8 +189,8 @@ class LogCore:
                 "backend": backend,
                 "start_time_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                 "robots": json.dumps([r.name for r in robots]),
-                "rate_hz": f"{rate_hz:g}",
-                "tf_rate_hz": f"{rate_hz / self.tf_every:g}",
+                "rate_hz": f"{self.rate_hz:g}",
+                "tf_rate_hz": f"{self.rate_hz / self.tf_every:g}",
                 "python": platform.python_version(),
             },
         )
@@ -206,8 +199,9 @@ class LogCore:
             w.attach(name, "application/xml", data)
         static = []
         for _, rtf in self.tfs:
-            w.channel(robot_topic(rtf.robot.name, "robot_description"), STRING)
-            w.write(robot_topic(rtf.robot.name, "robot_description"), {"data": rtf.description}, 0)
+            topic = robot_topic(rtf.robot.name, "robot_description")
+            w.channel(topic, STRING)
+            w.write(topic, {"data": rtf.description}, 0)
             static.extend(rtf.static())
         w.channel(TF_STATIC, TF)
         w.write(TF_STATIC, {"transforms": static}, 0)

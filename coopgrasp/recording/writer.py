@@ -89,11 +89,15 @@ class LogWriter:
                 for cid, size, data in streams:
                     self.write_cdr(cid, data[k * size : (k + 1) * size], t)
             return
-        chunk, stats, finalize = (
-            self._chunk_access.chunk,
-            self._chunk_access.statistics,
-            self._chunk_access.finalize,
-        )
+        block, starts = self._message_block(streams, t_ns)
+        self._append_block(block, starts, [cid for cid, _, _ in streams], t_ns)
+
+    def _message_block(
+        self, streams: list[tuple[int, int, bytes]], t_ns: np.ndarray
+    ) -> tuple[np.ndarray, list[int]]:
+        """n ticks of Message records as one packed numpy array (a row a tick, a record per
+        stream), and each stream's record offset within a row; advances the sequences."""
+        n = len(t_ns)
         fields: list[tuple[str, str]] = []
         for j, (_, size, _) in enumerate(streams):
             fields += [
@@ -117,16 +121,28 @@ class LogWriter:
             block[f"pub{j}"] = ticks
             block[f"data{j}"] = np.frombuffer(data, dtype=f"V{size}")
             self._seq[cid] += n
-        starts = [dtype.fields[f"op{j}"][1] for j in range(len(streams))]
-        per_tick = dtype.itemsize
-        times = ticks.tolist()
+        return block, [dtype.fields[f"op{j}"][1] for j in range(len(streams))]
+
+    def _append_block(
+        self, block: np.ndarray, starts: list[int], channels: list[int], t_ns: np.ndarray
+    ) -> None:
+        """Append the block to the open chunk a chunk's worth at a time, with its message
+        index entries and the statistics, closing each full chunk."""
+        assert self._chunk_access is not None
+        chunk, stats, finalize = (
+            self._chunk_access.chunk,
+            self._chunk_access.statistics,
+            self._chunk_access.finalize,
+        )
+        n, per_tick = len(block), block.dtype.itemsize
+        times = np.asarray(t_ns, dtype=np.uint64).tolist()
         k = 0
         while k < n:
             room = max(1, (self._chunk_size - chunk.count) // per_tick)
             m = min(n - k, room)
             base = chunk.count
             chunk.record_writer.write(block[k : k + m].tobytes())
-            for (cid, _, _), start in zip(streams, starts, strict=True):
+            for cid, start in zip(channels, starts, strict=True):
                 index = chunk.message_indices.get(cid)
                 if index is None:
                     index = chunk.message_indices[cid] = MessageIndex(channel_id=cid, records=[])
@@ -138,13 +154,13 @@ class LogWriter:
                 first if chunk.num_messages == 0 else min(chunk.message_start_time, first)
             )
             chunk.message_end_time = max(chunk.message_end_time, last)
-            chunk.num_messages += m * len(streams)
+            chunk.num_messages += m * len(channels)
             stats.message_start_time = (
                 first if stats.message_count == 0 else min(stats.message_start_time, first)
             )
             stats.message_end_time = max(stats.message_end_time, last)
-            stats.message_count += m * len(streams)
-            self.messages += m * len(streams)
+            stats.message_count += m * len(channels)
+            self.messages += m * len(channels)
             finalize()
             k += m
 

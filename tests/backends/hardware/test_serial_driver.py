@@ -34,12 +34,18 @@ def make_driver(robot: str, port: Path, n_joints: int | None = None, *overrides:
     return reg.driver.create(entry.driver, ctx), home
 
 
-def _command_for(driver, seconds: float, period_s: float = 0.002) -> None:
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        driver.poll()
+def _exchange(driver, states: int, guard_s: float = 60.0) -> list[np.ndarray]:
+    """Command until `states` good states have arrived (counted, not timed: a busy machine
+    only makes it slower); the guard only stops a hang. Returns the q of each state used."""
+    used = []
+    end = time.monotonic() + guard_s
+    while driver.stats.states < states and time.monotonic() < end and not driver.fault:
+        if driver.poll():
+            used.append(driver.q_rad.copy())
         driver.command(np.zeros(driver.n))
-        time.sleep(period_s)
+        time.sleep(0.002)
+    assert driver.stats.states >= states, (driver.stats, driver.fault)
+    return used
 
 
 def test_handshake_then_states_at_home(tmp_path) -> None:
@@ -54,8 +60,8 @@ def test_handshake_then_states_at_home(tmp_path) -> None:
             res = 2 * math.pi / (4000 * 19)
             assert np.max(np.abs(driver.q_rad - home)) <= res
             assert driver.force_n == pytest.approx(0.0, abs=0.02)
-            _command_for(driver, 0.3)
-            assert driver.stats.states > 100 and driver.stats.errors == 0
+            _exchange(driver, 150)
+            assert driver.stats.errors == 0
             assert not driver.fault
         finally:
             driver.close()
@@ -92,16 +98,9 @@ def test_corrupted_frames_are_counted_and_never_used(tmp_path) -> None:
         driver, home = make_driver("serial", emu.ports["serial"])
         driver.open()
         try:
-            used = []
-            end = time.monotonic() + 1.0
-            while time.monotonic() < end:
-                if driver.poll():
-                    used.append(driver.q_rad.copy())
-                driver.command(np.zeros(3))
-                time.sleep(0.002)
+            used = _exchange(driver, 200)
             s = driver.stats
-            assert s.crc_errors > 50, s
-            assert s.states > 100, s
+            assert s.crc_errors > 30, s  # 30 % of the frames: ~86 expected
             # a third of the frames is corrupt: were one used, q would jump (the flipped byte
             # is in the time stamp or the counts)
             q = np.array(used)
@@ -117,7 +116,7 @@ def test_the_device_watchdog_cuts_the_motors_when_commands_stop(tmp_path) -> Non
         driver, _ = make_driver("serial", emu.ports["serial"])
         driver.open()
         try:
-            _command_for(driver, 0.2)
+            _exchange(driver, 50)
             assert not driver.fault
             time.sleep(0.2)  # the host stalls past the device's 50 ms
             driver.wait_state(0.2)
@@ -154,8 +153,8 @@ def test_lost_frames_show_as_sequence_gaps(tmp_path) -> None:
         driver, _ = make_driver("serial", emu.ports["serial"])
         driver.open()
         try:
-            _command_for(driver, 1.0)
+            _exchange(driver, 200)
             s = driver.stats
-            assert s.sequence_gaps > 20 and s.crc_errors == 0 and s.states > 100, s
+            assert s.sequence_gaps > 20 and s.crc_errors == 0, s  # 25 %: ~67 expected
         finally:
             driver.close()
