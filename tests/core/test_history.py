@@ -1,0 +1,34 @@
+"""The History: one row per tick, preallocated, shared with a writer process by a file map."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from coopgrasp.core.history import History
+
+
+def test_record_writes_the_row_and_counts_it() -> None:
+    h = History(10, ["a", "b"], [2, 3], [2, 3])
+    assert h.count == 0 and h.q[1].shape == (10, 3)
+    h.gap[0] = [0.02, 0.03]
+    forces, x = np.array([1.0, 2.0]), np.arange(6.0).reshape(2, 3)
+    h.record(0, 1000, forces, x, x + 1, np.array([0.0, 0.25, 0.1]), (0, 1))
+    assert h.count == 1 and h.t_ns[0] == 1000
+    assert h.force[0].tolist() == [1.0, 2.0] and h.x_c[0, 1].tolist() == [4.0, 5.0, 6.0]
+    assert h.separation[0] == 0.05
+    h.record(1, 2000, forces, x, x, np.zeros(3), None)
+    assert np.isnan(h.separation[1]) and h.count == 2
+
+
+def test_a_shared_history_is_seen_by_another_mapping_and_unlinks() -> None:
+    h = History.shared(History(5, ["a"], [2], [2]).shape)
+    assert h.shared_path is not None and h.shared_path.exists()
+    other = History.attach(h.shape, h.shared_path)
+    h.force[3, 0] = 7.5
+    h.q[0][2] = [1.0, 2.0]
+    assert other.force[3, 0] == 7.5 and other.q[0][2].tolist() == [1.0, 2.0]
+    path = h.shared_path
+    h.release()
+    assert not path.exists() and h.shared_path is None
+    h.force[4, 0] = 1.0  # the mappings stay valid after the name is gone
+    assert other.force[4, 0] == 1.0
