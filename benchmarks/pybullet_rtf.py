@@ -57,9 +57,9 @@ def stages(registries, duration: float, log: Path) -> tuple[dict[str, float], fl
     open_recorder = runner_mod.open_recorder
 
     def instrumented_recorder(runtime, path):
-        rec = open_recorder(runtime, path)
+        rec, history = open_recorder(runtime, path)
         rec.flush = timed(totals, "recording (encode + write)", rec.flush)
-        return rec
+        return rec, history
 
     runner_mod.open_recorder = instrumented_recorder
     try:

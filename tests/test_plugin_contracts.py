@@ -5,13 +5,12 @@ event's capability alone."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import textwrap
 
 import pytest
 
 from coopgrasp.recording.reader import read_log
+from tests.conftest import run_cli
 from tests.test_registry import _install_plugin
 
 PLUGIN = '''
@@ -142,12 +141,7 @@ def _run(tmp_path, log=None, **kw):
     exp = tmp_path / "plugged.yaml"
     exp.write_text(textwrap.dedent(EXPERIMENT.format(**values)))
     out = ["--no-log"] if log is None else ["--out", str(log)]
-    return subprocess.run(
-        [sys.executable, "-m", "coopgrasp.cli", "run", str(exp), *out, "-q"],
-        capture_output=True,
-        text=True,
-        env=env,
-    )
+    return run_cli("run", exp, *out, "-q", env=env)
 
 
 def test_a_plugin_lacking_a_method_is_refused_at_its_type_line(tmp_path) -> None:

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 import textwrap
 from typing import Literal
 
@@ -12,7 +10,7 @@ import pytest
 
 from coopgrasp.config.base import Config
 from coopgrasp.registry import Registry, RegistryError
-from tests.conftest import ROOT
+from tests.conftest import ROOT, run_cli
 
 
 class _A(Config):
@@ -96,13 +94,10 @@ def test_entry_point_plugin_adds_a_controller_usable_from_yaml(tmp_path) -> None
     env = _install_plugin(tmp_path, PLUGIN)
     exp = tmp_path / "plugged.yaml"
     exp.write_text(textwrap.dedent(EXPERIMENT))
-    cli = [sys.executable, "-m", "coopgrasp.cli"]
-    listed = subprocess.run([*cli, "plugins"], capture_output=True, text=True, env=env)
+    listed = run_cli("plugins", env=env)
     assert listed.returncode == 0, listed.stderr
     assert "constant_offset" in listed.stdout and "[testplugin]" in listed.stdout
-    ran = subprocess.run(
-        [*cli, "run", str(exp), "--no-log", "-q"], capture_output=True, text=True, env=env
-    )
+    ran = run_cli("run", exp, "--no-log", "-q", env=env)
     assert ran.returncode == 0, ran.stderr
     assert "plugged: completed" in ran.stderr
     # the offset of 2 mm into a 800 N/m object gives 1.6 N: the plugin really drove the finger
@@ -111,9 +106,7 @@ def test_entry_point_plugin_adds_a_controller_usable_from_yaml(tmp_path) -> None
 
 def test_a_broken_plugin_fails_loudly_naming_itself(tmp_path) -> None:
     env = _install_plugin(tmp_path, "def register(registries):\n    raise RuntimeError('boom')\n")
-    proc = subprocess.run(
-        [sys.executable, "-m", "coopgrasp.cli", "plugins"], capture_output=True, text=True, env=env
-    )
+    proc = run_cli("plugins", env=env)
     assert proc.returncode == 2
     assert "plugin 'testplugin'" in proc.stderr and "boom" in proc.stderr
     assert "Traceback" not in proc.stderr

@@ -256,6 +256,8 @@ def _experiment_model(key: tuple[tuple[str, tuple[type, ...]], ...]) -> type[Exp
         "RobotEntry",
         __base__=RobotEntryBase,
         __doc__="One robot of an experiment.",
+        # the force sensor model; on hardware, what `coopgrasp emulate` simulates on the board
+        # (the host reads the board's own calibrated force)
         sensor=(tagged_union(classes["sensor"], "sensor"), _default(classes["sensor"], "sensor")),
         controller=(tagged_union(classes["controller"], "controller"), ...),
         motion=(tagged_union(classes["motion"], "motion"), _default(classes["motion"], "motion")),

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -18,21 +16,13 @@ from tests.conftest import ROOT
 pytestmark = pytest.mark.slow
 
 
-def test_stable_grasp_settles_recovers_and_holds(tmp_path) -> None:
+def test_stable_grasp_settles_recovers_and_holds(tmp_path, cli) -> None:
     """`coopgrasp run` then `coopgrasp report`, as a user would (paper section 6.2, Figs. 7-9)."""
     log = tmp_path / "stable.mcap"
-    cli = [sys.executable, "-m", "coopgrasp.cli"]
-    ran = subprocess.run(
-        [*cli, "run", str(ROOT / "experiments/stable_grasp.yaml"), "--out", str(log), "-q"],
-        capture_output=True,
-        text=True,
-        cwd=tmp_path,
-    )
+    ran = cli("run", ROOT / "experiments/stable_grasp.yaml", "--out", log, "-q", cwd=tmp_path)
     assert ran.returncode == 0, ran.stderr
     assert "grasp held" in ran.stderr
-    rep = subprocess.run(
-        [*cli, "report", str(log), "--out", str(tmp_path / "rep")], capture_output=True, text=True
-    )
+    rep = cli("report", log, "--out", tmp_path / "rep")
     assert rep.returncode == 0, rep.stderr
     m = json.loads((tmp_path / "rep" / "metrics.json").read_text())
     assert {p.name for p in (tmp_path / "rep").glob("*.png")} >= {
@@ -99,27 +89,19 @@ def test_robust_to_unknown_stiffness_and_position(registries, stiffness_factor, 
         assert abs(f.final_force_n - 1.0) < 0.05, f
 
 
-def test_impossible_first_contact_fails_clearly(tmp_path) -> None:
+def test_impossible_first_contact_fails_clearly(tmp_path, cli) -> None:
     """The block is 6 cm away from where the fingers pinch: no contact, a clear failure, no hang."""
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "coopgrasp.cli",
-            "run",
-            str(ROOT / "experiments/stable_grasp.yaml"),
-            "--no-log",
-            "-q",
-            "--duration",
-            "6",
-            "--set",
-            "object.position_m=[0.09, 0.25, 0.10]",
-            "--set",
-            "events=[]",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
+    proc = cli(
+        "run",
+        ROOT / "experiments/stable_grasp.yaml",
+        "--no-log",
+        "-q",
+        "--duration",
+        "6",
+        "--set",
+        "object.position_m=[0.09, 0.25, 0.10]",
+        "--set",
+        "events=[]",
     )
     assert proc.returncode == 1
     assert "never touched the object" in proc.stderr

@@ -169,17 +169,10 @@ def test_rerun_imports_the_log_natively_with_robot_geometry(stable_log, tmp_path
     assert "fingertip" in text
 
 
-def test_coopgrasp_replay_writes_a_valid_rrd(stable_log, tmp_path) -> None:
-    import sys
-
+def test_coopgrasp_replay_writes_a_valid_rrd(stable_log, tmp_path, cli) -> None:
     log, _ = stable_log
     out = tmp_path / "y.rrd"
-    proc = subprocess.run(
-        [sys.executable, "-m", "coopgrasp.cli", "replay", str(log), "--save", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    proc = cli("replay", log, "--save", out)
     assert proc.returncode == 0, proc.stderr
     verify = _rerun("rrd", "verify", str(out))
     assert verify.returncode == 0, verify.stderr
