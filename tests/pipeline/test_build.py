@@ -83,3 +83,19 @@ def test_the_runtime_knows_its_grasp_pair_and_width(write, registries) -> None:
     rt.backend.close()
     one = _runtime(write, registries)
     assert one.grasp_pair is None and one.grasp_width_m is None
+
+
+def test_the_motion_controller_owns_its_ik_warm_start(registries) -> None:
+    """Nobody else's FK (a hardware backend's, the recorder's) moves the IK's starting point."""
+    from tests.conftest import ROOT
+
+    loaded = load_experiment(ROOT / "experiments" / "stable_grasp.yaml", registries)
+    rt = build(loaded, registries)
+    try:
+        shared, motion = rt.kinematics[1], rt.channels[1].motion
+        assert motion.kin is not shared and motion.kin.robot is shared.robot
+        before = motion.kin.q.copy()
+        shared.fk(shared.home_q[shared.act] + 0.3)  # someone else's forward kinematics
+        assert np.array_equal(motion.kin.q, before)
+    finally:
+        rt.backend.close()
