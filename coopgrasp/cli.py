@@ -97,7 +97,7 @@ def run(
     debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of failures.")] = False,
 ) -> None:
     """Run an experiment and write its MCAP log."""
-    from coopgrasp.analysis.summary import print_summary, run_metrics
+    from coopgrasp.analysis.summary import print_summary, run_claims, run_metrics
     from coopgrasp.config.errors import ConfigError
     from coopgrasp.config.load import load_experiment
     from coopgrasp.pipeline.build import build, default_log_path
@@ -151,7 +151,8 @@ def run(
 
             result = run_loop(runtime, log_path=log_path, progress=progress)
     metrics = run_metrics(runtime, result)
-    print_summary(console, runtime, result, metrics)
+    claims = run_claims(runtime, result) if metrics is not None else []
+    print_summary(console, runtime, result, metrics, claims)
     if result.status == "completed" and metrics is not None:
         never = [m.robot for m in metrics.forces if m.first_contact_s is None]
         if never:
@@ -160,6 +161,13 @@ def run(
                 "first contact (check the object's position and the trajectories' pinch)"
             )
             raise typer.Exit(EXIT_FAILED)
+    unmet = [c for c in claims if not c.passed]
+    if result.status == "completed" and unmet:
+        _err(
+            "error: the run does not meet its claims (expect:): "
+            + "; ".join(f"{c.name} ({c.figure})" for c in unmet)
+        )
+        raise typer.Exit(EXIT_FAILED)
     if result.status == "interrupted":
         signum = result.signal or 2
         _err(f"interrupted (signal {signum}) at t = {result.sim_s:.3f} s; the log is finalised")
@@ -237,7 +245,7 @@ def report(
     from rich.console import Console
 
     from coopgrasp.analysis.report import write_report
-    from coopgrasp.analysis.summary import print_metrics
+    from coopgrasp.analysis.summary import print_claims, print_metrics
     from coopgrasp.recording.reader import read_log
 
     console = Console()
@@ -250,9 +258,17 @@ def report(
         _err(f"error: {log} holds no controller samples")
         raise typer.Exit(EXIT_FAILED)
     folder = out if out is not None else log.with_name(log.stem + "-report")
-    metrics, paths = write_report(data, folder)
+    metrics, paths, claims = write_report(data, folder)
     print_metrics(console, metrics)
+    print_claims(console, claims)
     console.print(f"report: {folder / 'metrics.json'} and {len(paths)} figures in {folder}")
+    unmet = [c for c in claims if not c.passed]
+    if unmet:
+        _err(
+            "error: the logged run does not meet its claims (expect:): "
+            + "; ".join(f"{c.name} ({c.figure})" for c in unmet)
+        )
+        raise typer.Exit(EXIT_FAILED)
 
 
 @app.command()

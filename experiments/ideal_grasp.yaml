@@ -18,3 +18,12 @@ robots:
     trajectory: {type: waypoints, points: [{t_s: 0, position_m: [0.04, 0.25, 0.1]}, {t_s: 2, position_m: [0.02, 0.25, 0.1]}]}
 events:
   - {type: push_object, t_s: 24, force_n: [-0.6, 0, 0], duration_s: 0.4}
+# The paper's claims on its own model: settle to F_r, recover after the push, H < W. The time
+# bounds are this file's own.
+expect:
+  grasp_held: true
+  settling: {band_fraction: 0.05, within_s: 12.0}
+  recovery: {after_event: push_object.start, band_fraction: 0.05, within_s: 2.0}
+  separation_below_width: true
+  force_error_rms:
+    - {window_s: [20.0, 24.0], max_n: 0.005}

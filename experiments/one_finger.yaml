@@ -12,3 +12,8 @@ robots:
     approach_axis: [1, 0, 0]
     controller: {type: optimal_admittance, gamma: 0.001}
     trajectory: {type: waypoints, points: [{t_s: 0, position_m: [-0.04, 0.25, 0.1]}, {t_s: 2, position_m: [-0.026, 0.25, 0.1]}]}
+# The closed form settles in about 4 tau (5.4 s) after the contact at ~1.3 s.
+expect:
+  settling: {band_fraction: 0.05, within_s: 9.0}
+  force_error_rms:
+    - {window_s: [12.0, 15.0], max_n: 0.005}

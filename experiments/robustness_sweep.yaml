@@ -6,6 +6,7 @@ base: ideal_grasp.yaml
 overrides:
   - duration_s=15
   - events=[]          # no push: the map is about first contact, settling and the force limit
+  - expect.recovery=null   # ... so the base's claim of a recovery after the push does not apply
 axes:
   - {path: object.stiffness_n_per_m, linspace: {start: 0.2, stop: 5.0, num: 10}, scale: 800.0, label: stiffness_n_per_m}
   - {path: "object.position_m[0]", linspace: {start: -0.010, stop: 0.010, num: 10}, label: position_error_m}

@@ -24,3 +24,10 @@ robots:
     trajectory: {type: waypoints, points: [{t_s: 0, position_m: [0.027075, 0.296896, 0.1]}, {t_s: 2, position_m: [0.015575, 0.276977, 0.1]}]}
 events:
   - {type: push_object, t_s: 12, force_n: [0.3, 0.2, 0], duration_s: 0.4}
+# All three forces reach F_r (+-5 %) and return after the push; the bounds are this file's own.
+expect:
+  grasp_held: true
+  settling: {band_fraction: 0.05, within_s: 10.0}
+  recovery: {after_event: push_object.start, band_fraction: 0.05, within_s: 3.0}
+  force_error_rms:
+    - {window_s: [8.0, 12.0], max_n: 0.02}

@@ -48,3 +48,9 @@ robots:
 events:
   - {type: withdraw_support, when: {all_forces_above_n: 0.8, hold_s: 0.5}}
 safety: {max_force_n: 10.0, max_offset_m: 0.02}
+# The paper's claims (section 6.3): the grasp holds while the block is carried, the force
+# errors converge while tracking, H < W. Bounds are this file's own.
+expect:
+  grasp_held: true
+  separation_below_width: true
+  peak_force: {max_n: 5.0}

@@ -46,7 +46,9 @@ class RunMetrics:
     width_m: float | None  # W
     slip_m: float  # drop of the object along gravity since the support went (or the start)
     object_displacement_m: float  # |object end - object start|
-    grasp_held: bool  # contact at the end and slip below 5 mm
+    grasp_held: bool  # never lost (analysis/grasp.py: the project's one judgement)
+    grasp_lost_s: float | None  # when it was lost (None: held)
+    grasp_lost_reason: str  # ... and what showed it
     perturbations_s: list[float] = field(default_factory=list)  # times of pushes etc.
 
     def as_dict(self) -> dict[str, Any]:
@@ -122,6 +124,10 @@ def compute_metrics(data: Any, events: list[Any], width_m: float | None) -> RunM
     if n and not np.isfinite(obj).all():  # hardware: nobody measures the object
         slip = float("nan")
 
+    from coopgrasp.analysis.grasp import grasp_loss
+
+    loss = grasp_loss(data, events)
+
     def stat(fn, mask) -> float | None:
         return float(fn(sep[mask])) if sep is not None and mask.any() else None
 
@@ -135,6 +141,8 @@ def compute_metrics(data: Any, events: list[Any], width_m: float | None) -> RunM
         width_m=width_m,
         slip_m=slip,
         object_displacement_m=float(np.linalg.norm(obj[-1] - obj[0])) if n else 0.0,
-        grasp_held=bool(n and contact[-1] and not slip >= 0.005),
+        grasp_held=loss is None,
+        grasp_lost_s=None if loss is None else loss.t_s,
+        grasp_lost_reason="" if loss is None else loss.reason,
         perturbations_s=perturb,
     )

@@ -7,7 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
+from coopgrasp.analysis.claims import ClaimResult, check_claims
 from coopgrasp.analysis.metrics import RunMetrics, compute_metrics
+from coopgrasp.config.claims import ExpectConfig
 from coopgrasp.recording.reader import LogData
 
 
@@ -108,10 +110,27 @@ def figures(data: LogData, out: Path) -> list[Path]:
     return paths
 
 
-def write_report(data: LogData, out: Path) -> tuple[RunMetrics, list[Path]]:
-    """metrics.json and figures for one log, into `out`."""
+def log_claims(data: LogData) -> list[ClaimResult]:
+    """The claims the logged experiment declared (its `expect:`), judged on the log alone."""
+    expect = ExpectConfig.model_validate(data.experiment.get("expect") or {})
+    if not expect.any:
+        return []
+    return check_claims(expect, data, data.events, data.width_m, friction=_friction(data))
+
+
+def _friction(data: LogData) -> float | None:
+    obj = data.experiment.get("object") or {}
+    return obj.get("friction")
+
+
+def write_report(data: LogData, out: Path) -> tuple[RunMetrics, list[Path], list[ClaimResult]]:
+    """metrics.json, claims.json and figures for one log, into `out`."""
     out.mkdir(parents=True, exist_ok=True)
     metrics = compute_metrics(data, data.events, data.width_m)
+    claims = log_claims(data)
+    (out / "claims.json").write_text(
+        json.dumps([c.as_dict() for c in claims], indent=2, default=float)
+    )
     doc = {
         "log": str(data.path),
         "experiment": data.metadata.get("coopgrasp", {}).get("experiment"),
@@ -122,6 +141,7 @@ def write_report(data: LogData, out: Path) -> tuple[RunMetrics, list[Path]]:
             for e in data.events
         ],
         **metrics.as_dict(),
+        "claims": [c.as_dict() for c in claims],
     }
     (out / "metrics.json").write_text(json.dumps(doc, indent=2, default=float))
-    return metrics, figures(data, out)
+    return metrics, figures(data, out), claims

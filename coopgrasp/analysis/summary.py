@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from coopgrasp.analysis.claims import ClaimResult, check_claims
 from coopgrasp.analysis.metrics import RunMetrics, compute_metrics
 from coopgrasp.core.protocols import LinkDiagnostics
 
@@ -14,6 +15,31 @@ def run_metrics(runtime: Any, result: Any) -> RunMetrics | None:
     if runtime.history.count == 0:
         return None
     return compute_metrics(runtime.history, result.events, runtime.grasp_width_m)
+
+
+def run_claims(runtime: Any, result: Any) -> list[ClaimResult]:
+    """The experiment's declared claims judged on a finished (or cut-short) run."""
+    exp = runtime.experiment
+    if not exp.expect.any:
+        return []
+    return check_claims(
+        exp.expect,
+        runtime.history,
+        result.events,
+        runtime.grasp_width_m,
+        friction=exp.object.friction,
+    )
+
+
+def print_claims(console: Any, claims: list[ClaimResult]) -> None:
+    """One line per claim: pass/fail and its figure."""
+    if not claims:
+        return
+    met = sum(c.passed for c in claims)
+    console.print(f"claims: {met} of {len(claims)} met")
+    for c in claims:
+        mark = "[green]pass[/]" if c.passed else "[red]FAIL[/]"
+        console.print(f"  {mark} {c.name}: {c.figure}", highlight=False)
 
 
 def _fmt(v: float | None, unit: str, scale: float = 1.0, digits: int = 3) -> str:
@@ -60,6 +86,8 @@ def print_metrics(console: Any, metrics: RunMetrics) -> None:
             f"W {_fmt(metrics.width_m, 'mm', 1e3, 1)}"
         )
     held = "[green]held[/]" if metrics.grasp_held else "[red]NOT held[/]"
+    if not metrics.grasp_held:
+        held += f" (lost at {metrics.grasp_lost_s:.3f} s: {metrics.grasp_lost_reason})"
     if metrics.slip_m != metrics.slip_m:  # NaN: the object is not observed (hardware)
         console.print(f"grasp {held} (by contact: the object itself is not observed)")
         return
@@ -69,8 +97,14 @@ def print_metrics(console: Any, metrics: RunMetrics) -> None:
     )
 
 
-def print_summary(console: Any, runtime: Any, result: Any, metrics: RunMetrics | None) -> None:
-    """Status, speed, metrics and the log path of a run."""
+def print_summary(
+    console: Any,
+    runtime: Any,
+    result: Any,
+    metrics: RunMetrics | None,
+    claims: list[ClaimResult] | None = None,
+) -> None:
+    """Status, speed, metrics, the claims and the log path of a run."""
     exp = runtime.experiment
     console.print(
         f"[bold]{exp.name}[/]: {result.status} - {result.sim_s:.2f} s simulated in "
@@ -79,6 +113,7 @@ def print_summary(console: Any, runtime: Any, result: Any, metrics: RunMetrics |
     )
     if metrics is not None:
         print_metrics(console, metrics)
+    print_claims(console, claims or [])
     for e in result.events:
         if e.level >= 2:
             console.print(f"[red]t = {e.t_s:.3f} s: {e.name}[/] {e.values.get('message', '')}")

@@ -78,6 +78,7 @@ def expand(sweep: SweepConfig) -> list[Point]:
 def row_from_run(point: Point, runtime: Any, result: Any) -> dict[str, Any]:
     """The summary row of one finished run."""
     from coopgrasp.analysis.metrics import compute_metrics
+    from coopgrasp.analysis.summary import run_claims
 
     row: dict[str, Any] = {"point": point.index, "key": point.key, **point.values}
     row["status"] = result.status
@@ -85,7 +86,12 @@ def row_from_run(point: Point, runtime: Any, result: Any) -> dict[str, Any]:
     if runtime.history.count:
         m = compute_metrics(runtime.history, result.events, runtime.grasp_width_m)
         settle = [f.settling_time_s for f in m.forces]
-        row["grasp_held"] = bool(m.grasp_held and result.status == "completed")
+        claims = run_claims(runtime, result)
+        held = next((c.passed for c in claims if c.name == "grasp_held"), m.grasp_held)
+        # "held" as the experiment claims it (its expect: grasp_held), else the judgement
+        row["grasp_held"] = bool(held and result.status == "completed")
+        row["claims_met"] = bool(all(c.passed for c in claims) and result.status == "completed")
+        row["claims_failed"] = ";".join(c.name for c in claims if not c.passed)
         row["settling_time_s"] = max(settle) if all(s is not None for s in settle) else math.nan
         row["peak_force_n"] = max(f.peak_force_n for f in m.forces)
         row["steady_state_error_n"] = max(abs(f.steady_state_error_n) for f in m.forces)

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal, Union
 from pydantic import Field, create_model, field_validator, model_validator
 
 from coopgrasp.config.base import Config, Direction, FilePath, Vec3
+from coopgrasp.config.claims import ExpectConfig
 
 if TYPE_CHECKING:
     from coopgrasp.registry import Registries
@@ -172,6 +173,7 @@ class ExperimentBase(Config):
     object: ObjectConfig  # the grasped object
     safety: SafetyConfig = SafetyConfig()  # limits
     recording: RecordingConfig = RecordingConfig()  # log options
+    expect: ExpectConfig = ExpectConfig()  # what a run must show to count (config/claims.py)
 
     @field_validator("robots", check_fields=False)
     @classmethod

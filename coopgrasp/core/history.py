@@ -43,6 +43,9 @@ def _fields(s: HistoryShape) -> list[tuple[str, tuple[int, ...], type]]:
         ("force_ref", (t, n), f64),
         ("error", (t, n), f64),
         ("object", (t, 3), f64),
+        ("object_quat", (t, 4), f64),
+        ("contact_normal", (t, n), f64),
+        ("contact_tangential", (t, n), f64),
         ("gap", (t, n), f64),
         ("separation", (t,), f64),
         ("wall_ns", (t,), i64),
@@ -100,6 +103,15 @@ class History:
         self.force_ref = arrays["force_ref"]  # F_r (N)
         self.error = arrays["error"]  # E = F_r - F (N)
         self.object = arrays["object"]  # true object centre (world, m)
+        # true object orientation, unit quaternion (x, y, z, w) in the world frame; written
+        # only by backends that report it (ReportsObjectPose), identity otherwise
+        self.object_quat = arrays["object_quat"]
+        # each robot's true tool contact with the object, normal (compressive) and tangential
+        # (friction) force magnitudes (N); NaN where the backend does not report them
+        self.contact_normal = arrays["contact_normal"]
+        self.contact_tangential = arrays["contact_tangential"]
+        if buffer is None:  # a fresh block (an attached one keeps what its maker wrote)
+            self.clear_unreported()
         # per robot: its contact point's distance from the object's centre along its approach
         # (m; half the object's width when it just touches a centred object)
         self.gap = arrays["gap"]
@@ -116,6 +128,22 @@ class History:
         self.tau = [arrays[f"tau.{i}"] for i in range(n)]  # N*m
         self.q_d = [arrays[f"q_d.{i}"] for i in range(n)]  # rad
 
+    def clear_unreported(self) -> None:
+        """Defaults of the signals only some backends write: identity orientation, no contact
+        forces (NaN)."""
+        self.object_quat[:] = (0.0, 0.0, 0.0, 1.0)
+        self.contact_normal[:] = np.nan
+        self.contact_tangential[:] = np.nan
+
+    @property
+    def cone_ratio(self) -> np.ndarray:
+        """|f_t| / f_n of each robot's true contact per written row (NaN without contact)."""
+        n = self.count
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = self.contact_tangential[:n] / self.contact_normal[:n]
+        ratio[~(self.contact_normal[:n] > 0)] = np.nan
+        return ratio
+
     @classmethod
     def shared(cls, shape: HistoryShape, directory: str | None = None) -> History:
         """An empty History in a file mapping that another process can map (`attach`)."""
@@ -131,6 +159,7 @@ class History:
             shape.n_ticks, list(shape.robot_names), list(shape.joints), list(shape.targets), buf
         )
         h.shared_path = Path(name)
+        h.clear_unreported()
         return h
 
     @classmethod

@@ -12,7 +12,7 @@ import numpy as np
 
 from coopgrasp.core.errors import Signalled
 from coopgrasp.core.history import History
-from coopgrasp.core.protocols import LinkDiagnostics
+from coopgrasp.core.protocols import LinkDiagnostics, ReportsObjectPose, ReportsTrueContacts
 from coopgrasp.core.records import EventRecord
 from coopgrasp.pipeline.build import Runtime
 from coopgrasp.pipeline.drain import EventDrain
@@ -88,6 +88,7 @@ def open_recorder(runtime: Runtime, path: Path) -> tuple[Recorder | ProcessRecor
         attachments=runtime.attachments,
         simulated=runtime.simulated,
         wall_clock=runtime.clock.wall,
+        true_contacts=isinstance(runtime.backend, ReportsTrueContacts),
     )
     return recorder, history
 
@@ -169,6 +170,10 @@ def _loop(
     drain = EventDrain(runtime.events, runtime.world, sup, link, emit)
     readings = [backend.read(i) for i in indices]  # live views
     pair = runtime.grasp_pair
+    # the science's extra signals, asked for once: only backends that know them pay per tick
+    pose = backend if isinstance(backend, ReportsObjectPose) else None
+    contacts = backend if isinstance(backend, ReportsTrueContacts) else None
+    quat, normal, tangential = h.object_quat, h.contact_normal, h.contact_tangential
     approach = [ch.approach for ch in runtime.channels]
     flush_ticks = max(1, int(round(exp.recording.flush_period_s * exp.rate_hz)))
     perf_ns = time.perf_counter_ns
@@ -185,6 +190,13 @@ def _loop(
         obj = backend.object_position()
         for i in indices:  # each contact point's distance from the object's centre
             h.gap[k, i] = (obj - readings[i].ee_position_m) @ approach[i]
+        if pose is not None:  # the object's tilt
+            quat[k] = pose.object_pose()[1]
+        if contacts is not None:  # each contact's place in its friction cone
+            for i in indices:
+                c = contacts.true_contact(i)
+                normal[k, i] = c.normal_n
+                tangential[k, i] = c.tangential_n
         h.record(k, t_ns, forces, x_d, x_c, obj, pair)
         drain(t, forces)
         if sup.finished(t):

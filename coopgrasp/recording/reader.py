@@ -20,6 +20,7 @@ from coopgrasp.core.records import EventRecord
 from coopgrasp.recording.cdr import FixedLayout
 from coopgrasp.recording.fastread import decoder_for, read_messages
 from coopgrasp.recording.topics import (
+    CONTACT_LEAF,
     CONTROLLER_STATE,
     EVENTS,
     GRASP,
@@ -27,6 +28,7 @@ from coopgrasp.recording.topics import (
     OBJECT_POSE,
     POSE,
     WORLD,
+    WRENCH,
     robot_of,
     robot_topic,
 )
@@ -58,6 +60,21 @@ class LogData:
     width_m: float | None
     events: list[EventRecord] = field(default_factory=list)
     finalized: bool = True
+    # the object's orientation, unit quaternion (x, y, z, w), world frame, one row per tick
+    object_quat: np.ndarray | None = None
+    # per robot, the true tool contact's normal and friction force (N); None if not logged
+    contact_normal: np.ndarray | None = None
+    contact_tangential: np.ndarray | None = None
+
+    @property
+    def cone_ratio(self) -> np.ndarray | None:
+        """|f_t| / f_n of each robot's true contact (NaN without contact); None if not logged."""
+        if self.contact_normal is None or self.contact_tangential is None:
+            return None
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = self.contact_tangential / self.contact_normal
+        ratio[~(self.contact_normal > 0)] = np.nan
+        return ratio
 
     @property
     def count(self) -> int:
@@ -135,6 +152,16 @@ def _assemble(path, names, raw, events, metadata, attachments, finalized) -> Log
         if pose.size
         else np.zeros((n, 3))
     )
+    quat = np.stack([pose[f"pose.orientation.{a}"] for a in "xyzw"], axis=1) if pose.size else None
+    normal = tangential = None
+    contact_topics = [robot_topic(name, CONTACT_LEAF) for name in names]
+    if names and all(raw.get(tp) for tp in contact_topics):
+        decoded = [
+            _decode(FixedLayout(WRENCH, {"header": {"frame_id": f"{name}/contact"}}), raw[tp])[:n]
+            for name, tp in zip(names, contact_topics, strict=True)
+        ]
+        normal = np.stack([d["wrench.force.z"] for d in decoded], axis=1)
+        tangential = np.stack([d["wrench.force.x"] for d in decoded], axis=1)
     grasp_raw = raw.get(GRASP_TOPIC)
     separation = width = None
     if grasp_raw:
@@ -160,4 +187,7 @@ def _assemble(path, names, raw, events, metadata, attachments, finalized) -> Log
         width_m=width,
         events=events,
         finalized=finalized,
+        object_quat=quat,
+        contact_normal=normal,
+        contact_tangential=tangential,
     )

@@ -25,6 +25,7 @@ from coopgrasp.core.records import EventRecord
 from coopgrasp.recording.cdr import FixedLayout
 from coopgrasp.recording.tf import RobotTf
 from coopgrasp.recording.topics import (
+    CONTACT_LEAF,
     CONTROLLER_STATE,
     DIAGNOSTICS,
     EVENTS,
@@ -112,10 +113,12 @@ class LogCore:
         attachments: dict[str, bytes] | None = None,
         simulated: bool = True,
         wall_clock: bool = False,
+        true_contacts: bool = False,
     ) -> None:
         self.history = history
         self.rate_hz = rate_hz
         self.wall_clock = wall_clock
+        self.true_contacts = true_contacts  # log each robot's true contact (the backend has it)
         self.writer = LogWriter(path, chunk_size=chunk_size, compression=compression)
         self.path = self.writer.path
         self.done = 0
@@ -143,6 +146,9 @@ class LogCore:
         if simulated:
             true = self._wrench(h.force_true, i)
             self._stream(robot_topic(name, "force_true"), WRENCH, sensor, true)
+        if self.true_contacts:  # the contact's normal and friction force (docs/log-format.md)
+            contact = FixedLayout(WRENCH, {"header": {"frame_id": f"{name}/contact"}})
+            self._stream(robot_topic(name, CONTACT_LEAF), WRENCH, contact, self._contact(i))
         names = [f"{name}/{j}" for j in robot.joint_names]
         if h.q[i].shape[1]:
             arrays = {"position": h.q[i], "velocity": h.dq[i], "effort": h.tau[i]}
@@ -230,6 +236,13 @@ class LogCore:
     def _wrench(source: np.ndarray, i: int):
         return lambda rows: {"wrench.force.z": source[rows, i]}
 
+    def _contact(self, i: int):
+        h = self.history
+        return lambda rows: {
+            "wrench.force.z": h.contact_normal[rows, i],
+            "wrench.force.x": h.contact_tangential[rows, i],
+        }
+
     def _joint_stream(self, topic: str, names: list[str], arrays: dict[str, np.ndarray]) -> None:
         """A JointState topic whose position / velocity / effort come from history arrays
         (a field without an array stays empty)."""
@@ -250,7 +263,9 @@ class LogCore:
     def _pose(self, rows: slice) -> dict[str, Any]:
         obj = self.history.object[rows]
         cols: dict[str, Any] = {f"pose.position.{a}": obj[:, j] for j, a in enumerate("xyz")}
-        cols["pose.orientation.w"] = 1.0
+        quat = self.history.object_quat[rows]
+        for j, a in enumerate("xyzw"):
+            cols[f"pose.orientation.{a}"] = quat[:, j]
         return cols
 
     def _timing(self, rows: slice) -> dict[str, Any]:
@@ -308,9 +323,9 @@ class LogCore:
         base = f"transforms.{offset}.transform."
         for j, a in enumerate("xyz"):
             cols[f"{base}translation.{a}"] = obj[:, j]
-        cols[f"{base}rotation.w"] = np.ones(len(ticks))
-        for a in "xyz":
-            cols[f"{base}rotation.{a}"] = np.zeros(len(ticks))
+        quat = h.object_quat[idx]
+        for j, a in enumerate("xyzw"):
+            cols[f"{base}rotation.{a}"] = quat[:, j]
         t_ns = h.t_ns[idx]
         for e in range(offset + 1):
             cols.update(_stamps(f"transforms.{e}.header.", t_ns))

@@ -19,6 +19,9 @@ TF_STATIC = "/tf_static"  # TFMessage: world -> each base, and fixed joints
 OBJECT_POSE = "/object/pose"  # PoseStamped: the object's true pose (simulation)
 GRASP_TOPIC = "/grasp"  # GraspState: H against W
 LOOP_TIMING_TOPIC = "/loop/timing"  # LoopTiming (wall-clock runs)
+#: per robot, /<robot>/contact_true: WrenchStamped of its tool's true contact with the object
+#: (simulation): force.z the normal (compressive) force, force.x the friction force's magnitude
+CONTACT_LEAF = "contact_true"
 
 
 def robot_topic(robot: str, leaf: str) -> str:
