@@ -14,12 +14,25 @@ object:
   damping_n_s_per_m: 0.5
   position_m: [0.003, 0.25, 0.10]        # true pose ...
   nominal_position_m: [0.0, 0.25, 0.10]  # ... and what the planner believes
+# The FlexiForce's errors stay at the data sheet's bounds (linearity 3 % FS, hysteresis 4.5 %,
+# drift 5 % per decade); the lab calibrates each sensor before the run, as the paper's lab
+# would have: dead weights around F_r, each from below and from above (the mean is the middle
+# of the hysteresis loop), held 40 s (as long as the run loads the sensor, so the fit carries
+# the drift the run will see), a quadratic fit, re-zeroed unloaded. These numbers are this
+# file's assumptions (the paper does not describe its calibration). Without `calibration:`
+# the true force settles about 15 % below F_r (the bias the uncalibrated element reads).
 robots:
   parallel:
     spec: ../robots/five_bar/robot.yaml
     base: {position_m: [-0.24179, 0.25, 0.094], rpy_rad: [0, 0, -1.5707963267948966]}
     approach_axis: [1, 0, 0]
-    sensor: {type: flexiforce_a201, range_n: 100.0, full_scale_n: 10.0, cutoff_hz: 30.0, adc_bits: 10}
+    sensor:
+      type: flexiforce_a201
+      range_n: 100.0        # the A201's rated range (paper: 0-100 N)
+      full_scale_n: 10.0    # op-amp gain: 10 N at V_ref (this file's assumption)
+      cutoff_hz: 30.0       # analog RC low-pass (this file's assumption)
+      adc_bits: 10
+      calibration: {loads_n: [0.5, 1.0, 1.5, 2.0], hold_s: 40.0, read_s: 0.5, degree: 2}
     controller: {type: optimal_admittance, force_ref_n: 1.0, gamma: 0.00022, alpha: 0.1, stiffness: 1.0}
     motion: {type: joint_pid, kp: [100.0, 100.0], kd: [0.3, 0.3], ki: [100.0, 100.0]}
     trajectory:
@@ -34,7 +47,13 @@ robots:
     spec: ../robots/planar_3r/robot.yaml
     base: {position_m: [0.30311, 0.27152, 0.10], rpy_rad: [0, 0, 3.141592653589793]}
     approach_axis: [-1, 0, 0]
-    sensor: {type: flexiforce_a201, range_n: 100.0, full_scale_n: 10.0, cutoff_hz: 30.0, adc_bits: 10}
+    sensor:
+      type: flexiforce_a201
+      range_n: 100.0        # the A201's rated range (paper: 0-100 N)
+      full_scale_n: 10.0    # op-amp gain: 10 N at V_ref (this file's assumption)
+      cutoff_hz: 30.0       # analog RC low-pass (this file's assumption)
+      adc_bits: 10
+      calibration: {loads_n: [0.5, 1.0, 1.5, 2.0], hold_s: 40.0, read_s: 0.5, degree: 2}
     controller: {type: optimal_admittance, force_ref_n: 1.0, gamma: 0.001, alpha: 0.1, stiffness: 1.0}
     motion: {type: joint_pid, kp: [100.0, 60.0, 4.0], kd: [1.2, 0.4, 0.03], ki: [100.0, 60.0, 4.0]}
     trajectory:
@@ -54,3 +73,4 @@ expect:
   grasp_held: true
   separation_below_width: true
   peak_force: {max_n: 5.0}
+  friction_margin: {min_margin: 0.05}

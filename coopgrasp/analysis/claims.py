@@ -214,7 +214,12 @@ def check_claims(
     if expect.friction_margin is not None:
         c = expect.friction_margin
         cone = data.cone_ratio[:n] if data.cone_ratio is not None else None
+        # while holding: from the support's withdrawal (or the first all-finger contact);
+        # before, the fingers slide over a block that rests on its support
+        withdrawn = [e.t_s for e in events if e.name == "withdraw_support"]
         k0 = int(np.argmax(np.all(force > CONTACT * np.maximum(fref, 1e-3), axis=1)))
+        if withdrawn:
+            k0 = max(k0, int(np.searchsorted(t, withdrawn[0])))
         if friction is None or friction <= 0:
             out.append(ClaimResult("friction_margin", False, "the object's friction is unknown"))
         elif cone is None or not np.isfinite(cone[k0:]).any():

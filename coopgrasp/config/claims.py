@@ -84,9 +84,9 @@ class TrueForceClaim(Config):
 
 
 class FrictionMarginClaim(Config):
-    """Every contact stays inside its friction cone with a margin while holding: the recorded
-    cone ratio |f_t| / (mu f_n) stays below 1 - min_margin (needs a backend that reports the
-    true contacts)."""
+    """Every contact stays inside its friction cone with a margin while holding (from the
+    support's withdrawal, or the first contact without one): the recorded |f_t| / (mu f_n)
+    stays below 1 - min_margin (needs a backend that reports the true contacts)."""
 
     min_margin: float = Field(gt=0, lt=1)  # required distance from the cone's edge (fraction)
 

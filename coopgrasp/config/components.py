@@ -29,6 +29,32 @@ class IdealSensorConfig(Config):
     type: Literal["ideal"] = "ideal"  # sensor kind
 
 
+class SensorCalibrationConfig(Config):
+    """A lab's calibration of a force channel, done before the run (sensors/flexiforce.py):
+    known loads (dead weights) pressed on the fingertip, each approached from below and from
+    above and held `hold_s` before it is read (the mean of the two is the hysteresis loop's
+    middle, the hold matches the drift of the run's time under load), a polynomial fit of the
+    load against the reading, and the reading re-zeroed with no load just before the run.
+    What it cannot remove stays: the hysteresis half-band, the drift away from `hold_s`, noise."""
+
+    loads_n: list[float] = Field(min_length=2)  # the known loads (N), e.g. around F_r
+    hold_s: float = Field(30.0, gt=0)  # each load held this long before it is read (s)
+    read_s: float = Field(0.5, gt=0)  # ... and the reading averaged over its last read_s (s)
+    overload_fraction: float = Field(0.5, gt=0)  # from above: preload to (1 + this) x the load
+    degree: int = Field(2, ge=1, le=3)  # degree of the fitted load(reading) polynomial
+    rezero: bool = True  # subtract the unloaded reading's offset just before the run
+
+    @model_validator(mode="after")
+    def _loads(self) -> SensorCalibrationConfig:
+        if any(v <= 0 for v in self.loads_n):
+            raise ValueError("calibration loads must be positive (N); zero is the re-zeroing")
+        if len(set(self.loads_n)) <= self.degree:
+            raise ValueError(f"a degree-{self.degree} fit needs more than {self.degree} loads")
+        if self.read_s > self.hold_s:
+            raise ValueError("read_s must not exceed hold_s")
+        return self
+
+
 class FlexiforceA201Config(Config):
     """Tekscan FlexiForce A201 behind an op-amp, an RC low-pass and an ADC (data-sheet defaults)."""
 
@@ -44,6 +70,8 @@ class FlexiforceA201Config(Config):
     adc_bits: int = Field(10, ge=1, le=24)  # ADC resolution
     vref_v: float = Field(5.0, gt=0)  # ADC reference voltage (= the op-amp's full-scale output)
     latency_s: float = Field(0.0, ge=0)  # sample latency (whole control periods)
+    # None: uncalibrated, the data sheet's errors at their bounds reach the controller
+    calibration: SensorCalibrationConfig | None = None  # the lab's calibration before the run
 
 
 # --- controllers ----------------------------------------------------------------------------

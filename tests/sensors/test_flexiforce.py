@@ -83,7 +83,65 @@ def test_data_sheet_errors_have_the_documented_size() -> None:
     for f in np.linspace(30, 10, 200):
         hyst.read(0, f)
     down = settle(hyst, 10.0, 500)
-    assert up - down == pytest.approx(10.0 * 0.045, rel=0.05)
+    assert down - up == pytest.approx(10.0 * 0.045, rel=0.05)
+
+
+def test_hysteresis_lags_as_the_data_sheet_defines_it() -> None:
+    """The data sheet's hysteresis is the gap between the loading and the unloading curve of
+    the same element; the loop lags (a viscoelastic element): at the same force the reading on
+    the way up is below the reading on the way down."""
+    s = sensor(**{**CLEAN, "hysteresis_fs": 0.045}, adc_bits=24, cutoff_hz=1e6)
+    rising = [s.read(0, f) for f in np.linspace(0.0, 4.0, 401)]
+    falling = [s.read(0, f) for f in np.linspace(4.0, 0.0, 401)][::-1]
+    at_2n = 200  # both lists are indexed by the same force grid
+    assert rising[at_2n] < 2.0 < falling[at_2n]
+    assert falling[at_2n] - rising[at_2n] == pytest.approx(2.0 * 0.045, rel=1e-3)
+
+
+CAL = {"loads_n": [0.5, 1.0, 1.5, 2.0], "hold_s": 10.0, "read_s": 0.5, "degree": 2}
+
+
+def _held(s: FlexiforceA201, force: float, ticks: int) -> np.ndarray:
+    """Readings under a force approached from above (as a grasp settles after its overshoot)."""
+    for k in range(300):
+        s.read(k * DT, force * (1.5 - 0.5 * k / 299))
+    return np.array([s.read(k * DT, force) for k in range(ticks)])
+
+
+def test_calibration_keeps_the_data_sheet_errors_and_removes_their_bias() -> None:
+    raw = sensor(1, full_scale_n=10.0)
+    cal = sensor(1, full_scale_n=10.0, calibration=CAL)
+    # the element is the same: the data sheet's error sizes are the defaults in both
+    assert raw.params == cal.params
+    assert (raw.params.linearity, raw.params.hysteresis, raw.params.drift) == (0.03, 0.045, 0.05)
+    biased = _held(raw, 1.0, 10000)[-2000:].mean()
+    fixed = _held(cal, 1.0, 10000)[-2000:].mean()
+    assert biased > 1.15  # the bow (+12 %), drift and the unloading branch, uncorrected
+    # what calibration cannot remove: half the hysteresis gap (the loop's middle was fitted),
+    # the drift away from hold_s, the noise and one ADC count
+    assert fixed == pytest.approx(1.0, abs=0.03)
+    assert abs(fixed - 1.0) < (biased - 1.0) / 5
+
+
+def test_calibration_is_the_labs_procedure_on_its_own_noise() -> None:
+    a = sensor(4, full_scale_n=10.0, calibration=CAL)
+    b = sensor(4, full_scale_n=10.0, calibration=CAL)
+    assert a.calibration == b.calibration  # reproducible from the seed
+    assert a.calibration.loads_n == (0.5, 1.0, 1.5, 2.0)
+    # the fitted points: the raw readings sit above the loads (the bow), the fit maps them back
+    assert all(r > w for r, w in zip(a.calibration.readings_n, a.calibration.loads_n, strict=True))
+    # the run's noise stream is untouched by the calibration: the same draws as without it
+    raw = sensor(4, full_scale_n=10.0)
+    assert [a._next_noise() for _ in range(5)] == [raw._next_noise() for _ in range(5)]
+    # re-zeroed: the unloaded sensor reads zero (up to a count of noise)
+    assert abs(np.mean([a.read(k * DT, 0.0) for k in range(500)])) < 0.01
+
+
+def test_calibration_config_names_the_mistake() -> None:
+    with pytest.raises(ValueError, match="positive"):
+        FlexiforceA201Config(type="flexiforce_a201", calibration={"loads_n": [0.0, 1.0, 2.0]})
+    with pytest.raises(ValueError, match="more than 2 loads"):
+        FlexiforceA201Config(type="flexiforce_a201", calibration={"loads_n": [1.0, 2.0]})
 
 
 def test_latency_delays_the_reading_by_whole_ticks() -> None:
