@@ -198,6 +198,7 @@ def validate(
     from coopgrasp.config.schema import ExperimentBase
     from coopgrasp.config.sweep import SweepConfig
     from coopgrasp.pipeline.build import build
+    from coopgrasp.pipeline.checks import delay_bound_warnings
 
     registries = _registries()
     failed = False
@@ -206,14 +207,19 @@ def validate(
             loaded = load_any(f, registries, list(set_ or []))
             if isinstance(loaded.model, ExperimentBase):
                 build(loaded, registries, connect=False).backend.close()
+                for warning in delay_bound_warnings(loaded):
+                    _err(warning)
             if isinstance(loaded.model, SweepConfig):  # a sweep: every point must validate too
-                from coopgrasp.analysis.sweep import expand, validate_points
+                from coopgrasp.analysis.sweep import expand, point_warnings, validate_points
 
-                problems = validate_points(loaded.model, expand(loaded.model), registries)
+                points = expand(loaded.model)
+                problems = validate_points(loaded.model, points, registries)
                 if problems:
                     _err("\n".join(problems))
                     failed = True
                     continue
+                for warning in point_warnings(loaded.model, points, registries):
+                    _err(warning)
         except ConfigError as exc:
             _err(str(exc))
             failed = True

@@ -138,6 +138,19 @@ def validate_points(sweep: SweepConfig, points: list[Point], registries: Any) ->
     return problems
 
 
+def point_warnings(sweep: SweepConfig, points: list[Point], registries: Any) -> list[str]:
+    """The warnings of every (valid) point, e.g. a broken delay bound, with the point's values."""
+    from coopgrasp.config.load import load_experiment
+    from coopgrasp.pipeline.checks import delay_bound_warnings
+
+    out = []
+    for p in points:
+        where = ", ".join(f"{k}={v!r}" for k, v in p.values.items())
+        loaded = load_experiment(sweep.base, registries, p.overrides)
+        out += [f"point {p.index} ({where}): {w}" for w in delay_bound_warnings(loaded)]
+    return out
+
+
 def done_points(out: Path) -> dict[str, dict[str, Any]]:
     """Rows already finished (points.jsonl), by point key."""
     path = out / "points.jsonl"

@@ -10,6 +10,7 @@ The integral form needs no numerical derivative of the (noisy) measured force.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 from coopgrasp.config.components import OptimalAdmittanceConfig
@@ -87,3 +88,47 @@ class OptimalAdmittance:
             self.params, self.state, force_n, dt_s
         )
         return offset
+
+
+def grasp_time_constants_s(
+    gains_m_per_n_s: Sequence[float],
+    alpha_s: float,
+    object_stiffness_n_per_m: float,
+    approaches: Sequence[Sequence[float]],
+) -> list[float]:
+    """Closed-form time constants (s) of p fingers pinching a free, light object.
+
+    Ideal motion, linear springs of the same K_o, constant F_r, frictionless and massless
+    object (it moves in the span of the approach directions a_i until the forces balance).
+    Finger i's force is f_i = K_o (u_i - a_i . y) with u_i its advance along a_i and y the
+    object's displacement; the force balance sum_i f_i a_i = 0 fixes y, so f = K_o P u with P
+    the projector onto the balanced force sets N (p-vectors w with sum_i w_i a_i = 0). The
+    error e = F_r 1 - f lives in N when F_r 1 does (e.g. symmetric placements), and eq. 10
+    gives (I + alpha K_o N^T G N) c' = -K_o N^T G N c for e = N c, G = diag(G_i). Each
+    eigenvalue g of N^T G N is one mode, tau = (1 + alpha g K_o) / (g K_o). For two opposed
+    fingers, or three at 120 degrees in a plane, N is the one direction (1, ..., 1): g is the
+    mean gain, so every force follows one curve whatever the gains' spread.
+    """
+    import numpy as np
+
+    a = np.asarray(approaches, float)
+    gains = np.diag(np.asarray(gains_m_per_n_s, float))
+    _, sv, vt = np.linalg.svd(a.T)  # (3, p): the null space of a^T is the balanced sets
+    rank = int(np.sum(sv > 1e-9 * max(1.0, float(sv.max(initial=0.0)))))
+    basis = vt[rank:].T
+    if basis.shape[1] == 0:
+        return []
+    modes = np.linalg.eigvalsh(basis.T @ gains @ basis)
+    k = object_stiffness_n_per_m
+    return [float((1.0 + alpha_s * g * k) / (g * k)) for g in modes]
+
+
+def delay_bound_margin(
+    mean_gain_m_per_n_s: float, alpha_s: float, object_stiffness_n_per_m: float, dt_s: float
+) -> float:
+    """How far the discrete loop with one tick of delay is inside its stability bound.
+
+    With the measured force one tick old the loop needs alpha G K_o < 1 - G K_o dt / 2
+    (DESIGN.md section 1); returns (1 - G K_o dt / 2) - alpha G K_o, negative when broken."""
+    gk = mean_gain_m_per_n_s * object_stiffness_n_per_m
+    return (1.0 - gk * dt_s / 2.0) - alpha_s * gk

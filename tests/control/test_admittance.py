@@ -12,6 +12,8 @@ from coopgrasp.control.admittance import (
     AdmittanceParams,
     AdmittanceState,
     admittance_step,
+    delay_bound_margin,
+    grasp_time_constants_s,
     time_constant_s,
 )
 from coopgrasp.pipeline.build import build
@@ -82,3 +84,123 @@ def test_offset_limit_freezes_the_integral_no_windup() -> None:
     # contact comes back with a big force: X_r leaves the limit at once, no stored windup
     offset, _, clamped, state = admittance_step(p, state, 3.0, 0.001)
     assert not clamped and offset < 0.002
+
+
+FREE = """
+name: free_block
+duration_s: {duration}
+backend: {{type: ideal}}
+object:
+  shape: {{type: box, size_m: [0.05, 0.05, 0.05]}}
+  position_m: [0.0, 0.0, 0.0]
+  stiffness_n_per_m: {k_o}
+  damping_n_s_per_m: 0.0
+robots:
+{robots}
+recording: {{enabled: false}}
+"""
+FINGER = """  f{i}:
+    approach_axis: [{ax}, {ay}, 0]
+    controller: {{type: optimal_admittance, force_ref_n: 1.0, gamma: {gamma}, alpha: {alpha}}}
+    trajectory: {{type: waypoints, points: [{{t_s: 0, position_m: [{x}, {y}, 0]}}]}}
+"""
+
+
+def _free_block(write, registries, approaches, gammas, alpha, k_o, duration, depth_m):
+    """Fingers starting `depth_m` deep in a free cube (W = 50 mm), X_d constant: the run."""
+    robots = ""
+    for i, ((ax, ay), gamma) in enumerate(zip(approaches, gammas, strict=True)):
+        half = 0.025 * (abs(ax) + abs(ay))  # the cube's support along the approach (ideal model)
+        x, y = -(half - depth_m) * ax, -(half - depth_m) * ay  # depth_m inside
+        robots += FINGER.format(i=i, ax=ax, ay=ay, gamma=gamma, alpha=alpha, x=x, y=y)
+    text = FREE.format(duration=duration, k_o=k_o, robots=robots.rstrip("\n"))
+    runtime = build(load_experiment(write("free.yaml", text), registries), registries)
+    result = run(runtime)
+    assert result.status == "completed", result.error
+    return runtime.history
+
+
+def _fitted_tau(t: np.ndarray, e: np.ndarray) -> float:
+    use = (np.abs(e) < 0.9 * np.abs(e[0])) & (np.abs(e) > 1e-3 * np.abs(e[0]))
+    return -1.0 / np.polyfit(t[use], np.log(np.abs(e[use])), 1)[0]
+
+
+@pytest.mark.parametrize(("g1", "g2"), [(0.00022, 0.001), (0.001, 0.001), (0.0001, 0.003)])
+def test_two_fingers_on_a_free_block_share_the_mean_gains_time_constant(
+    registries, write, g1: float, g2: float
+) -> None:
+    """DESIGN.md section 1: both errors are equal at every instant and decay with the mean
+    gain, tau = (1 + alpha G K_o) / (G K_o), G = (G1 + G2) / 2 (the paper's 4.5x different
+    gains give one force curve)."""
+    alpha, k_o = 0.1, 800.0
+    mean = 0.5 * (g1 + g2)
+    tau = time_constant_s(mean, alpha, k_o)
+    (closed,) = grasp_time_constants_s([g1, g2], alpha, k_o, [(1, 0, 0), (-1, 0, 0)])
+    assert closed == pytest.approx(tau, rel=1e-12)
+    h = _free_block(
+        write, registries, [(1, 0), (-1, 0)], [g1, g2], alpha, k_o, min(6 * tau, 40), 3.0 / k_o
+    )
+    t, e = h.t_s, h.error[: h.count]
+    # one force curve (to 1 % of E(0): the discrete alpha feed-through differs for a few ticks)
+    np.testing.assert_allclose(e[:, 0], e[:, 1], atol=0.01 * abs(e[0, 0]))
+    assert _fitted_tau(t, e[:, 0]) == pytest.approx(tau, rel=0.01)
+    e0 = e[0, 0]
+    assert np.max(np.abs(e[:, 0] - e0 * np.exp(-t / tau))) < 0.01 * abs(e0)
+    if g1 != g2:  # the one-finger form with either gain misses
+        assert abs(_fitted_tau(t, e[:, 0]) / time_constant_s(g1, alpha, k_o) - 1) > 0.2
+
+
+def test_three_fingers_at_120_degrees_follow_the_p_finger_closed_form(registries, write) -> None:
+    """The force balance fixes how p gains combine: for three fingers at 120 degrees the
+    balanced force set is (1, 1, 1), so the one mode has the mean gain of all three."""
+    c, s = -0.5, math.sqrt(3) / 2
+    approaches = [(1.0, 0.0), (c, s), (c, -s)]
+    gammas = [0.0005, 0.001, 0.002]
+    alpha, k_o = 0.1, 800.0
+    (tau,) = grasp_time_constants_s(gammas, alpha, k_o, [(*a, 0.0) for a in approaches])
+    assert tau == pytest.approx(time_constant_s(np.mean(gammas), alpha, k_o), rel=1e-12)
+    h = _free_block(write, registries, approaches, gammas, alpha, k_o, 6 * tau, 3.0 / k_o)
+    t, e = h.t_s, h.error[: h.count]
+    np.testing.assert_allclose(e[:, 0], e[:, 1], atol=0.01 * abs(e[0, 0]))
+    np.testing.assert_allclose(e[:, 0], e[:, 2], atol=0.01 * abs(e[0, 0]))
+    assert _fitted_tau(t, e[:, 0]) == pytest.approx(tau, rel=0.01)
+
+
+def test_the_three_finger_experiment_has_the_closed_forms_time_constant(registries) -> None:
+    """experiments/three_fingers_ideal.yaml with three different gains: its errors decay with
+    the p-finger closed form's time constant (fitted after the pinch, before the push)."""
+    from tests.conftest import ROOT
+
+    gammas = [0.0005, 0.001, 0.002]
+    overrides = [f"robots.f{i + 1}.controller.gamma={g}" for i, g in enumerate(gammas)]
+    overrides += ["object.damping_n_s_per_m=0", "duration_s=11.9"]
+    loaded = load_experiment(
+        ROOT / "experiments" / "three_fingers_ideal.yaml", registries, overrides
+    )
+    exp = loaded.model
+    approaches = [r.approach_axis for r in exp.robots.values()]
+    (tau,) = grasp_time_constants_s(gammas, 0.1, 800.0, approaches)
+    runtime = build(loaded, registries)
+    assert run(runtime).status == "completed"
+    h = runtime.history
+    t, e = h.t_s, h.error[: h.count]
+    after = t >= 2.5  # X_d is constant from t = 2 s; every finger touches by then
+    assert np.all(h.force[after] > 0.1)
+    for i in range(3):
+        assert _fitted_tau(t[after], e[after, i]) == pytest.approx(tau, rel=0.01)
+
+
+@pytest.mark.parametrize("side", [0.97, 1.03])
+def test_the_delay_bound_separates_convergence_from_oscillation(
+    registries, write, side: float
+) -> None:
+    """alpha G K_o < 1 - G K_o dt / 2 with one tick of delay: just inside the bound the
+    errors die out, just outside they grow (two fingers, free block, the mean gain)."""
+    k_o, dt, alpha = 800.0, 0.001, 0.1
+    g_edge = 1.0 / (k_o * (alpha + dt / 2))  # where alpha G K_o = 1 - G K_o dt/2
+    g = side * g_edge
+    assert (delay_bound_margin(g, alpha, k_o, dt) > 0) == (side < 1)
+    h = _free_block(write, registries, [(1, 0), (-1, 0)], [g, g], alpha, k_o, 0.4, 0.2 / k_o)
+    e = np.abs(h.error[: h.count, 0])
+    early, late = e[10:60].max(), e[-50:].max()
+    assert (late < early) == (side < 1), (early, late)
