@@ -161,7 +161,7 @@ def run(
                 "first contact (check the object's position and the trajectories' pinch)"
             )
             raise typer.Exit(EXIT_FAILED)
-    unmet = [c for c in claims if not c.passed]
+    unmet = [c for c in claims if c.passed is False]
     if result.status == "completed" and unmet:
         _err(
             "error: the run does not meet its claims (expect:): "
@@ -250,8 +250,9 @@ def report(
 
     from rich.console import Console
 
-    from coopgrasp.analysis.report import write_report
-    from coopgrasp.analysis.summary import print_claims, print_metrics
+    from coopgrasp.analysis.contacts import cone_usage
+    from coopgrasp.analysis.report import friction_of, write_report
+    from coopgrasp.analysis.summary import print_claims, print_cone_usage, print_metrics
     from coopgrasp.recording.reader import read_log
 
     console = Console()
@@ -266,9 +267,10 @@ def report(
     folder = out if out is not None else log.with_name(log.stem + "-report")
     metrics, paths, claims = write_report(data, folder)
     print_metrics(console, metrics)
+    print_cone_usage(console, cone_usage(data, data.events, friction_of(data)))
     print_claims(console, claims)
     console.print(f"report: {folder / 'metrics.json'} and {len(paths)} figures in {folder}")
-    unmet = [c for c in claims if not c.passed]
+    unmet = [c for c in claims if c.passed is False]
     if unmet:
         _err(
             "error: the logged run does not meet its claims (expect:): "

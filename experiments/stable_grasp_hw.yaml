@@ -82,9 +82,9 @@ safety:
   # grasp there. On real boards, whose motors do not wait, use the default (10, or about the
   # 50 ms the force sensor may be stale).
   max_consecutive_overruns: 100
-# On hardware only the measured forces are known (no true force, no object pose): the grasp is
-# judged by contact (analysis/grasp.py), the forces by the sensors. Bounds are this file's own.
+# On hardware only the measured forces are known (no true force, no object pose, so no H
+# either): the grasp is judged by contact (analysis/grasp.py), the forces by the sensors.
+# Bounds are this file's own.
 expect:
   grasp_held: true
   settling: {band_fraction: 0.05, within_s: 15.0}
-  separation_below_width: true

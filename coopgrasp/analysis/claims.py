@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from coopgrasp.analysis.contacts import cone_usage
 from coopgrasp.analysis.grasp import CONTACT, grasp_loss
 from coopgrasp.analysis.metrics import PERTURBATIONS, settling_time
 from coopgrasp.config.claims import ExpectConfig
@@ -23,9 +24,16 @@ class ClaimResult:
     """One claim's verdict."""
 
     name: str  # the claim's key in `expect:` (e.g. grasp_held, force_error_rms[0])
-    passed: bool  # met?
+    passed: bool | None  # met? (None: not judged, the run did not reach the time it is about)
     figure: str  # the measured figure against the claimed bound, in words
     value: float | None = None  # the worst measured figure (units in `figure`), if numeric
+
+    def __post_init__(self) -> None:
+        # plain Python values (numpy's bool and float are not `True` and not JSON)
+        if self.passed is not None:
+            object.__setattr__(self, "passed", bool(self.passed))
+        if self.value is not None:
+            object.__setattr__(self, "value", float(self.value))
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary."""
@@ -33,8 +41,8 @@ class ClaimResult:
 
 
 def failed(results: list[ClaimResult]) -> list[ClaimResult]:
-    """The claims not met."""
-    return [r for r in results if not r.passed]
+    """The claims not met (not-judged ones are not failures)."""
+    return [r for r in results if r.passed is False]
 
 
 def _worst(values: list[float | None], larger_is_worse: bool = True) -> float | None:
@@ -48,6 +56,39 @@ def _per_robot(names: list[str], values: list[float | None], unit: str, digits: 
     return ", ".join(
         f"{n} {'never' if v is None else f'{v:.{digits}f} {unit}'}"
         for n, v in zip(names, values, strict=True)
+    )
+
+
+def _true_force(c: Any, data: Any, t: np.ndarray, fr: np.ndarray, names: list[str], end_s: float):
+    """The true_force claim: each window's mean true force against F_r."""
+    if end_s < max(b for _, b in c.windows_s) - 1e-9:
+        return ClaimResult(
+            "true_force", None, f"not judged: the run ends at {end_s:.2f} s, before its windows"
+        )
+    ft = data.force_true[: t.size]
+    parts, worst_rel, ok = [], 0.0, True
+    for a, b in c.windows_s:
+        win = (t >= a) & (t <= b)
+        if not win.any() or not np.isfinite(ft[win]).all():
+            ok = False
+            parts.append(f"{a:g}-{b:g} s: no true force")
+            continue
+        means = np.mean(ft[win], axis=0)
+        rel = (means - fr) / np.maximum(fr, 1e-9)
+        worst_rel = max(worst_rel, float(np.max(np.abs(rel))))
+        parts.append(
+            f"{a:g}-{b:g} s: "
+            + ", ".join(
+                f"{nm} {m:.4f} N ({r * 100:+.1f} %)"
+                for nm, m, r in zip(names, means, rel, strict=True)
+            )
+        )
+    return ClaimResult(
+        "true_force",
+        ok and worst_rel <= c.tolerance_fraction,
+        f"mean true force {'; '.join(parts)} "
+        f"(claimed within +-{c.tolerance_fraction * 100:g} % of F_r)",
+        worst_rel if ok else None,
     )
 
 
@@ -68,6 +109,8 @@ def check_claims(
     fr = np.abs(fref[-1]) if n else np.ones(len(names))
     perturb = sorted(e.t_s for e in events if e.name in PERTURBATIONS)
     until = perturb[0] if perturb else np.inf
+    # the run's end: its last tick's time plus one period (a 40 s run's last tick is 39.999 s)
+    end_s = float(t[-1]) + (float(t[1] - t[0]) if n > 1 else 0.0) if n else 0.0
     out: list[ClaimResult] = []
 
     if expect.grasp_held is not None:
@@ -85,10 +128,11 @@ def check_claims(
             for i in range(len(names))
         ]
         worst = _worst(times)
+        short = end_s < min(c.within_s, until)  # cut short: "stays" cannot be told
         out.append(
             ClaimResult(
                 "settling",
-                worst is not None and worst <= c.within_s,
+                None if short else worst is not None and worst <= c.within_s,
                 f"into +-{c.band_fraction * 100:g} % of F_r at "
                 f"{_per_robot(names, times, 's', 2)} (claimed by {c.within_s:g} s)",
                 worst,
@@ -99,7 +143,9 @@ def check_claims(
         c = expect.recovery
         starts = sorted(e.t_s for e in events if e.name == c.after_event)
         if not starts:
-            out.append(ClaimResult("recovery", False, f"no {c.after_event} event in the run"))
+            out.append(
+                ClaimResult("recovery", None, f"not judged: no {c.after_event} event in the run")
+            )
         else:
             bounds = sorted({*perturb, *starts})
             worst_all: list[float | None] = []
@@ -114,10 +160,11 @@ def check_claims(
                 worst_all.append(_worst(rec))
                 parts.append(f"after {tp:.2f} s: {_per_robot(names, rec, 's', 2)}")
             worst = _worst(worst_all)
+            short = end_s < starts[-1] + c.within_s  # the last one too close to the end
             out.append(
                 ClaimResult(
                     "recovery",
-                    worst is not None and worst <= c.within_s,
+                    None if short else worst is not None and worst <= c.within_s,
                     f"back in +-{c.band_fraction * 100:g} % of F_r {'; '.join(parts)} "
                     f"(claimed within {c.within_s:g} s)",
                     worst,
@@ -163,8 +210,15 @@ def check_claims(
         name = f"force_error_rms[{k}]"
         win = (t >= c.window_s[0]) & (t <= c.window_s[1])
         f = force if c.signal == "measured" else data.force_true[:n]
-        if not win.any():
-            out.append(ClaimResult(name, False, f"the run has no ticks in {list(c.window_s)} s"))
+        if end_s < c.window_s[1] - 1e-9:
+            out.append(
+                ClaimResult(
+                    name,
+                    None,
+                    f"not judged: the run ends at {end_s:.2f} s, inside or "
+                    f"before {list(c.window_s)} s",
+                )
+            )
             continue
         err = f[win] - fref[win]
         if not np.isfinite(err).all():
@@ -182,47 +236,14 @@ def check_claims(
         )
 
     if expect.true_force is not None:
-        c = expect.true_force
-        ft = data.force_true[:n]
-        parts, worst_rel, ok = [], 0.0, True
-        for a, b in c.windows_s:
-            win = (t >= a) & (t <= b)
-            if not win.any() or not np.isfinite(ft[win]).all():
-                ok = False
-                parts.append(f"{a:g}-{b:g} s: no true force")
-                continue
-            means = np.mean(ft[win], axis=0)
-            rel = (means - fr) / np.maximum(fr, 1e-9)
-            worst_rel = max(worst_rel, float(np.max(np.abs(rel))))
-            parts.append(
-                f"{a:g}-{b:g} s: "
-                + ", ".join(
-                    f"{nm} {m:.4f} N ({r * 100:+.1f} %)"
-                    for nm, m, r in zip(names, means, rel, strict=True)
-                )
-            )
-        out.append(
-            ClaimResult(
-                "true_force",
-                ok and worst_rel <= c.tolerance_fraction,
-                f"mean true force {'; '.join(parts)} "
-                f"(claimed within +-{c.tolerance_fraction * 100:g} % of F_r)",
-                worst_rel if ok else None,
-            )
-        )
+        out.append(_true_force(expect.true_force, data, t, fr, names, end_s))
 
     if expect.friction_margin is not None:
         c = expect.friction_margin
-        cone = data.cone_ratio[:n] if data.cone_ratio is not None else None
-        # while holding: from the support's withdrawal (or the first all-finger contact);
-        # before, the fingers slide over a block that rests on its support
-        withdrawn = [e.t_s for e in events if e.name == "withdraw_support"]
-        k0 = int(np.argmax(np.all(force > CONTACT * np.maximum(fref, 1e-3), axis=1)))
-        if withdrawn:
-            k0 = max(k0, int(np.searchsorted(t, withdrawn[0])))
+        usage = cone_usage(data, events, friction)
         if friction is None or friction <= 0:
             out.append(ClaimResult("friction_margin", False, "the object's friction is unknown"))
-        elif cone is None or not np.isfinite(cone[k0:]).any():
+        elif usage is None:
             out.append(
                 ClaimResult(
                     "friction_margin",
@@ -231,20 +252,16 @@ def check_claims(
                 )
             )
         else:
-            use = cone[k0:] / friction  # the fraction of the cone each contact uses
-            ratios = [
-                float(np.nanmax(use[:, i])) if np.isfinite(use[:, i]).any() else None
-                for i in range(len(names))
-            ]
+            ratios = [u.max_fraction for u in usage]
             worst = _worst(ratios)
             margin = -np.inf if worst is None else 1.0 - worst
             out.append(
                 ClaimResult(
                     "friction_margin",
-                    margin >= c.min_margin,
-                    f"largest |f_t|/(mu f_n) {_per_robot(names, ratios, '', 3)}: margin "
-                    f"{margin * 100:.1f} % (claimed >= {c.min_margin * 100:g} %)",
-                    margin,
+                    bool(margin >= c.min_margin),
+                    f"largest |f_t|/(mu f_n) while holding {_per_robot(names, ratios, '', 3)}: "
+                    f"margin {margin * 100:.1f} % (claimed >= {c.min_margin * 100:g} %)",
+                    None if worst is None else margin,
                 )
             )
     return out

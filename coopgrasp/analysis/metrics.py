@@ -50,10 +50,20 @@ class RunMetrics:
     grasp_lost_s: float | None  # when it was lost (None: held)
     grasp_lost_reason: str  # ... and what showed it
     perturbations_s: list[float] = field(default_factory=list)  # times of pushes etc.
+    max_tilt_deg: float | None = None  # the object's largest rotation from its start (deg)
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary."""
         return asdict(self)
+
+
+def tilt_deg(quat_xyzw: np.ndarray) -> np.ndarray:
+    """Rotation angle (deg) of each orientation relative to the first one (unit quaternions
+    x, y, z, w in the world frame)."""
+    q0 = quat_xyzw[0]
+    # the relative rotation's w: the 4-D dot product of the two unit quaternions
+    w = np.abs(quat_xyzw @ q0)
+    return np.degrees(2.0 * np.arccos(np.clip(w, 0.0, 1.0)))
 
 
 def settling_time(t_s: np.ndarray, error: np.ndarray, band: float) -> float | None:
@@ -145,4 +155,7 @@ def compute_metrics(data: Any, events: list[Any], width_m: float | None) -> RunM
         grasp_lost_s=None if loss is None else loss.t_s,
         grasp_lost_reason="" if loss is None else loss.reason,
         perturbations_s=perturb,
+        max_tilt_deg=float(np.max(tilt_deg(data.object_quat[:n])))
+        if n and data.object_quat is not None
+        else None,
     )

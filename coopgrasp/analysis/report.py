@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from coopgrasp.analysis.claims import ClaimResult, check_claims
-from coopgrasp.analysis.metrics import RunMetrics, compute_metrics
+from coopgrasp.analysis.contacts import cone_fraction, cone_usage
+from coopgrasp.analysis.metrics import RunMetrics, compute_metrics, tilt_deg
 from coopgrasp.config.claims import ExpectConfig
 from coopgrasp.recording.reader import LogData
 
@@ -107,7 +108,53 @@ def figures(data: LogData, out: Path) -> list[Path]:
     _events(ax, data)
     ax.legend(loc="best", fontsize=8)
     save(fig, "object.png")
+    object_pose_figure(data, out, save)
+    friction_cone_figure(data, out, save)
     return paths
+
+
+def object_pose_figure(data: LogData, out: Path, save) -> None:
+    """object_pose.png: the object's tilt from its start and its roll, pitch, yaw (deg), from
+    /object/pose (nothing when the log has no orientation)."""
+    if data.object_quat is None or not data.count:
+        return
+    import matplotlib.pyplot as plt
+
+    q = data.object_quat
+    x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    roll = np.degrees(np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)))
+    pitch = np.degrees(np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0)))
+    yaw = np.degrees(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+    fig, ax = plt.subplots(figsize=(8, 2.8))
+    ax.plot(data.t_s, tilt_deg(q), "k", label="tilt from start")
+    for values, label in ((roll, "roll"), (pitch, "pitch"), (yaw, "yaw")):
+        ax.plot(data.t_s, values - values[0], lw=0.8, label=label)
+    ax.set_ylabel("object rotation (deg)")
+    ax.set_xlabel("t (s)")
+    _events(ax, data)
+    ax.legend(loc="best", fontsize=8)
+    save(fig, "object_pose.png")
+
+
+def friction_cone_figure(data: LogData, out: Path, save) -> None:
+    """friction_cone.png: |f_t| / (mu f_n) of each true contact, 1 = the cone's edge
+    (nothing when the log carries no contact forces)."""
+    friction = friction_of(data)
+    frac = cone_fraction(data, friction) if friction else None
+    if frac is None:
+        return
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 2.8))
+    for i, name in enumerate(data.robot_names):
+        ax.plot(data.t_s, frac[:, i], lw=0.8, label=name)
+    ax.axhline(1.0, color="tab:red", ls="--", lw=1, label="cone edge (slides)")
+    ax.set_ylim(0, 1.1)
+    ax.set_ylabel(f"|f_t| / (mu f_n), mu = {friction:g}")
+    ax.set_xlabel("t (s)")
+    _events(ax, data)
+    ax.legend(loc="best", fontsize=8)
+    save(fig, "friction_cone.png")
 
 
 def log_claims(data: LogData) -> list[ClaimResult]:
@@ -115,10 +162,11 @@ def log_claims(data: LogData) -> list[ClaimResult]:
     expect = ExpectConfig.model_validate(data.experiment.get("expect") or {})
     if not expect.any:
         return []
-    return check_claims(expect, data, data.events, data.width_m, friction=_friction(data))
+    return check_claims(expect, data, data.events, data.width_m, friction=friction_of(data))
 
 
-def _friction(data: LogData) -> float | None:
+def friction_of(data: LogData) -> float | None:
+    """The logged experiment's object friction coefficient mu (None if not given)."""
     obj = data.experiment.get("object") or {}
     return obj.get("friction")
 
@@ -128,6 +176,7 @@ def write_report(data: LogData, out: Path) -> tuple[RunMetrics, list[Path], list
     out.mkdir(parents=True, exist_ok=True)
     metrics = compute_metrics(data, data.events, data.width_m)
     claims = log_claims(data)
+    usage = cone_usage(data, data.events, friction_of(data))
     (out / "claims.json").write_text(
         json.dumps([c.as_dict() for c in claims], indent=2, default=float)
     )
@@ -141,6 +190,7 @@ def write_report(data: LogData, out: Path) -> tuple[RunMetrics, list[Path], list
             for e in data.events
         ],
         **metrics.as_dict(),
+        "friction_cone": None if usage is None else [u.as_dict() for u in usage],
         "claims": [c.as_dict() for c in claims],
     }
     (out / "metrics.json").write_text(json.dumps(doc, indent=2, default=float))

@@ -6,6 +6,7 @@ import math
 from typing import Any
 
 from coopgrasp.analysis.claims import ClaimResult, check_claims
+from coopgrasp.analysis.contacts import ConeUsage, cone_usage
 from coopgrasp.analysis.metrics import RunMetrics, compute_metrics
 from coopgrasp.core.protocols import LinkDiagnostics
 
@@ -35,10 +36,12 @@ def print_claims(console: Any, claims: list[ClaimResult]) -> None:
     """One line per claim: pass/fail and its figure."""
     if not claims:
         return
-    met = sum(c.passed for c in claims)
-    console.print(f"claims: {met} of {len(claims)} met")
+    met = sum(c.passed is True for c in claims)
+    skipped = sum(c.passed is None for c in claims)
+    note = f" ({skipped} not judged: the run is too short)" if skipped else ""
+    console.print(f"claims: {met} of {len(claims)} met{note}")
     for c in claims:
-        mark = "[green]pass[/]" if c.passed else "[red]FAIL[/]"
+        mark = {True: "[green]pass[/]", False: "[red]FAIL[/]", None: "[yellow]skip[/]"}[c.passed]
         console.print(f"  {mark} {c.name}: {c.figure}", highlight=False)
 
 
@@ -91,10 +94,24 @@ def print_metrics(console: Any, metrics: RunMetrics) -> None:
     if metrics.slip_m != metrics.slip_m:  # NaN: the object is not observed (hardware)
         console.print(f"grasp {held} (by contact: the object itself is not observed)")
         return
+    tilt = "" if metrics.max_tilt_deg is None else f", tilted up to {metrics.max_tilt_deg:.2f} deg"
     console.print(
         f"grasp {held}: slip {metrics.slip_m * 1e3:.2f} mm, "
-        f"object moved {metrics.object_displacement_m * 1e3:.2f} mm"
+        f"object moved {metrics.object_displacement_m * 1e3:.2f} mm{tilt}"
     )
+
+
+def print_cone_usage(console: Any, usage: list[ConeUsage] | None) -> None:
+    """Each contact's worst use of its friction cone while holding."""
+    if not usage:
+        return
+    parts = [
+        f"{u.robot} {u.max_fraction * 100:.0f} % at {u.at_s:.2f} s"
+        if u.max_fraction is not None
+        else f"{u.robot} no contact"
+        for u in usage
+    ]
+    console.print("friction cone used while holding (max): " + ", ".join(parts))
 
 
 def print_summary(
@@ -113,6 +130,7 @@ def print_summary(
     )
     if metrics is not None:
         print_metrics(console, metrics)
+        print_cone_usage(console, cone_usage(runtime.history, result.events, exp.object.friction))
     print_claims(console, claims or [])
     for e in result.events:
         if e.level >= 2:

@@ -90,8 +90,10 @@ def row_from_run(point: Point, runtime: Any, result: Any) -> dict[str, Any]:
         held = next((c.passed for c in claims if c.name == "grasp_held"), m.grasp_held)
         # "held" as the experiment claims it (its expect: grasp_held), else the judgement
         row["grasp_held"] = bool(held and result.status == "completed")
-        row["claims_met"] = bool(all(c.passed for c in claims) and result.status == "completed")
-        row["claims_failed"] = ";".join(c.name for c in claims if not c.passed)
+        row["claims_met"] = bool(
+            all(c.passed is not False for c in claims) and result.status == "completed"
+        )
+        row["claims_failed"] = ";".join(c.name for c in claims if c.passed is False)
         row["settling_time_s"] = max(settle) if all(s is not None for s in settle) else math.nan
         row["peak_force_n"] = max(f.peak_force_n for f in m.forces)
         row["steady_state_error_n"] = max(abs(f.steady_state_error_n) for f in m.forces)

@@ -62,6 +62,11 @@ class ForceRmsClaim(Config):
     max_n: float = Field(gt=0)  # RMS bound (N)
     signal: Literal["measured", "true"] = "measured"  # which force: the sensor's or the true one
 
+    @field_validator("signal", mode="before")
+    @classmethod
+    def _yaml_true(cls, value: Any) -> Any:
+        return "true" if value is True else value  # YAML reads a bare `true` as a boolean
+
     @model_validator(mode="after")
     def _ordered(self) -> ForceRmsClaim:
         if not self.window_s[0] < self.window_s[1]:

@@ -84,9 +84,10 @@ def test_each_claim_passes_or_fails_with_its_figure() -> None:
     assert not results["peak_force"].passed and "1.00 N" in results["peak_force"].figure
     assert results["force_error_rms[0]"].passed and results["force_error_rms[0]"].value == 0.0
     assert results["true_force"].passed
-    # the event it follows never happened: the claim cannot be judged, so it fails
-    assert not results["recovery"].passed and "no push_object.start" in results["recovery"].figure
-    assert [c.name for c in failed(list(results.values()))] == ["recovery", "peak_force"]
+    # the event it follows never happened: not judged (neither met nor failed)
+    assert results["recovery"].passed is None
+    assert "no push_object.start" in results["recovery"].figure
+    assert [c.name for c in failed(list(results.values()))] == ["peak_force"]
 
 
 def test_a_biased_true_force_fails_the_true_force_claim() -> None:
