@@ -1,6 +1,16 @@
 # Paper section 6.2 (Figs. 7-9): the five-bar (robot 1) and the 3-DOF arm (robot 2) pinch a
 # styrofoam block that they believe is 3 mm from where it is, hold it at F_r = 1 N once its
 # support is gone, and are pushed along -x by an unknown force at t = 24 s.
+#
+# From the paper: the block (6 x 6 x 5 cm, 0.03 kg, mu = 0.5 against silicone), F_r = 1 N, the
+# gains gamma (0.00022 parallel, 0.001 serial) and alpha = 0.1, a push along -x at about 24 s,
+# the joint PID motion controller. This file's own assumptions (the paper does not give them):
+# the robots' geometry and base poses (robots/generate_robots.py), K = 1 (only gamma K
+# matters), the true K_o = 800 N/m and its 0.5 N s/m damping, the 3 mm position error, the
+# push's size and length (0.6 N for 0.4 s), the sensor's 10 N full scale, 30 Hz filter and
+# calibration, the PID gains, and the task plane: horizontal (gravity along -z pulls the block
+# out of the grasp and does not load the joints; experiments/stable_grasp_vertical.yaml puts
+# the plane vertical).
 name: stable_grasp
 description: Stable grasp under an external push (paper section 6.2)
 duration_s: 40.0

@@ -1,11 +1,17 @@
-"""Writes the URDFs of the paper's two robots (run once; the URDFs are committed).
+"""Writes the URDFs of two robots like the paper's (run once; the URDFs are committed).
 
-Both robots are built from aluminium bar (6063-T5, 9.525 mm thick, as in the paper section 5.1)
-and move in their base's x-y plane (revolute joints about z). Each carries a FlexiForce A201
+The paper (section 5.1) gives the robots' kinds — a 3-DOF planar serial arm and a five-bar
+closed-chain parallel robot with its waist locked — and the 9.525 mm thickness of their
+aluminium bar (6063-T5), nothing else of their geometry. Every other number here is this
+file's own assumption, chosen so both fingertips reach a block between them: the link lengths
+(0.15/0.12/0.07 m; 0.10 m base spacing, 0.10 and 0.14 m links), the bar width, the masses,
+the fingertip's radius. Both move in their base's x-y plane (revolute joints about z); the
+experiments put that plane horizontal, so gravity does not load the joints (the paper does
+not say how its plane faces gravity). Each carries a FlexiForce A201
 sensor behind a soft silicone fingertip, a sphere centred on the `fingertip` frame (robot.yaml
 gives its radius, so the contact point is the centre plus the radius along the approach).
 
-    python robots/generate_paper_robots.py
+    python robots/generate_robots.py
 """
 
 from __future__ import annotations
@@ -138,7 +144,8 @@ MATERIALS = """
 
 
 def planar_3r() -> str:
-    """The paper's 3-DOF planar serial arm: links 0.15, 0.12 and 0.07 m (+ the fingertip)."""
+    """A 3-DOF planar serial arm like the paper's: links 0.15, 0.12 and 0.07 m (this file's
+    assumption; + the fingertip)."""
     l1, l2, l3 = 0.15, 0.12, 0.07
     body = "".join(
         [
@@ -158,7 +165,8 @@ def planar_3r() -> str:
 
 
 def five_bar() -> str:
-    """A planar five-bar: base joints 0.10 m apart, proximal links 0.10 m, distal links 0.14 m.
+    """A planar five-bar like the paper's (waist locked): base joints 0.10 m apart, proximal
+    links 0.10 m, distal links 0.14 m (this file's assumptions).
 
     The URDF is the tree of both branches; the right branch sits 12 mm above the left so the bars
     do not collide. robot.yaml closes the loop: left_tip and right_tip coincide in x and y.

@@ -1,4 +1,5 @@
-# The paper's five-bar closed-chain parallel robot (section 5.1), waist locked: planar, 2 DOF.
+# A five-bar closed-chain parallel robot like the paper's (section 5.1), waist locked: planar, 2 DOF.
+# Its geometry is robots/generate_robots.py's assumption (the paper gives only the bar thickness).
 # The URDF is the tree of both branches; the loop closes where the two distal bars meet.
 name: five_bar
 urdf: five_bar.urdf

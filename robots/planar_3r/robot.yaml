@@ -1,4 +1,6 @@
-# The paper's 3-DOF planar serial arm (section 5.1): three revolute joints about z.
+# A 3-DOF planar serial arm like the paper's (section 5.1): three revolute joints about z. Its link
+# lengths and masses are robots/generate_robots.py's assumptions (the paper gives only the bar's
+# 9.525 mm thickness).
 name: planar_3r
 urdf: planar_3r.urdf
 ee_frame: fingertip
