@@ -1,5 +1,15 @@
 # Paper section 6.3 (Figs. 10-12): grasp the block, then carry it along a synchronized sinusoid
 # in x while the admittance controllers hold the grasp force at F_r = 1 N.
+#
+# As in the paper, the robots follow the synchronized sinusoid from the start, before contact
+# ("before the object contact time t = 4 s, the robots follow their trajectories accurately"):
+# the pinch is slow enough (7 s) that the fingers touch the block at about 4 s, and the block
+# goes along once the support is withdrawn. The force error is judged over the transport
+# after the forces have converged (20-40 s).
+#
+# The paper gives the block, F_r, the gains and a synchronized sinusoid along x; this file's
+# own assumptions are those of stable_grasp.yaml (geometry, K, K_o, position error, sensor,
+# horizontal plane) and the sinusoid's amplitude (15 mm), frequency (0.05 Hz) and fade-in.
 name: transport
 description: Cooperative transport along a synchronized sinusoid (paper section 6.3)
 duration_s: 40.0
@@ -41,8 +51,8 @@ robots:
         - type: waypoints
           points:
             - {t_s: 0.0, at: start}                          # home, near the object
-            - {t_s: 4.0, position_m: [-0.021, 0.25, 0.10]}   # pinch: separation 42 mm < W
-        - {type: sinusoid, axis: [1, 0, 0], amplitude_m: 0.015, frequency_hz: 0.05, start_s: 10.0, ramp_s: 5.0}
+            - {t_s: 7.0, position_m: [-0.021, 0.25, 0.10]}   # pinch: separation 42 mm < W
+        - {type: sinusoid, axis: [1, 0, 0], amplitude_m: 0.015, frequency_hz: 0.05, start_s: 0.0, ramp_s: 2.0}
   serial:
     spec: ../robots/planar_3r/robot.yaml
     base: {position_m: [0.30311, 0.27152, 0.10], rpy_rad: [0, 0, 3.141592653589793]}
@@ -62,15 +72,20 @@ robots:
         - type: waypoints
           points:
             - {t_s: 0.0, at: start}
-            - {t_s: 4.0, position_m: [0.021, 0.25, 0.10]}
-        - {type: sinusoid, axis: [1, 0, 0], amplitude_m: 0.015, frequency_hz: 0.05, start_s: 10.0, ramp_s: 5.0}
+            - {t_s: 7.0, position_m: [0.021, 0.25, 0.10]}
+        - {type: sinusoid, axis: [1, 0, 0], amplitude_m: 0.015, frequency_hz: 0.05, start_s: 0.0, ramp_s: 2.0}
 events:
   - {type: withdraw_support, when: {all_forces_above_n: 0.8, hold_s: 0.5}}
 safety: {max_force_n: 10.0, max_offset_m: 0.02}
 # The paper's claims (section 6.3): the grasp holds while the block is carried, the force
-# errors converge while tracking, H < W. Bounds are this file's own.
+# errors converge while tracking (Fig. 11), H < W (Fig. 12). Bounds are this file's own (seed
+# 7: contact at 3.92 s, settled at 15.3 s, RMS over 20-40 s 0.007 N measured, 0.013 N true).
 expect:
   grasp_held: true
+  settling: {band_fraction: 0.05, within_s: 20.0}
   separation_below_width: true
   peak_force: {max_n: 5.0}
+  force_error_rms:   # over the transport after convergence
+    - {window_s: [20.0, 40.0], max_n: 0.02, signal: measured}
+    - {window_s: [20.0, 40.0], max_n: 0.03, signal: true}
   friction_margin: {min_margin: 0.05}

@@ -49,17 +49,18 @@ def test_transport_tracks_the_sinusoid_while_holding(registries) -> None:
     assert result.status == "completed"
     h = runtime.history
     m = compute_metrics(h, result.events, runtime.grasp_width_m)
-    for f in m.forces:
-        assert f.first_contact_s is not None and f.first_contact_s < 5.0
+    for f in m.forces:  # the paper: contact at about 4 s, the sinusoid tracked before it
+        assert f.first_contact_s is not None and 3.5 < f.first_contact_s < 4.5
     t = h.t_s
     sine = next(
         term
         for term in runtime.experiment.robots["parallel"].trajectory.terms
         if term.type == "sinusoid"
     )
-    moving = t >= sine.start_s + sine.ramp_s
+    assert sine.start_s + sine.ramp_s < min(f.first_contact_s for f in m.forces)
+    moving = t >= 20.0  # the transport after the forces converged
     rms = np.sqrt(np.mean(h.error[: h.count][moving] ** 2, axis=0))
-    assert np.all(rms < 0.1), rms
+    assert np.all(rms < 0.02), rms
     # the block went along: its x swing matches the commanded amplitude
     swing = (h.object[: h.count][moving, 0].max() - h.object[: h.count][moving, 0].min()) / 2
     assert swing == pytest.approx(sine.amplitude_m, rel=0.15)
