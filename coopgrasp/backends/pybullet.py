@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from coopgrasp.config.components import PybulletBackendConfig
+from coopgrasp.config.schema import CylinderShape
 from coopgrasp.core.commands import CommandKind
 from coopgrasp.core.errors import BuildError
 from coopgrasp.core.records import ContactForces, LinkContact, RobotReading
@@ -127,12 +128,22 @@ class PybulletBackend:
         if cfg.floor:
             plane = c.createCollisionShape(p.GEOM_PLANE)
             self.floor = c.createMultiBody(0, plane)
-        half = np.asarray(obj.shape.size_m) / 2
+        half = np.asarray(obj.shape.half_extents_m())
         self.object_start = np.asarray(obj.position_m, float)
-        shape = c.createCollisionShape(p.GEOM_BOX, halfExtents=half.tolist())
-        visual = c.createVisualShape(
-            p.GEOM_BOX, halfExtents=half.tolist(), rgbaColor=[0.9, 0.9, 0.85, 1]
-        )
+        if isinstance(obj.shape, CylinderShape):  # pybullet's cylinder axis is its z: upright
+            geometry = {"radius": obj.shape.radius_m}
+            shape = c.createCollisionShape(p.GEOM_CYLINDER, height=obj.shape.height_m, **geometry)
+            visual = c.createVisualShape(
+                p.GEOM_CYLINDER,
+                length=obj.shape.height_m,
+                rgbaColor=[0.9, 0.9, 0.85, 1],
+                **geometry,
+            )
+        else:
+            shape = c.createCollisionShape(p.GEOM_BOX, halfExtents=half.tolist())
+            visual = c.createVisualShape(
+                p.GEOM_BOX, halfExtents=half.tolist(), rgbaColor=[0.9, 0.9, 0.85, 1]
+            )
         mass = 0.0 if cfg.object_fixed else obj.mass_kg  # pybullet: mass 0 is a static body
         self.object = c.createMultiBody(mass, shape, visual, self.object_start.tolist())
         c.changeDynamics(self.object, -1, lateralFriction=obj.friction)

@@ -7,6 +7,7 @@ file. `experiment_model(registries)` returns the Experiment model for one set of
 
 from __future__ import annotations
 
+import math
 from functools import cache
 from typing import TYPE_CHECKING, Annotated, Any, Literal, Union
 
@@ -28,11 +29,38 @@ class BoxShape(Config):
     type: Literal["box"] = "box"  # shape kind
     size_m: Vec3 = (0.05, 0.06, 0.06)  # full edge lengths along world x (the grasp axis), y, z
 
+    def half_extents_m(self) -> tuple[float, float, float]:
+        """Half the edge lengths along world x, y, z (m)."""
+        x, y, z = self.size_m
+        return (x / 2, y / 2, z / 2)
+
+    def half_extent_along(self, direction: tuple[float, float, float]) -> float:
+        """Half the block's width along a world direction (its support function), in metres."""
+        return sum(abs(d) * h for d, h in zip(direction, self.half_extents_m(), strict=True))
+
+
+class CylinderShape(Config):
+    """An upright cylinder (its axis along world z), e.g. for fingers around it in a plane."""
+
+    type: Literal["cylinder"]  # shape kind
+    radius_m: float = Field(gt=0)  # radius
+    height_m: float = Field(gt=0)  # length along world z
+
+    def half_extents_m(self) -> tuple[float, float, float]:
+        """Half the bounding box's edges along world x, y, z (m)."""
+        return (self.radius_m, self.radius_m, self.height_m / 2)
+
+    def half_extent_along(self, direction: tuple[float, float, float]) -> float:
+        """Half the cylinder's width along a world direction (its support function), in m."""
+        dx, dy, dz = direction
+        return self.radius_m * math.hypot(dx, dy) + self.height_m / 2 * abs(dz)
+
 
 class ObjectConfig(Config):
     """The grasped object: true properties (unknown to the controllers) and the planner's belief."""
 
-    shape: BoxShape = BoxShape()  # geometry
+    shape: Annotated[BoxShape | CylinderShape, Field(discriminator="type")] = BoxShape()
+    # geometry: {type: box, size_m} or {type: cylinder, radius_m, height_m}
     mass_kg: float = Field(0.03, gt=0)  # mass
     friction: float = Field(0.5, ge=0)  # Coulomb friction coefficient against the fingertips
     stiffness_n_per_m: float = Field(800.0, gt=0)  # true contact stiffness K_o of eq. 4
@@ -41,8 +69,8 @@ class ObjectConfig(Config):
     nominal_position_m: Vec3 | None = None  # where the planner believes it is (None = true)
 
     def half_extent_along(self, direction: tuple[float, float, float]) -> float:
-        """Half the object's width along a world direction (axis-aligned box), in metres."""
-        return 0.5 * sum(abs(d) * s for d, s in zip(direction, self.shape.size_m, strict=True))
+        """Half the object's width along a world direction (its support function), in metres."""
+        return self.shape.half_extent_along(direction)
 
 
 class LoopClosure(Config):

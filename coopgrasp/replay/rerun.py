@@ -207,15 +207,24 @@ def replay(log: Path, save: Path | None = None, *, spawn: bool = True) -> Path |
         urdf = data.attachments.get(f"{name}.urdf")
         if urdf is not None:
             _log_geometry(rr, rec, urdf.decode(), name, paths, COLORS[i % len(COLORS)])
-    size = exp.get("object", {}).get("shape", {}).get("size_m", [0.05, 0.06, 0.06])
-    rec.log(
-        "world/object",
-        rr.Boxes3D(half_sizes=[[s / 2 for s in size]], colors=[(235, 235, 220)], fill_mode="solid"),
-        static=True,
-    )
-    rec.send_columns(
-        "world/object", indexes=[times], columns=rr.Transform3D.columns(translation=data.object)
-    )
+    shape = exp.get("object", {}).get("shape", {})
+    if shape.get("type") == "cylinder":  # upright: rerun's cylinders run along their z too
+        body = rr.Cylinders3D(
+            lengths=[shape["height_m"]],
+            radii=[shape["radius_m"]],
+            colors=[(235, 235, 220)],
+            fill_mode="solid",
+        )
+    else:
+        size = shape.get("size_m", [0.05, 0.06, 0.06])
+        body = rr.Boxes3D(
+            half_sizes=[[s / 2 for s in size]], colors=[(235, 235, 220)], fill_mode="solid"
+        )
+    rec.log("world/object", body, static=True)
+    pose = {"translation": data.object}
+    if data.object_quat is not None:  # the block's tilt (/object/pose carries it)
+        pose["quaternion"] = data.object_quat
+    rec.send_columns("world/object", indexes=[times], columns=rr.Transform3D.columns(**pose))
 
     # force arrows at the fingertips, pointing along the approach (1 N = 2 cm)
     for i, name in enumerate(data.robot_names):
