@@ -146,6 +146,34 @@ def _fail(
         result.events.append(EventRecord(t, "recorder.io_error", 2, {"message": message}))
 
 
+def _measurer(runtime: Runtime) -> Callable[[int], np.ndarray]:
+    """measure(k) -> the object's centre (world, m) after this tick's steps, writing row k's
+    gaps and, from a backend that reports them, the object's orientation and each true contact
+    (the capabilities asked once here: other backends pay nothing for them per tick)."""
+    backend, h = runtime.backend, runtime.history
+    indices = range(len(runtime.channels))
+    readings = [backend.read(i) for i in indices]  # live views
+    approach = [ch.approach for ch in runtime.channels]
+    pose = backend if isinstance(backend, ReportsObjectPose) else None
+    contacts = backend if isinstance(backend, ReportsTrueContacts) else None
+    gap, quat, normal, tangential = h.gap, h.object_quat, h.contact_normal, h.contact_tangential
+
+    def measure(k: int) -> np.ndarray:
+        obj = backend.object_position()
+        for i in indices:  # each contact point's distance from the object's centre
+            gap[k, i] = (obj - readings[i].ee_position_m) @ approach[i]
+        if pose is not None:  # the object's tilt
+            quat[k] = pose.object_pose()[1]
+        if contacts is not None:  # each contact's place in its friction cone
+            for i in indices:
+                c = contacts.true_contact(i)
+                normal[k, i] = c.normal_n
+                tangential[k, i] = c.tangential_n
+        return obj
+
+    return measure
+
+
 def _loop(
     runtime: Runtime,
     recorder: Recorder | ProcessRecorder | None,
@@ -168,13 +196,8 @@ def _loop(
 
     link = backend if isinstance(backend, LinkDiagnostics) else None
     drain = EventDrain(runtime.events, runtime.world, sup, link, emit)
-    readings = [backend.read(i) for i in indices]  # live views
     pair = runtime.grasp_pair
-    # the science's extra signals, asked for once: only backends that know them pay per tick
-    pose = backend if isinstance(backend, ReportsObjectPose) else None
-    contacts = backend if isinstance(backend, ReportsTrueContacts) else None
-    quat, normal, tangential = h.object_quat, h.contact_normal, h.contact_tangential
-    approach = [ch.approach for ch in runtime.channels]
+    measure = _measurer(runtime)
     flush_ticks = max(1, int(round(exp.recording.flush_period_s * exp.rate_hz)))
     perf_ns = time.perf_counter_ns
     next_progress = time.perf_counter()
@@ -187,16 +210,7 @@ def _loop(
         t = t_ns * 1e-9
         for i in indices:
             forces[i] = steps[i](k, t)
-        obj = backend.object_position()
-        for i in indices:  # each contact point's distance from the object's centre
-            h.gap[k, i] = (obj - readings[i].ee_position_m) @ approach[i]
-        if pose is not None:  # the object's tilt
-            quat[k] = pose.object_pose()[1]
-        if contacts is not None:  # each contact's place in its friction cone
-            for i in indices:
-                c = contacts.true_contact(i)
-                normal[k, i] = c.normal_n
-                tangential[k, i] = c.tangential_n
+        obj = measure(k)
         h.record(k, t_ns, forces, x_d, x_c, obj, pair)
         drain(t, forces)
         if sup.finished(t):

@@ -126,6 +126,19 @@ def _decode(layout: FixedLayout, chunks: list[bytes]) -> np.ndarray:
     return np.frombuffer(b"".join(chunks), dtype=layout.dtype)
 
 
+def _contacts(raw, names, n) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Each robot's true contact, normal and friction force (N), if the log has them."""
+    topics = [robot_topic(name, CONTACT_LEAF) for name in names]
+    if not names or not all(raw.get(tp) for tp in topics):
+        return None, None
+    decoded = [
+        _decode(FixedLayout(WRENCH, {"header": {"frame_id": f"{name}/contact"}}), raw[tp])[:n]
+        for name, tp in zip(names, topics, strict=True)
+    ]
+    normal = np.stack([d["wrench.force.z"] for d in decoded], axis=1)
+    return normal, np.stack([d["wrench.force.x"] for d in decoded], axis=1)
+
+
 def _assemble(path, names, raw, events, metadata, attachments, finalized) -> LogData:
     state = FixedLayout(CONTROLLER_STATE, WORLD)
     cols = [_decode(state, raw.get(robot_topic(n, "controller_state"), [])) for n in names]
@@ -153,15 +166,7 @@ def _assemble(path, names, raw, events, metadata, attachments, finalized) -> Log
         else np.zeros((n, 3))
     )
     quat = np.stack([pose[f"pose.orientation.{a}"] for a in "xyzw"], axis=1) if pose.size else None
-    normal = tangential = None
-    contact_topics = [robot_topic(name, CONTACT_LEAF) for name in names]
-    if names and all(raw.get(tp) for tp in contact_topics):
-        decoded = [
-            _decode(FixedLayout(WRENCH, {"header": {"frame_id": f"{name}/contact"}}), raw[tp])[:n]
-            for name, tp in zip(names, contact_topics, strict=True)
-        ]
-        normal = np.stack([d["wrench.force.z"] for d in decoded], axis=1)
-        tangential = np.stack([d["wrench.force.x"] for d in decoded], axis=1)
+    normal, tangential = _contacts(raw, names, n)
     grasp_raw = raw.get(GRASP_TOPIC)
     separation = width = None
     if grasp_raw:

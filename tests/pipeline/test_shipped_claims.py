@@ -20,6 +20,8 @@ CASES = [
     ("three_fingers_ideal", (1, 2, 3)),
     ("stable_grasp", (1, 3)),
     ("transport", (1, 3)),
+    ("three_finger", (1, 3)),
+    ("stable_grasp_vertical", (1,)),
 ]
 
 
