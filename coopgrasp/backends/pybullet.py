@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import math
 import os
 import sys
 import tempfile
@@ -328,12 +329,16 @@ class PybulletBackend:
     def true_contact(self, index: int) -> ContactForces:
         """Robot `index`'s fingertip contact with the block: normal and friction force (N)."""
         r = self.robots[index]
-        normal, tangential = 0.0, np.zeros(3)
-        for cp in self._last_contacts:
-            if (cp[2], cp[4]) == (r.body, r.tip_link):
+        body, tip = r.body, r.tip_link
+        normal = tx = ty = tz = 0.0
+        for cp in self._last_contacts:  # plain floats: the loop asks this every tick
+            if cp[2] == body and cp[4] == tip:
                 normal += cp[9]
-                tangential += cp[10] * np.asarray(cp[11]) + cp[12] * np.asarray(cp[13])
-        return ContactForces(normal, float(np.linalg.norm(tangential)))
+                f1, d1, f2, d2 = cp[10], cp[11], cp[12], cp[13]
+                tx += f1 * d1[0] + f2 * d2[0]
+                ty += f1 * d1[1] + f2 * d2[1]
+                tz += f1 * d1[2] + f2 * d2[2]
+        return ContactForces(normal, math.sqrt(tx * tx + ty * ty + tz * tz))
 
     def link_contacts(self, index: int) -> list[LinkContact]:
         """Contacts of robot `index`'s links other than its fingertip with the block."""
