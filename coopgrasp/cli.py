@@ -97,6 +97,8 @@ def run(
     debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of failures.")] = False,
 ) -> None:
     """Run an experiment and write its MCAP log."""
+    import math
+
     from coopgrasp.analysis.summary import print_summary, run_metrics
     from coopgrasp.config.errors import ConfigError
     from coopgrasp.config.load import load_experiment
@@ -104,9 +106,16 @@ def run(
     from coopgrasp.pipeline.runner import run as run_loop
 
     registries = _registries()
-    overrides = list(set_ or [])
-    if duration is not None:
-        overrides.append(f"duration_s={duration}")
+    overrides: list[str | tuple[str, str]] = list(set_ or [])
+    if duration is not None:  # its errors name --duration, not a --set never typed
+        value = (
+            repr(duration)
+            if math.isfinite(duration)
+            else ".nan"
+            if duration != duration
+            else (".inf" if duration > 0 else "-.inf")
+        )
+        overrides.append(("<--duration>", f"duration_s={value}"))
     try:
         loaded = load_experiment(experiment, registries, overrides)
         runtime = build(loaded, registries)
@@ -187,8 +196,9 @@ def validate(
     """Check YAML files; print file:line:col: error: path: message for every problem."""
     from coopgrasp.config.errors import ConfigError
     from coopgrasp.config.load import load_any
-    from coopgrasp.config.schema import ExperimentBase
+    from coopgrasp.config.schema import ExperimentBase, RobotSpec
     from coopgrasp.config.sweep import SweepConfig
+    from coopgrasp.core.errors import BuildError
     from coopgrasp.pipeline.build import build
 
     registries = _registries()
@@ -198,6 +208,13 @@ def validate(
             loaded = load_any(f, registries, list(set_ or []))
             if isinstance(loaded.model, ExperimentBase):
                 build(loaded, registries, connect=False).backend.close()
+            if isinstance(loaded.model, RobotSpec):  # a robot.yaml: its URDF is checked too
+                from coopgrasp.robots.model import load_robot_model
+
+                try:
+                    load_robot_model(loaded.model)
+                except BuildError as exc:
+                    raise ConfigError([loaded.problem(exc.path, exc.message)]) from None
             if isinstance(loaded.model, SweepConfig):  # a sweep: every point must validate too
                 from coopgrasp.analysis.sweep import expand, validate_points
 

@@ -11,6 +11,7 @@ from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
+from coopgrasp.config.base import NotANumber
 from coopgrasp.config.errors import ConfigError, Problem
 from coopgrasp.config.schema import RobotSpec, experiment_model
 from coopgrasp.config.yamldoc import LocatedDoc, Path_, apply_override, parse_file
@@ -119,6 +120,10 @@ def problems_from_validation(exc: ValidationError, doc: LocatedDoc, model: Any) 
                 msg = "missing 'type:' (which kind of component this is)"
             problems.append(doc.problem(at, msg))
             continue
+        if isinstance(err.get("input"), NotANumber):
+            msg = err["input"].why
+        elif msg == "Input should be a finite number":
+            msg = "must be a finite number (not .inf or .nan)"
         if msg.startswith("Value error, "):
             msg = msg[len("Value error, ") :]
         problems.append(doc.problem(path, msg))
@@ -165,14 +170,35 @@ def validate_doc(doc: LocatedDoc, model: type[BaseModel]) -> Any:
         raise ConfigError(problems_from_validation(exc, doc, model)) from None
 
 
-def _experiment(doc: LocatedDoc, registries: Registries, overrides: Sequence[str]) -> Loaded:
-    for i, arg in enumerate(overrides, start=1):
-        apply_override(doc, arg, i)
-    return Loaded(validate_doc(doc, experiment_model(registries)), doc)
+#: An override: `path=value` from `--set`, or (source, `path=value`) from a named option such
+#: as ("<--duration>", "duration_s=5"), so that its errors name that option.
+Override = str | tuple[str, str]
+
+
+def _experiment(doc: LocatedDoc, registries: Registries, overrides: Sequence[Override]) -> Loaded:
+    n_set = 0
+    for arg in overrides:
+        if isinstance(arg, tuple):
+            apply_override(doc, arg[1], source=arg[0])
+        else:
+            n_set += 1
+            apply_override(doc, arg, n_set)
+    model = validate_doc(doc, experiment_model(registries))
+    if model.n_ticks < 1:
+        raise ConfigError(
+            [
+                doc.problem(
+                    ("duration_s",),
+                    f"{model.duration_s:g} s at rate_hz {model.rate_hz:g} is no control tick; "
+                    f"run for at least one period ({model.dt_s:g} s)",
+                )
+            ]
+        )
+    return Loaded(model, doc)
 
 
 def load_experiment(
-    path: str | Path, registries: Registries, overrides: Sequence[str] = ()
+    path: str | Path, registries: Registries, overrides: Sequence[Override] = ()
 ) -> Loaded:
     """Parse, override (`--set` strings) and validate an experiment file."""
     return _experiment(parse_file(Path(path)), registries, overrides)
@@ -184,7 +210,9 @@ def load_robot_spec(path: str | Path) -> Loaded:
     return Loaded(validate_doc(doc, RobotSpec), doc)
 
 
-def load_any(path: str | Path, registries: Registries, overrides: Sequence[str] = ()) -> Loaded:
+def load_any(
+    path: str | Path, registries: Registries, overrides: Sequence[Override] = ()
+) -> Loaded:
     """Validate a file as whatever it is: an experiment, a robot spec (has `urdf:`) or a sweep
     (has `axes:`)."""
     doc = parse_file(Path(path))

@@ -168,7 +168,7 @@ class ExperimentBase(Config):
     description: str = ""  # free text
     duration_s: float = Field(gt=0, le=24 * 3600)  # simulated (or real) run time
     rate_hz: float = Field(1000.0, gt=0, le=100_000)  # control loop rate
-    seed: int = 0  # seed of every random generator in the run
+    seed: int = Field(0, ge=0, lt=2**63)  # seed of every random generator in the run
     object: ObjectConfig  # the grasped object
     safety: SafetyConfig = SafetyConfig()  # limits
     recording: RecordingConfig = RecordingConfig()  # log options

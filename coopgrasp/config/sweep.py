@@ -14,7 +14,7 @@ class Linspace(Config):
 
     start: float  # first value
     stop: float  # last value (included)
-    num: int = Field(ge=1)  # how many
+    num: int = Field(ge=1, le=100_000)  # how many
 
 
 class Uniform(Config):
@@ -22,7 +22,7 @@ class Uniform(Config):
 
     low: float  # lower bound
     high: float  # upper bound
-    n: int = Field(ge=1)  # how many
+    n: int = Field(ge=1, le=100_000)  # how many
 
 
 class Axis(Config):
@@ -51,5 +51,5 @@ class SweepConfig(Config):
     overrides: list[str] = []  # `path=value` applied to every point
     axes: list[Axis] = Field(min_length=1)  # the swept paths
     mode: Literal["grid", "zip"] = "grid"  # every combination, or the axes side by side
-    seed: int = 0  # seed of uniform axes
+    seed: int = Field(0, ge=0, lt=2**63)  # seed of uniform axes
     keep_logs: bool = False  # write an MCAP log per point (off: large sweeps)

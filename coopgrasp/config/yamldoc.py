@@ -4,11 +4,18 @@ Scalars resolve by the YAML 1.2 core schema, not PyYAML's 1.1: `on`, `no`, `yes`
 (a bool field still accepts them, as a user means) and `1e6` is a float. Duplicate keys are an
 error. A string value under an include key (`spec:`) naming a .yaml file, or any scalar tagged
 `!include`, is replaced by that file's content, resolved relative to the including file.
+
+Hostile input ends in a located error after bounded work: files are regular, UTF-8 and at most
+`MAX_FILE_BYTES`; nesting is at most `MAX_DEPTH` deep (checked while composing, so a 1000-deep
+document is no RecursionError); aliases are expanded into at most `MAX_VALUES` values in all
+(a billion-laughs document stops there), and an alias inside its own anchor is refused.
 """
 
 from __future__ import annotations
 
+import os
 import re
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -16,7 +23,7 @@ from typing import Any
 import yaml
 
 from coopgrasp.config.base import LocatedStr
-from coopgrasp.config.errors import ConfigError, Location, Problem
+from coopgrasp.config.errors import ConfigError, Location, Problem, dotted
 
 #: Mapping keys whose string value, if it names a .yaml/.yml file, includes that file.
 INCLUDE_KEYS = frozenset({"spec"})
@@ -32,6 +39,15 @@ _INF = re.compile(r"^[-+]?\.(?:inf|Inf|INF)$")
 _NAN = re.compile(r"^\.(?:nan|NaN|NAN)$")
 _STD_TAG = "tag:yaml.org,2002:"
 
+#: Largest config file read (bytes); experiment files are a few kB.
+MAX_FILE_BYTES = 4 * 1024 * 1024
+#: Deepest nesting of mappings and lists (an experiment needs about 8).
+MAX_DEPTH = 64
+#: Most values one document (with its includes and aliases expanded) may hold.
+MAX_VALUES = 100_000
+#: Most nested includes (a chain of files including each other).
+MAX_INCLUDE_DEPTH = 16
+
 Path_ = tuple[str | int, ...]
 
 
@@ -42,11 +58,13 @@ def resolve_plain_scalar(text: str) -> Any:
     if text in _BOOL:
         return _BOOL[text]
     if _INT.match(text):
+        if len(text.lstrip("+-")) > 4000:  # Python refuses longer int strings
+            raise ValueError("integer has too many digits")
         return int(text)
-    if _INT_HEX.match(text):
-        return int(text, 16)
-    if _INT_OCT.match(text):
-        return int(text[2:], 8)
+    if _INT_HEX.match(text) or _INT_OCT.match(text):
+        if len(text) > 4000:
+            raise ValueError("integer has too many digits")
+        return int(text[2:], 16 if text[1] == "x" else 8)
     if _FLOAT.match(text):
         return float(text)
     if _INF.match(text):
@@ -86,12 +104,52 @@ def _loc(mark: yaml.Mark, name: str, line_offset: int = 0, col_offset: int = 0) 
     return Location(name, mark.line + 1 + line_offset, mark.column + 1 + col_offset)
 
 
+class _TooMuch(Exception):
+    """The document is over a limit: stop building (the problem is already recorded)."""
+
+
+def read_config_text(path: Path) -> str:
+    """The text of a config file; OSError-free: raises ValueError saying what is wrong.
+
+    Only regular files are read (a FIFO would block for ever, /dev/zero never ends), at most
+    `MAX_FILE_BYTES`, and only as UTF-8."""
+    try:
+        st = os.stat(path)
+    except OSError as exc:
+        raise ValueError(f"cannot read: {exc.strerror}") from None
+    if not stat.S_ISREG(st.st_mode):
+        kind = "a directory" if stat.S_ISDIR(st.st_mode) else "not a regular file"
+        raise ValueError(f"cannot read {path}: {kind} (give a YAML file)")
+    try:
+        # O_NONBLOCK: should the name have become a FIFO since the stat, do not wait on it
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+        with os.fdopen(fd, "rb") as f:
+            raw = f.read(MAX_FILE_BYTES + 1)
+    except OSError as exc:
+        raise ValueError(f"cannot read {path}: {exc.strerror or exc}") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise ValueError(f"{path} is larger than {MAX_FILE_BYTES // (1024 * 1024)} MiB")
+    if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
+        raise ValueError(f"{path} is UTF-16 text; save it as UTF-8")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(
+            f"{path} is not UTF-8 text (byte {exc.start} is 0x{raw[exc.start]:02x}; a binary file?)"
+        ) from None
+
+
 class _Builder:
-    """Builds plain data from a composed YAML node tree, collecting located problems."""
+    """Builds plain data from a composed YAML node tree, collecting located problems.
+
+    Counts every value it builds (aliases expanded) against `MAX_VALUES` and the nesting
+    against `MAX_DEPTH`; a node met again inside itself (a recursive alias) is refused."""
 
     def __init__(self, doc: LocatedDoc, problems: list[Problem]) -> None:
         self.doc = doc
         self.problems = problems
+        self.built = 0  # values built so far, aliases expanded
+        self.open_nodes: set[int] = set()  # ids of the collection nodes being built
 
     def parse(
         self,
@@ -110,7 +168,16 @@ class _Builder:
             mark = exc.problem_mark or exc.context_mark
             loc = _loc(mark, name, line_offset, col_offset) if mark else Location(name, 1, 1)
             what = " ".join(s for s in (exc.context, exc.problem) if s)
-            self.problems.append(Problem(loc, prefix, f"YAML syntax: {what}"))
+            prefix_ = "" if isinstance(exc, _LimitError) else "YAML syntax: "
+            self.problems.append(Problem(loc, prefix, f"{prefix_}{what}"))
+            return None
+        except yaml.reader.ReaderError as exc:  # a character YAML does not allow
+            before = text[: exc.position]
+            line = before.count("\n")
+            col = exc.position - (before.rfind("\n") + 1)
+            loc = Location(name, line + 1 + line_offset, col + 1 + col_offset)
+            what = f"character {ord(exc.character):#06x} is not allowed in YAML text"
+            self.problems.append(Problem(loc, prefix, what))
             return None
         except yaml.YAMLError as exc:
             self.problems.append(Problem(Location(name, 1, 1), prefix, f"YAML: {exc}"))
@@ -122,17 +189,52 @@ class _Builder:
             self.doc.values.setdefault(prefix, Location(name, 1 + line_offset, 1 + col_offset))
             return None
         ctx = (name, source, stack, line_offset, col_offset)
-        return self.node(nodes[0], prefix, ctx)
+        if stack:  # an include: limits are the including document's
+            return self.node(nodes[0], prefix, ctx)
+        try:
+            return self.node(nodes[0], prefix, ctx)
+        except _TooMuch:
+            return None
+
+    def _count(self, node: yaml.Node, path: Path_, ctx: tuple[Any, ...]) -> Location:
+        name, _, _, line_offset, col_offset = ctx
+        here = _loc(node.start_mark, name, line_offset, col_offset)
+        self.built += 1
+        if self.built > MAX_VALUES:
+            self.problems.append(
+                Problem(
+                    here,
+                    path,
+                    f"the document expands to more than {MAX_VALUES} values (aliases "
+                    "expanded): a config this large is a mistake or an alias bomb",
+                )
+            )
+            raise _TooMuch
+        if len(path) > MAX_DEPTH:
+            self.problems.append(
+                Problem(here, path[:MAX_DEPTH], f"nested more than {MAX_DEPTH} levels deep")
+            )
+            raise _TooMuch
+        return here
 
     def node(self, node: yaml.Node, path: Path_, ctx: tuple[Any, ...]) -> Any:
-        name, source, stack, line_offset, col_offset = ctx
-        self.doc.values[path] = _loc(node.start_mark, name, line_offset, col_offset)
+        here = self._count(node, path, ctx)
+        self.doc.values[path] = here
         if isinstance(node, yaml.ScalarNode):
             return self.scalar(node, path, ctx)
-        if isinstance(node, yaml.SequenceNode):
-            return [self.node(item, (*path, i), ctx) for i, item in enumerate(node.value)]
-        if isinstance(node, yaml.MappingNode):
-            return self.mapping(node, path, ctx)
+        if id(node) in self.open_nodes:
+            self.problems.append(
+                Problem(here, path, "recursive alias: an anchor is used inside itself")
+            )
+            raise _TooMuch
+        self.open_nodes.add(id(node))
+        try:
+            if isinstance(node, yaml.SequenceNode):
+                return [self.node(item, (*path, i), ctx) for i, item in enumerate(node.value)]
+            if isinstance(node, yaml.MappingNode):
+                return self.mapping(node, path, ctx)
+        finally:
+            self.open_nodes.discard(id(node))
         return None  # pragma: no cover - yaml has no other node kinds
 
     def scalar(self, node: yaml.ScalarNode, path: Path_, ctx: tuple[Any, ...]) -> Any:
@@ -145,7 +247,11 @@ class _Builder:
             )
             return None
         if node.style is None:  # plain scalar: YAML 1.2 core resolution
-            value = resolve_plain_scalar(node.value)
+            try:
+                value = resolve_plain_scalar(node.value)
+            except ValueError as exc:
+                self.problems.append(Problem(self.doc.values[path], path, str(exc)))
+                return None
             return LocatedStr(value, source) if isinstance(value, str) else value
         return LocatedStr(node.value, source)
 
@@ -159,12 +265,8 @@ class _Builder:
                 self.problems.append(Problem(key_loc, path, "mapping keys must be plain names"))
                 continue
             key = str(key_node.value)
-            if key == "<<":  # YAML merge key: entries already written win
-                merged = self.node(value_node, path, ctx)
-                for item in merged if isinstance(merged, list) else [merged]:
-                    if isinstance(item, dict):
-                        for k, v in item.items():
-                            out.setdefault(k, v)
+            if key == "<<" and key_node.style is None:  # YAML merge: entries already written win
+                self.merge(value_node, path, ctx, out)
                 continue
             sub = (*path, key)
             if key in seen:
@@ -183,11 +285,36 @@ class _Builder:
                 and value_node.tag != INCLUDE_TAG
                 and value_node.value.endswith((".yaml", ".yml"))
             ):
+                self._count(value_node, sub, ctx)
                 self.doc.values[sub] = _loc(value_node.start_mark, name, line_offset, col_offset)
                 out[key] = self.include(value_node, sub, ctx)
             else:
                 out[key] = self.node(value_node, sub, ctx)
         return out
+
+    def merge(
+        self, value_node: yaml.Node, path: Path_, ctx: tuple[Any, ...], out: dict[str, Any]
+    ) -> None:
+        """`<<: *base` or `<<: [*a, *b]`: a mapping, or a list of mappings, and nothing else."""
+        name, _, _, line_offset, col_offset = ctx
+        items = value_node.value if isinstance(value_node, yaml.SequenceNode) else [value_node]
+        for item in items:
+            if not isinstance(item, yaml.MappingNode):
+                loc = _loc(item.start_mark, name, line_offset, col_offset)
+                self.problems.append(
+                    Problem(
+                        loc,
+                        path,
+                        "'<<' merges a mapping or a list of mappings (an alias "
+                        "such as *base), not a scalar or a list of those",
+                    )
+                )
+                continue
+            here = self.doc.values[path]
+            merged = self.node(item, path, ctx)
+            self.doc.values[path] = here  # the mapping stays where it is written
+            for k, v in merged.items():
+                out.setdefault(k, v)
 
     def include(self, node: yaml.ScalarNode, path: Path_, ctx: tuple[Any, ...]) -> Any:
         name, source, stack, *_ = ctx
@@ -195,21 +322,51 @@ class _Builder:
         if not target.is_absolute():
             target = (source.parent if source else Path.cwd()) / target
         here = self.doc.values[path]
-        if not target.is_file():
+        if not target.exists():
             self.problems.append(Problem(here, path, f"included file not found: {target}"))
             return None
         target = target.resolve()
         if target in stack:
             self.problems.append(Problem(here, path, f"include cycle through {target}"))
             return None
+        if len(stack) >= MAX_INCLUDE_DEPTH:
+            self.problems.append(
+                Problem(here, path, f"includes nested more than {MAX_INCLUDE_DEPTH} deep")
+            )
+            return None
+        try:
+            text = read_config_text(target)
+        except ValueError as exc:
+            self.problems.append(Problem(here, path, f"cannot include: {exc}"))
+            return None
         if target not in self.doc.files:
             self.doc.files.append(target)
-        text = target.read_text(encoding="utf-8")
         return self.parse(text, str(target), target, path, stack=(*stack, target))
 
 
+class _LimitError(yaml.MarkedYAMLError):
+    """Nesting deeper than MAX_DEPTH, found while composing."""
+
+
 class _Loader(yaml.SafeLoader):
-    """Composes nodes only; scalar resolution is ours (YAML 1.2 core)."""
+    """Composes nodes only; scalar resolution is ours (YAML 1.2 core).
+
+    PyYAML's composer recurses once per nesting level, so depth is bounded here, before a
+    1000-deep document can exhaust the interpreter's stack."""
+
+    def __init__(self, stream: Any) -> None:
+        super().__init__(stream)
+        self._depth = 0
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        self._depth += 1
+        try:
+            if self._depth > MAX_DEPTH + 1:
+                mark = self.peek_event().start_mark
+                raise _LimitError(None, None, f"nested more than {MAX_DEPTH} levels deep", mark)
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
 
 
 def parse_file(path: Path) -> LocatedDoc:
@@ -218,13 +375,9 @@ def parse_file(path: Path) -> LocatedDoc:
     doc = LocatedDoc(data=None)
     problems: list[Problem] = []
     try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(
-            [Problem(Location(str(path), 1, 1), (), f"cannot read: {exc.strerror}")]
-        ) from None
-    except UnicodeDecodeError:
-        raise ConfigError([Problem(Location(str(path), 1, 1), (), "not UTF-8 text")]) from None
+        text = read_config_text(path)
+    except ValueError as exc:
+        raise ConfigError([Problem(Location(str(path), 1, 1), (), str(exc))]) from None
     doc.files.append(path.resolve())
     doc.data = _Builder(doc, problems).parse(text, str(path), path.resolve(), ())
     if problems:
@@ -260,17 +413,23 @@ def split_path(text: str) -> Path_:
     return tuple(parts)
 
 
-def apply_override(doc: LocatedDoc, arg: str, index: int = 1) -> None:
-    """Apply one `--set path.to.key=value` (value parsed as YAML) to `doc` in place."""
-    name = "<--set>"
+def apply_override(doc: LocatedDoc, arg: str, index: int = 1, *, source: str = "<--set>") -> None:
+    """Apply one `--set path.to.key=value` (value parsed as YAML) to `doc` in place.
+
+    Everything the override writes, and every mapping it has to create on the way, is located
+    at `source` (line `index`: the index-th `--set`), so errors about it point there, not into
+    the file. Another `source` (e.g. `<--duration>`) names a command-line option that sets one
+    key: its columns count in the value as typed."""
+    name = source
+    line = index if source == "<--set>" else 1
     key_text, eq, value_text = arg.partition("=")
+    here = Location(name, line, 1)
     if not eq:
-        loc = Location(name, index, 1)
-        raise ConfigError([Problem(loc, (), f"--set needs path=value, got {arg!r}")])
+        raise ConfigError([Problem(here, (), f"--set needs path=value, got {arg!r}")])
     try:
         path = split_path(key_text.strip())
     except ValueError as exc:
-        raise ConfigError([Problem(Location(name, index, 1), (), str(exc))]) from None
+        raise ConfigError([Problem(here, (), str(exc))]) from None
     problems: list[Problem] = []
     sub = LocatedDoc(data=None)
     value = _Builder(sub, problems).parse(
@@ -278,25 +437,39 @@ def apply_override(doc: LocatedDoc, arg: str, index: int = 1) -> None:
         name,
         Path.cwd() / "--set",
         path,
-        line_offset=index - 1,
-        col_offset=len(key_text) + 1,
+        line_offset=line - 1,
+        col_offset=len(key_text) + 1 if source == "<--set>" else 0,
     )
     if problems:
         raise ConfigError(problems)
     if doc.data is None:
         doc.data = {}
     container = doc.data
+    created: list[Path_] = []  # mappings and lists this override made: located at the --set
     for depth, part in enumerate(path[:-1]):
         nxt = path[depth + 1]
+        at = path[: depth + 1]
         if isinstance(container, dict) and isinstance(part, str):
-            if not isinstance(container.get(part), (dict, list)):
+            current = container.get(part)
+            if current is not None and not isinstance(current, (dict, list)):
+                raise ConfigError(
+                    [
+                        Problem(
+                            here,
+                            path,
+                            f"cannot set {dotted(path)}: {dotted(at)} is a value "
+                            f"({current!r}), not a mapping",
+                        )
+                    ]
+                )
+            if current is None:
                 container[part] = [] if isinstance(nxt, int) else {}
+                created.append(at)
             container = container[part]
         elif isinstance(container, list) and isinstance(part, int) and part < len(container):
             container = container[part]
         else:
-            loc = Location(name, index, 1)
-            raise ConfigError([Problem(loc, path[: depth + 1], "no such list item or key to set")])
+            raise ConfigError([Problem(here, at, "no such list item or key to set")])
     last = path[-1]
     if isinstance(container, dict):
         container[str(last)] = value
@@ -306,11 +479,11 @@ def apply_override(doc: LocatedDoc, arg: str, index: int = 1) -> None:
         else:
             container[last] = value
     else:
-        raise ConfigError(
-            [Problem(Location(name, index, 1), path, "no such list item or key to set")]
-        )
+        raise ConfigError([Problem(here, path, "no such list item or key to set")])
     for table in (doc.values, doc.keys):
         for p in [p for p in table if p[: len(path)] == path]:
             del table[p]
     doc.values.update(sub.values)
-    doc.keys[path] = Location(name, index, 1)
+    doc.keys[path] = here
+    for p in created:
+        doc.values[p] = doc.keys[p] = here

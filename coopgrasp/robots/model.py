@@ -8,12 +8,14 @@ lists what the URDF has instead.
 from __future__ import annotations
 
 import difflib
+import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from coopgrasp.config.errors import ConfigError, Location, Problem
 from coopgrasp.config.schema import RobotSpec
 from coopgrasp.core.errors import BuildError
 
@@ -58,6 +60,97 @@ def resolved_urdf_text(text: str, urdf_path: Path, package_dirs: list[Path]) -> 
         return f'{match.group(1)}"{(urdf_path.parent / name).resolve()}"'
 
     return re.sub(r'(<mesh[^>]*filename=)"([^"]+)"', relative, text)
+
+
+_MOVING_JOINTS = ("revolute", "continuous", "prismatic")
+
+
+def _floats(text: str | None, n: int) -> list[float] | None:
+    """`n` whitespace-separated numbers, or None if `text` is not that."""
+    try:
+        values = [float(v) for v in (text or "").split()]
+    except ValueError:
+        return None
+    return values if len(values) == n else None
+
+
+def check_urdf(text: str, urdf: Path, path: Path_) -> None:
+    """Refuse URDF text the solvers would misread, located at its line and column in the URDF.
+
+    No DOCTYPE or entity declarations (entity expansion is a denial of service and no URDF
+    needs one); every moving joint has a non-zero, finite axis and finite limits with
+    lower <= upper; masses are finite and non-negative. Raises ConfigError."""
+    import xml.parsers.expat
+
+    problems: list[Problem] = []
+    parser = xml.parsers.expat.ParserCreate()
+    joint: list[tuple[str, str]] = []  # (name, type) of the joint being read
+
+    def here() -> Location:
+        return Location(str(urdf), parser.CurrentLineNumber, parser.CurrentColumnNumber + 1)
+
+    def refuse(message: str) -> None:
+        problems.append(Problem(here(), path, message))
+
+    def doctype(*_: object) -> None:
+        refuse("the URDF declares a DOCTYPE; entity declarations are not read (remove it)")
+        raise _StopURDF
+
+    def entity(*_: object) -> None:
+        refuse("the URDF declares an entity; entities are not expanded (remove it)")
+        raise _StopURDF
+
+    def start(tag: str, attrs: dict[str, str]) -> None:
+        if tag == "joint":
+            joint.append((attrs.get("name", "?"), attrs.get("type", "")))
+            return
+        if not joint or joint[-1][1] not in _MOVING_JOINTS:
+            if tag == "mass":
+                mass = _floats(attrs.get("value"), 1)
+                if mass is None or not math.isfinite(mass[0]) or mass[0] < 0:
+                    refuse(f"mass value {attrs.get('value')!r} is not a finite mass >= 0")
+            return
+        name, kind = joint[-1]
+        if tag == "axis":
+            xyz = _floats(attrs.get("xyz", "1 0 0"), 3)
+            if xyz is None or not all(map(math.isfinite, xyz)):
+                refuse(f"joint '{name}': axis xyz={attrs.get('xyz')!r} is not three numbers")
+            elif math.hypot(*xyz) < 1e-9:
+                refuse(f"joint '{name}': axis xyz={attrs.get('xyz')!r} is zero; give a direction")
+        elif tag == "limit":
+            values = {}
+            for key in ("lower", "upper", "effort", "velocity"):
+                if key in attrs:
+                    v = _floats(attrs[key], 1)
+                    if v is None or not math.isfinite(v[0]):
+                        refuse(f"joint '{name}': limit {key}={attrs[key]!r} is not a finite number")
+                        return
+                    values[key] = v[0]
+            lo, hi = values.get("lower", 0.0), values.get("upper", 0.0)
+            if kind != "continuous" and lo > hi:
+                refuse(f"joint '{name}': limit lower={lo:g} is above upper={hi:g}; swap them")
+
+    def end(tag: str) -> None:
+        if tag == "joint" and joint:
+            joint.pop()
+
+    parser.StartDoctypeDeclHandler = doctype
+    parser.EntityDeclHandler = entity
+    parser.StartElementHandler = start
+    parser.EndElementHandler = end
+    try:
+        parser.Parse(text, True)
+    except _StopURDF:
+        pass
+    except xml.parsers.expat.ExpatError as exc:
+        loc = Location(str(urdf), exc.lineno, exc.offset + 1)
+        problems.append(Problem(loc, path, f"URDF is not well-formed XML: {exc}"))
+    if problems:
+        raise ConfigError(problems)
+
+
+class _StopURDF(Exception):
+    """Stop reading a URDF at a declaration that is refused."""
 
 
 @dataclass(frozen=True)
@@ -108,7 +201,11 @@ def load_robot_model(spec: RobotSpec, path: Path_ = ()) -> RobotModel:
         near = sorted(p.name for p in urdf.parent.glob("*.urdf")) if urdf.parent.is_dir() else []
         where = f"; URDF files there: {', '.join(near)}" if near else ""
         raise BuildError((*path, "urdf"), f"URDF file not found: {urdf}{where}")
-    text = urdf.read_text(encoding="utf-8")
+    try:
+        text = urdf.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise BuildError((*path, "urdf"), f"cannot read URDF {urdf}: {exc}") from None
+    check_urdf(text, urdf, (*path, "urdf"))
     try:
         model = pin.buildModelFromXML(text)
     except Exception as exc:  # pinocchio raises plain exceptions for malformed URDF

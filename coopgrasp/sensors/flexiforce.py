@@ -24,6 +24,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from coopgrasp.config.components import FlexiforceA201Config
+from coopgrasp.core.errors import BuildError
 
 
 class FlexiParams(NamedTuple):
@@ -74,6 +75,10 @@ def flexiforce_step(
     return reading, counts, FlexiState(filtered, play, element, loaded)
 
 
+#: Longest latency line (readings) a sensor keeps: 10 s at 1 kHz, far beyond any real sensor.
+MAX_LATENCY_SAMPLES = 10_000
+
+
 class FlexiforceA201:
     """Stateful shell: seeded noise and the latency line around `flexiforce_step`."""
 
@@ -92,7 +97,15 @@ class FlexiforceA201:
         # what the saturated chain reads: the ADC's full scale (the supervisor's limit)
         self.range_n = self.params.full_scale_n
         self.dt_s = ctx.dt_s
-        self.delay = int(round(config.latency_s / ctx.dt_s))
+        delay = round(config.latency_s / ctx.dt_s)
+        if delay > MAX_LATENCY_SAMPLES:  # the latency line holds one reading per period
+            raise BuildError(
+                (*ctx.path, "latency_s"),
+                f"latency_s {config.latency_s:g} s is {delay:.3g} control periods at "
+                f"{1.0 / ctx.dt_s:g} Hz; the latency line holds at most {MAX_LATENCY_SAMPLES} "
+                f"readings ({MAX_LATENCY_SAMPLES * ctx.dt_s:g} s at this rate)",
+            )
+        self.delay = int(delay)
         self.rng: np.random.Generator = ctx.rng
         self._seed_state = self.rng.bit_generator.state
         self.reset()

@@ -47,7 +47,7 @@ MISTAKES = [
     (
         "duration_s: 2",
         "duration_s: two",
-        ":2:13: error: duration_s: Input should be a valid number",
+        ":2:13: error: duration_s: expected a number, got the string 'two'",
     ),
     (
         "{type: optimal_admittance",
