@@ -49,6 +49,32 @@ def _err(text: str) -> None:
     typer.echo(text, err=True)
 
 
+def _check_log_arg(log: Path) -> None:
+    """An input log must be an MCAP file: one-line errors and exit 2 otherwise."""
+    from coopgrasp.recording.scan import is_mcap
+
+    if not log.exists():
+        _err(f"error: no such log: {log}")
+        raise typer.Exit(EXIT_CONFIG)
+    if not log.is_file():
+        _err(f"error: {log} is not a file (give an MCAP log)")
+        raise typer.Exit(EXIT_CONFIG)
+    if not is_mcap(log):
+        _err(f"error: {log}: not an MCAP log")
+        raise typer.Exit(EXIT_CONFIG)
+
+
+def _write_failed(what: object, exc: OSError) -> typer.Exit:
+    """A one-line error for an output that cannot be written: exit 1 when the disk is full
+    (the machine's fault), 2 when the path itself is wrong (the user's)."""
+    import errno
+
+    full = exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EIO)
+    where = f" {exc.filename}" if exc.filename and str(exc.filename) != str(what) else ""
+    _err(f"error: cannot write {what}:{where} {exc.strerror or exc}")
+    return typer.Exit(EXIT_FAILED if full else EXIT_CONFIG)
+
+
 def _registries() -> Registries:
     """Built-ins plus entry-point plugins; a broken plugin stops the command loudly."""
     from coopgrasp.builtins import default_registries
@@ -93,6 +119,9 @@ def run(
         float | None, typer.Option("--duration", help="Override duration_s (seconds).")
     ] = None,
     no_log: Annotated[bool, typer.Option("--no-log", help="Do not write a log.")] = False,
+    force: Annotated[
+        bool, typer.Option("--force", help="Overwrite an existing log given with --out.")
+    ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
     debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of failures.")] = False,
 ) -> None:
@@ -125,7 +154,11 @@ def run(
     exp = runtime.experiment
     log_path = None
     if exp.recording.enabled and not no_log:
-        log_path = out if out is not None else default_log_path(exp.name)
+        try:
+            log_path = _claim_log(out, force, exp, default_log_path)
+        except BaseException:
+            runtime.backend.close()
+            raise
 
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
@@ -184,6 +217,38 @@ def run(
 
             traceback.print_exception(result.exception)
         raise typer.Exit(EXIT_FAILED)
+
+
+def _claim_log(out: Path | None, force: bool, exp: Any, default_log_path: Any) -> Path:
+    """The run's log path: a fresh default name (never shared with another run) or `out`,
+    which must not be a folder nor an existing log (unless `force`); the disk must have room
+    for the log estimated from the experiment. One-line errors."""
+    from coopgrasp.recording.space import estimated_log_bytes, free_bytes
+
+    if out is not None:
+        if out.is_dir():
+            _err(f"error: --out {out} is a folder; give a file name such as {out / 'run.mcap'}")
+            raise typer.Exit(EXIT_CONFIG)
+        if out.is_file() and not force:
+            _err(f"error: {out} exists; pass --force to overwrite it, or choose another --out")
+            raise typer.Exit(EXIT_CONFIG)
+        path = out
+    else:
+        try:
+            path = default_log_path(exp.name)
+        except OSError as exc:
+            raise _write_failed("the log folder", exc) from None
+    need, free = estimated_log_bytes(exp), free_bytes(path)
+    if free is not None and free < need:
+        if out is None:
+            path.unlink(missing_ok=True)  # the empty name claimed above
+        _err(
+            f"error: the log needs about {need / 1e6:.1f} MB ({exp.duration_s:g} s at "
+            f"{exp.rate_hz:g} Hz, {len(exp.robots)} robots) but {path.parent} has "
+            f"{free / 1e6:.1f} MB free; free some space, --out elsewhere or --no-log"
+        )
+        raise typer.Exit(EXIT_FAILED)
+    return path
 
 
 @app.command()
@@ -246,8 +311,10 @@ def report(
         paths, region = sweep_report(log)
         typer.echo(f"{log}: {len(paths)} maps and report.md; {region}")
         return
-    if not log.is_file():
-        _err(f"error: no such log: {log}")
+    _check_log_arg(log)
+    folder = out if out is not None else log.with_name(log.stem + "-report")
+    if folder.exists() and not folder.is_dir():
+        _err(f"error: --out {folder} is a file; give a folder for the report")
         raise typer.Exit(EXIT_CONFIG)
     import warnings
 
@@ -260,14 +327,20 @@ def report(
     console = Console()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        data = read_log(log)
+        try:
+            data = read_log(log)
+        except Exception as exc:  # a damaged log is a one-line error, never a traceback
+            _err(f"error: {log}: cannot be read ({type(exc).__name__}: {exc})")
+            raise typer.Exit(EXIT_CONFIG) from None
     for w in caught:
         _err(f"warning: {w.message}")
     if data.count == 0:
         _err(f"error: {log} holds no controller samples")
         raise typer.Exit(EXIT_FAILED)
-    folder = out if out is not None else log.with_name(log.stem + "-report")
-    metrics, paths = write_report(data, folder)
+    try:
+        metrics, paths = write_report(data, folder)
+    except OSError as exc:
+        raise _write_failed(folder, exc) from None
     print_metrics(console, metrics)
     console.print(f"report: {folder / 'metrics.json'} and {len(paths)} figures in {folder}")
 
@@ -281,8 +354,12 @@ def replay(
     ] = None,
 ) -> None:
     """Show a log in the Rerun viewer: robots in 3-D, forces, trajectories, events."""
-    if not log.is_file():
-        _err(f"error: no such log: {log}")
+    _check_log_arg(log)
+    if save is not None and save.is_dir():
+        _err(f"error: --save {save} is a folder; give an .rrd file name")
+        raise typer.Exit(EXIT_CONFIG)
+    if save is not None and not save.parent.is_dir():
+        _err(f"error: --save {save}: no folder {save.parent}")
         raise typer.Exit(EXIT_CONFIG)
     import time
     import warnings
@@ -292,7 +369,10 @@ def replay(
     t0 = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        send(log, save)
+        try:
+            send(log, save)
+        except OSError as exc:
+            raise _write_failed(save, exc) from None
     for w in caught:
         _err(f"warning: {w.message}")
     where = f"wrote {save}" if save is not None else "sent to the Rerun viewer"
@@ -356,15 +436,21 @@ def sweep(
         transient=True,
     ) as bar:
         task = bar.add_task("sweep", total=len(points))
-        rows = run_sweep(
-            config,
-            folder,
-            workers=workers,
-            executor=executor,
-            progress=lambda done, total: bar.update(task, completed=done, total=total),
-        )
+        try:
+            rows = run_sweep(
+                config,
+                folder,
+                workers=workers,
+                executor=executor,
+                progress=lambda done, total: bar.update(task, completed=done, total=total),
+            )
+        except OSError as exc:  # a full disk, an output folder that cannot be made
+            raise _write_failed(folder, exc) from None
     failed = [r for r in rows if r.get("status") == "failed"]
-    _, region = sweep_report(folder)
+    try:
+        _, region = sweep_report(folder)
+    except OSError as exc:
+        raise _write_failed(folder, exc) from None
     typer.echo(f"{len(rows)} runs in {folder} (summary.csv, map_*.png, report.md): {region}")
     for r in failed:
         typer.echo(f"  failed: point {r['point']}: {r.get('error', '')}", err=True)
@@ -375,15 +461,17 @@ def log_info_cmd(log: Annotated[Path, typer.Argument(help="An MCAP log.")]) -> N
     """Topics, message counts, duration, metadata; warns about an unfinalized log."""
     from coopgrasp.recording.tools import log_info
 
-    if not log.is_file():
-        _err(f"error: no such log: {log}")
-        raise typer.Exit(EXIT_CONFIG)
+    _check_log_arg(log)
     info = log_info(log)
+    fix = f"`coopgrasp log recover {log} OUT.mcap` writes a finalized copy"
     if not info.finalized:
-        _err(
-            f"warning: {log} is unfinalized (cut short: {info.damaged_tail or 'no summary'}); "
-            f"`coopgrasp log recover {log} OUT.mcap` writes a finalized copy"
-        )
+        _err(f"warning: {log} is unfinalized (no intact summary: cut short?); {fix}")
+    for line in info.damage:
+        _err(f"warning: {log}: {line}")
+    for line in info.mismatches:
+        _err(f"warning: {log}: counts disagree: {line}")
+    if info.orphans:
+        _err(f"warning: {log}: {info.orphans} messages on channels whose definition is damaged")
     typer.echo(f"{log}: profile {info.profile!r}, library {info.library!r}")
     typer.echo(f"  {info.messages} messages over {info.duration_s:.3f} s")
     width = max((len(t) for t in info.topics), default=0)
@@ -402,8 +490,12 @@ def log_recover_cmd(
     """Copy every complete record into a finalized, indexed log."""
     from coopgrasp.recording.tools import log_info, recover
 
-    if not src.is_file():
-        _err(f"error: no such log: {src}")
+    _check_log_arg(src)
+    if dst.is_dir():
+        _err(f"error: {dst} is a folder; give a file name for the recovered log")
+        raise typer.Exit(EXIT_CONFIG)
+    if not dst.parent.is_dir():
+        _err(f"error: cannot write {dst}: no folder {dst.parent}")
         raise typer.Exit(EXIT_CONFIG)
     try:
         before = log_info(src)
@@ -411,10 +503,16 @@ def log_recover_cmd(
     except ValueError as exc:
         _err(f"error: {exc}")
         raise typer.Exit(EXIT_CONFIG) from None
+    except OSError as exc:
+        raise _write_failed(dst, exc) from None
+    for line in after.dropped:
+        _err(f"dropped: {line}")
     typer.echo(
         f"{dst}: {after.messages} messages over {after.duration_s:.3f} s recovered "
         f"({'finalized' if before.finalized else 'unfinalized'} source; "
-        f"{len(after.attachments)} attachments)"
+        f"{len(after.attachments)} attachments"
+        + (f"; {len(after.dropped)} damaged parts dropped" if after.dropped else "")
+        + ")"
     )
 
 

@@ -3,11 +3,14 @@
 A sweep file names a base experiment and axes; every point becomes `--set path=value`
 overrides of the base, validated before anything runs. Points run in a process pool (or as Ray
 tasks); each finished point is appended to `points.jsonl` at once, so an interrupted sweep
-resumes where it stopped, and `summary.csv` is rewritten from it at the end.
+resumes where it stopped, and `summary.csv` is rewritten from it at the end. The process that
+ran a point writes its row, with one O_APPEND write, so a killed sweep loses no finished point;
+a line cut by a kill is dropped on the next run. Pool workers die with the sweep's process.
 """
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import itertools
 import json
@@ -56,10 +59,17 @@ def _set_path(path: str, value: Any) -> str:
     return f"{path}={json.dumps(value)}"
 
 
+#: Most points a sweep may have (a grid grows as the product of its axes).
+MAX_POINTS = 100_000
+
+
 def expand(sweep: SweepConfig) -> list[Point]:
-    """Every point of a sweep, in order."""
+    """Every point of a sweep, in order; ValueError for more than MAX_POINTS."""
     rng = np.random.default_rng(sweep.seed)
     columns = [axis_values(a, rng) for a in sweep.axes]
+    total = math.prod(len(c) for c in columns) if sweep.mode == "grid" else len(columns[0])
+    if total > MAX_POINTS:
+        raise ValueError(f"the sweep has {total} points; at most {MAX_POINTS} are run")
     labels = [a.label or a.path for a in sweep.axes]
     if sweep.mode == "grid":
         combos: Iterator[tuple] = itertools.product(*columns)
@@ -94,8 +104,35 @@ def row_from_run(point: Point, runtime: Any, result: Any) -> dict[str, Any]:
     return row
 
 
-def run_point(base: str, point: Point, log_dir: str | None) -> dict[str, Any]:
-    """Run one point in this process (what a worker executes); never raises."""
+def run_point(
+    base: str, point: Point, log_dir: str | None, sink: str | None = None
+) -> dict[str, Any]:
+    """Run one point in this process (what a worker executes); never raises.
+
+    With `sink`, the row is appended to that points.jsonl at once, by the process that ran the
+    point, so a finished point survives whatever happens to the sweep's own process."""
+    row = _run_point(base, point, log_dir)
+    if sink is not None:
+        try:
+            append_row(Path(sink), row)
+        except OSError as exc:  # the parent raises it: a full disk ends the sweep
+            row["_unsaved"] = f"{exc.strerror or exc}"
+    return row
+
+
+def append_row(sink: Path, row: dict[str, Any]) -> None:
+    """Append one row as one line with one write() (O_APPEND: lines never interleave)."""
+    line = (json.dumps(row, default=float) + "\n").encode()
+    fd = os.open(sink, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        view = memoryview(line)
+        while view:
+            view = view[os.write(fd, view) :]
+    finally:
+        os.close(fd)
+
+
+def _run_point(base: str, point: Point, log_dir: str | None) -> dict[str, Any]:
     try:
         from coopgrasp.builtins import default_registries
         from coopgrasp.config.load import load_experiment
@@ -137,13 +174,37 @@ def done_points(out: Path) -> dict[str, dict[str, Any]]:
     path = out / "points.jsonl"
     rows = {}
     if path.exists():
-        for line in path.read_text().splitlines():
+        for line in path.read_bytes().split(b"\n"):
             try:
                 row = json.loads(line)
-            except json.JSONDecodeError:  # a line cut by an interrupted write
+            except (json.JSONDecodeError, UnicodeDecodeError):  # cut by an interrupted write
                 continue
-            rows[row["key"]] = row
+            if isinstance(row, dict) and isinstance(row.get("key"), str):
+                rows[row["key"]] = row
     return rows
+
+
+def drop_partial_line(path: Path) -> int:
+    """Cut a last line without its newline (a write cut by a kill) off points.jsonl, so the
+    next row starts on a line of its own; returns the bytes removed."""
+    if not path.is_file():
+        return 0
+    with open(path, "rb+") as f:
+        size = f.seek(0, os.SEEK_END)
+        if size == 0:
+            return 0
+        f.seek(max(0, size - 65536))
+        tail = f.read()
+        if tail.endswith(b"\n"):
+            return 0
+        cut = tail.rfind(b"\n")
+        keep = size - len(tail) + cut + 1 if cut >= 0 else (0 if size <= 65536 else None)
+        if keep is None:  # one line over 64 kB without a newline: not ours; leave it
+            f.seek(size)
+            f.write(b"\n")
+            return 0
+        f.truncate(keep)
+        return size - keep
 
 
 def write_summary(out: Path, rows: list[dict[str, Any]]) -> Path:
@@ -183,6 +244,8 @@ def run_sweep(
     """Run every point not already done; returns all rows (old and new)."""
     out.mkdir(parents=True, exist_ok=True)
     points = expand(sweep)
+    sink = out / "points.jsonl"
+    drop_partial_line(sink)
     done = done_points(out)
     todo = [p for p in points if p.key not in done]
     log_dir = str(out / "logs") if sweep.keep_logs else None
@@ -192,24 +255,54 @@ def run_sweep(
     finished = len(rows)
     if progress:
         progress(finished, len(points))
-    with open(out / "points.jsonl", "a") as sink:
-
-        def keep(row: dict[str, Any]) -> None:
-            nonlocal finished
-            sink.write(json.dumps(row, default=float) + "\n")
-            sink.flush()
-            rows.append(row)
-            finished += 1
-            if progress:
-                progress(finished, len(points))
-
-        for row in _execute(executor, workers, str(sweep.base), todo, log_dir):
-            keep(row)
+    unsaved = ""
+    for row in _execute(executor, workers, str(sweep.base), todo, log_dir, str(sink)):
+        unsaved = row.pop("_unsaved", "") or unsaved
+        rows.append(row)
+        finished += 1
+        if progress:
+            progress(finished, len(points))
+    if unsaved:
+        raise OSError(errno.ENOSPC if "space" in unsaved else errno.EIO, unsaved, str(sink))
     write_summary(out, rows)
     return rows
 
 
-def _execute(executor: str, workers: int, base: str, todo: list[Point], log_dir: str | None):
+def _die_with_parent(parent: int) -> None:
+    """Pool-worker initializer: the worker ends when the sweep's process does, SIGKILL too.
+
+    PR_SET_PDEATHSIG has the kernel kill it at once (Linux); a thread watching the parent's
+    pid covers other systems and the window before prctl."""
+    import signal
+    import threading
+    import time
+
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != parent:  # the parent died before prctl took effect
+        os._exit(1)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+def _execute(
+    executor: str,
+    workers: int,
+    base: str,
+    todo: list[Point],
+    log_dir: str | None,
+    sink: str,
+):
     if executor == "ray":
         try:
             import ray
@@ -218,20 +311,25 @@ def _execute(executor: str, workers: int, base: str, todo: list[Point], log_dir:
         if not ray.is_initialized():
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
         task = ray.remote(run_point)
-        pending = [task.remote(base, p, log_dir) for p in todo]
+        pending = [task.remote(base, p, log_dir, sink) for p in todo]
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
             yield ray.get(ready[0])
         return
     if workers <= 1:
         for p in todo:
-            yield run_point(base, p, log_dir)
+            yield run_point(base, p, log_dir, sink)
         return
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     # fresh interpreters: no pybullet or thread state carried over from this process
-    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
-        futures = [pool.submit(run_point, base, p, log_dir) for p in todo]
+    with ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=mp.get_context("spawn"),
+        initializer=_die_with_parent,
+        initargs=(os.getpid(),),
+    ) as pool:
+        futures = [pool.submit(run_point, base, p, log_dir, sink) for p in todo]
         for f in as_completed(futures):
             yield f.result()

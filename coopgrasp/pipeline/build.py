@@ -294,8 +294,20 @@ def _supervised(exp: Any, backend: Backend, i: int, ch: Channel, s: RobotSetup) 
 
 
 def default_log_path(experiment_name: str, logs_dir: Path = Path("logs")) -> Path:
-    """logs/<experiment>-<UTC timestamp>.mcap"""
+    """logs/<experiment>-<UTC time to the millisecond>Z.mcap, created empty and exclusively
+    (O_EXCL), so two runs never share a log: a name already taken gets -2, -3, ..."""
+    import itertools
+    import os
     import time
 
-    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
-    return logs_dir / f"{experiment_name}-{stamp}.mcap"
+    now = time.time()
+    stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime(now)) + f".{int(now % 1 * 1000):03d}Z"
+    logs_dir.mkdir(parents=True, exist_ok=True)
+    for n in itertools.count(1):
+        path = logs_dir / f"{experiment_name}-{stamp}{'' if n == 1 else f'-{n}'}.mcap"
+        try:
+            os.close(os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644))
+        except FileExistsError:
+            continue
+        return path
+    raise AssertionError("unreachable")  # pragma: no cover

@@ -1,10 +1,10 @@
 """A fast linear MCAP message reader for our own analysis paths (report, replay).
 
 mcap's Python reader parses each record through a byte stream object, about 20 us a message;
-a 60 s log has ~700 000. This reader takes whole chunks from mcap's `StreamReader`, decompresses
-them in C (zstd, lz4) and walks the message records with `struct.unpack_from`, keeping only the
-topics asked for. It reads cut-short files up to their last complete chunk. Validation of the
-format stays with the official reader (the tests use it).
+a 60 s log has ~700 000. This reader takes whole chunks from `recording/scan.py` (decompressed in C,
+CRC-checked, damaged ones skipped) and walks the message records with `struct.unpack_from`,
+keeping only the topics asked for. It reads cut-short and damaged files: every intact chunk.
+Raises NotMcapError for a file that is not MCAP.
 """
 
 from __future__ import annotations
@@ -14,8 +14,18 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from coopgrasp.recording.scan import (
+    Attachment,
+    Channel,
+    Message,
+    Metadata,
+    NotMcapError,
+    ScanReport,
+    Schema,
+    scan,
+)
+
+__all__ = ["Messages", "NotMcapError", "decoder_for", "read_messages"]
 
 _RECORD = struct.Struct("<BQ")  # opcode, content length
 _MESSAGE = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
@@ -48,20 +58,6 @@ class Messages:
 def _string(buf: bytes, pos: int) -> tuple[str, int]:
     (n,) = _U32.unpack_from(buf, pos)
     return buf[pos + 4 : pos + 4 + n].decode(), pos + 4 + n
-
-
-def _decompress(chunk: Chunk) -> bytes:
-    if chunk.compression == "zstd":
-        import zstandard
-
-        return zstandard.ZstdDecompressor().decompress(
-            chunk.data, max_output_size=chunk.uncompressed_size
-        )
-    if chunk.compression == "lz4":
-        import lz4.frame
-
-        return lz4.frame.decompress(chunk.data)
-    return bytes(chunk.data)
 
 
 def read_messages(path: str | Path, topics: set[str] | None = None) -> Messages:
@@ -101,26 +97,27 @@ def read_messages(path: str | Path, topics: set[str] | None = None) -> Messages:
                 (n,) = _U32.unpack_from(buf, p)
                 out.schemas[sid] = (name, buf[p + 4 : p + 4 + n])
 
-    with open(path, "rb") as f:
-        try:
-            for rec in StreamReader(f, emit_chunks=True).records:
-                if isinstance(rec, Chunk):
-                    walk(_decompress(rec))
-                elif isinstance(rec, Schema):
-                    out.schemas[rec.id] = (rec.name, rec.data)
-                elif isinstance(rec, Channel):
-                    channel(rec.id, rec.topic, rec.schema_id)
-                elif isinstance(rec, Message) and rec.channel_id in wanted:
-                    topic = wanted[rec.channel_id]
-                    out.times[topic].append(rec.log_time)
-                    out.data[topic].append(rec.data)
-                elif isinstance(rec, Metadata):
-                    out.metadata[rec.name] = dict(rec.metadata)
-                elif isinstance(rec, Attachment):
-                    out.attachments[rec.name] = bytes(rec.data)
-        except Exception as exc:  # a cut-short file: keep everything before the damage
-            out.complete = False
-            out.stopped = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+    report = ScanReport()
+    for rec in scan(path, report):  # CRC-checked; damaged chunks are skipped, not read
+        if isinstance(rec, bytes):
+            walk(rec)
+        elif isinstance(rec, Schema):
+            out.schemas[rec.id] = (rec.name, rec.data)
+        elif isinstance(rec, Channel):
+            channel(rec.id, rec.topic, rec.schema_id)
+        elif isinstance(rec, Message) and rec.channel_id in wanted:
+            topic = wanted[rec.channel_id]
+            out.times[topic].append(rec.log_time)
+            out.data[topic].append(rec.data)
+        elif isinstance(rec, Metadata):
+            out.metadata[rec.name] = dict(rec.metadata)
+        elif isinstance(rec, Attachment):
+            out.attachments[rec.name] = bytes(rec.data)
+    out.complete = report.finalized and report.intact
+    if not report.finalized:
+        out.stopped = "; ".join(report.damage) or "no summary: the run was cut short"
+    elif not report.intact:
+        out.stopped = "; ".join(report.damage)
     return out
 
 

@@ -83,8 +83,8 @@ def read_log(path: str | Path) -> LogData:
     msgs = read_messages(path)
     if not msgs.complete:
         warnings.warn(
-            f"{path} is unfinalized ({msgs.stopped}): read linearly up to its last complete "
-            "chunk; `coopgrasp log recover` writes a finalized copy",
+            f"{path} is unfinalized or damaged ({msgs.stopped}): read every intact chunk; "
+            "`coopgrasp log recover` writes a finalized copy",
             UnfinalizedLogWarning,
             stacklevel=2,
         )

@@ -1,13 +1,29 @@
-"""`coopgrasp log info` and `coopgrasp log recover`: look into and repair MCAP logs."""
+"""`coopgrasp log info` and `coopgrasp log recover`: look into and repair MCAP logs.
+
+Both read through `recording/scan.py`, which checks every chunk's CRC and skips what is
+damaged, so a flipped byte costs one chunk, never the rest of the file, and never comes out as
+a corrupt message.
+"""
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
-from mcap.records import Attachment, Channel, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from coopgrasp.recording.scan import (
+    Attachment,
+    Channel,
+    Message,
+    Metadata,
+    NotMcapError,
+    ScanReport,
+    Schema,
+    iter_chunk,
+    scan,
+)
+
+__all__ = ["LogInfo", "NotMcapError", "log_info", "recover"]
 
 
 @dataclass
@@ -15,7 +31,7 @@ class LogInfo:
     """What a log holds."""
 
     path: Path
-    finalized: bool  # has a summary section (closed properly)
+    finalized: bool  # has an intact summary section (closed properly)
     profile: str
     library: str
     topics: dict[str, tuple[str, int]] = field(default_factory=dict)  # topic -> (type, count)
@@ -23,7 +39,10 @@ class LogInfo:
     end_ns: int | None = None
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     attachments: list[str] = field(default_factory=list)
-    damaged_tail: str | None = None  # why a linear read stopped early
+    damage: list[str] = field(default_factory=list)  # what a scan skipped, one line each
+    mismatches: list[str] = field(default_factory=list)  # summary counts that disagree
+    orphans: int = 0  # intact messages whose channel definition was lost
+    dropped: list[str] = field(default_factory=list)  # recover: what the source lost
 
     @property
     def messages(self) -> int:
@@ -35,33 +54,26 @@ class LogInfo:
         """Time from the first to the last message."""
         return 0.0 if self.start_ns is None else (self.end_ns - self.start_ns) * 1e-9
 
-
-def _records(f) -> tuple[list[Any], str | None]:
-    """Every complete record, in file order, and why reading stopped (None: at the end)."""
-    out: list[Any] = []
-    try:
-        for rec in StreamReader(f, skip_magic=False).records:
-            out.append(rec)
-    except Exception as exc:  # a truncated or damaged tail ends the linear read
-        return out, f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
-    return out, None
+    @property
+    def damaged_tail(self) -> str | None:
+        """Why a linear read could not take every byte (None: it did)."""
+        return "; ".join(self.damage) or None
 
 
-def log_info(path: str | Path) -> LogInfo:
-    """Topics, counts, time span, metadata and attachments of a log; works on a cut-short file."""
-    from mcap.reader import make_reader
+def _read(path: Path) -> tuple[ScanReport, list[object]]:
+    """Every intact record (chunks expanded), in file order, and the scan's report."""
+    report = ScanReport()
+    out: list[object] = []
+    for item in scan(path, report):
+        if isinstance(item, bytes):
+            out.extend(iter_chunk(item))
+        else:
+            out.append(item)
+    return report, out
 
-    path = Path(path)
-    with open(path, "rb") as f:
-        try:
-            summary = make_reader(f).get_summary()
-        except Exception:
-            summary = None
-        f.seek(0)
-        records, damaged = _records(f)
-    header = next((r for r in records if type(r).__name__ == "Header"), None)
-    profile, library = ("", "") if header is None else (header.profile, header.library)
-    info = LogInfo(path, summary is not None, profile, library)
+
+def _info(path: Path, report: ScanReport, records: list[object]) -> LogInfo:
+    info = LogInfo(path, report.finalized, report.profile, report.library)
     schemas = {r.id: r.name for r in records if isinstance(r, Schema)}
     channels = {
         r.id: (r.topic, schemas.get(r.schema_id, "")) for r in records if isinstance(r, Channel)
@@ -69,6 +81,9 @@ def log_info(path: str | Path) -> LogInfo:
     counts: dict[int, int] = {}
     for r in records:
         if isinstance(r, Message):
+            if r.channel_id not in channels:
+                info.orphans += 1
+                continue
             counts[r.channel_id] = counts.get(r.channel_id, 0) + 1
             info.start_ns = r.log_time if info.start_ns is None else min(info.start_ns, r.log_time)
             info.end_ns = r.log_time if info.end_ns is None else max(info.end_ns, r.log_time)
@@ -78,42 +93,85 @@ def log_info(path: str | Path) -> LogInfo:
             info.attachments.append(r.name)
     for cid, (topic, msg_type) in channels.items():
         info.topics[topic] = (msg_type, counts.get(cid, 0))
-    info.damaged_tail = damaged
+    info.damage = list(report.damage)
+    if report.finalized:
+        if report.summary_messages is not None and report.summary_messages != sum(counts.values()):
+            info.mismatches.append(
+                f"the summary counts {report.summary_messages} messages, the file holds "
+                f"{sum(counts.values())} intact ones"
+            )
+        for cid, stated in sorted(report.summary_channel_counts.items()):
+            if counts.get(cid, 0) != stated and cid in channels:
+                info.mismatches.append(
+                    f"{channels[cid][0]}: the summary counts {stated}, the file holds "
+                    f"{counts.get(cid, 0)}"
+                )
     return info
 
 
+def log_info(path: str | Path) -> LogInfo:
+    """Topics, counts, time span, metadata and attachments of a log, counted from its intact
+    records (a cut-short or damaged file too); raises NotMcapError for a file that is not MCAP.
+    """
+    path = Path(path)
+    report, records = _read(path)
+    return _info(path, report, records)
+
+
 def recover(src: str | Path, dst: str | Path, *, chunk_size: int = 128 * 1024) -> LogInfo:
-    """Copy every complete record of `src` into a finalized, indexed `dst`."""
+    """Copy every intact record of `src` into a finalized, indexed `dst`; the returned info
+    (of `dst`) lists in `dropped` what the source lost.
+
+    Chunks whose CRC fails are skipped and every intact chunk after them kept; messages on a
+    channel whose definition was lost are counted as dropped. Raises NotMcapError, ValueError
+    (dst is src) or OSError (dst cannot be written; a partial dst is removed)."""
     from mcap.writer import CompressionType, Writer
 
     src, dst = Path(src), Path(dst)
-    if src.resolve() == dst.resolve():
+    if dst.exists() and src.resolve() == dst.resolve():
         raise ValueError("write the recovered log to another file")
-    with open(src, "rb") as f:
-        records, _ = _records(f)
-    header = next((r for r in records if type(r).__name__ == "Header"), None)
-    with open(dst, "wb") as out:
-        w = Writer(out, chunk_size=chunk_size, compression=CompressionType.ZSTD)
-        w.start(
-            profile="ros2" if header is None else header.profile,
-            library="coopgrasp" if header is None else header.library,
-        )
-        schema_ids: dict[int, int] = {}
-        channel_ids: dict[int, int] = {}
-        for r in records:
-            if isinstance(r, Schema) and r.id not in schema_ids:
-                schema_ids[r.id] = w.register_schema(r.name, r.encoding, r.data)
-            elif isinstance(r, Channel) and r.id not in channel_ids:
-                channel_ids[r.id] = w.register_channel(
-                    r.topic, r.message_encoding, schema_ids.get(r.schema_id, 0), dict(r.metadata)
-                )
-            elif isinstance(r, Message) and r.channel_id in channel_ids:
-                w.add_message(
-                    channel_ids[r.channel_id], r.log_time, r.data, r.publish_time, r.sequence
-                )
-            elif isinstance(r, Attachment):
-                w.add_attachment(r.create_time, r.log_time, r.name, r.media_type, r.data)
-            elif isinstance(r, Metadata):
-                w.add_metadata(r.name, dict(r.metadata))
-        w.finish()
-    return log_info(dst)
+    report, records = _read(src)
+    created = not dst.exists()
+    try:
+        with open(dst, "wb") as out:
+            w = Writer(out, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+            w.start(profile=report.profile or "ros2", library=report.library or "coopgrasp")
+            schema_ids: dict[int, int] = {}
+            channel_ids: dict[int, int] = {}
+            orphans = 0
+            for r in records:
+                if isinstance(r, Schema) and r.id not in schema_ids:
+                    schema_ids[r.id] = w.register_schema(r.name, r.encoding, r.data)
+                elif isinstance(r, Channel) and r.id not in channel_ids:
+                    channel_ids[r.id] = w.register_channel(
+                        r.topic, r.message_encoding, schema_ids.get(r.schema_id, 0), r.metadata
+                    )
+                elif isinstance(r, Message):
+                    if r.channel_id in channel_ids:
+                        w.add_message(
+                            channel_ids[r.channel_id],
+                            r.log_time,
+                            r.data,
+                            r.publish_time,
+                            r.sequence,
+                        )
+                    else:
+                        orphans += 1
+                elif isinstance(r, Attachment):
+                    w.add_attachment(r.create_time, r.log_time, r.name, r.media_type, r.data)
+                elif isinstance(r, Metadata):
+                    w.add_metadata(r.name, r.metadata)
+            w.finish()
+            out.flush()
+            if dst.is_file():
+                os.fsync(out.fileno())
+    except OSError:
+        if created and dst.is_file():
+            dst.unlink(missing_ok=True)
+        raise
+    dropped = list(report.damage)
+    if orphans:
+        dropped.append(f"{orphans} intact messages on channels whose definition was damaged")
+    info = log_info(dst)
+    info.dropped = dropped
+    return info

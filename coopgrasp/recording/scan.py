@@ -1,0 +1,468 @@
+"""A damage-tolerant linear scan of an MCAP file: every intact record, and what was not.
+
+mcap's own readers stop at the first bad record and trust what they read: a flipped byte in a
+chunk's compressed data can come out as a message 800 s in the future. This scan checks each
+record's structure, each chunk's decompressed size and CRC32 (and each attachment's CRC), skips
+a damaged record, and finds the next intact chunk by searching forward for one whose header,
+lengths and CRC all agree, so one bad chunk costs only its own messages. The summary section
+(channels and statistics) is used only when its CRC holds.
+
+Format: https://mcap.dev/spec (records: opcode u8, length u64, content; little-endian).
+"""
+
+from __future__ import annotations
+
+import mmap
+import struct
+import zlib
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+MAGIC = b"\x89MCAP0\r\n"
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = (
+    0x01,
+    0x02,
+    0x03,
+    0x04,
+    0x05,
+    0x06,
+)
+OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_ATTACHMENT, OP_ATTACHMENT_INDEX = 0x07, 0x08, 0x09, 0x0A
+OP_STATISTICS, OP_METADATA, OP_METADATA_INDEX, OP_SUMMARY_OFFSET, OP_DATA_END = (
+    0x0B,
+    0x0C,
+    0x0D,
+    0x0E,
+    0x0F,
+)
+_KNOWN = frozenset(range(0x01, 0x10))
+_U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
+_RECORD = struct.Struct("<BQ")
+_CHUNK_HEAD = struct.Struct("<QQQI")
+_MESSAGE = struct.Struct("<HIQQ")
+#: Largest chunk (decompressed) believed: coopgrasp writes at most 256 KiB; other writers ~MBs.
+MAX_CHUNK_BYTES = 256 * 1024 * 1024
+_COMPRESSIONS = ("", "zstd", "lz4")
+
+
+class NotMcapError(ValueError):
+    """The file does not start with the MCAP magic: it is not an MCAP log at all."""
+
+
+class _Bad(Exception):
+    """A record whose structure does not hold."""
+
+
+@dataclass(frozen=True)
+class Schema:
+    id: int
+    name: str
+    encoding: str
+    data: bytes
+
+
+@dataclass(frozen=True)
+class Channel:
+    id: int
+    schema_id: int
+    topic: str
+    message_encoding: str
+    metadata: dict[str, str]
+
+
+@dataclass(frozen=True)
+class Message:
+    channel_id: int
+    sequence: int
+    log_time: int
+    publish_time: int
+    data: bytes
+
+
+@dataclass(frozen=True)
+class Metadata:
+    name: str
+    metadata: dict[str, str]
+
+
+@dataclass(frozen=True)
+class Attachment:
+    log_time: int
+    create_time: int
+    name: str
+    media_type: str
+    data: bytes
+
+
+@dataclass
+class ScanReport:
+    """What a scan found besides the records: the damage, the summary, the header."""
+
+    size: int = 0  # file size in bytes
+    profile: str = ""
+    library: str = ""
+    damage: list[str] = field(default_factory=list)  # what was skipped, one line each
+    dropped_bytes: int = 0  # bytes not read as intact records
+    finalized: bool = False  # an intact summary section and footer
+    summary_messages: int | None = None  # message count the summary states
+    summary_channel_counts: dict[int, int] = field(default_factory=dict)  # channel -> count
+
+    @property
+    def intact(self) -> bool:
+        """Nothing was skipped."""
+        return not self.damage
+
+
+def _str(buf: bytes | memoryview, pos: int, end: int) -> tuple[str, int]:
+    if pos + 4 > end:
+        raise _Bad("string length past the record")
+    (n,) = _U32.unpack_from(buf, pos)
+    stop = pos + 4 + n
+    if stop > end:
+        raise _Bad("string past the record")
+    try:
+        return bytes(buf[pos + 4 : stop]).decode(), stop
+    except UnicodeDecodeError:
+        raise _Bad("string is not UTF-8") from None
+
+
+def _bytes32(buf: bytes | memoryview, pos: int, end: int) -> tuple[bytes, int]:
+    if pos + 4 > end:
+        raise _Bad("length past the record")
+    (n,) = _U32.unpack_from(buf, pos)
+    if pos + 4 + n > end:
+        raise _Bad("data past the record")
+    return bytes(buf[pos + 4 : pos + 4 + n]), pos + 4 + n
+
+
+def _map(buf: bytes | memoryview, pos: int, end: int) -> tuple[dict[str, str], int]:
+    if pos + 4 > end:
+        raise _Bad("map length past the record")
+    (n,) = _U32.unpack_from(buf, pos)
+    stop = pos + 4 + n
+    if stop > end:
+        raise _Bad("map past the record")
+    out: dict[str, str] = {}
+    p = pos + 4
+    while p < stop:
+        k, p = _str(buf, p, stop)
+        v, p = _str(buf, p, stop)
+        out[k] = v
+    if p != stop:
+        raise _Bad("map entries overrun")
+    return out, stop
+
+
+def _exact(p: int, end: int) -> None:
+    if p != end:
+        raise _Bad("record length disagrees with its fields")
+
+
+def parse_schema(buf: bytes | memoryview, pos: int, end: int) -> Schema:
+    if pos + 2 > end:
+        raise _Bad("short schema")
+    (sid,) = _U16.unpack_from(buf, pos)
+    name, p = _str(buf, pos + 2, end)
+    encoding, p = _str(buf, p, end)
+    data, p = _bytes32(buf, p, end)
+    _exact(p, end)
+    return Schema(sid, name, encoding, data)
+
+
+def parse_channel(buf: bytes | memoryview, pos: int, end: int) -> Channel:
+    if pos + 4 > end:
+        raise _Bad("short channel")
+    (cid,), (sid,) = _U16.unpack_from(buf, pos), _U16.unpack_from(buf, pos + 2)
+    topic, p = _str(buf, pos + 4, end)
+    encoding, p = _str(buf, p, end)
+    meta, p = _map(buf, p, end)
+    _exact(p, end)
+    return Channel(cid, sid, topic, encoding, meta)
+
+
+def parse_message(buf: bytes | memoryview, pos: int, end: int) -> Message:
+    if pos + 22 > end:
+        raise _Bad("short message")
+    cid, seq, log_time, publish_time = _MESSAGE.unpack_from(buf, pos)
+    return Message(cid, seq, log_time, publish_time, bytes(buf[pos + 22 : end]))
+
+
+def _metadata(buf: memoryview, pos: int, end: int) -> Metadata:
+    name, p = _str(buf, pos, end)
+    meta, p = _map(buf, p, end)
+    _exact(p, end)
+    return Metadata(name, meta)
+
+
+def _attachment(buf: memoryview, pos: int, end: int) -> Attachment:
+    if pos + 16 > end:
+        raise _Bad("short attachment")
+    log_time, create_time = _U64.unpack_from(buf, pos)[0], _U64.unpack_from(buf, pos + 8)[0]
+    name, p = _str(buf, pos + 16, end)
+    media, p = _str(buf, p, end)
+    if p + 8 > end:
+        raise _Bad("short attachment")
+    (n,) = _U64.unpack_from(buf, p)
+    if p + 8 + n + 4 != end:
+        raise _Bad("attachment length disagrees with its fields")
+    data = bytes(buf[p + 8 : p + 8 + n])
+    (crc,) = _U32.unpack_from(buf, p + 8 + n)
+    if crc and zlib.crc32(buf[pos : p + 8 + n]) != crc:
+        raise _Bad("attachment CRC mismatch")
+    return Attachment(log_time, create_time, name, media, data)
+
+
+def chunk_records(buf: memoryview, pos: int, end: int) -> bytes:
+    """The decompressed, CRC-checked records of the chunk whose content is buf[pos:end]."""
+    if pos + _CHUNK_HEAD.size + 4 > end:
+        raise _Bad("short chunk")
+    _, _, size, crc = _CHUNK_HEAD.unpack_from(buf, pos)
+    compression, p = _str(buf, pos + _CHUNK_HEAD.size, end)
+    if compression not in _COMPRESSIONS:
+        raise _Bad(f"unknown chunk compression {compression[:20]!r}")
+    if p + 8 > end:
+        raise _Bad("short chunk")
+    (n,) = _U64.unpack_from(buf, p)
+    _exact(p + 8 + n, end)
+    if size > MAX_CHUNK_BYTES:
+        raise _Bad("implausible chunk size")
+    raw = buf[p + 8 : end]
+    try:
+        if compression == "zstd":
+            import zstandard
+
+            data = zstandard.ZstdDecompressor().decompress(raw, max_output_size=size)
+        elif compression == "lz4":
+            import lz4.frame
+
+            data = lz4.frame.decompress(bytes(raw))
+        else:
+            data = bytes(raw)
+    except Exception as exc:  # zstd and lz4 raise their own errors for damaged frames
+        raise _Bad(f"chunk does not decompress ({type(exc).__name__})") from None
+    if len(data) != size:
+        raise _Bad("chunk decompresses to the wrong size")
+    if crc and zlib.crc32(data) != crc:
+        raise _Bad("chunk CRC mismatch")
+    # the records inside must tile the chunk exactly
+    q, stop = 0, len(data)
+    while q < stop:
+        if q + 9 > stop:
+            raise _Bad("chunk records overrun")
+        op, length = _RECORD.unpack_from(data, q)
+        if op not in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE) or q + 9 + length > stop:
+            raise _Bad("chunk records overrun")
+        q += 9 + length
+    return data
+
+
+def iter_chunk(data: bytes) -> Iterator[Schema | Channel | Message]:
+    """The schema, channel and message records of a decompressed chunk."""
+    q, stop = 0, len(data)
+    while q < stop:
+        op, length = _RECORD.unpack_from(data, q)
+        body, q = q + 9, q + 9 + length
+        try:
+            if op == OP_MESSAGE:
+                yield parse_message(data, body, q)
+            elif op == OP_CHANNEL:
+                yield parse_channel(data, body, q)
+            elif op == OP_SCHEMA:
+                yield parse_schema(data, body, q)
+        except _Bad:  # CRC-checked, so only a foreign writer's malformed record lands here
+            continue
+
+
+def _structure(op: int, buf: memoryview, pos: int, end: int) -> object:
+    """Check (and parse, where useful) one top-level record's content; raise _Bad."""
+    if op == OP_CHUNK:
+        return chunk_records(buf, pos, end)
+    if op == OP_SCHEMA:
+        return parse_schema(buf, pos, end)
+    if op == OP_CHANNEL:
+        return parse_channel(buf, pos, end)
+    if op == OP_MESSAGE:
+        return parse_message(buf, pos, end)
+    if op == OP_METADATA:
+        return _metadata(buf, pos, end)
+    if op == OP_ATTACHMENT:
+        return _attachment(buf, pos, end)
+    if op == OP_HEADER:
+        profile, p = _str(buf, pos, end)
+        library, p = _str(buf, p, end)
+        _exact(p, end)
+        return (profile, library)
+    if op == OP_MESSAGE_INDEX:
+        if pos + 6 > end:
+            raise _Bad("short message index")
+        (n,) = _U32.unpack_from(buf, pos + 2)
+        if n % 16 or pos + 6 + n != end:
+            raise _Bad("message index length disagrees")
+        return None
+    if op == OP_DATA_END:
+        _exact(pos + 4, end)
+        return None
+    if op == OP_FOOTER:
+        _exact(pos + 20, end)
+        return None
+    return None  # summary-section records: only their framing is checked
+
+
+def _resync(buf: memoryview, start: int, stop: int) -> int | None:
+    """The offset of the next intact chunk or attachment at or after `start`, or None."""
+    raw = buf.obj if isinstance(buf.obj, (bytes, mmap.mmap)) else bytes(buf)
+    best: int | None = None
+    for op in (OP_CHUNK, OP_ATTACHMENT):
+        pos = start
+        while best is None or pos < best:
+            pos = raw.find(bytes((op,)), pos, stop)
+            if pos < 0 or pos + 9 > stop:
+                break
+            (length,) = _U64.unpack_from(buf, pos + 1)
+            end = pos + 9 + length
+            if end <= stop and _plausible(op, buf, pos + 9, end):
+                try:
+                    _structure(op, buf, pos + 9, end)
+                except _Bad:
+                    pass
+                else:
+                    best = pos if best is None else min(best, pos)
+                    break
+            pos += 1
+    return best
+
+
+def _plausible(op: int, buf: memoryview, pos: int, end: int) -> bool:
+    """Cheap checks before a candidate record is decompressed or CRC-checked."""
+    if op == OP_CHUNK:
+        if pos + 36 > end:
+            return False
+        (clen,) = _U32.unpack_from(buf, pos + 28)
+        return clen <= 4 and pos + 32 + clen + 8 <= end
+    if pos + 24 > end:
+        return False
+    (nlen,) = _U32.unpack_from(buf, pos + 16)
+    return nlen < 4096 and pos + 20 + nlen <= end
+
+
+def _summary(buf: memoryview, n: int, report: ScanReport) -> tuple[int, list[object]]:
+    """(where the summary starts, its schema and channel records) when the footer and the
+    summary CRC hold; (n, []) otherwise."""
+    footer = n - len(MAGIC) - 9 - 20
+    if footer < len(MAGIC) or bytes(buf[n - len(MAGIC) : n]) != MAGIC:
+        return n, []
+    op, length = _RECORD.unpack_from(buf, footer)
+    if op != OP_FOOTER or length != 20:
+        return n, []
+    start, _, crc = struct.unpack_from("<QQI", buf, footer + 9)
+    if start == 0 or not len(MAGIC) <= start <= footer:
+        return n, []
+    if crc and zlib.crc32(buf[start : footer + 9 + 16]) != crc:
+        return n, []
+    found: list[object] = []
+    pos = start
+    try:
+        while pos < footer:
+            op, length = _RECORD.unpack_from(buf, pos)
+            body, end = pos + 9, pos + 9 + length
+            if end > footer:
+                return n, []
+            if op == OP_SCHEMA:
+                found.append(parse_schema(buf, body, end))
+            elif op == OP_CHANNEL:
+                found.append(parse_channel(buf, body, end))
+            elif op == OP_STATISTICS:
+                (count,) = _U64.unpack_from(buf, body)
+                report.summary_messages = count
+                p = body + 42  # past the counts and the time span
+                (mlen,) = _U32.unpack_from(buf, p)
+                q = p + 4
+                while q < p + 4 + mlen:
+                    cid, cnt = _U16.unpack_from(buf, q)[0], _U64.unpack_from(buf, q + 2)[0]
+                    report.summary_channel_counts[cid] = cnt
+                    q += 10
+            pos = end
+    except (_Bad, struct.error):
+        return n, []
+    report.finalized = True
+    return start, found
+
+
+def _open(path: Path) -> tuple[memoryview, object]:
+    with open(path, "rb") as f:
+        head = f.read(len(MAGIC))
+        if head != MAGIC:
+            raise NotMcapError(f"{path}: not an MCAP log")
+        mm = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+    return memoryview(mm), mm
+
+
+def scan(path: str | Path, report: ScanReport | None = None) -> Iterator[object]:
+    """Every intact record of an MCAP file in file order, then nothing more; damage goes to
+    `report`. Yields Schema/Channel/Message/Metadata/Attachment objects and, for each intact
+    chunk, its decompressed records as `bytes` (walk them with `iter_chunk`). Schemas and
+    channels of an intact summary come first (they name channels whose chunk was lost).
+    Raises NotMcapError for a file that is not MCAP at all."""
+    report = report if report is not None else ScanReport()
+    buf, mm = _open(Path(path))
+    try:
+        n = len(buf)
+        report.size = n
+        data_end, defs = _summary(buf, n, report)
+        yield from defs
+        pos = len(MAGIC)
+        damaged_from: int | None = None
+        why = ""
+        while pos < data_end:
+            if pos + 9 <= data_end:
+                op, length = _RECORD.unpack_from(buf, pos)
+                end = pos + 9 + length
+            else:
+                op, end = -1, data_end + 1
+            try:
+                if op not in _KNOWN:
+                    raise _Bad("unknown record")
+                if end > data_end:
+                    raise _Bad("record runs past the end of the file")
+                item = _structure(op, buf, pos + 9, end)
+            except (_Bad, struct.error) as exc:
+                if damaged_from is None:
+                    damaged_from, why = pos, str(exc)
+                nxt = _resync(buf, pos + 1, data_end)
+                if nxt is None:
+                    _damage(report, damaged_from, data_end, why, tail=True)
+                    break
+                _damage(report, damaged_from, nxt, why, tail=False)
+                damaged_from, pos = None, nxt
+                continue
+            pos = end
+            if op == OP_HEADER:
+                report.profile, report.library = item  # type: ignore[misc]
+            elif op in (OP_DATA_END, OP_FOOTER):
+                break
+            elif item is not None:
+                yield item
+    finally:
+        try:
+            buf.release()
+            mm.close()  # type: ignore[attr-defined]
+        except BufferError:  # a slice still alive: the mapping goes with the last reference
+            pass
+
+
+def _damage(report: ScanReport, start: int, stop: int, why: str, *, tail: bool) -> None:
+    report.dropped_bytes += stop - start
+    if tail and why == "record runs past the end of the file":
+        report.damage.append(f"cut short: the last {stop - start} bytes are an incomplete record")
+    else:
+        report.damage.append(f"bytes {start}-{stop} damaged ({why}), skipped")
+
+
+def is_mcap(path: str | Path) -> bool:
+    """Whether the file starts with the MCAP magic."""
+    try:
+        with open(path, "rb") as f:
+            return f.read(len(MAGIC)) == MAGIC
+    except OSError:
+        return False
