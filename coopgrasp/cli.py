@@ -70,8 +70,7 @@ def _write_failed(what: object, exc: OSError) -> typer.Exit:
     import errno
 
     full = exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EIO)
-    where = f" {exc.filename}" if exc.filename and str(exc.filename) != str(what) else ""
-    _err(f"error: cannot write {what}:{where} {exc.strerror or exc}")
+    _err(f"error: cannot write {exc.filename or what}: {exc.strerror or exc}")
     return typer.Exit(EXIT_FAILED if full else EXIT_CONFIG)
 
 
@@ -373,6 +372,12 @@ def replay(
             send(log, save)
         except OSError as exc:
             raise _write_failed(save, exc) from None
+        except RuntimeError as exc:  # Rerun's own I/O errors (e.g. "No space left on device")
+            if save is None:
+                raise
+            save.unlink(missing_ok=True)
+            _err(f"error: cannot write {save}: {exc}")
+            raise typer.Exit(EXIT_FAILED) from None
     for w in caught:
         _err(f"warning: {w.message}")
     where = f"wrote {save}" if save is not None else "sent to the Rerun viewer"

@@ -255,15 +255,19 @@ def run_sweep(
     finished = len(rows)
     if progress:
         progress(finished, len(points))
-    unsaved = ""
-    for row in _execute(executor, workers, str(sweep.base), todo, log_dir, str(sink)):
-        unsaved = row.pop("_unsaved", "") or unsaved
-        rows.append(row)
-        finished += 1
-        if progress:
-            progress(finished, len(points))
-    if unsaved:
-        raise OSError(errno.ENOSPC if "space" in unsaved else errno.EIO, unsaved, str(sink))
+    runs = _execute(executor, workers, str(sweep.base), todo, log_dir, str(sink))
+    try:
+        for row in runs:
+            unsaved = row.pop("_unsaved", "")
+            if unsaved:  # a full disk: stop now rather than run points whose rows are lost
+                code = errno.ENOSPC if "space" in unsaved else errno.EIO
+                raise OSError(code, unsaved, str(sink))
+            rows.append(row)
+            finished += 1
+            if progress:
+                progress(finished, len(points))
+    finally:
+        runs.close()  # a pool cancels the points not started
     write_summary(out, rows)
     return rows
 
@@ -331,5 +335,8 @@ def _execute(
         initargs=(os.getpid(),),
     ) as pool:
         futures = [pool.submit(run_point, base, p, log_dir, sink) for p in todo]
-        for f in as_completed(futures):
-            yield f.result()
+        try:
+            for f in as_completed(futures):
+                yield f.result()
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)

@@ -131,6 +131,10 @@ def read_config_text(path: Path) -> str:
         raise ValueError(f"{path} is larger than {MAX_FILE_BYTES // (1024 * 1024)} MiB")
     if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
         raise ValueError(f"{path} is UTF-16 text; save it as UTF-8")
+    if b"\x00" in raw:  # UTF-16 without a byte-order mark, or a binary file
+        raise ValueError(
+            f"{path} is not UTF-8 text (NUL byte at {raw.index(0)}: UTF-16 or a binary file?)"
+        )
     try:
         return raw.decode("utf-8")
     except UnicodeDecodeError as exc:
@@ -176,7 +180,8 @@ class _Builder:
             line = before.count("\n")
             col = exc.position - (before.rfind("\n") + 1)
             loc = Location(name, line + 1 + line_offset, col + 1 + col_offset)
-            what = f"character {ord(exc.character):#06x} is not allowed in YAML text"
+            char = exc.character if isinstance(exc.character, int) else ord(exc.character)
+            what = f"character {char:#06x} is not allowed in YAML text"
             self.problems.append(Problem(loc, prefix, what))
             return None
         except yaml.YAMLError as exc:
