@@ -90,3 +90,41 @@ def test_latency_delays_the_reading_by_whole_ticks() -> None:
     s = sensor(**CLEAN, adc_bits=24, cutoff_hz=1e6, latency_s=0.003)
     out = [s.read(k * DT, 0.0 if k < 10 else 5.0) for k in range(20)]
     assert out[12] == 0.0 and out[13] == pytest.approx(5.0, rel=1e-6)
+
+
+@pytest.mark.parametrize("rate_hz", [100.0, 1000.0, 10_000.0])
+@pytest.mark.parametrize("latency_s", [1e7, 1e3, 11.0])
+def test_a_latency_line_longer_than_the_bound_is_a_located_error(rate_hz, latency_s) -> None:
+    """The line holds one reading per control period: latency_s: 1e7 would ask for 10^10."""
+    from coopgrasp.backends.base import BuildError
+    from coopgrasp.sensors.flexiforce import MAX_LATENCY_SAMPLES
+
+    cfg = FlexiforceA201Config(type="flexiforce_a201", latency_s=latency_s)
+    ctx = ComponentContext("a", ("robots", "a", "sensor"), 1.0 / rate_hz, np.random.default_rng(0))
+    if round(latency_s * rate_hz) <= MAX_LATENCY_SAMPLES:
+        assert len(FlexiforceA201(cfg, ctx).line) == round(latency_s * rate_hz)
+        return
+    with pytest.raises(BuildError) as info:
+        FlexiforceA201(cfg, ctx)
+    assert info.value.path == ("robots", "a", "sensor", "latency_s")
+    assert (
+        f"{latency_s:g} s" in info.value.message and str(MAX_LATENCY_SAMPLES) in info.value.message
+    )
+
+
+def test_the_latency_bound_is_reported_at_the_yaml_value(tmp_path) -> None:
+    from coopgrasp.config.errors import ConfigError
+    from coopgrasp.config.load import load_experiment
+    from coopgrasp.pipeline.build import build
+    from coopgrasp.registry import default_registries
+    from tests.conftest import ROOT
+
+    registries = default_registries(plugins=False)
+    loaded = load_experiment(
+        ROOT / "experiments" / "stable_grasp.yaml",
+        registries,
+        ["robots.parallel.sensor.latency_s=1e7"],
+    )
+    with pytest.raises(ConfigError) as info:
+        build(loaded, registries, connect=False)
+    assert str(info.value).startswith("<--set>:1:34: error: robots.parallel.sensor.latency_s: ")
