@@ -340,6 +340,9 @@ def report(
         metrics, paths = write_report(data, folder)
     except OSError as exc:
         raise _write_failed(folder, exc) from None
+    except Exception as exc:  # what a damaged log holds must not end in a traceback
+        _err(f"error: {log}: no report from what it holds ({type(exc).__name__}: {exc})")
+        raise typer.Exit(EXIT_CONFIG) from None
     print_metrics(console, metrics)
     console.print(f"report: {folder / 'metrics.json'} and {len(paths)} figures in {folder}")
 

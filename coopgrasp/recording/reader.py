@@ -106,14 +106,40 @@ def read_log(path: str | Path) -> LogData:
 
 
 def _decode(layout: FixedLayout, chunks: list[bytes]) -> np.ndarray:
-    return np.frombuffer(b"".join(chunks), dtype=layout.dtype)
+    """The messages of one fixed-layout topic; a message of another size (not written by
+    this layout) is left out rather than shifting every one after it."""
+    size = layout.dtype.itemsize
+    whole = [c for c in chunks if len(c) == size]
+    return np.frombuffer(b"".join(whole), dtype=layout.dtype)
+
+
+def _stamps(rows: np.ndarray) -> np.ndarray:
+    return rows["header.stamp.sec"].astype(np.int64) * 1_000_000_000 + rows[
+        "header.stamp.nanosec"
+    ].astype(np.int64)
+
+
+def _on(rows: np.ndarray, ticks: np.ndarray) -> np.ndarray:
+    """The rows of a per-tick topic at the given tick stamps (first row of each stamp)."""
+    stamps = _stamps(rows)
+    _, first = np.unique(stamps, return_index=True)
+    rows, stamps = rows[first], stamps[first]
+    return rows[np.isin(stamps, ticks)]
 
 
 def _assemble(path, names, raw, events, metadata, attachments, finalized) -> LogData:
     state = FixedLayout(CONTROLLER_STATE, WORLD)
     cols = [_decode(state, raw.get(robot_topic(n, "controller_state"), [])) for n in names]
-    n = min((c.size for c in cols), default=0)
-    cols = [c[:n] for c in cols]
+    # a damaged log may lack a span of one topic and not another: keep the ticks every robot's
+    # state has (and the object pose, if logged), each once, in time order
+    ticks = np.unique(_stamps(cols[0])) if cols else np.zeros(0, np.int64)
+    for c in cols[1:]:
+        ticks = np.intersect1d(ticks, _stamps(c))
+    pose = _decode(FixedLayout(POSE, WORLD), raw.get(OBJECT_POSE, []))
+    if pose.size:
+        ticks = np.intersect1d(ticks, _stamps(pose))
+    cols = [_on(c, ticks) for c in cols]
+    n = ticks.size
 
     def stack(field: str) -> np.ndarray:
         return np.stack([c[field] for c in cols], axis=1) if cols else np.zeros((n, 0))
@@ -121,15 +147,8 @@ def _assemble(path, names, raw, events, metadata, attachments, finalized) -> Log
     def point(field: str) -> np.ndarray:
         return np.stack([stack(f"{field}.{a}") for a in "xyz"], axis=2)
 
-    t_ns = (
-        (
-            cols[0]["header.stamp.sec"].astype(np.int64) * 1_000_000_000
-            + cols[0]["header.stamp.nanosec"]
-        )
-        if cols
-        else np.zeros(0, np.int64)
-    )
-    pose = _decode(FixedLayout(POSE, WORLD), raw.get(OBJECT_POSE, []))[:n]
+    t_ns = ticks.astype(np.int64)
+    pose = _on(pose, ticks) if pose.size else pose
     obj = (
         np.stack([pose[f"pose.position.{a}"] for a in "xyz"], axis=1)
         if pose.size
@@ -138,9 +157,14 @@ def _assemble(path, names, raw, events, metadata, attachments, finalized) -> Log
     grasp_raw = raw.get(GRASP_TOPIC)
     separation = width = None
     if grasp_raw:
-        g = _decode(FixedLayout(GRASP, WORLD), grasp_raw)[:n]
-        separation = np.array(g["separation_m"])
+        g = _decode(FixedLayout(GRASP, WORLD), grasp_raw)
         width = float(g["width_m"][0]) if g.size else None
+        g = _on(g, ticks)
+        if g.size == n:
+            separation = np.array(g["separation_m"])
+        else:  # a span of /grasp lost: the separation at the kept ticks, NaN where missing
+            separation = np.full(n, np.nan)
+            separation[np.isin(ticks, _stamps(g))] = g["separation_m"]
     return LogData(
         path=path,
         robot_names=list(names),

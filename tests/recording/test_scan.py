@@ -16,6 +16,7 @@ import warnings
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -329,3 +330,22 @@ def test_bad_output_paths_are_one_line_errors(original, tmp_path) -> None:
         assert "Traceback" not in res.stderr
         assert len(res.stderr.strip().splitlines()) == 1, res.stderr
         assert res.stderr.startswith("error: ")
+
+
+def test_a_log_missing_a_middle_chunk_reads_aligned_and_reports(original, tmp_path) -> None:
+    """Every per-tick array holds the same ticks, in order, after a chunk in the middle is lost;
+    `report` on it warns and writes its figures (it once ended in an IndexError)."""
+    a, b, *_ = original.chunks[len(original.chunks) // 2]
+    src = _damage(original, [((a + b) // 2, 5)], (len(original.data) * 3) // 4, tmp_path / "d.mcap")
+    with pytest.warns(UserWarning, match="unfinalized or damaged"):
+        data = read_log(src)
+    whole = read_log(original.path)
+    assert 0 < data.count < whole.count
+    assert (np.diff(data.t_ns) > 0).all()
+    kept = np.isin(whole.t_ns, data.t_ns)
+    np.testing.assert_array_equal(data.force, whole.force[kept])
+    np.testing.assert_array_equal(data.object, whole.object[kept])
+    res = _cli("report", str(src), "--out", str(tmp_path / "rep"))
+    assert res.returncode == 0, res.stderr
+    assert "warning:" in res.stderr and "Traceback" not in res.stderr
+    assert (tmp_path / "rep" / "metrics.json").is_file()
