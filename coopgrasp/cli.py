@@ -282,7 +282,11 @@ def validate(
             if isinstance(loaded.model, SweepConfig):  # a sweep: every point must validate too
                 from coopgrasp.analysis.sweep import expand, validate_points
 
-                problems = validate_points(loaded.model, expand(loaded.model), registries)
+                try:
+                    points = expand(loaded.model)
+                except ValueError as exc:  # too many points, zip axes of unequal length
+                    raise ConfigError([loaded.problem(("axes",), str(exc))]) from None
+                problems = validate_points(loaded.model, points, registries)
                 if problems:
                     _err("\n".join(problems))
                     failed = True

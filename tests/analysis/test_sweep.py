@@ -162,3 +162,14 @@ def test_the_shipped_10x10_robustness_map(tmp_path) -> None:
     held = [r for r in rows if r["grasp_held"] == "True"]
     assert len(held) >= 70  # the paper's claim: robust over most of the map
     assert len(list(out.glob("map_*.png"))) == 4
+
+
+def test_a_sweep_of_too_many_points_is_refused_before_anything_is_made(write) -> None:
+    from coopgrasp.analysis.sweep import MAX_POINTS
+    from coopgrasp.config.errors import ConfigError
+
+    big = SWEEP.replace("values: [0.5, 1.0, 6.0]", "linspace: {start: 0.5, stop: 6, num: 100000}")
+    with pytest.raises(ValueError, match=f"at most {MAX_POINTS}"):
+        expand(_load(write, big))
+    with pytest.raises(ConfigError, match="less than or equal to 100000"):
+        _load(write, SWEEP.replace("num: 2", "num: 1000000000"))
