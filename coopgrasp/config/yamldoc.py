@@ -122,7 +122,7 @@ def read_config_text(path: Path) -> str:
         raise ValueError(f"cannot read {path}: {kind} (give a YAML file)")
     try:
         # O_NONBLOCK: should the name have become a FIFO since the stat, do not wait on it
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
         with os.fdopen(fd, "rb") as f:
             raw = f.read(MAX_FILE_BYTES + 1)
     except OSError as exc:

@@ -350,7 +350,7 @@ def _dotted(path: tuple) -> str:
 
 
 def _leaf_cases() -> list[tuple[str, str]]:
-    from coopgrasp.registry import default_registries
+    from coopgrasp.builtins import default_registries
 
     registries = default_registries(plugins=False)
     cases = []
@@ -394,7 +394,7 @@ def test_the_leaf_list_covers_the_named_fields() -> None:
 def test_no_float_field_takes_a_non_finite_or_non_number(registries, bad) -> None:
     """Every float in both shipped experiments (their defaults too), one bad value each:
     refused, located at the --set."""
-    from coopgrasp.registry import default_registries
+    from coopgrasp.builtins import default_registries
 
     dumps = {
         e.name: load_experiment(e, default_registries(plugins=False)).model.model_dump()
@@ -462,7 +462,7 @@ def test_a_bad_seed_is_a_located_error(registries, seed) -> None:
 )
 @settings(max_examples=40, deadline=None)
 def test_a_duration_giving_no_tick_is_refused(rate, fraction) -> None:
-    from coopgrasp.registry import default_registries
+    from coopgrasp.builtins import default_registries
 
     registries = default_registries(plugins=False)
     duration = fraction / rate  # rounds to zero ticks

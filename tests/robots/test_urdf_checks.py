@@ -138,7 +138,7 @@ def test_validate_of_a_robot_yaml_and_of_an_experiment_checks_the_urdf(tmp_path)
     assert "Traceback" not in res.stderr
 
     from coopgrasp.pipeline.build import build
-    from coopgrasp.registry import default_registries
+    from coopgrasp.builtins import default_registries
 
     registries = default_registries(plugins=False)
     exp = load_experiment(

@@ -96,7 +96,7 @@ def test_latency_delays_the_reading_by_whole_ticks() -> None:
 @pytest.mark.parametrize("latency_s", [1e7, 1e3, 11.0])
 def test_a_latency_line_longer_than_the_bound_is_a_located_error(rate_hz, latency_s) -> None:
     """The line holds one reading per control period: latency_s: 1e7 would ask for 10^10."""
-    from coopgrasp.backends.base import BuildError
+    from coopgrasp.core.errors import BuildError
     from coopgrasp.sensors.flexiforce import MAX_LATENCY_SAMPLES
 
     cfg = FlexiforceA201Config(type="flexiforce_a201", latency_s=latency_s)
@@ -116,7 +116,7 @@ def test_the_latency_bound_is_reported_at_the_yaml_value(tmp_path) -> None:
     from coopgrasp.config.errors import ConfigError
     from coopgrasp.config.load import load_experiment
     from coopgrasp.pipeline.build import build
-    from coopgrasp.registry import default_registries
+    from coopgrasp.builtins import default_registries
     from tests.conftest import ROOT
 
     registries = default_registries(plugins=False)
