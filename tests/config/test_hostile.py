@@ -557,3 +557,34 @@ def test_duration_and_set_lines_count_only_the_sets(registries) -> None:
         )
     where = sorted(str(p.location) for p in info.value.problems)
     assert where[0].startswith("<--duration>:1:") and where[1].startswith("<--set>:1:")
+
+
+@settings(
+    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    edits=st.lists(
+        st.tuples(st.integers(0, 10_000), st.integers(0, 255), st.sampled_from("fid")),
+        min_size=1,
+        max_size=6,
+    )
+)
+def test_random_byte_edits_of_a_real_file_end_cleanly(registries, tmp_path, edits) -> None:
+    """Bytes flipped, inserted or deleted anywhere (invalid UTF-8 and control bytes too)."""
+    data = bytearray(STABLE.read_bytes().replace(b"../robots/", str(ROOT / "robots/").encode()))
+    for pos, byte, kind in edits:
+        pos %= len(data) + (kind == "i")
+        if kind == "f" and pos < len(data):
+            data[pos] ^= byte or 1
+        elif kind == "i":
+            data[pos:pos] = bytes([byte])
+        elif pos < len(data):
+            del data[pos]
+    path = tmp_path / "b.yaml"
+    path.write_bytes(bytes(data))
+    try:
+        loaded = load_any(path, registries)
+    except ConfigError as exc:
+        _located(exc)
+        return
+    _all_finite(loaded.model.model_dump())

@@ -112,8 +112,8 @@ def test_a_run_whose_log_cannot_fit_does_not_start(small_disk, leave) -> None:
 
 def test_a_run_that_fits_starts(small_disk) -> None:
     """A short run whose estimate fits the free space writes its log there."""
-    from coopgrasp.config.load import load_experiment
     from coopgrasp.builtins import default_registries
+    from coopgrasp.config.load import load_experiment
 
     exp = load_experiment(IDEAL, default_registries(plugins=False), ["duration_s=0.05"]).model
     assert estimated_log_bytes(exp) < 1.5e6
@@ -132,8 +132,8 @@ def test_a_run_that_fits_starts(small_disk) -> None:
 
 
 def test_the_estimate_covers_the_real_log(log) -> None:
-    from coopgrasp.config.load import load_experiment
     from coopgrasp.builtins import default_registries
+    from coopgrasp.config.load import load_experiment
 
     exp = load_experiment(IDEAL, default_registries(plugins=False), ["duration_s=2"]).model
     assert log.stat().st_size <= estimated_log_bytes(exp) <= 10 * log.stat().st_size + 2**20

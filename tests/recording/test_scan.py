@@ -188,6 +188,9 @@ def test_log_info_warns_when_the_summary_disagrees(original, tmp_path) -> None:
     res = _cli("log", "info", str(src))
     assert res.returncode == 0
     assert "counts disagree" in res.stderr and "Traceback" not in res.stderr
+    res = _cli("log", "recover", str(src), str(tmp_path / "r.mcap"))
+    assert res.returncode == 0, res.stderr
+    assert res.stderr.startswith("dropped: bytes ") and "damaged parts dropped" in res.stdout
 
 
 def test_a_file_that_is_not_mcap_is_said_so(tmp_path) -> None:

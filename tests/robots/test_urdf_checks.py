@@ -137,8 +137,8 @@ def test_validate_of_a_robot_yaml_and_of_an_experiment_checks_the_urdf(tmp_path)
     assert res.stderr.startswith(f"{folder / 'planar_3r.urdf'}:{line}:"), res.stderr
     assert "Traceback" not in res.stderr
 
-    from coopgrasp.pipeline.build import build
     from coopgrasp.builtins import default_registries
+    from coopgrasp.pipeline.build import build
 
     registries = default_registries(plugins=False)
     exp = load_experiment(

@@ -113,10 +113,10 @@ def test_a_latency_line_longer_than_the_bound_is_a_located_error(rate_hz, latenc
 
 
 def test_the_latency_bound_is_reported_at_the_yaml_value(tmp_path) -> None:
+    from coopgrasp.builtins import default_registries
     from coopgrasp.config.errors import ConfigError
     from coopgrasp.config.load import load_experiment
     from coopgrasp.pipeline.build import build
-    from coopgrasp.builtins import default_registries
     from tests.conftest import ROOT
 
     registries = default_registries(plugins=False)
