@@ -11,6 +11,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from coopgrasp.analysis.sweep import (
     SweepConfig,
     done_points,
@@ -61,6 +63,7 @@ def _lines(path: Path) -> list[str]:
     return path.read_text().splitlines() if path.exists() else []
 
 
+@pytest.mark.slow
 def test_sigkill_of_a_sweep_kills_its_workers_and_keeps_finished_points(tmp_path) -> None:
     sweep = _sweep_file(tmp_path, 20, 8)
     out = tmp_path / "out"

@@ -9,6 +9,8 @@ import sys
 import threading
 from pathlib import Path
 
+import pytest
+
 from coopgrasp.pipeline.build import default_log_path
 from coopgrasp.recording.tools import log_info
 from tests.conftest import ROOT
@@ -56,6 +58,7 @@ def test_a_taken_name_and_a_leftover_get_a_suffix(tmp_path, monkeypatch) -> None
     assert second.name == "exp-20270115T080000.250Z-2.mcap"
 
 
+@pytest.mark.slow
 def test_two_runs_started_together_write_two_logs(tmp_path) -> None:
     """The reproducer: two runs in the same second used to print one path and corrupt it."""
     procs = [_popen("run", IDEAL, "--duration", "1", "-q", cwd=tmp_path) for _ in range(2)]

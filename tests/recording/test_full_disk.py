@@ -92,6 +92,7 @@ def test_a_sweep_onto_a_full_disk(small_disk, tmp_path) -> None:
     assert "No space left on device" in res.stderr
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("leave", [0, 200_000])
 def test_a_run_whose_log_cannot_fit_does_not_start(small_disk, leave) -> None:
     """Full, or with less room than the log needs (estimated from the experiment): exit 1

@@ -286,7 +286,7 @@ def _assert_clean(res: subprocess.CompletedProcess[str], args: list[str]) -> Non
         assert len(errors) == 1 and res.stderr.strip().splitlines()[-1] == errors[0], res.stderr
 
 
-@pytest.mark.parametrize("name", ["cut_half", "text"])
+@pytest.mark.parametrize("name", [pytest.param("cut_half", marks=pytest.mark.slow), "text"])
 def test_every_tool_on_a_damaged_or_foreign_file_quick(original, tmp_path, name) -> None:
     path = _damaged_files(original, tmp_path)[name]
     for args in _tools(path, tmp_path):
@@ -315,6 +315,7 @@ def test_not_mcap_exits_2_for_every_tool(tmp_path) -> None:
         assert len(res.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_bad_output_paths_are_one_line_errors(original, tmp_path) -> None:
     a_file = tmp_path / "a_file"
     a_file.write_text("x")
@@ -335,6 +336,7 @@ def test_bad_output_paths_are_one_line_errors(original, tmp_path) -> None:
         assert res.stderr.startswith("error: ")
 
 
+@pytest.mark.slow
 def test_a_log_missing_a_middle_chunk_reads_aligned_and_reports(original, tmp_path) -> None:
     """Every per-tick array holds the same ticks, in order, after a chunk in the middle is lost;
     `report` on it warns and writes its figures (it once ended in an IndexError)."""
