@@ -410,6 +410,7 @@ def scan(path: str | Path, report: ScanReport | None = None) -> Iterator[object]
         n = len(buf)
         report.size = n
         data_end, defs = _summary(buf, n, report)
+        _header(buf, data_end, report)  # known before the first record is yielded
         yield from defs
         pos = len(MAGIC)
         damaged_from: int | None = None
@@ -449,6 +450,16 @@ def scan(path: str | Path, report: ScanReport | None = None) -> Iterator[object]
             mm.close()  # type: ignore[attr-defined]
         except BufferError:  # a slice still alive: the mapping goes with the last reference
             pass
+
+
+def _header(buf: memoryview, stop: int, report: ScanReport) -> None:
+    pos = len(MAGIC)
+    try:
+        op, length = _RECORD.unpack_from(buf, pos)
+        if op == OP_HEADER and pos + 9 + length <= stop:
+            report.profile, report.library = _structure(op, buf, pos + 9, pos + 9 + length)
+    except (_Bad, struct.error):
+        pass
 
 
 def _damage(report: ScanReport, start: int, stop: int, why: str, *, tail: bool) -> None:

@@ -7,7 +7,9 @@ a corrupt message.
 
 from __future__ import annotations
 
+import itertools
 import os
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -60,27 +62,27 @@ class LogInfo:
         return "; ".join(self.damage) or None
 
 
-def _read(path: Path) -> tuple[ScanReport, list[object]]:
-    """Every intact record (chunks expanded), in file order, and the scan's report."""
-    report = ScanReport()
-    out: list[object] = []
+def _records(path: Path, report: ScanReport) -> Iterator[object]:
+    """Every intact record (chunks expanded), in file order, one at a time: a log of any
+    size is read in the memory of one chunk."""
     for item in scan(path, report):
         if isinstance(item, bytes):
-            out.extend(iter_chunk(item))
+            yield from iter_chunk(item)
         else:
-            out.append(item)
-    return report, out
+            yield item
 
 
-def _info(path: Path, report: ScanReport, records: list[object]) -> LogInfo:
-    info = LogInfo(path, report.finalized, report.profile, report.library)
-    schemas = {r.id: r.name for r in records if isinstance(r, Schema)}
-    channels = {
-        r.id: (r.topic, schemas.get(r.schema_id, "")) for r in records if isinstance(r, Channel)
-    }
+def _info(path: Path, report: ScanReport, records: Iterable[object]) -> LogInfo:
+    info = LogInfo(path, False, "", "")
+    schemas: dict[int, str] = {}
+    channels: dict[int, tuple[str, str]] = {}
     counts: dict[int, int] = {}
     for r in records:
-        if isinstance(r, Message):
+        if isinstance(r, Schema):
+            schemas.setdefault(r.id, r.name)
+        elif isinstance(r, Channel):
+            channels.setdefault(r.id, (r.topic, schemas.get(r.schema_id, "")))
+        elif isinstance(r, Message):
             if r.channel_id not in channels:
                 info.orphans += 1
                 continue
@@ -93,6 +95,7 @@ def _info(path: Path, report: ScanReport, records: list[object]) -> LogInfo:
             info.attachments.append(r.name)
     for cid, (topic, msg_type) in channels.items():
         info.topics[topic] = (msg_type, counts.get(cid, 0))
+    info.finalized, info.profile, info.library = report.finalized, report.profile, report.library
     info.damage = list(report.damage)
     if report.finalized:
         if report.summary_messages is not None and report.summary_messages != sum(counts.values()):
@@ -114,8 +117,8 @@ def log_info(path: str | Path) -> LogInfo:
     records (a cut-short or damaged file too); raises NotMcapError for a file that is not MCAP.
     """
     path = Path(path)
-    report, records = _read(path)
-    return _info(path, report, records)
+    report = ScanReport()
+    return _info(path, report, _records(path, report))
 
 
 def recover(src: str | Path, dst: str | Path, *, chunk_size: int = 128 * 1024) -> LogInfo:
@@ -130,7 +133,11 @@ def recover(src: str | Path, dst: str | Path, *, chunk_size: int = 128 * 1024) -
     src, dst = Path(src), Path(dst)
     if dst.exists() and src.resolve() == dst.resolve():
         raise ValueError("write the recovered log to another file")
-    report, records = _read(src)
+    report = ScanReport()
+    records = _records(src, report)
+    first = next(records, None)  # the scan has read the header by its first record
+    if first is not None:
+        records = itertools.chain([first], records)
     created = not dst.exists()
     try:
         with open(dst, "wb") as out:
