@@ -227,6 +227,9 @@ class _Builder:
         self.doc.values[path] = here
         if isinstance(node, yaml.ScalarNode):
             return self.scalar(node, path, ctx)
+        if node.tag.startswith("!") and node.tag != "!":  # e.g. `!foo {a: 1}`: no such type
+            self.problems.append(Problem(here, path, f"unknown YAML tag {node.tag!r}"))
+            return None
         if id(node) in self.open_nodes:
             self.problems.append(
                 Problem(here, path, "recursive alias: an anchor is used inside itself")

@@ -68,6 +68,14 @@ def _bomb(levels: int, fanout: int) -> str:
 def test_alias_bombs_stop_at_the_value_limit(monkeypatch, levels, fanout, flow) -> None:
     """A small limit makes each example cheap; the limit is the same code path as the real."""
     monkeypatch.setattr(yamldoc, "MAX_VALUES", 500)
+    built = []
+    count = yamldoc._Builder._count
+
+    def counted(self, node, path, ctx):  # the work done: one call per value built
+        built.append(1)
+        return count(self, node, path, ctx)
+
+    monkeypatch.setattr(yamldoc._Builder, "_count", counted)
     text = _bomb(levels, fanout)
     if not flow:
         text = text.replace("[", "{").replace("]", "}")
@@ -77,6 +85,7 @@ def test_alias_bombs_stop_at_the_value_limit(monkeypatch, levels, fanout, flow) 
         doc = parse_text(text, name="bomb.yaml")
     except ConfigError as exc:
         _located(exc, "bomb.yaml")
+        assert len(built) <= 501  # bounded work: it stopped at the limit, not at fanout**levels
         return
     assert expanded <= 500 or not flow  # only a document within the limit may succeed
     assert doc.data is not None
@@ -485,6 +494,13 @@ def test_a_merge_key_takes_mappings_only(merge) -> None:
     _located(info.value, "m.yaml")
     assert "'<<' merges a mapping" in str(info.value)
     assert info.value.problems[0].location.line == 3
+
+
+@pytest.mark.parametrize("text", ["a: !foo {b: 1}", "a: !python/object [1]", "a: !x 1"])
+def test_an_unknown_tag_is_a_located_error(text) -> None:
+    with pytest.raises(ConfigError, match="unknown YAML tag") as info:
+        parse_text(text, name="t.yaml")
+    _located(info.value, "t.yaml")
 
 
 def test_a_merge_of_mappings_still_works() -> None:
