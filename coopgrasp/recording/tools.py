@@ -12,6 +12,7 @@ import os
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from coopgrasp.recording.scan import (
     Attachment,
@@ -121,6 +122,31 @@ def log_info(path: str | Path) -> LogInfo:
     return _info(path, report, _records(path, report))
 
 
+def _copy(records: Iterable[object], w: Any) -> int:
+    """Write every record to the mcap Writer `w` under fresh ids; returns the messages left
+    out because their channel was never defined."""
+    schema_ids: dict[int, int] = {}
+    channel_ids: dict[int, int] = {}
+    orphans = 0
+    for r in records:
+        if isinstance(r, Schema) and r.id not in schema_ids:
+            schema_ids[r.id] = w.register_schema(r.name, r.encoding, r.data)
+        elif isinstance(r, Channel) and r.id not in channel_ids:
+            sid = schema_ids.get(r.schema_id, 0)
+            channel_ids[r.id] = w.register_channel(r.topic, r.message_encoding, sid, r.metadata)
+        elif isinstance(r, Message):
+            if r.channel_id not in channel_ids:
+                orphans += 1
+                continue
+            cid = channel_ids[r.channel_id]
+            w.add_message(cid, r.log_time, r.data, r.publish_time, r.sequence)
+        elif isinstance(r, Attachment):
+            w.add_attachment(r.create_time, r.log_time, r.name, r.media_type, r.data)
+        elif isinstance(r, Metadata):
+            w.add_metadata(r.name, r.metadata)
+    return orphans
+
+
 def recover(src: str | Path, dst: str | Path, *, chunk_size: int = 128 * 1024) -> LogInfo:
     """Copy every intact record of `src` into a finalized, indexed `dst`; the returned info
     (of `dst`) lists in `dropped` what the source lost.
@@ -143,31 +169,7 @@ def recover(src: str | Path, dst: str | Path, *, chunk_size: int = 128 * 1024) -
         with open(dst, "wb") as out:
             w = Writer(out, chunk_size=chunk_size, compression=CompressionType.ZSTD)
             w.start(profile=report.profile or "ros2", library=report.library or "coopgrasp")
-            schema_ids: dict[int, int] = {}
-            channel_ids: dict[int, int] = {}
-            orphans = 0
-            for r in records:
-                if isinstance(r, Schema) and r.id not in schema_ids:
-                    schema_ids[r.id] = w.register_schema(r.name, r.encoding, r.data)
-                elif isinstance(r, Channel) and r.id not in channel_ids:
-                    channel_ids[r.id] = w.register_channel(
-                        r.topic, r.message_encoding, schema_ids.get(r.schema_id, 0), r.metadata
-                    )
-                elif isinstance(r, Message):
-                    if r.channel_id in channel_ids:
-                        w.add_message(
-                            channel_ids[r.channel_id],
-                            r.log_time,
-                            r.data,
-                            r.publish_time,
-                            r.sequence,
-                        )
-                    else:
-                        orphans += 1
-                elif isinstance(r, Attachment):
-                    w.add_attachment(r.create_time, r.log_time, r.name, r.media_type, r.data)
-                elif isinstance(r, Metadata):
-                    w.add_metadata(r.name, r.metadata)
+            orphans = _copy(records, w)
             w.finish()
             out.flush()
             if dst.is_file():
