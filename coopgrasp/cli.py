@@ -123,6 +123,9 @@ def run(
     ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
     debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of failures.")] = False,
+    no_native: Annotated[
+        bool, typer.Option("--no-native", help="Run the Python control path (not the compiled).")
+    ] = False,
 ) -> None:
     """Run an experiment and write its MCAP log."""
     import math
@@ -146,7 +149,7 @@ def run(
         overrides.append(("<--duration>", f"duration_s={value}"))
     try:
         loaded = load_experiment(experiment, registries, overrides)
-        runtime = build(loaded, registries)
+        runtime = build(loaded, registries, native=not no_native)
     except ConfigError as exc:
         _err(str(exc))
         raise typer.Exit(EXIT_CONFIG) from None

@@ -39,7 +39,9 @@ def trace(name: str) -> dict[str, np.ndarray]:
 
     registries = default_registries(plugins=False)
     loaded = load_experiment(ROOT / "experiments" / f"{name}.yaml", registries, overrides=[])
-    runtime = build(loaded, registries)
+    # the Python reference path: the traces keep its numbers bit for bit; the native path is
+    # held to it to 1e-9 by tests/native/test_loop.py
+    runtime = build(loaded, registries, native=False)
     result = run(runtime)
     h = runtime.history
     k = h.count

@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -76,22 +77,39 @@ class IdealBackend:
         # 1 - exp(-dt/lag): exact discretisation of the first-order lag (1 = perfect motion).
         self.blend = 1.0 if config.lag_s <= 0.0 else 1.0 - math.exp(-self.dt_s / config.lag_s)
         self.readings = [RobotReading.empty(0) for _ in range(n)]
-        self.ee = np.zeros((n, 3))
-        self.cmd = np.zeros((n, 3))
-        self.depth = np.zeros(n)
+        nb = len(self.basis)
+        self._native = _native_state(self, n, nb) if setup.native else None
+        if self._native is None:  # the Python step's own arrays
+            self.ee, self.cmd, self.depth = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n)
+            self.obj, self.external = np.zeros(3), np.zeros(3)
+            self.obj_s, self.obj_v = np.zeros(nb), np.zeros(nb)  # basis coordinates (m, m/s)
+            self._scalars = np.zeros(2)  # stiffness, present
         self.reset()
+
+    # the contact stiffness and the object's presence, in one array (the native step's
+    # structure when it runs)
+    stiffness = property(
+        lambda self: float(self._scalars[0]),
+        lambda self, v: self._scalars.__setitem__(0, v),
+        doc="the true contact stiffness K_o (N/m)",
+    )
+    present = property(
+        lambda self: bool(self._scalars[1]),
+        lambda self, v: self._scalars.__setitem__(1, float(v)),
+        doc="False once a contact-loss fault took the object out of the grasp",
+    )
 
     def reset(self) -> None:
         """Robots at their starts, object at its true position and at rest."""
         self.ee[:] = self.initial_ee
         self.cmd[:] = self.initial_ee
-        self.obj = self.initial_object.copy()
-        self.obj_s = np.zeros(len(self.basis))  # displacement, in basis coordinates (m)
-        self.obj_v = np.zeros(len(self.basis))  # velocity, in basis coordinates (m/s)
+        self.obj[:] = self.initial_object
+        self.obj_s[:] = 0.0  # displacement, in basis coordinates (m)
+        self.obj_v[:] = 0.0  # velocity, in basis coordinates (m/s)
         self.ticks = 0
         self.stiffness = self.initial_stiffness
-        self.external = np.zeros(3)
-        self.present = True  # False once a contact-loss fault took the object out of the grasp
+        self.external[:] = 0.0
+        self.present = True
         self.depth[:] = self._depths()
         self._refresh(np.zeros(len(self.readings)))
 
@@ -117,7 +135,17 @@ class IdealBackend:
         self.cmd[index] = cmd
 
     def step(self) -> None:
-        """Move the end effectors, integrate the object (semi-implicit Euler), refresh forces."""
+        """Move the end effectors, integrate the object (semi-implicit Euler), refresh forces.
+
+        In C when the native path is built (the same arithmetic as `python_step`)."""
+        if self._native is not None:
+            self._native_step(self._native, self._readings)
+            self.ticks += 1
+        else:
+            self.python_step()
+
+    def python_step(self) -> None:
+        """`step` in Python: the reference of the native step."""
         dt = self.dt_s
         self.ee += self.blend * (self.cmd - self.ee)
         depth_prev = self.depth.copy()
@@ -131,7 +159,7 @@ class IdealBackend:
                 self.obj_v[k] += accel * dt
                 self.obj_s[k] += self.obj_v[k] * dt
         if self.present:
-            self.obj = self.initial_object + self.basis.T @ self.obj_s
+            self.obj[:] = self.initial_object + self.basis.T @ self.obj_s
         self.ticks += 1
 
     def object_position(self) -> np.ndarray:
@@ -153,7 +181,7 @@ class IdealBackend:
     def add_object_force(self, force_n: np.ndarray) -> None:
         """Add an external force (world, N); only its component in the object's directions of
         motion acts."""
-        self.external = self.external + np.asarray(force_n, float)
+        self.external += np.asarray(force_n, float)
 
     def withdraw_support(self) -> None:
         """The ideal object has no gravity along the grasp axis: nothing to withdraw."""
@@ -171,7 +199,40 @@ class IdealBackend:
         across = offset - self.basis.T @ along
         if np.linalg.norm(across) > float(np.min(self.half_width)):
             self.present = False
-        self.obj = self.initial_object + self.basis.T @ self.obj_s + across * (not self.present)
+        self.obj[:] = self.initial_object + self.basis.T @ self.obj_s + across * (not self.present)
 
     def close(self) -> None:
         """Nothing to release."""
+
+
+def _native_state(backend: IdealBackend, n: int, nb: int) -> Any:
+    """Put the backend's state arrays in the native step's structure (None: no native path)."""
+    from coopgrasp import native
+
+    if not native.available() or n > native.core().layout()["MAXA"] or nb > 3:
+        return None
+    from coopgrasp.native.tree import Struct
+
+    st = Struct("ideal")
+    backend.ee = st["ee"][: 3 * n].reshape(n, 3)
+    backend.cmd = st["cmd"][: 3 * n].reshape(n, 3)
+    backend.depth = st["depth"][:n]
+    backend.obj, backend.external = st["obj"], st["external"]
+    backend.obj_s, backend.obj_v = st["obj_s"][:nb], st["obj_v"][:nb]
+    first = st.fields["stiffness"][0]  # stiffness and present: adjacent fields
+    assert st.fields["present"][0] == first + 1
+    backend._scalars = st.doubles[first : first + 2]
+    st["n"], st["nb"], st["dt"], st["blend"] = n, nb, backend.dt_s, backend.blend
+    st["mass"], st["damping"] = backend.mass_kg, backend.damping
+    st["object_fixed"] = float(backend.config.object_fixed)
+    st["basis"], st["initial_object"] = backend.basis, backend.initial_object
+    st["approach"], st["half_width"] = backend.approach, backend.half_width
+    proj = np.zeros((n, 3))
+    proj[:, :nb] = backend.proj
+    st["proj"] = proj
+    core = native.core()
+    for i, r in enumerate(backend.readings):
+        core.ideal_bind(st.buf, i, r.ee_position_m)
+    backend._readings = tuple(backend.readings)
+    backend._native_step = core.ideal_step
+    return st.buf

@@ -155,6 +155,16 @@ class SupervisedRobot:
     joint_names: tuple[str, ...] = ()  # the actuated joints' URDF names
 
 
+#: the CLAMP / HOLD codes that a tick with every check passing clears (sense, command, check)
+_CLEARED_BY_A_NORMAL_TICK = (
+    "sensor.stale",
+    "offset.limit",
+    "command.step",
+    "command.workspace",
+    "ik.unreachable",
+)
+
+
 @dataclass
 class _RobotState:
     robot: SupervisedRobot
@@ -216,6 +226,14 @@ class Supervisor:
         if active:  # nearly always empty: skip the key building
             for action in (Action.CLAMP, Action.HOLD):
                 active.pop(f"{action.name}:{code}", None)
+
+    def passed(self, i: int) -> None:
+        """Robot i had a tick in which every check passed (the native path's normal tick, which
+        does not call the checks one by one): the conditions such a tick clears are over."""
+        st = self.state[i]
+        st.unreachable_since = None
+        for code in _CLEARED_BY_A_NORMAL_TICK:
+            self._clear(i, code)
 
     def _stop(self, i: int, t: float, d: Decision) -> None:
         if self.stopped_at is None:

@@ -42,6 +42,7 @@ class BackendSetup:
     dt_s: float  # control period
     registries: Any = None  # the plugin registries (hardware drivers are plugins)
     connect: bool = True  # False: validate only, do not open hardware ports
+    native: bool = True  # False (--no-native): a backend with a compiled step runs in Python
 
 
 def component_rng(seed: int, owner: str, part: str) -> np.random.Generator:

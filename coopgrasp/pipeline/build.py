@@ -48,6 +48,7 @@ class Channel:
     controller: Controller
     motion: Motion
     trajectory: Trajectory
+    native: Any = None  # its NativeChannel when the compiled path runs it (see native_dispatch)
 
 
 @dataclass
@@ -68,6 +69,8 @@ class Runtime:
     grasp_width_m: float | None  # the object's width along that pair's axis (None without one)
     attachments: dict[str, bytes] = field(default_factory=dict)  # e.g. URDFs for the log
     simulated: bool = True  # the backend's time is simulated and knows the true force
+    control_path: str = "python"  # 'native', 'python' or 'mixed' (per robot: native_dispatch)
+    native_build: str = ""  # hash of the native build's sources, when any robot runs native
 
 
 def contact_point(
@@ -103,14 +106,46 @@ def grasp_pair(approaches: list[np.ndarray]) -> tuple[int, int] | None:
     return None
 
 
-def build(loaded: Loaded, registries: Registries, connect: bool = True) -> Runtime:
+def build(
+    loaded: Loaded, registries: Registries, connect: bool = True, native: bool = True
+) -> Runtime:
     """Build and reset every component of a validated experiment; raise located ConfigError.
 
-    With connect=False (`coopgrasp validate`) hardware backends do not open their ports."""
+    With connect=False (`coopgrasp validate`) hardware backends do not open their ports; with
+    native=False (`coopgrasp run --no-native`) everything runs the Python path."""
     try:
-        return _build(loaded.model, registries, connect)
+        runtime = _build(loaded.model, registries, connect, native)
     except BuildError as exc:
         raise ConfigError([loaded.problem(exc.path, exc.message)]) from None
+    native_dispatch(runtime, native)
+    return runtime
+
+
+def native_dispatch(runtime: Runtime, native: bool = True) -> None:
+    """The one place that decides each robot's control path: a robot whose components are all
+    built-ins runs them in one compiled call per tick (coopgrasp/native) when the native module
+    is available and `native` is True; any other robot runs its Python components. Sets each
+    channel's `native` and the runtime's `control_path` / `native_build` (for the log)."""
+    dt = runtime.experiment.dt_s
+    for ch in runtime.channels:
+        ch.native = None
+    if native and runtime.simulated:  # on hardware the robots' own sensors replace the models
+        from coopgrasp import native as native_mod
+
+        if native_mod.available():
+            from coopgrasp.native.channel import NativeChannel
+
+            for ch in runtime.channels:
+                ch.native, _ = NativeChannel.create(
+                    ch.name, ch.sensor, ch.controller, ch.motion, ch.trajectory, dt
+                )
+            runtime.native_build = native_mod.build_hash()
+        else:
+            native_mod.note_fallback()
+    natives = sum(ch.native is not None for ch in runtime.channels)
+    runtime.control_path = (
+        "native" if natives == len(runtime.channels) else "mixed" if natives else "python"
+    )
 
 
 def _channel(
@@ -142,7 +177,7 @@ def _channel(
     )
 
 
-def _build(exp: Any, registries: Registries, connect: bool = True) -> Runtime:
+def _build(exp: Any, registries: Registries, connect: bool = True, native: bool = True) -> Runtime:
     channels: list[Channel] = []
     setups: list[RobotSetup] = []
     attachments: dict[str, bytes] = {}
@@ -162,9 +197,8 @@ def _build(exp: Any, registries: Registries, connect: bool = True) -> Runtime:
         setups.append(RobotSetup(name, entry, path, initial, kin))
         channels.append(channel)
 
-    backend = registries.backend.create(
-        exp.backend, BackendSetup(exp, setups, exp.dt_s, registries, connect), at=("backend",)
-    )
+    setup = BackendSetup(exp, setups, exp.dt_s, registries, connect, native)
+    backend = registries.backend.create(exp.backend, setup, at=("backend",))
     try:
         return _assemble(exp, registries, backend, channels, setups, attachments)
     except BaseException:

@@ -88,6 +88,8 @@ def open_recorder(runtime: Runtime, path: Path) -> tuple[Recorder | ProcessRecor
         attachments=runtime.attachments,
         simulated=runtime.simulated,
         wall_clock=runtime.clock.wall,
+        control_path=runtime.control_path,
+        native_build=runtime.native_build,
     )
     return recorder, history
 
@@ -120,6 +122,9 @@ def run(
     except Exception as exc:  # a fault ends the run; the log is still finalised below
         _fail(result, f"{type(exc).__name__}: {exc}", exc, runtime)
     finally:
+        for ch in runtime.channels:
+            if ch.native is not None:
+                ch.native.release()  # the Python components hold the final state
         h = runtime.history
         result.ticks = h.count
         result.sim_s = h.count * runtime.experiment.dt_s
@@ -207,23 +212,20 @@ def _loop(
 
 
 def _robot_steps(runtime: Runtime, x_d: np.ndarray, x_c: np.ndarray) -> list:
-    """Each robot's tick function, over its rows of the loop's X_d and X_c buffers."""
+    """Each robot's tick function, over its rows of the loop's X_d and X_c buffers: the
+    compiled one where build.py's native_dispatch chose it (Python for a tick it hands back)."""
     world = runtime.world
-    return [
-        robot_step(
-            i,
-            ch,
-            runtime.backend,
-            runtime.supervisor,
-            world.faults[ch.name],
-            world.offsets[ch.name],
-            runtime.history,
-            x_d[i],
-            x_c[i],
-            runtime.experiment.dt_s,
+    steps = []
+    for i, ch in enumerate(runtime.channels):
+        faults, offset = world.faults[ch.name], world.offsets[ch.name]
+        h, backend, sup = runtime.history, runtime.backend, runtime.supervisor
+        step = robot_step(
+            i, ch, backend, sup, faults, offset, h, x_d[i], x_c[i], runtime.experiment.dt_s
         )
-        for i, ch in enumerate(runtime.channels)
-    ]
+        if ch.native is not None:
+            step = ch.native.bind(i, step, backend, sup, faults, offset, h, x_d[i], x_c[i])
+        steps.append(step)
+    return steps
 
 
 def _close_log(runtime: Runtime, recorder: Recorder | ProcessRecorder, result: RunResult) -> None:

@@ -112,6 +112,8 @@ class LogCore:
         attachments: dict[str, bytes] | None = None,
         simulated: bool = True,
         wall_clock: bool = False,
+        control_path: str = "python",
+        native_build: str = "",
     ) -> None:
         self.history = history
         self.rate_hz = rate_hz
@@ -121,6 +123,7 @@ class LogCore:
         self.done = 0
         self.width = grasp_width_m
         self.tf_every = max(1, int(round(rate_hz / tf_rate_hz)))
+        self.control_path, self.native_build = control_path, native_build  # for the metadata
         attachments = attachments or {}
         # (channel id, layout, columns(rows) -> dict) per per-tick topic, in write order
         self.streams: list[tuple[int, FixedLayout, Any]] = []
@@ -192,6 +195,8 @@ class LogCore:
                 "rate_hz": f"{self.rate_hz:g}",
                 "tf_rate_hz": f"{self.rate_hz / self.tf_every:g}",
                 "python": platform.python_version(),
+                "control_path": self.control_path,  # native, python or mixed (per robot)
+                "native_build": self.native_build,  # the native sources' hash ('' if none ran)
             },
         )
         w.attach("experiment.yaml", "application/yaml", resolved_yaml.encode())
@@ -297,13 +302,12 @@ class LogCore:
         if not ticks:
             return b""
         h = self.history
-        cols: dict[str, list[float]] = {f: [] for f in self.tf_layout.fields if "transform." in f}
+        cols: dict[str, Any] = {f: [] for f in self.tf_layout.fields if "transform." in f}
         offset = 0
-        for i, rtf in self.tfs:
-            for k in ticks:
-                rtf.columns(h.q[i][k], offset, cols)
-            offset += len(rtf.movable)
         idx = np.asarray(ticks)
+        for i, rtf in self.tfs:
+            rtf.batch_columns(h.q[i][idx], offset, cols)
+            offset += len(rtf.movable)
         obj = h.object[idx]
         base = f"transforms.{offset}.transform."
         for j, a in enumerate("xyz"):

@@ -35,6 +35,14 @@ class RobotTf:
             (p for _, _, p, _ in joints if p not in children), next(iter(self.frame), "base_link")
         )
         self.data = model.createData()
+        self.native = None  # the compiled batch (coopgrasp/native/tf.py), when it is built
+        from coopgrasp import native
+
+        if native.available():
+            from coopgrasp.native.tf import NativeTf
+
+            pairs = [(self.frame[p], self.frame[c]) for p, c in self.movable]
+            self.native = NativeTf(self.kin, pairs)
 
     def _relative(
         self, q: np.ndarray, pairs: list[tuple[str, str]]
@@ -68,6 +76,21 @@ class RobotTf:
             {"header": {"frame_id": f"{name}/{p}"}, "child_frame_id": f"{name}/{c}"}
             for p, c in self.movable
         ]
+
+    def batch_columns(self, q_rows: np.ndarray, offset: int, cols: dict[str, Any]) -> None:
+        """This robot's movable-joint transforms of many ticks (rows of actuated q) as
+        columns: one compiled call when the native path is built, else `columns` per tick."""
+        if self.native is None:
+            for q_act in q_rows:
+                self.columns(q_act, offset, cols)
+            return
+        out = self.native.transforms(q_rows)
+        for j in range(len(self.movable)):
+            base = f"transforms.{offset + j}.transform."
+            for a, axis in enumerate("xyz"):
+                cols[f"{base}translation.{axis}"] = out[:, j, a]
+            for a, axis in enumerate("xyzw"):
+                cols[f"{base}rotation.{axis}"] = out[:, j, 3 + a]
 
     def columns(self, q_act: np.ndarray, offset: int, cols: dict[str, list[float]]) -> None:
         """Append this tick's movable-joint transforms (from actuated q) to the column lists."""

@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Any, BinaryIO
 
 import numpy as np
+from mcap.opcode import Opcode
 from mcap.records import MessageIndex
 from mcap.well_known import SchemaEncoding
 from mcap.writer import CompressionType
@@ -15,6 +16,32 @@ from mcap_ros2._dynamic import serialize_dynamic
 from coopgrasp import __version__
 from coopgrasp.recording.mcap_chunk import ChunkAccess
 from coopgrasp.recording.ros2msg import schema_name, schema_text
+
+
+class _BlockIndex(MessageIndex):
+    """A chunk's message index of one channel, its (log time, offset) pairs kept in numpy blocks
+    and written as one byte string (mcap's own writes each pair with two struct calls, which
+    was half of the writer's time). Pairs that mcap's add_message appends to `records` join
+    them; offsets grow with write order, so sorting by offset restores it."""
+
+    def __init__(self, channel_id: int) -> None:
+        super().__init__(channel_id=channel_id, records=[])
+        self.blocks: list[np.ndarray] = []
+
+    def write(self, stream: Any) -> None:
+        parts = list(self.blocks)
+        if self.records:
+            parts.append(np.asarray(self.records, dtype=np.uint64).reshape(-1, 2))
+        pairs = np.concatenate(parts) if parts else np.zeros((0, 2), np.uint64)
+        if self.records and self.blocks:
+            pairs = pairs[np.argsort(pairs[:, 1], kind="stable")]
+        data = pairs.astype("<u8").tobytes()
+        stream.start_record(Opcode.MESSAGE_INDEX)
+        stream.write2(self.channel_id)
+        stream.write4(len(data))
+        stream.write(data)
+        stream.finish_record()
+
 
 _COMPRESSION = {
     "zstd": CompressionType.ZSTD,
@@ -119,7 +146,10 @@ class LogWriter:
             block[f"seq{j}"] = (self._seq[cid] + np.arange(n)) & 0xFFFFFFFF
             block[f"log{j}"] = ticks
             block[f"pub{j}"] = ticks
-            block[f"data{j}"] = np.frombuffer(data, dtype=f"V{size}")
+            # the payloads as a (n, size) byte view of the block: no void dtype to build
+            offset = dtype.fields[f"data{j}"][1]
+            dst = np.ndarray((n, size), np.uint8, block, offset, (dtype.itemsize, 1))
+            dst[:] = np.frombuffer(data, np.uint8).reshape(n, size)
             self._seq[cid] += n
         return block, [dtype.fields[f"op{j}"][1] for j in range(len(streams))]
 
@@ -135,19 +165,26 @@ class LogWriter:
             self._chunk_access.finalize,
         )
         n, per_tick = len(block), block.dtype.itemsize
-        times = np.asarray(t_ns, dtype=np.uint64).tolist()
+        ticks = np.asarray(t_ns, dtype=np.uint64)
+        times = ticks.tolist()  # first / last of each piece as ints
         k = 0
         while k < n:
             room = max(1, (self._chunk_size - chunk.count) // per_tick)
             m = min(n - k, room)
             base = chunk.count
             chunk.record_writer.write(block[k : k + m].tobytes())
+            steps = np.arange(m, dtype=np.uint64) * np.uint64(per_tick)
             for cid, start in zip(channels, starts, strict=True):
                 index = chunk.message_indices.get(cid)
-                if index is None:
-                    index = chunk.message_indices[cid] = MessageIndex(channel_id=cid, records=[])
-                offsets = range(base + start, base + start + m * per_tick, per_tick)
-                index.records.extend(zip(times[k : k + m], offsets, strict=True))
+                if not isinstance(index, _BlockIndex):
+                    old = index
+                    index = chunk.message_indices[cid] = _BlockIndex(cid)
+                    if old is not None:  # pairs add_message wrote for this channel
+                        index.records.extend(old.records)
+                pairs = np.empty((m, 2), np.uint64)
+                pairs[:, 0] = ticks[k : k + m]
+                pairs[:, 1] = steps + np.uint64(base + start)
+                index.blocks.append(pairs)
                 stats.channel_message_counts[cid] += m
             first, last = times[k], times[k + m - 1]
             chunk.message_start_time = (
