@@ -1,6 +1,7 @@
 """Real-time factor and us per tick of the ideal backend, with and without the log.
 
-Both variants run in the same process, alternated, several times; medians are printed.
+The Python and native control paths, with and without the log, alternated in one process,
+several times; medians are printed.
 """
 
 from __future__ import annotations
@@ -19,30 +20,39 @@ ROOT = Path(__file__).resolve().parents[1]
 REPEATS = 5
 
 
-def once(registries, log: Path | None, duration: float) -> tuple[float, float]:
+def once(registries, log: Path | None, duration: float, native: bool) -> tuple[float, float]:
     loaded = load_experiment(
         ROOT / "experiments" / "ideal_grasp.yaml", registries, [f"duration_s={duration}"]
     )
-    result = run(build(loaded, registries), log_path=log)
+    result = run(build(loaded, registries, native=native), log_path=log)
     return result.wall_s / result.ticks * 1e6, result.real_time_factor
 
 
 def main() -> None:
     duration = float(sys.argv[1]) if len(sys.argv) > 1 else 10.0
     registries = default_registries(plugins=False)
-    plain, logged = [], []
+    rows: dict[tuple[bool, bool], list[tuple[float, float]]] = {}
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(REPEATS):
-            plain.append(once(registries, None, duration))
-            logged.append(once(registries, Path(tmp) / f"{i}.mcap", duration))
-    for name, rows in (("no log", plain), ("with log", logged)):
-        us = statistics.median(r[0] for r in rows)
-        rtf = statistics.median(r[1] for r in rows)
-        print(
-            f"ideal_grasp {name:>8}: {us:7.1f} us/tick, {rtf:6.1f}x real time (median of {REPEATS})"
-        )
-    ratios = [b[0] / a[0] for a, b in zip(plain, logged, strict=True)]
-    print(f"recording cost: {statistics.median(ratios):.2f}x the tick time of an unrecorded run")
+            for native in (False, True):
+                rows.setdefault((native, False), []).append(
+                    once(registries, None, duration, native)
+                )
+                log = Path(tmp) / f"{i}-{native}.mcap"
+                rows.setdefault((native, True), []).append(once(registries, log, duration, native))
+    for native in (False, True):
+        path = "native" if native else "Python"
+        for logged in (False, True):
+            r = rows[native, logged]
+            us = statistics.median(x[0] for x in r)
+            rtf = statistics.median(x[1] for x in r)
+            name = "with log" if logged else "no log"
+            print(
+                f"ideal_grasp {path:>6} {name:>8}: {us:7.1f} us/tick, {rtf:6.1f}x real time "
+                f"(median of {REPEATS})"
+            )
+        ratios = [b[0] / a[0] for a, b in zip(rows[native, False], rows[native, True], strict=True)]
+        print(f"  {path}: recording costs {statistics.median(ratios):.2f}x an unrecorded tick")
 
 
 if __name__ == "__main__":

@@ -27,11 +27,12 @@ from coopgrasp.pipeline.runner import run
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def make(registries, duration: float):
+def make(registries, duration: float, native: bool = False):
+    """stable_grasp for `duration` s; Python control path unless `native`."""
     loaded = load_experiment(
         ROOT / "experiments" / "stable_grasp.yaml", registries, [f"duration_s={duration}"]
     )
-    return build(loaded, registries)
+    return build(loaded, registries, native=native)
 
 
 def timed(totals: dict[str, float], name: str, fn):
@@ -134,21 +135,27 @@ def main() -> None:
     duration = float(sys.argv[1]) if len(sys.argv) > 1 else 10.0
     repeats = int(sys.argv[2]) if len(sys.argv) > 2 else 3
     registries = default_registries(plugins=False)
-    plain, logged = [], []
+    rtf: dict[tuple[bool, bool], list[float]] = defaultdict(list)  # (native, logged)
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(repeats):
-            plain.append(run(make(registries, duration)).real_time_factor)
-            logged.append(
-                run(make(registries, duration), log_path=Path(tmp) / f"{i}.mcap").real_time_factor
-            )
+            for native in (False, True):
+                rtf[native, False].append(run(make(registries, duration, native)).real_time_factor)
+                log = Path(tmp) / f"{i}-{native}.mcap"
+                rtf[native, True].append(
+                    run(make(registries, duration, native), log_path=log).real_time_factor
+                )
         split, total_us = stages(registries, duration, Path(tmp) / "stages.mcap")
     floors = [physics_floor(registries, duration) for _ in range(repeats)]
-    rtf_plain, rtf_log = statistics.median(plain), statistics.median(logged)
     print(f"stable_grasp, pybullet, 1 kHz, {duration:g} s simulated, median of {repeats}:")
-    print(f"  without log: {rtf_plain:5.2f}x real time ({1e6 / (rtf_plain * 1000):6.1f} us/tick)")
-    print(f"  with log:    {rtf_log:5.2f}x real time ({1e6 / (rtf_log * 1000):6.1f} us/tick)")
-    print(f"  recording overhead: {rtf_plain / rtf_log - 1:+.0%} tick time")
-    print(f"  per-stage us/tick (instrumented run, {total_us:.1f} us/tick in all):")
+    for native in (False, True):
+        path = "native" if native else "Python"
+        rtf_plain = statistics.median(rtf[native, False])
+        rtf_log = statistics.median(rtf[native, True])
+        print(f"  {path} control path:")
+        print(f"    without log: {rtf_plain:5.2f}x real time ({1e3 / rtf_plain:6.1f} us/tick)")
+        print(f"    with log:    {rtf_log:5.2f}x real time ({1e3 / rtf_log:6.1f} us/tick)")
+        print(f"    recording overhead: {rtf_plain / rtf_log - 1:+.0%} tick time")
+    print(f"  per-stage us/tick, Python path (instrumented run, {total_us:.1f} us/tick in all):")
     for name, us in sorted(split.items(), key=lambda kv: -kv[1]):
         print(f"    {name:<36} {us:7.1f}")
     rest = total_us - sum(split.values())
@@ -163,6 +170,8 @@ def main() -> None:
         f"(caps the loop at {1e3 / tick_us:4.1f}x real time)"
     )
     print(f"    replay reproduces the run: max |F - F_run| = {worst:.3g} N")
+    native_log = statistics.median(rtf[True, True])
+    print(f"  native, recorded: {native_log * tick_us / 1e3:.2f} of the physics floor's speed")
 
 
 if __name__ == "__main__":
