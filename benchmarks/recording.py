@@ -5,7 +5,7 @@ process, on pybullet stable_grasp and on the ideal backend (the cheapest loop, s
 recorder's share is the largest); the loop's work per tick comes from its own timing columns.
 Replay: a 60 s pybullet stable_grasp log. Medians of several runs.
 
-    python benchmarks/recording.py [repeats]
+    python benchmarks/recording.py [repeats] [--writer]   (--writer: the throughput only)
 """
 
 from __future__ import annotations
@@ -70,11 +70,53 @@ def overhead(registries, tmp: Path, experiment: str, seconds: float, repeats: in
     print(f"{experiment}: {statistics.median(rates):,.0f} messages/s written (writer process)")
 
 
+def writer_throughput(registries, tmp: Path, experiment: str, seconds: float, repeats: int) -> None:
+    """Messages per second of the writer's own work: a finished run's History written by the
+    log core in this thread, flush by flush as the loop would hand it over (CPU time)."""
+    from coopgrasp.pipeline.runner import open_recorder
+
+    loaded = load_experiment(
+        ROOT / "experiments" / experiment,
+        registries,
+        [f"duration_s={seconds}", "recording.writer=thread"],
+    )
+    runtime = build(loaded, registries)
+    run(runtime)
+    h = runtime.history
+    flush = max(
+        1, int(round(runtime.experiment.recording.flush_period_s * runtime.experiment.rate_hz))
+    )
+    rates = []
+    for i in range(repeats):
+        rt = build(loaded, registries)
+        rt.history = h  # the finished run's rows
+        recorder, _ = open_recorder(rt, tmp / f"writer-{experiment}-{i}.mcap")
+        core = recorder.core  # its thread waits for jobs that never come: the core runs here
+        t0 = time.thread_time()
+        for upto in range(flush, h.count + 1, flush):
+            core.write_rows(upto)
+        core.write_rows(h.count)
+        core.finish()
+        cpu = time.thread_time() - t0
+        rates.append(core.writer.messages / cpu)
+        recorder.close(h.count)
+        rt.backend.close()
+    print(
+        f"{experiment} {seconds:g} s: writer {statistics.median(rates):,.0f} messages/s of its "
+        f"own CPU time (median of {repeats})"
+    )
+
+
 def main() -> None:
-    repeats = int(sys.argv[1]) if len(sys.argv) > 1 else 3
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    repeats = int(args[0]) if args else 3
     registries = default_registries(plugins=False)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
+        writer_throughput(registries, tmp, "ideal_grasp.yaml", 40.0, repeats)
+        writer_throughput(registries, tmp, "stable_grasp.yaml", 40.0, repeats)
+        if "--writer" in sys.argv:
+            return
         overhead(registries, tmp, "stable_grasp.yaml", 10.0, repeats)
         overhead(registries, tmp, "ideal_grasp.yaml", 20.0, repeats)
         loaded = load_experiment(
