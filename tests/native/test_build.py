@@ -7,7 +7,11 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 from tests.conftest import ROOT
+
+pytest.importorskip("setuptools")  # setup.py's build runs with the environment's setuptools
 
 
 def test_a_failed_compile_only_warns(tmp_path) -> None:
