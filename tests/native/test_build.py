@@ -35,3 +35,19 @@ def test_a_failed_compile_only_warns(tmp_path) -> None:
     assert ran.returncode == 0, ran.stderr
     assert "native control path was not built" in ran.stderr
     assert not list((tmp_path / "lib").rglob("_core*"))
+
+
+def test_a_stale_build_is_refused(monkeypatch) -> None:
+    """C sources edited after the build: the extension is not used, and the reason says how to
+    rebuild."""
+    from coopgrasp import native
+
+    if not native.available():
+        pytest.skip(native.unavailable_reason())
+    monkeypatch.setattr(native, "_state", {})
+    monkeypatch.setattr(native, "source_hash", lambda: "0" * 16)
+    assert not native.available()
+    assert (
+        "stale" in native.unavailable_reason() and "pip install -e ." in native.unavailable_reason()
+    )
+    assert native.build_hash() == ""
