@@ -17,6 +17,7 @@ def register_builtins(registries: Registries) -> None:
     registries.backend.register(
         c.PybulletBackendConfig, "coopgrasp.backends.pybullet:PybulletBackend"
     )
+    registries.backend.register(c.MujocoBackendConfig, "coopgrasp.backends.mujoco:MujocoBackend")
     registries.backend.register(c.IdealBackendConfig, "coopgrasp.backends.ideal:IdealBackend")
     registries.backend.register(
         c.HardwareBackendConfig, "coopgrasp.backends.hardware.backend:HardwareBackend"

@@ -182,6 +182,33 @@ class PybulletBackendConfig(Config):
     object_fixed: bool = False  # the object is static (a wall), e.g. to calibrate contacts
 
 
+class MujocoBackendConfig(Config):
+    """Rigid-body physics in MuJoCo: torque-driven robots, a block with explicit N/m compliance."""
+
+    type: Literal["mujoco"]  # backend kind
+    time_step_s: float = Field(0.001, gt=0, le=0.01)  # physics step; divides the control period
+    gravity_m_s2: Vec3 = (0.0, 0.0, -9.81)  # gravity in the world frame
+    integrator: Literal["implicitfast", "Euler", "implicit"] = "implicitfast"  # joint
+    # damping and actuator velocity terms implicit (stable with light links), no Coriolis cost
+    cone: Literal["elliptic", "pyramidal"] = "elliptic"  # friction cone (elliptic: the true one)
+    impratio: float = Field(10.0, ge=1)  # friction-to-normal impedance ratio: > 1 stiffens
+    # the soft friction constraint, so a held block creeps less
+    noslip_iterations: int = Field(10, ge=0)  # no-slip post-solve: removes the soft model's
+    # creep under static friction (without it the block slides out of the grasp)
+    solver_iterations: int = Field(100, ge=1)  # Newton solver iterations per step (a cap)
+    condim: Literal[3, 4, 6] = 4  # fingertip-pad contact: 3 sliding, 4 + torsion, 6 + rolling
+    torsional_friction_m: float = Field(0.0005, ge=0)  # silicone resists spinning on the face
+    rolling_friction_m: float = Field(0.0005, ge=0)  # ... and rolling (condim 6 only)
+    pad_period_steps: float = Field(12.0, ge=4)  # natural period of a compliant pad (its mass
+    # on its K_o spring) in physics steps: short, so the pad is quasi-static and light against
+    # the fingers; >= 4 keeps its explicit spring stable (the pad mass follows from it)
+    pad_thickness_m: float = Field(0.002, gt=0)  # thickness of a pad (flush with its face)
+    support: bool = True  # the object starts on a support (withdraw_support removes it)
+    support_friction: float = Field(0.3, ge=0)  # friction of the support's top
+    floor: bool = True  # a ground plane at z = 0 catches a dropped object
+    object_fixed: bool = False  # the object is static (a wall), e.g. to calibrate contacts
+
+
 # --- fault injection (events) ---------------------------------------------------------------
 
 

@@ -243,6 +243,13 @@ class LinkDiagnostics(Protocol):
         """Per robot: its port and link counters."""
 
 
+@runtime_checkable
+class ProvidesAttachments(Protocol):
+    """Made files the log should embed (e.g. the simulator scene it generated)."""
+
+    attachments: dict[str, bytes]  # file name -> content, added to the log's attachments
+
+
 #: every capability, by the name errors and `coopgrasp plugins` use
 CAPABILITIES: dict[str, type] = {
     "simulated": Simulated,
@@ -256,6 +263,7 @@ CAPABILITIES: dict[str, type] = {
     "link_contacts": ReportsLinkContacts,
     "own_force_sensors": OwnForceSensors,
     "link_diagnostics": LinkDiagnostics,
+    "attachments": ProvidesAttachments,
 }
 
 _PROTOCOL_BASE_ATTRS = frozenset(dir(Protocol)) | {

@@ -23,6 +23,7 @@ from coopgrasp.core.protocols import (
     Event,
     Motion,
     OwnForceSensors,
+    ProvidesAttachments,
     Sensor,
     Simulated,
     Trajectory,
@@ -204,6 +205,8 @@ def _assemble(
     setups: list[RobotSetup],
     attachments: dict[str, bytes],
 ) -> Runtime:
+    if isinstance(backend, ProvidesAttachments):  # e.g. the MJCF a simulator generated
+        attachments = {**attachments, **backend.attachments}
     for ch, setup in zip(channels, setups, strict=True):
         if ch.motion.command_kind != backend.command_kind:
             raise BuildError(

@@ -1,0 +1,517 @@
+"""MJCF for the MuJoCo backend, generated from the same inputs as every other backend.
+
+The robots come from their URDF (links, inertias, joints, limits, collision and visual geometry)
+and robot.yaml (end-effector frame, actuated joints, loop closures, home pose) rather than from
+MuJoCo's own URDF import, which knows nothing of robot.yaml:
+
+- each URDF link is a body, each revolute / prismatic joint a hinge / slide with the URDF's
+  limits, damping and friction; fixed joints weld a child body to its parent;
+- every actuated joint gets a torque motor whose control range is the URDF effort limit; the
+  passive joints of a closed chain stay free;
+- each loop closure is a `connect` equality between two sites: one at frame_a, one on frame_b's
+  body where frame_a sits at home (the closure solved by Pinocchio), the pivot pybullet uses;
+- collision classes keep the contact picture of the pybullet scene: the fingertips touch only
+  the object's compliant pads (and the floor and support), the bars only the object's core,
+  the floor and the support.
+
+The object is a free box whose compliance is explicit (see `ObjectPads`): every face a robot
+approaches carries a thin pad on a slide joint along the face normal, with a joint spring of
+the experiment's stiffness K_o (N/m) and damping (N*s/m), and a near-rigid contact against the
+fingertip. Force over the pad's travel is then K_o by construction, whatever the effective
+masses of the bodies around the contact, which a MuJoCo contact's own `solref` is not.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from coopgrasp.core.errors import BuildError
+
+# Collision classes: a pair collides iff (type_a & affinity_b) or (type_b & affinity_a).
+WORLD, CORE, PAD, TIP, LINK = 1, 2, 4, 8, 16
+CLASSES = {  # name -> (contype, conaffinity)
+    "world": (WORLD, CORE),  # floor and support: the object's core rests on them
+    "core": (CORE, WORLD | LINK),  # the object's rigid core: floor, support, robot bars
+    "pad": (PAD, TIP),  # the object's compliant faces: fingertips only
+    "tip": (TIP, WORLD),  # fingertips: pads, floor, support (never the core)
+    "link": (LINK, WORLD),  # robot bars: the core (above), floor, support
+}
+
+MeshResolver = Callable[[Path, tuple[str | int, ...]], Path]
+
+
+def _f(values: Any) -> str:
+    """Space-separated floats for an MJCF attribute (repr precision: bit-exact round trip)."""
+    return " ".join(repr(float(v)) for v in np.atleast_1d(values))
+
+
+def rpy_to_quat(rpy: tuple[float, float, float] | np.ndarray) -> np.ndarray:
+    """URDF roll-pitch-yaw (fixed axes x, y, z) -> unit quaternion (w, x, y, z)."""
+    r, p, y = (0.5 * float(a) for a in rpy)
+    cr, sr, cp, sp, cy, sy = (
+        math.cos(r),
+        math.sin(r),
+        math.cos(p),
+        math.sin(p),
+        math.cos(y),
+        math.sin(y),
+    )
+    return np.array(
+        [
+            cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+        ]
+    )
+
+
+def rpy_to_matrix(rpy: tuple[float, float, float] | np.ndarray) -> np.ndarray:
+    """URDF roll-pitch-yaw -> rotation matrix (R = Rz(y) Ry(p) Rx(r))."""
+    r, p, y = (float(a) for a in rpy)
+    cx, sx, cy, sy, cz, sz = (
+        math.cos(r),
+        math.sin(r),
+        math.cos(p),
+        math.sin(p),
+        math.cos(y),
+        math.sin(y),
+    )
+    rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+    ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+    rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
+    return rz @ ry @ rx
+
+
+def _origin(el: ET.Element | None) -> tuple[np.ndarray, np.ndarray]:
+    """xyz and rpy of a URDF <origin> (zeros if absent)."""
+    if el is None:
+        return np.zeros(3), np.zeros(3)
+    xyz = np.array([float(v) for v in el.get("xyz", "0 0 0").split()])
+    rpy = np.array([float(v) for v in el.get("rpy", "0 0 0").split()])
+    return xyz, rpy
+
+
+def _placed(el: ET.Element, xyz: np.ndarray, rpy: np.ndarray) -> None:
+    if np.any(xyz):
+        el.set("pos", _f(xyz))
+    if np.any(rpy):
+        el.set("quat", _f(rpy_to_quat(rpy)))
+
+
+@dataclass
+class RobotNames:
+    """Where one robot lives in the generated model (MJCF names, all prefixed `<robot>/`)."""
+
+    prefix: str
+    joints: list[str]  # every URDF joint that moves, in Pinocchio q order
+    actuated: list[str]  # the actuated joints, in spec order
+    motors: list[str]  # one torque actuator per actuated joint, in spec order
+    ee_body: str  # the body whose origin is the end-effector frame
+    tip_geoms: list[str]  # the fingertip's collision geoms (they touch the object's pads)
+    effort: np.ndarray  # torque limits of the actuated joints (N*m or N)
+
+
+@dataclass
+class Scene:
+    """The generated MJCF and the names the backend looks up in the compiled model."""
+
+    xml: str
+    robots: list[RobotNames]
+    object_body: str = "object"
+    object_joint: str = "object/free"
+    pads: list[tuple[str, str]] = field(default_factory=list)  # (pad joint, pad geom) per robot
+    support_geom: str | None = None
+
+
+def _frame_body(urdf: ET.Element, frame: str) -> str | None:
+    """The URDF link whose origin is `frame`: the link itself, or a joint's child link."""
+    for link in urdf.findall("link"):
+        if link.get("name") == frame:
+            return frame
+    for joint in urdf.findall("joint"):
+        if joint.get("name") == frame:
+            child = joint.find("child")
+            return None if child is None else child.get("link")
+    return None
+
+
+class _RobotBuilder:
+    """One robot's bodies, actuators and closures in MJCF."""
+
+    def __init__(
+        self,
+        setup: Any,
+        assets: ET.Element,
+        resolve_mesh: MeshResolver,
+    ) -> None:
+        self.setup = setup
+        self.kin = setup.kinematics
+        self.model = self.kin.robot
+        self.spec = self.model.spec
+        self.prefix = f"{setup.name}/"
+        self.assets = assets
+        self.resolve_mesh = resolve_mesh
+        self.urdf = ET.fromstring(self.model.urdf_text)
+        self.materials = {
+            m.get("name"): m.find("color").get("rgba")
+            for m in self.urdf.iter("material")
+            if m.find("color") is not None and m.get("name")
+        }
+        self.meshes: dict[str, str] = {}
+        self.tip_link = _frame_body(self.urdf, self.spec.ee_frame)
+        self.collision_geoms: list[tuple[str, str]] = []  # (MJCF geom, URDF link)
+        self.bodies: dict[str, ET.Element] = {}  # URDF link -> its MJCF body
+
+    def n(self, name: str) -> str:
+        return self.prefix + name
+
+    def build(self, world: ET.Element, actuators: ET.Element, equality: ET.Element) -> RobotNames:
+        links = {link.get("name"): link for link in self.urdf.findall("link")}
+        children: dict[str, list[ET.Element]] = {}
+        parent_of: dict[str, str] = {}
+        for j in self.urdf.findall("joint"):
+            parent = j.find("parent").get("link")
+            child = j.find("child").get("link")
+            children.setdefault(parent, []).append(j)
+            parent_of[child] = parent
+        roots = [name for name in links if name not in parent_of]
+        if len(roots) != 1:
+            raise BuildError(
+                (*self.setup.path, "spec", "urdf"),
+                f"the URDF must be one tree with one root link; roots: {', '.join(roots)}",
+            )
+        base = ET.SubElement(world, "body", name=self.n(roots[0]))
+        self.bodies[roots[0]] = base
+        entry = self.setup.entry
+        _placed(base, np.asarray(entry.base.position_m), np.asarray(entry.base.rpy_rad))
+        self._link(base, links[roots[0]])
+        self._tree(base, roots[0], links, children)
+        for name in self.spec.actuated_joints:
+            jid = self.model.model.getJointId(name)
+            effort = float(self.model.effort[self.model.model.joints[jid].idx_q])
+            ET.SubElement(
+                actuators,
+                "motor",
+                name=self.n(name + "/motor"),
+                joint=self.n(name),
+                ctrlrange=_f([-effort, effort]),
+                ctrllimited="true",
+            )
+        self._closures(equality)
+        ee_body = self.tip_link
+        tip_geoms = [g for g, link in self.collision_geoms if link == ee_body]
+        if not tip_geoms:
+            raise BuildError(
+                (*self.setup.path, "spec", "ee_frame"),
+                f"link '{ee_body}' (of ee_frame '{self.spec.ee_frame}') has no collision "
+                "geometry: the fingertip needs one to touch the object",
+            )
+        q_idx = self.model.actuated
+        return RobotNames(
+            prefix=self.prefix,
+            joints=[self.n(j) for j in self.model.joint_names],
+            actuated=[self.n(j) for j in self.spec.actuated_joints],
+            motors=[self.n(j + "/motor") for j in self.spec.actuated_joints],
+            ee_body=self.n(ee_body),
+            tip_geoms=tip_geoms,
+            effort=self.model.effort[q_idx].copy(),
+        )
+
+    def _tree(self, body: ET.Element, link_name: str, links: dict, children: dict) -> None:
+        for j in children.get(link_name, []):
+            child_name = j.find("child").get("link")
+            xyz, rpy = _origin(j.find("origin"))
+            child = ET.SubElement(body, "body", name=self.n(child_name))
+            self.bodies[child_name] = child
+            _placed(child, xyz, rpy)
+            kind = j.get("type")
+            if kind in ("revolute", "prismatic"):
+                axis = j.find("axis")
+                joint = ET.SubElement(
+                    child,
+                    "joint",
+                    name=self.n(j.get("name")),
+                    type="hinge" if kind == "revolute" else "slide",
+                    axis=axis.get("xyz", "1 0 0") if axis is not None else "1 0 0",
+                )
+                limit = j.find("limit")
+                if limit is not None and (limit.get("lower") or limit.get("upper")):
+                    lo, hi = float(limit.get("lower", 0)), float(limit.get("upper", 0))
+                    joint.set("range", _f([lo, hi]))
+                    joint.set("limited", "true")
+                dyn = j.find("dynamics")
+                if dyn is not None:
+                    if float(dyn.get("damping", 0)):
+                        joint.set("damping", _f(float(dyn.get("damping"))))
+                    if float(dyn.get("friction", 0)):
+                        joint.set("frictionloss", _f(float(dyn.get("friction"))))
+            elif kind != "fixed":
+                raise BuildError(
+                    (*self.setup.path, "spec", "urdf"),
+                    f"joint '{j.get('name')}' is {kind}; the MuJoCo backend takes revolute, "
+                    "prismatic and fixed joints",
+                )
+            self._link(child, links[child_name])
+            self._tree(child, child_name, links, children)
+
+    def _link(self, body: ET.Element, link: ET.Element) -> None:
+        name = link.get("name")
+        inertial = link.find("inertial")
+        if inertial is not None and inertial.find("mass") is not None:
+            xyz, rpy = _origin(inertial.find("origin"))
+            mass = float(inertial.find("mass").get("value"))
+            i = inertial.find("inertia")
+            full = [float(i.get(k, 0)) for k in ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")]
+            el = ET.SubElement(body, "inertial", pos=_f(xyz), mass=_f(mass), fullinertia=_f(full))
+            if np.any(rpy):
+                el.set("quat", _f(rpy_to_quat(rpy)))
+        else:  # MuJoCo needs mass on moving bodies; a massless URDF link is a frame
+            ET.SubElement(
+                body, "inertial", pos="0 0 0", mass="1e-6", diaginertia="1e-12 1e-12 1e-12"
+            )
+        is_tip = name == self.tip_link
+        for k, col in enumerate(link.findall("collision")):
+            geom = self._geom(body, col, f"{name}/collision{k}")
+            if geom is None:
+                continue
+            contype, affinity = CLASSES["tip" if is_tip else "link"]
+            geom.set("contype", str(contype))
+            geom.set("conaffinity", str(affinity))
+            geom.set("group", "3")
+            geom.set("rgba", "0.5 0.5 0.5 0")  # invisible: the visual geoms show the robot
+            self.collision_geoms.append((geom.get("name"), name))
+        for k, vis in enumerate(link.findall("visual")):
+            geom = self._geom(body, vis, f"{name}/visual{k}")
+            if geom is None:
+                continue
+            geom.set("contype", "0")
+            geom.set("conaffinity", "0")
+            geom.set("group", "1")
+            geom.set("mass", "0")  # the URDF's inertial block is the mass
+            mat = vis.find("material")
+            rgba = None
+            if mat is not None:
+                color = mat.find("color")
+                rgba = (
+                    color.get("rgba") if color is not None else self.materials.get(mat.get("name"))
+                )
+            if rgba:
+                geom.set("rgba", rgba)
+
+    def _geom(self, body: ET.Element, el: ET.Element, name: str) -> ET.Element | None:
+        geometry = el.find("geometry")
+        if geometry is None or len(geometry) == 0:
+            return None
+        shape = geometry[0]
+        xyz, rpy = _origin(el.find("origin"))
+        geom = ET.Element("geom", name=self.n(name))
+        if shape.tag == "box":
+            size = np.array([float(v) for v in shape.get("size").split()])
+            geom.set("type", "box")
+            geom.set("size", _f(size / 2))
+        elif shape.tag == "sphere":
+            geom.set("type", "sphere")
+            geom.set("size", _f(float(shape.get("radius"))))
+        elif shape.tag == "cylinder":
+            geom.set("type", "cylinder")
+            geom.set("size", _f([float(shape.get("radius")), float(shape.get("length")) / 2]))
+        elif shape.tag == "mesh":
+            geom.set("type", "mesh")
+            geom.set("mesh", self._mesh(shape, name))
+        else:
+            return None
+        _placed(geom, xyz, rpy)
+        geom.set("mass", "0")  # inertia comes from the URDF's <inertial>, not from geometry
+        body.append(geom)
+        return geom
+
+    def _mesh(self, shape: ET.Element, name: str) -> str:
+        filename = shape.get("filename", "")
+        if filename.startswith("file://"):
+            filename = filename[len("file://") :]
+        path = self.resolve_mesh(Path(filename), (*self.setup.path, "spec", "urdf"))
+        scale = shape.get("scale")
+        key = f"{path}|{scale}"
+        if key not in self.meshes:
+            mesh_name = self.n(f"mesh{len(self.meshes)}")
+            el = ET.SubElement(self.assets, "mesh", name=mesh_name, file=str(path))
+            if scale:
+                el.set("scale", scale)
+            self.meshes[key] = mesh_name
+        return self.meshes[key]
+
+    def _closures(self, equality: ET.Element) -> None:
+        import pinocchio as pin
+
+        model = self.model.model
+        data = model.createData()
+        pin.forwardKinematics(model, data, self.kin.home_q)
+        pin.updateFramePlacements(model, data)
+        for i, lc in enumerate(self.spec.loop_closures):
+            where = (*self.setup.path, "spec", "loop_closures", i)
+            la = _frame_body(self.urdf, lc.frame_a)
+            lb = _frame_body(self.urdf, lc.frame_b)
+            for frame, link, key in ((lc.frame_a, la, "frame_a"), (lc.frame_b, lb, "frame_b")):
+                if link is None:
+                    raise BuildError((*where, key), f"frame '{frame}' is not a URDF link or joint")
+            oa = data.oMf[model.getFrameId(lc.frame_a)]
+            ob = data.oMf[model.getFrameId(lc.frame_b)]
+            pivot = ob.rotation.T @ (oa.translation - ob.translation)  # frame_a seen from b
+            body_a, body_b = self.bodies[la], self.bodies[lb]
+            sa, sb = self.n(f"closure{i}/a"), self.n(f"closure{i}/b")
+            ET.SubElement(body_a, "site", name=sa, pos="0 0 0", size="0.002")
+            ET.SubElement(body_b, "site", name=sb, pos=_f(pivot), size="0.002")
+            ET.SubElement(equality, "connect", name=self.n(f"closure{i}"), site1=sa, site2=sb)
+
+
+def scene_xml(
+    setup: Any,
+    config: Any,
+    resolve_mesh: MeshResolver,
+) -> Scene:
+    """The whole scene (robots, object with its pads, support, floor) as MJCF text.
+
+    `setup` is the BackendSetup, `config` the MujocoBackendConfig; `resolve_mesh(path, where)`
+    returns a mesh file MuJoCo can read (or raises a located BuildError)."""
+    exp = setup.experiment
+    obj = exp.object
+    root = ET.Element("mujoco", model=exp.name)
+    ET.SubElement(root, "compiler", angle="radian", autolimits="true", balanceinertia="false")
+    ET.SubElement(
+        root,
+        "option",
+        timestep=_f(config.time_step_s),
+        gravity=_f(config.gravity_m_s2),
+        integrator=config.integrator,
+        cone=config.cone,
+        impratio=_f(config.impratio),
+        noslip_iterations=str(config.noslip_iterations),
+        iterations=str(config.solver_iterations),
+        tolerance="1e-10",
+    )
+    stiff = f"{2 * config.time_step_s!r} 1"  # the fastest stable time constant: two steps
+    rigid = "0.99 0.999 0.0001 0.5 2"  # impedance near 1: a near-rigid contact, a tiny width
+    default = ET.SubElement(root, "default")
+    ET.SubElement(default, "geom", solref=stiff, solimp=rigid)
+    ET.SubElement(default, "equality", solref=stiff, solimp=rigid)
+    ET.SubElement(default, "joint", solreflimit=stiff, solimplimit=rigid)
+    assets = ET.SubElement(root, "asset")
+    world = ET.SubElement(root, "worldbody")
+    actuators = ET.SubElement(root, "actuator")
+    equality = ET.SubElement(root, "equality")
+    contact = ET.SubElement(root, "contact")
+
+    scene = Scene(xml="", robots=[])
+    if config.floor:
+        w = CLASSES["world"]
+        ET.SubElement(
+            world, "geom", name="floor", type="plane", size="2 2 0.01",
+            contype=str(w[0]), conaffinity=str(w[1]), rgba="0.8 0.8 0.8 1",
+        )  # fmt: skip
+    half = np.asarray(obj.shape.size_m) / 2
+    start = np.asarray(obj.position_m, float)
+    if config.support:
+        top = start[2] - half[2]
+        if top <= 0:
+            raise BuildError(
+                ("object", "position_m"), "the object must be above the floor (z > half its height)"
+            )
+        w = CLASSES["world"]
+        ET.SubElement(
+            world, "geom", name="support", type="box",
+            pos=_f([start[0], start[1], top / 2]), size=_f([half[0] * 0.6, half[1] * 0.6, top / 2]),
+            friction=_f([config.support_friction, 0.0, 0.0]), priority="2",
+            contype=str(w[0]), conaffinity=str(w[1]), rgba="0.4 0.3 0.2 1",
+        )  # fmt: skip
+        scene.support_geom = "support"
+
+    # the object: a rigid core and one compliant pad per approached face
+    body = ET.SubElement(world, "body", name=scene.object_body, pos=_f(start))
+    if not config.object_fixed:
+        ET.SubElement(body, "freejoint", name=scene.object_joint)
+    n_pads = len(setup.robots)
+    pad_mass = pad_mass_kg(obj.stiffness_n_per_m, config)
+    core_mass = obj.mass_kg - n_pads * pad_mass
+    if core_mass <= 0.5 * obj.mass_kg:
+        raise BuildError(
+            ("object", "mass_kg"),
+            f"{obj.mass_kg:g} kg is too light for its compliant pads ({pad_mass:.3g} kg each at "
+            f"{obj.stiffness_n_per_m:g} N/m): lower backend.pad_period_steps or time_step_s",
+        )
+    c = CLASSES["core"]
+    ET.SubElement(
+        body, "geom", name="object/core", type="box", size=_f(half), mass=_f(core_mass),
+        friction=_f([obj.friction, 0.0, 0.0]), contype=str(c[0]), conaffinity=str(c[1]),
+        rgba="0.9 0.9 0.85 1",
+    )  # fmt: skip
+    for r in setup.robots:
+        scene.pads.append(_pad(body, r, obj, half, pad_mass, config))
+
+    for r in setup.robots:
+        if r.kinematics is None:
+            raise BuildError(
+                (*r.path, "spec"), "the mujoco backend needs a robot spec (spec: robot.yaml)"
+            )
+        builder = _RobotBuilder(r, assets, resolve_mesh)
+        scene.robots.append(builder.build(world, actuators, equality))
+    for parent in (assets, actuators, equality, contact):
+        if len(parent) == 0:
+            root.remove(parent)
+    ET.indent(root)
+    scene.xml = ET.tostring(root, encoding="unicode")
+    return scene
+
+
+def pad_mass_kg(stiffness_n_per_m: float, config: Any) -> float:
+    """Mass of one compliant pad (kg): its spring's natural period is `pad_period_steps`
+    physics steps, m = K (T / 2 pi)^2 (milligrams at 1 ms: quasi-static, yet stable)."""
+    period_s = config.pad_period_steps * config.time_step_s
+    return stiffness_n_per_m * (period_s / (2 * math.pi)) ** 2
+
+
+def _pad(
+    body: ET.Element, robot: Any, obj: Any, half: np.ndarray, mass: float, config: Any
+) -> tuple[str, str]:
+    """A compliant pad on the face robot `robot` approaches (its approach axis hits it).
+
+    The pad is a thin slab flush with the face, on a slide joint along the inward normal: its
+    spring is K_o (N/m) with the object's damping, its travel limited to stop at the face.
+    """
+    a = np.asarray(robot.entry.approach_axis, float)
+    k = int(np.argmax(np.abs(a)))
+    if abs(a[k]) < 0.999:  # the pads sit on the faces of an axis-aligned box
+        raise BuildError(
+            (*robot.path, "approach_axis"),
+            "the mujoco backend's object pads need an approach along a world axis "
+            f"(x, y or z), got {list(a)}",
+        )
+    normal = np.zeros(3)
+    normal[k] = -np.sign(a[k])  # outward normal of the face the finger pushes
+    thick = min(config.pad_thickness_m, half[k])
+    centre = normal * (half[k] - thick / 2)
+    size = half.copy()
+    size[k] = thick / 2
+    name = f"object/pad_{robot.name}"
+    pad = ET.SubElement(body, "body", name=name, pos=_f(centre))
+    travel = half[k] * 2 - thick  # the pad may sink through the block, no further
+    ET.SubElement(
+        pad, "joint", name=name + "/slide", type="slide", axis=_f(normal),
+        range=_f([-travel, 0.0]), limited="true", stiffness=_f(obj.stiffness_n_per_m),
+        damping=_f(obj.damping_n_s_per_m), springref="0",
+    )  # fmt: skip
+    p = CLASSES["pad"]
+    ET.SubElement(
+        pad, "geom", name=name + "/geom", type="box", size=_f(size), mass=_f(mass),
+        friction=_f([obj.friction, config.torsional_friction_m, config.rolling_friction_m]),
+        condim=str(config.condim), priority="1", contype=str(p[0]), conaffinity=str(p[1]),
+        rgba="0.95 0.95 0.9 1",
+    )  # fmt: skip
+    return name + "/slide", name + "/geom"

@@ -1,0 +1,256 @@
+"""The MuJoCo backend: the experiment's robots and block in MuJoCo, from the same files.
+
+- The scene is MJCF generated from each robot's URDF + robot.yaml and the experiment's object
+  (coopgrasp/backends/mjcf.py): torque motors on the actuated joints (URDF effort limits),
+  passive joints free, loop closures as `connect` equalities, the block on its support.
+- Contact stiffness in N/m: a MuJoCo contact's `solref` stiffness acts per unit of the
+  contact's effective mass, which in a two-finger grasp depends on both robots and the block.
+  So the block's compliance is modelled explicitly: each face a finger presses is a pad on a
+  slide joint whose spring is K_o (N/m, joint `stiffness`) and damping the object's (N*s/m);
+  the fingertip-pad contact is near-rigid (time constant of two steps, impedance 0.99-0.999).
+  Force over penetration (fingertip against the block's face) is K_o to the contact's own
+  sub-percent give, whatever the masses (tests/backends/test_mujoco.py checks it in the grasp).
+- Friction: elliptic cones, `impratio` 10 and 10 no-slip iterations by default. MuJoCo's
+  friction is a soft constraint too: below the friction limit it still yields a creep velocity
+  proportional to the force, and a block held only by friction slides out of the grasp at
+  impratio 1 without no-slip. The no-slip pass removes that creep; the pad's own friction
+  (geom priority) is the object's `friction`, so the contact has the experiment's coefficient.
+- The true force of a robot is the contact force its fingertip gets from the block's pads,
+  projected on the sensor axis (the approach direction, compressive positive).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from coopgrasp.backends.mjcf import Scene, scene_xml
+from coopgrasp.config.components import MujocoBackendConfig
+from coopgrasp.core.commands import CommandKind
+from coopgrasp.core.errors import BuildError
+from coopgrasp.core.records import RobotReading
+from coopgrasp.core.setup import BackendSetup
+
+#: name of the generated scene among the log's attachments
+MJCF_ATTACHMENT = "scene.mjcf.xml"
+
+
+class _Robot:
+    """Index arrays of one robot in the compiled model, and its preallocated reading."""
+
+    def __init__(self, m, names, setup, home_q: np.ndarray, joint_names: list[str]) -> None:
+        import mujoco
+
+        jid = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names.actuated]
+        self.qadr = np.array([m.jnt_qposadr[j] for j in jid], dtype=int)
+        self.dadr = np.array([m.jnt_dofadr[j] for j in jid], dtype=int)
+        self.motors = np.array(
+            [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in names.motors],
+            dtype=int,
+        )
+        every = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names.joints]
+        self.home_adr = np.array([m.jnt_qposadr[j] for j in every], dtype=int)
+        self.home_q = np.asarray(home_q, float).copy()  # Pinocchio q order = names.joints order
+        self.ee_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, names.ee_body)
+        self.tip_geoms = frozenset(
+            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in names.tip_geoms
+        )
+        self.approach = np.asarray(setup.entry.approach_axis, float)
+        self.tip_offset = setup.entry.spec.tip_radius_m * self.approach
+        self.effort = names.effort.copy()
+        n = len(jid)
+        self.reading = RobotReading.empty(n)
+        self.torque = np.zeros(n)
+
+
+class MujocoBackend:
+    """Robots and object in MuJoCo, stepped at the control rate."""
+
+    command_kind = CommandKind.JOINT_TORQUE
+
+    def __init__(self, config: MujocoBackendConfig, setup: BackendSetup) -> None:
+        import mujoco
+
+        self._mj = mujoco
+        self.config = config
+        self.setup = setup
+        steps = setup.dt_s / config.time_step_s
+        if abs(steps - round(steps)) > 1e-6 or round(steps) < 1:
+            raise BuildError(
+                ("backend", "time_step_s"),
+                f"the control period {setup.dt_s:g} s must be a whole number of physics steps "
+                f"of {config.time_step_s:g} s",
+            )
+        self.steps_per_tick = int(round(steps))
+        for r in setup.robots:
+            if r.kinematics is None:
+                raise BuildError(
+                    (*r.path, "spec"), "the mujoco backend needs a robot spec (spec: robot.yaml)"
+                )
+        from coopgrasp.robots.meshes import mesh_for_mujoco
+
+        self.scene: Scene = scene_xml(setup, config, mesh_for_mujoco)
+        try:
+            self.model = mujoco.MjModel.from_xml_string(self.scene.xml)
+        except ValueError as exc:  # MuJoCo's compiler names the element; keep it on one line
+            raise BuildError(
+                ("backend", "type"), f"MuJoCo cannot compile the scene: {exc}"
+            ) from None
+        self.data = mujoco.MjData(self.model)
+        self._bad_qacc = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC]
+        #: files for the log, beside the URDFs: the generated scene
+        self.attachments = {MJCF_ATTACHMENT: self.scene.xml.encode()}
+        m = self.model
+
+        def ident(kind, name: str) -> int:
+            return mujoco.mj_name2id(m, kind, name)
+
+        self.robots = [
+            _Robot(m, names, s, s.kinematics.home_q, s.kinematics.robot.joint_names)
+            for names, s in zip(self.scene.robots, setup.robots, strict=True)
+        ]
+        self.object_body = ident(mujoco.mjtObj.mjOBJ_BODY, self.scene.object_body)
+        self.object_start = np.asarray(setup.experiment.object.position_m, float)
+        j = ident(mujoco.mjtObj.mjOBJ_JOINT, self.scene.object_joint)
+        self._obj_qadr = int(m.jnt_qposadr[j]) if j >= 0 else -1
+        self._obj_dadr = int(m.jnt_dofadr[j]) if j >= 0 else -1
+        pad_joints = [ident(mujoco.mjtObj.mjOBJ_JOINT, jn) for jn, _ in self.scene.pads]
+        self._pad_joints = np.array(pad_joints, dtype=int)
+        self._pad_qadr = np.array([m.jnt_qposadr[j] for j in pad_joints], dtype=int)
+        self._pad_dadr = np.array([m.jnt_dofadr[j] for j in pad_joints], dtype=int)
+        self._pad_geoms = np.array(
+            [ident(mujoco.mjtObj.mjOBJ_GEOM, g) for _, g in self.scene.pads], dtype=int
+        )
+        self._core_geom = ident(mujoco.mjtObj.mjOBJ_GEOM, "object/core")
+        self._pads = frozenset(self._pad_geoms.tolist())
+        self._support = (
+            ident(mujoco.mjtObj.mjOBJ_GEOM, self.scene.support_geom)
+            if self.scene.support_geom
+            else -1
+        )
+        # the model parameters events change, as built (reset restores them)
+        self._initial = {
+            "jnt_stiffness": m.jnt_stiffness.copy(),
+            "geom_friction": m.geom_friction.copy(),
+            "geom_contype": m.geom_contype.copy(),
+            "geom_conaffinity": m.geom_conaffinity.copy(),
+            "geom_rgba": m.geom_rgba.copy(),
+        }
+        # tip geom -> robot index, for the contact loop
+        self._tip_of = {g: i for i, r in enumerate(self.robots) for g in r.tip_geoms}
+        self._wrench = np.zeros(6)
+        self._obj_pos = np.zeros(3)
+        self._obj_quat = np.zeros(4)
+        self.external = np.zeros(3)
+        self._closed = False
+
+    # --- the Backend protocol ---------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Everything at its initial state (robots at home, object on its support, unpushed)."""
+        mj, m, d = self._mj, self.model, self.data
+        for key, value in self._initial.items():
+            getattr(m, key)[:] = value
+        mj.mj_resetData(m, d)
+        for r in self.robots:
+            d.qpos[r.home_adr] = r.home_q
+            r.torque[:] = 0.0
+        self.external = np.zeros(3)
+        d.xfrc_applied[:] = 0.0
+        mj.mj_forward(m, d)
+        self._refresh()
+
+    def _refresh(self) -> None:
+        mj, m, d = self._mj, self.model, self.data
+        self._obj_pos[:] = d.xpos[self.object_body]
+        self._obj_quat[:] = d.xquat[self.object_body]
+        forces = [0.0] * len(self.robots)
+        if d.ncon:
+            tip_of, pads, wrench = self._tip_of, self._pads, self._wrench
+            geoms = d.contact.geom
+            for c in range(d.ncon):
+                g1, g2 = int(geoms[c, 0]), int(geoms[c, 1])
+                if g1 in pads and g2 in tip_of:
+                    i, sign = tip_of[g2], -1.0  # the force acts on geom2, the tip
+                elif g2 in pads and g1 in tip_of:
+                    i, sign = tip_of[g1], 1.0  # on geom2, the pad: the tip gets its opposite
+                else:
+                    continue
+                mj.mj_contactForce(m, d, c, wrench)
+                # contact frame rows: normal (geom1 -> geom2), two tangents
+                f_world = d.contact.frame[c].reshape(3, 3).T @ wrench[:3]
+                forces[i] += sign * float(f_world @ self.robots[i].approach)
+        for i, r in enumerate(self.robots):
+            rd = r.reading
+            rd.q_rad[:] = d.qpos[r.qadr]
+            rd.dq_rad_s[:] = d.qvel[r.dadr]
+            rd.tau_nm[:] = r.torque
+            np.add(d.xpos[r.ee_body], r.tip_offset, out=rd.ee_position_m)
+            rd.force_true_n = max(forces[i], 0.0)  # an FSR reads compression only
+
+    def read(self, index: int) -> RobotReading:
+        """The reading of robot `index`."""
+        return self.robots[index].reading
+
+    def command(self, index: int, cmd: np.ndarray) -> None:
+        """Actuated joint torques (N*m), clipped to the URDF effort limits."""
+        r = self.robots[index]
+        np.minimum(np.maximum(cmd, -r.effort, out=r.torque), r.effort, out=r.torque)
+
+    def step(self) -> None:
+        """Apply torques and external forces, advance one control period, refresh readings."""
+        d = self.data
+        for r in self.robots:
+            d.ctrl[r.motors] = r.torque
+        step, m = self._mj.mj_step, self.model
+        for _ in range(self.steps_per_tick):
+            step(m, d)
+        if self._bad_qacc.number:  # MuJoCo reset the state after a divergence: stop, say so
+            raise RuntimeError(
+                f"MuJoCo diverged at t = {d.time:.4f} s (accelerations blew up at DOF "
+                f"{self._bad_qacc.lastinfo}); lower backend.time_step_s or stiffen less"
+            )
+        self._refresh()
+
+    def object_position(self) -> np.ndarray:
+        """The object's true centre (world, m)."""
+        return self._obj_pos
+
+    def object_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """The object's centre (world, m) and orientation (unit quaternion w, x, y, z)."""
+        return self._obj_pos, self._obj_quat
+
+    def add_object_force(self, force_n: np.ndarray) -> None:
+        """Add a force on the object's centre (world, N) until removed."""
+        self.external = self.external + np.asarray(force_n, float)
+        self.data.xfrc_applied[self.object_body, :3] = self.external
+
+    def withdraw_support(self) -> None:
+        """Remove the support under the object (it stops colliding and disappears)."""
+        if self._support >= 0:
+            self.model.geom_contype[self._support] = 0
+            self.model.geom_conaffinity[self._support] = 0
+            self.model.geom_rgba[self._support, 3] = 0.0
+
+    def set_object_stiffness(self, stiffness_n_per_m: float) -> None:
+        """Change the block's contact stiffness (N/m): the pads' springs."""
+        self.model.jnt_stiffness[self._pad_joints] = stiffness_n_per_m
+
+    def set_object_friction(self, friction: float) -> None:
+        """Change the block's friction coefficient (its pads and its core)."""
+        self.model.geom_friction[self._pad_geoms, 0] = friction
+        self.model.geom_friction[self._core_geom, 0] = friction
+
+    def displace_object(self, offset_m: np.ndarray) -> None:
+        """Teleport the block by offset_m (world, m), at rest: the grasp loses it."""
+        d = self.data
+        if self._obj_qadr >= 0:
+            d.qpos[self._obj_qadr : self._obj_qadr + 3] += np.asarray(offset_m, float)
+            d.qvel[self._obj_dadr : self._obj_dadr + 6] = 0.0
+        d.qpos[self._pad_qadr] = 0.0
+        d.qvel[self._pad_dadr] = 0.0
+        self._mj.mj_forward(self.model, d)
+        self._refresh()
+
+    def close(self) -> None:
+        """Nothing to release but memory; safe to call twice."""
+        self._closed = True
