@@ -26,6 +26,11 @@ EXIT_FAILED = 1
 EXIT_CONFIG = 2
 EXIT_INTERRUPTED = 130
 
+BACKEND_OPTION = typer.Option(
+    "--backend",
+    help="Run on this backend with its defaults (e.g. mujoco, pybullet) instead of the file's.",
+)
+
 log_app = typer.Typer(help="Look into and repair MCAP logs.", no_args_is_help=True)
 app.add_typer(log_app, name="log")
 
@@ -123,6 +128,7 @@ def run(
     ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
     debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of failures.")] = False,
+    backend: Annotated[str | None, BACKEND_OPTION] = None,
 ) -> None:
     """Run an experiment and write its MCAP log."""
     import math
@@ -145,7 +151,7 @@ def run(
         )
         overrides.append(("<--duration>", f"duration_s={value}"))
     try:
-        loaded = load_experiment(experiment, registries, overrides)
+        loaded = load_experiment(experiment, registries, overrides, backend)
         runtime = build(loaded, registries)
     except ConfigError as exc:
         _err(str(exc))
@@ -256,6 +262,7 @@ def validate(
     set_: Annotated[
         list[str] | None, typer.Option("--set", help="Override: path.to.key=value (repeatable).")
     ] = None,
+    backend: Annotated[str | None, BACKEND_OPTION] = None,
 ) -> None:
     """Check YAML files; print file:line:col: error: path: message for every problem."""
     from coopgrasp.config.errors import ConfigError
@@ -269,7 +276,7 @@ def validate(
     failed = False
     for f in files:
         try:
-            loaded = load_any(f, registries, list(set_ or []))
+            loaded = load_any(f, registries, list(set_ or []), backend)
             if isinstance(loaded.model, ExperimentBase):
                 build(loaded, registries, connect=False).backend.close()
             if isinstance(loaded.model, RobotSpec):  # a robot.yaml: its URDF is checked too
@@ -283,7 +290,7 @@ def validate(
                 from coopgrasp.analysis.sweep import expand, validate_points
 
                 try:
-                    points = expand(loaded.model)
+                    points = expand(loaded.model, backend)
                 except ValueError as exc:  # too many points, zip axes of unequal length
                     raise ConfigError([loaded.problem(("axes",), str(exc))]) from None
                 problems = validate_points(loaded.model, points, registries)
@@ -399,8 +406,10 @@ def sweep(
         str, typer.Option("--executor", help="local (processes) or ray.")
     ] = "local",
     out: Annotated[
-        Path | None, typer.Option("--out", "-o", help="Output folder (default logs/sweeps/<name>).")
+        Path | None,
+        typer.Option("--out", "-o", help="Output folder (default logs/sweeps/<name>[-<backend>])."),
     ] = None,
+    backend: Annotated[str | None, BACKEND_OPTION] = None,
 ) -> None:
     """Run every point of a sweep (resumable) and write summary.csv and the maps."""
     from rich.console import Console
@@ -425,7 +434,7 @@ def sweep(
     registries = _registries()
     try:
         config = validate_doc(parse_file(sweep_file), SweepConfig)
-        points = expand(config)
+        points = expand(config, backend)
     except ConfigError as exc:
         _err(str(exc))
         raise typer.Exit(EXIT_CONFIG) from None
@@ -437,7 +446,8 @@ def sweep(
         for p in problems:
             _err(p)
         raise typer.Exit(EXIT_CONFIG)
-    folder = out if out is not None else Path("logs") / "sweeps" / config.name
+    default = config.name if backend is None else f"{config.name}-{backend}"
+    folder = out if out is not None else Path("logs") / "sweeps" / default
     console = Console(stderr=True)
     with Progress(
         TextColumn(f"[bold]{config.name}[/]"),
@@ -452,6 +462,7 @@ def sweep(
             rows = run_sweep(
                 config,
                 folder,
+                backend=backend,
                 workers=workers,
                 executor=executor,
                 progress=lambda done, total: bar.update(task, completed=done, total=total),

@@ -47,11 +47,13 @@ class Point:
     index: int
     values: dict[str, Any]  # axis label -> value
     overrides: list[str]  # every --set of this run
+    backend: str | None = None  # `--backend NAME`: that backend's defaults (None: the file's)
 
     @property
     def key(self) -> str:
-        """A stable id of the point's overrides (for resuming)."""
-        return hashlib.sha1("\n".join(self.overrides).encode()).hexdigest()[:12]
+        """A stable id of the point's overrides and backend (for resuming)."""
+        lines = self.overrides if self.backend is None else [*self.overrides, self.backend]
+        return hashlib.sha1("\n".join(lines).encode()).hexdigest()[:12]
 
 
 def _set_path(path: str, value: Any) -> str:
@@ -63,8 +65,9 @@ def _set_path(path: str, value: Any) -> str:
 MAX_POINTS = 100_000
 
 
-def expand(sweep: SweepConfig) -> list[Point]:
-    """Every point of a sweep, in order; ValueError for more than MAX_POINTS."""
+def expand(sweep: SweepConfig, backend: str | None = None) -> list[Point]:
+    """Every point of a sweep, in order (on `backend`'s defaults if given); ValueError for
+    more than MAX_POINTS."""
     rng = np.random.default_rng(sweep.seed)
     columns = [axis_values(a, rng) for a in sweep.axes]
     total = math.prod(len(c) for c in columns) if sweep.mode == "grid" else len(columns[0])
@@ -81,7 +84,7 @@ def expand(sweep: SweepConfig) -> list[Point]:
     for i, combo in enumerate(combos):
         overrides = list(sweep.overrides)
         overrides += [_set_path(a.path, v) for a, v in zip(sweep.axes, combo, strict=True)]
-        points.append(Point(i, dict(zip(labels, combo, strict=True)), overrides))
+        points.append(Point(i, dict(zip(labels, combo, strict=True)), overrides, backend))
     return points
 
 
@@ -140,7 +143,8 @@ def _run_point(base: str, point: Point, log_dir: str | None) -> dict[str, Any]:
         from coopgrasp.pipeline.runner import run
 
         registries = default_registries()
-        runtime = build(load_experiment(base, registries, point.overrides), registries)
+        loaded = load_experiment(base, registries, point.overrides, point.backend)
+        runtime = build(loaded, registries)
         log = Path(log_dir) / f"point{point.index:05d}.mcap" if log_dir else None
         result = run(runtime, log_path=log)
         return row_from_run(point, runtime, result)
@@ -159,10 +163,15 @@ def validate_points(sweep: SweepConfig, points: list[Point], registries: Any) ->
     from coopgrasp.config.errors import ConfigError
     from coopgrasp.config.load import load_experiment
 
+    backend = points[0].backend if points else None
+    try:  # the base with the sweep's own overrides: a mistake there is one line, not one a point
+        load_experiment(sweep.base, registries, sweep.overrides, backend)
+    except ConfigError as exc:
+        return [f"base: {prob}" for prob in exc.problems]
     problems = []
     for p in points:
         try:
-            load_experiment(sweep.base, registries, p.overrides)
+            load_experiment(sweep.base, registries, p.overrides, p.backend)
         except ConfigError as exc:
             where = ", ".join(f"{k}={v!r}" for k, v in p.values.items())
             problems += [f"point {p.index} ({where}): {prob}" for prob in exc.problems]
@@ -240,10 +249,12 @@ def run_sweep(
     workers: int = 1,
     executor: str = "local",
     progress: Callable[[int, int], None] | None = None,
+    backend: str | None = None,
 ) -> list[dict[str, Any]]:
-    """Run every point not already done; returns all rows (old and new)."""
+    """Run every point not already done (on `backend`'s defaults if given); returns all rows
+    (old and new)."""
     out.mkdir(parents=True, exist_ok=True)
-    points = expand(sweep)
+    points = expand(sweep, backend)
     sink = out / "points.jsonl"
     drop_partial_line(sink)
     done = done_points(out)

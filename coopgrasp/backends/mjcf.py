@@ -10,9 +10,8 @@ MuJoCo's own URDF import, which knows nothing of robot.yaml:
   passive joints of a closed chain stay free;
 - each loop closure is a `connect` equality between two sites: one at frame_a, one on frame_b's
   body where frame_a sits at home (the closure solved by Pinocchio), the pivot pybullet uses;
-- collision classes keep the contact picture of the pybullet scene: the fingertips touch only
-  the object's compliant pads (and the floor and support), the bars only the object's core,
-  the floor and the support.
+- collision classes keep the contact picture of the pybullet scene: only the fingertips touch
+  the object (its compliant pads); fingertips and bars touch the floor and the support.
 
 The object is a free box whose compliance is explicit (see `ObjectPads`): every face a robot
 approaches carries a thin pad on a slide joint along the face normal, with a joint spring of
@@ -38,10 +37,11 @@ from coopgrasp.core.errors import BuildError
 WORLD, CORE, PAD, TIP, LINK = 1, 2, 4, 8, 16
 CLASSES = {  # name -> (contype, conaffinity)
     "world": (WORLD, CORE),  # floor and support: the object's core rests on them
-    "core": (CORE, WORLD | LINK),  # the object's rigid core: floor, support, robot bars
+    "core": (CORE, WORLD),  # the object's rigid core: floor and support
     "pad": (PAD, TIP),  # the object's compliant faces: fingertips only
     "tip": (TIP, WORLD),  # fingertips: pads, floor, support (never the core)
-    "link": (LINK, WORLD),  # robot bars: the core (above), floor, support
+    "link": (LINK, WORLD),  # robot bars: floor and support; never the object, which only
+    # fingertips touch (as in the pybullet scene, whose bars stop short of their tips)
 }
 
 MeshResolver = Callable[[Path, tuple[str | int, ...]], Path]
@@ -116,6 +116,7 @@ class RobotNames:
     motors: list[str]  # one torque actuator per actuated joint, in spec order
     ee_body: str  # the body whose origin is the end-effector frame
     tip_geoms: list[str]  # the fingertip's collision geoms (they touch the object's pads)
+    tip_mass_kg: float  # mass of the fingertip's link (URDF)
     effort: np.ndarray  # torque limits of the actuated joints (N*m or N)
 
 
@@ -169,6 +170,7 @@ class _RobotBuilder:
         self.tip_link = _frame_body(self.urdf, self.spec.ee_frame)
         self.collision_geoms: list[tuple[str, str]] = []  # (MJCF geom, URDF link)
         self.bodies: dict[str, ET.Element] = {}  # URDF link -> its MJCF body
+        self.tip_mass_kg = 0.0
 
     def n(self, name: str) -> str:
         return self.prefix + name
@@ -222,6 +224,7 @@ class _RobotBuilder:
             motors=[self.n(j + "/motor") for j in self.spec.actuated_joints],
             ee_body=self.n(ee_body),
             tip_geoms=tip_geoms,
+            tip_mass_kg=self.tip_mass_kg,
             effort=self.model.effort[q_idx].copy(),
         )
 
@@ -268,6 +271,8 @@ class _RobotBuilder:
         if inertial is not None and inertial.find("mass") is not None:
             xyz, rpy = _origin(inertial.find("origin"))
             mass = float(inertial.find("mass").get("value"))
+            if name == self.tip_link:
+                self.tip_mass_kg = mass
             i = inertial.find("inertia")
             full = [float(i.get(k, 0)) for k in ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")]
             el = ET.SubElement(body, "inertial", pos=_f(xyz), mass=_f(mass), fullinertia=_f(full))
@@ -438,13 +443,22 @@ def scene_xml(
     if not config.object_fixed:
         ET.SubElement(body, "freejoint", name=scene.object_joint)
     n_pads = len(setup.robots)
-    pad_mass = pad_mass_kg(obj.stiffness_n_per_m, config)
+    stiffest = max_stiffness_n_per_m(exp)
+    for r in setup.robots:
+        if r.kinematics is None:
+            raise BuildError(
+                (*r.path, "spec"), "the mujoco backend needs a robot spec (spec: robot.yaml)"
+            )
+        builder = _RobotBuilder(r, assets, resolve_mesh)
+        scene.robots.append(builder.build(world, actuators, equality))
+    tip_mass = min(r.tip_mass_kg for r in scene.robots)
+    pad_mass = pad_mass_kg(stiffest, tip_mass, config)
     core_mass = obj.mass_kg - n_pads * pad_mass
     if core_mass <= 0.5 * obj.mass_kg:
         raise BuildError(
             ("object", "mass_kg"),
             f"{obj.mass_kg:g} kg is too light for its compliant pads ({pad_mass:.3g} kg each at "
-            f"{obj.stiffness_n_per_m:g} N/m): lower backend.pad_period_steps or time_step_s",
+            f"{stiffest:g} N/m): lower backend.pad_fingertip_mass_ratio or time_step_s",
         )
     c = CLASSES["core"]
     ET.SubElement(
@@ -455,13 +469,6 @@ def scene_xml(
     for r in setup.robots:
         scene.pads.append(_pad(body, r, obj, half, pad_mass, config))
 
-    for r in setup.robots:
-        if r.kinematics is None:
-            raise BuildError(
-                (*r.path, "spec"), "the mujoco backend needs a robot spec (spec: robot.yaml)"
-            )
-        builder = _RobotBuilder(r, assets, resolve_mesh)
-        scene.robots.append(builder.build(world, actuators, equality))
     for parent in (assets, actuators, equality, contact):
         if len(parent) == 0:
             root.remove(parent)
@@ -470,11 +477,24 @@ def scene_xml(
     return scene
 
 
-def pad_mass_kg(stiffness_n_per_m: float, config: Any) -> float:
-    """Mass of one compliant pad (kg): its spring's natural period is `pad_period_steps`
-    physics steps, m = K (T / 2 pi)^2 (milligrams at 1 ms: quasi-static, yet stable)."""
-    period_s = config.pad_period_steps * config.time_step_s
-    return stiffness_n_per_m * (period_s / (2 * math.pi)) ** 2
+def max_stiffness_n_per_m(experiment: Any) -> float:
+    """The stiffest K_o of a run (N/m): the object's, or one a `set_object_stiffness` sets."""
+    from coopgrasp.config.components import SetObjectStiffnessConfig
+
+    changes = [
+        e.stiffness_n_per_m for e in experiment.events if isinstance(e, SetObjectStiffnessConfig)
+    ]
+    return max([experiment.object.stiffness_n_per_m, *changes])
+
+
+def pad_mass_kg(stiffness_n_per_m: float, fingertip_mass_kg: float, config: Any) -> float:
+    """Mass of one compliant pad (kg): `pad_fingertip_mass_ratio` of the lightest fingertip
+    (light against the finger pressing it, not so light that the contact solve is ill
+    conditioned), and at least what keeps its spring's period at `stiffness_n_per_m` above
+    `pad_min_period_steps` physics steps, m = K (T / 2 pi)^2 (the spring is explicit)."""
+    period_s = config.pad_min_period_steps * config.time_step_s
+    stable = stiffness_n_per_m * (period_s / (2 * math.pi)) ** 2
+    return max(config.pad_fingertip_mass_ratio * fingertip_mass_kg, stable)
 
 
 def _pad(

@@ -206,8 +206,8 @@ class MujocoBackend:
             step(m, d)
         if self._bad_qacc.number:  # MuJoCo reset the state after a divergence: stop, say so
             raise RuntimeError(
-                f"MuJoCo diverged at t = {d.time:.4f} s (accelerations blew up at DOF "
-                f"{self._bad_qacc.lastinfo}); lower backend.time_step_s or stiffen less"
+                f"MuJoCo diverged: accelerations blew up at {_dof_name(m, self._bad_qacc.lastinfo)}"
+                "; lower backend.time_step_s"
             )
         self._refresh()
 
@@ -254,3 +254,13 @@ class MujocoBackend:
     def close(self) -> None:
         """Nothing to release but memory; safe to call twice."""
         self._closed = True
+
+
+def _dof_name(model, dof: int) -> str:
+    """The joint that owns a degree of freedom, by name (for error messages)."""
+    import mujoco
+
+    if not 0 <= dof < model.nv:
+        return f"DOF {dof}"
+    name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, int(model.dof_jntid[dof]))
+    return f"joint '{name}'"

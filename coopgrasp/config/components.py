@@ -12,6 +12,10 @@ from coopgrasp.config.schema import EventBase
 # --- backends -------------------------------------------------------------------------------
 
 
+class RobotModelBackendConfig(Config):
+    """Base of the backends that simulate or drive robot models: every robot needs a `spec:`."""
+
+
 class IdealBackendConfig(Config):
     """The paper's own model: lagged end effectors, a rigid object, linear contact springs."""
 
@@ -164,7 +168,7 @@ class SetObjectStiffnessConfig(EventBase):
     stiffness_n_per_m: float = Field(gt=0)  # new true stiffness K_o
 
 
-class PybulletBackendConfig(Config):
+class PybulletBackendConfig(RobotModelBackendConfig):
     """Rigid-body physics in pybullet (DIRECT mode): torque-driven robots, a soft-contact block."""
 
     type: Literal["pybullet"]  # backend kind
@@ -182,7 +186,7 @@ class PybulletBackendConfig(Config):
     object_fixed: bool = False  # the object is static (a wall), e.g. to calibrate contacts
 
 
-class MujocoBackendConfig(Config):
+class MujocoBackendConfig(RobotModelBackendConfig):
     """Rigid-body physics in MuJoCo: torque-driven robots, a block with explicit N/m compliance."""
 
     type: Literal["mujoco"]  # backend kind
@@ -199,9 +203,11 @@ class MujocoBackendConfig(Config):
     condim: Literal[3, 4, 6] = 4  # fingertip-pad contact: 3 sliding, 4 + torsion, 6 + rolling
     torsional_friction_m: float = Field(0.0005, ge=0)  # silicone resists spinning on the face
     rolling_friction_m: float = Field(0.0005, ge=0)  # ... and rolling (condim 6 only)
-    pad_period_steps: float = Field(12.0, ge=4)  # natural period of a compliant pad (its mass
-    # on its K_o spring) in physics steps: short, so the pad is quasi-static and light against
-    # the fingers; >= 4 keeps its explicit spring stable (the pad mass follows from it)
+    pad_fingertip_mass_ratio: float = Field(0.1, gt=0, le=1)  # a compliant pad weighs this x
+    # the lightest fingertip link: light against the finger that presses it (heavier pads
+    # bounce between finger and spring), heavy enough for a well-conditioned contact solve
+    pad_min_period_steps: float = Field(6.0, ge=4)  # ... and at least what keeps the period
+    # of its mass on its spring (at the run's stiffest K_o) this many physics steps: stable
     pad_thickness_m: float = Field(0.002, gt=0)  # thickness of a pad (flush with its face)
     support: bool = True  # the object starts on a support (withdraw_support removes it)
     support_friction: float = Field(0.3, ge=0)  # friction of the support's top
@@ -248,7 +254,7 @@ class SetObjectFrictionConfig(EventBase):
 # --- hardware ---------------------------------------------------------------------------------
 
 
-class HardwareBackendConfig(Config):
+class HardwareBackendConfig(RobotModelBackendConfig):
     """Real robots through their drivers (each robot's `driver:`), on the wall clock."""
 
     type: Literal["hardware"]  # backend kind

@@ -175,7 +175,12 @@ def validate_doc(doc: LocatedDoc, model: type[BaseModel]) -> Any:
 Override = str | tuple[str, str]
 
 
-def _experiment(doc: LocatedDoc, registries: Registries, overrides: Sequence[Override]) -> Loaded:
+def _experiment(
+    doc: LocatedDoc,
+    registries: Registries,
+    overrides: Sequence[Override],
+    backend: str | None = None,
+) -> Loaded:
     n_set = 0
     for arg in overrides:
         if isinstance(arg, tuple):
@@ -183,6 +188,8 @@ def _experiment(doc: LocatedDoc, registries: Registries, overrides: Sequence[Ove
         else:
             n_set += 1
             apply_override(doc, arg, n_set)
+    if backend is not None:
+        swap_backend(doc, backend, registries)
     model = validate_doc(doc, experiment_model(registries))
     if model.n_ticks < 1:
         raise ConfigError(
@@ -194,14 +201,54 @@ def _experiment(doc: LocatedDoc, registries: Registries, overrides: Sequence[Ove
                 )
             ]
         )
-    return Loaded(model, doc)
+    loaded = Loaded(model, doc)
+    if backend is not None:
+        _check_robot_models(loaded, backend)
+    return loaded
+
+
+def swap_backend(doc: LocatedDoc, backend: str, registries: Registries) -> None:
+    """Replace the document's `backend:` block by `{type: backend}`: that backend's defaults
+    (`--backend NAME`)."""
+    known = [entry.tag for entry in registries.backend]
+    if backend not in known:
+        hint = difflib.get_close_matches(backend, known, n=1)
+        fix = f" (did you mean '{hint[0]}'?)" if hint else ""
+        message = f"--backend: unknown backend '{backend}'; known: {', '.join(known)}{fix}"
+        raise ConfigError([doc.problem(("backend",), message)])
+    if not isinstance(doc.data, dict):
+        return  # validation reports the malformed file
+    doc.data["backend"] = {"type": backend}
+    for table in (doc.values, doc.keys):
+        for p in [p for p in table if p[:1] == ("backend",)]:
+            del table[p]
+
+
+def _check_robot_models(loaded: Loaded, backend: str) -> None:
+    """A backend of robot models cannot run point fingers: refuse in one line."""
+    from coopgrasp.config.components import RobotModelBackendConfig
+
+    exp = loaded.model
+    if not isinstance(exp.backend, RobotModelBackendConfig):
+        return
+    points = [name for name, entry in exp.robots.items() if entry.spec is None]
+    if points:
+        message = (
+            f"--backend {backend}: robots {', '.join(points)} are point fingers (no spec:), "
+            "which only the ideal backend simulates"
+        )
+        raise ConfigError([loaded.problem(("robots",), message)])
 
 
 def load_experiment(
-    path: str | Path, registries: Registries, overrides: Sequence[Override] = ()
+    path: str | Path,
+    registries: Registries,
+    overrides: Sequence[Override] = (),
+    backend: str | None = None,
 ) -> Loaded:
-    """Parse, override (`--set` strings) and validate an experiment file."""
-    return _experiment(parse_file(Path(path)), registries, overrides)
+    """Parse, override (`--set` strings) and validate an experiment file; `backend` swaps in
+    that backend's defaults (`--backend NAME`)."""
+    return _experiment(parse_file(Path(path)), registries, overrides, backend)
 
 
 def load_robot_spec(path: str | Path) -> Loaded:
@@ -211,10 +258,13 @@ def load_robot_spec(path: str | Path) -> Loaded:
 
 
 def load_any(
-    path: str | Path, registries: Registries, overrides: Sequence[Override] = ()
+    path: str | Path,
+    registries: Registries,
+    overrides: Sequence[Override] = (),
+    backend: str | None = None,
 ) -> Loaded:
     """Validate a file as whatever it is: an experiment, a robot spec (has `urdf:`) or a sweep
-    (has `axes:`)."""
+    (has `axes:`); `backend` applies to experiments (`--backend NAME`)."""
     doc = parse_file(Path(path))
     data = doc.data if isinstance(doc.data, dict) else {}
     if "urdf" in data and "robots" not in data:
@@ -223,4 +273,4 @@ def load_any(
         from coopgrasp.config.sweep import SweepConfig
 
         return Loaded(validate_doc(doc, SweepConfig), doc)
-    return _experiment(doc, registries, overrides)
+    return _experiment(doc, registries, overrides, backend)

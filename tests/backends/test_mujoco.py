@@ -3,9 +3,14 @@ every object event, reproducibility, and the paper's experiments on a second eng
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
+from coopgrasp.analysis.metrics import compute_metrics
 from coopgrasp.config.load import load_experiment
 from coopgrasp.pipeline.build import build
 from coopgrasp.pipeline.runner import run
@@ -61,7 +66,6 @@ def test_grasp_force_over_penetration_is_the_stiffness(registries, k: float, mas
     force = h.force_true[last]
     assert np.all(depth > 0) and np.all(force > 0.5)
     ratio = force.mean(axis=0) / depth.mean(axis=0)
-    print(k, mass, ratio)
     assert ratio == pytest.approx([k, k], rel=0.05), ratio
     assert h.object[h.count - 1, 2] > 0.095  # held: it did not fall
 
@@ -76,3 +80,254 @@ def test_stiffness_change_event_changes_force_over_penetration(registries) -> No
     for window, k in ((slice(8000, 9000), 800.0), (slice(h.count - 1000, h.count), 2000.0)):
         ratio = h.force_true[window].mean(axis=0) / _depths(runtime, window).mean(axis=0)
         assert ratio == pytest.approx([k, k], rel=0.05), (k, ratio)
+
+
+# --- the scene ---------------------------------------------------------------------------------
+
+
+def test_scene_comes_from_the_urdfs_and_robot_yaml(registries) -> None:
+    """Motors on the actuated joints only, at the URDF effort limits; the five-bar's closure as
+    an equality that holds at home; the fingertips where Pinocchio puts them."""
+    import mujoco
+
+    runtime = _runtime(registries, "duration_s=1")
+    backend = runtime.backend
+    m, d = backend.model, backend.data
+    motors = {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in range(m.nu)}
+    assert motors == {
+        "parallel/left_base/motor",
+        "parallel/right_base/motor",
+        "serial/joint1/motor",
+        "serial/joint2/motor",
+        "serial/joint3/motor",
+    }
+    assert np.allclose(m.actuator_ctrlrange, [[-2.0, 2.0]] * 5)  # the URDFs' effort="2.0"
+    # the passive elbows of the five-bar are free joints with the URDF's damping only
+    for name in ("parallel/left_elbow", "parallel/right_elbow"):
+        j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)
+        assert m.dof_damping[m.jnt_dofadr[j]] == pytest.approx(0.002)
+    assert m.neq == 1 and m.eq_type[0] == mujoco.mjtEq.mjEQ_CONNECT
+    a = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "parallel/closure0/a")
+    b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "parallel/closure0/b")
+    assert np.linalg.norm(d.site_xpos[a] - d.site_xpos[b]) < 1e-9  # closed at home
+    for i, kin in enumerate(runtime.kinematics):
+        ee = kin.fk(kin.home_q[kin.act]) + 0.008 * runtime.channels[i].approach
+        assert np.allclose(backend.read(i).ee_position_m, ee, atol=1e-9)
+    assert "scene.mjcf.xml" in runtime.attachments
+    mujoco.MjModel.from_xml_string(runtime.attachments["scene.mjcf.xml"].decode())  # loads alone
+
+
+def test_closure_holds_while_grasping(registries) -> None:
+    """Under the grasp's loads the five-bar's two tips stay together (the connect equality)."""
+    import mujoco
+
+    runtime = _runtime(registries, "duration_s=4", "events=[]")
+    assert run(runtime).status == "completed"
+    m, d = runtime.backend.model, runtime.backend.data
+    a = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "parallel/closure0/a")
+    b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "parallel/closure0/b")
+    assert runtime.history.force_true[-1, 0] > 0.5  # pressing the block
+    assert np.linalg.norm(d.site_xpos[a] - d.site_xpos[b]) < 2e-5
+
+
+def _idle(registries, events: str, duration: float = 0.6):
+    """The robots at home (not touching), the block on its support, one event."""
+    runtime = _runtime(
+        registries,
+        f"duration_s={duration}",
+        "robots.parallel.trajectory={type: waypoints, points: [{t_s: 0, at: start}]}",
+        "robots.serial.trajectory={type: waypoints, points: [{t_s: 0, at: start}]}",
+        f"events=[{events}]",
+    )
+    result = run(runtime)
+    assert result.status == "completed", result.error
+    return runtime, runtime.history
+
+
+def test_support_withdrawal_drops_an_ungrasped_block(registries) -> None:
+    _, h = _idle(registries, "{type: withdraw_support, t_s: 0.1}")
+    assert h.object[90, 2] == pytest.approx(0.10, abs=1e-4)
+    fall = 0.10 - h.object[100 + 100, 2]  # 0.1 s after the withdrawal
+    assert fall == pytest.approx(0.5 * 9.81 * 0.1**2, rel=0.05)  # free fall
+    assert h.object[h.count - 1, 2] == pytest.approx(0.03, abs=1e-3)  # on the floor
+    _, h = _idle(registries, "{type: target_offset, robot: serial, t_s: 0.1, offset_m: [0, 0, 0]}")
+    assert h.object[h.count - 1, 2] == pytest.approx(0.10, abs=1e-4)  # without: it stays
+
+
+def test_push_lifts_the_block_by_the_closed_form(registries) -> None:
+    """0.5 N up on a 0.03 kg block for 0.1 s: it rises (0.5 - m g) / m * t^2 / 2 = 34 mm."""
+    _, h = _idle(registries, "{type: push_object, t_s: 0.1, force_n: [0, 0, 0.5], duration_s: 0.1}")
+    rise = h.object[200, 2] - h.object[100, 2]
+    assert rise == pytest.approx(0.5 * (0.5 - 0.03 * 9.81) / 0.03 * 0.1**2, rel=0.03)
+    assert abs(h.object[200, 0] - 0.003) < 1e-6  # at the centre: no sideways push, no spin
+
+
+def test_contact_loss_moves_the_block_at_once(registries) -> None:
+    _, h = _idle(registries, "{type: contact_loss, t_s: 0.2, offset_m: [0, 0, 0.15]}")
+    assert h.object[210, 2] - h.object[190, 2] == pytest.approx(0.15, abs=0.01)
+
+
+def test_friction_change_reaches_the_pads(registries) -> None:
+    runtime, _ = _idle(registries, "{type: set_object_friction, t_s: 0.1, friction: 0.05}")
+    m = runtime.backend.model
+    assert np.all(m.geom_friction[runtime.backend._pad_geoms, 0] == 0.05)
+
+
+# --- the CLI's --backend ---------------------------------------------------------------------
+
+CLI = [sys.executable, "-m", "coopgrasp.cli"]
+
+
+def _cli(*args: str, cwd=None) -> subprocess.CompletedProcess:
+    return subprocess.run([*CLI, *args], capture_output=True, text=True, cwd=cwd, timeout=600)
+
+
+def test_backend_option_refuses_point_fingers_in_one_line() -> None:
+    proc = _cli("validate", str(ROOT / "experiments/ideal_grasp.yaml"), "--backend", "mujoco")
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert "ideal_grasp.yaml:" in lines[0] and "--backend mujoco" in lines[0]
+    assert "point fingers (no spec:)" in lines[0] and "Traceback" not in proc.stderr
+    sweep = _cli("validate", str(ROOT / "experiments/robustness_sweep.yaml"), "--backend", "mujoco")
+    assert sweep.returncode == 2 and len(sweep.stderr.strip().splitlines()) == 1, sweep.stderr
+
+
+def test_backend_option_swaps_in_the_backends_defaults(registries) -> None:
+    from coopgrasp.config.components import MujocoBackendConfig
+
+    proc = _cli(
+        "validate", str(STABLE), str(ROOT / "experiments/transport.yaml"), "--backend", "mujoco"
+    )
+    assert proc.returncode == 0, proc.stderr
+    loaded = load_experiment(STABLE, registries, backend="mujoco")
+    assert loaded.model.backend == MujocoBackendConfig(type="mujoco")
+    bad = _cli("validate", str(STABLE), "--backend", "mujuco")
+    assert bad.returncode == 2 and "did you mean 'mujoco'?" in bad.stderr
+
+
+def test_impossible_first_contact_fails_clearly() -> None:
+    """As on pybullet: the block 6 cm from the pinch, no contact, a clear failure, no hang."""
+    proc = _cli(
+        "run", str(STABLE), "--backend", "mujoco", "--no-log", "-q", "--duration", "6",
+        "--set", "object.position_m=[0.09, 0.25, 0.10]", "--set", "events=[]",
+    )  # fmt: skip
+    assert proc.returncode == 1
+    assert "never touched the object: the admittance law needs a first contact" in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_same_experiment_and_seed_give_the_same_run_bit_for_bit(registries) -> None:
+    """Two runs of stable_grasp on MuJoCo in one process log identical joints, torques, forces
+    and positions; another seed changes the sensor noise's draw."""
+
+    def history(seed: int) -> dict[str, np.ndarray]:
+        runtime = _runtime(registries, "duration_s=3.0", f"seed={seed}")
+        result = run(runtime)
+        assert result.status == "completed"
+        h, n = runtime.history, result.ticks
+        return {
+            "force": h.force[:n].copy(),
+            "force_true": h.force_true[:n].copy(),
+            "x": h.x[:n].copy(),
+            "object": h.object[:n].copy(),
+            "q": np.concatenate([h.q[i][:n] for i in range(2)], axis=1),
+            "tau": np.concatenate([h.tau[i][:n] for i in range(2)], axis=1),
+        }
+
+    a, b, other = history(7), history(7), history(8)
+    for key in a:
+        assert np.array_equal(a[key], b[key]), key
+    assert a["force_true"].max() > 0.5  # in contact: the comparison covers the grasp
+    assert not np.array_equal(a["force"], other["force"])
+
+
+def test_generated_scene_is_attached_to_the_log(registries, tmp_path) -> None:
+    import mujoco
+
+    from coopgrasp.recording.reader import read_log
+
+    loaded = load_experiment(STABLE, registries, ["duration_s=0.3"], backend="mujoco")
+    runtime = build(loaded, registries)
+    log = tmp_path / "mj.mcap"
+    assert run(runtime, log_path=log).status == "completed"
+    data = read_log(log)
+    assert {"parallel.urdf", "serial.urdf", "scene.mjcf.xml"} <= set(data.attachments)
+    model = mujoco.MjModel.from_xml_string(data.attachments["scene.mjcf.xml"].decode())
+    assert model.nu == 5
+    assert data.metadata and "mujoco" in str(data.metadata)
+
+
+# --- the paper's experiments on MuJoCo (slow) ------------------------------------------------
+
+
+@pytest.mark.slow
+def test_stable_grasp_on_mujoco_holds_recovers_and_reports(tmp_path) -> None:
+    """`coopgrasp run experiments/stable_grasp.yaml --backend mujoco`, then `coopgrasp report`:
+    1 N +- 5 % on both robots over 15-23.5 s and 28-38 s, back within 3 s of the push, H < W,
+    slip < 5 mm."""
+    from coopgrasp.recording.reader import read_log
+
+    log = tmp_path / "stable_mujoco.mcap"
+    ran = _cli("run", str(STABLE), "--backend", "mujoco", "--out", str(log), "-q", cwd=tmp_path)
+    assert ran.returncode == 0, ran.stderr
+    assert "grasp held" in ran.stderr
+    rep = _cli("report", str(log), "--out", str(tmp_path / "rep"))
+    assert rep.returncode == 0, rep.stderr
+    m = json.loads((tmp_path / "rep" / "metrics.json").read_text())
+    assert m["perturbations_s"] == [24.0]
+    for f in m["forces"]:
+        assert f["recovery_s"][0] is not None and f["recovery_s"][0] < 3.0
+        assert abs(f["steady_state_error_n"]) < 0.05
+    assert m["max_separation_in_hold_m"] < m["width_m"]
+    assert m["slip_m"] < 0.005 and m["grasp_held"]
+    data = read_log(log)
+    t = data.t_s[: data.count]
+    for lo, hi in ((15.0, 23.5), (28.0, 38.0)):
+        window = (t >= lo) & (t <= hi)
+        force = data.force[: data.count][window]
+        assert np.all(np.abs(force - 1.0) <= 0.05), (lo, hi, force.min(0), force.max(0))
+
+
+@pytest.mark.slow
+def test_transport_on_mujoco_tracks_the_sinusoid_while_holding(registries) -> None:
+    loaded = load_experiment(ROOT / "experiments/transport.yaml", registries, backend="mujoco")
+    runtime = build(loaded, registries)
+    result = run(runtime)
+    assert result.status == "completed", result.error
+    h = runtime.history
+    m = compute_metrics(h, result.events, runtime.grasp_width_m)
+    sine = next(
+        t for t in runtime.experiment.robots["parallel"].trajectory.terms if t.type == "sinusoid"
+    )
+    moving = h.t_s >= sine.start_s + sine.ramp_s  # carried at full amplitude
+    rms = np.sqrt(np.mean(h.error[: h.count][moving] ** 2, axis=0))
+    assert np.all(rms < 0.1), rms
+    swing = (h.object[: h.count][moving, 0].max() - h.object[: h.count][moving, 0].min()) / 2
+    assert swing == pytest.approx(sine.amplitude_m, rel=0.15)
+    assert m.slip_m < 0.005 and m.grasp_held
+
+
+ROBOT_SWEEP = f"""
+name: mujoco_small
+base: {ROOT}/experiments/stable_grasp.yaml
+overrides: [duration_s=25, "events=[{{type: withdraw_support, when: {{all_forces_above_n: 0.8, hold_s: 0.5}}}}]"]
+axes:
+  - {{path: object.stiffness_n_per_m, values: [0.3, 3.0], scale: 800.0, label: k}}
+  - {{path: "object.position_m[0]", values: [-0.002, 0.008], label: x}}
+"""
+
+
+@pytest.mark.slow
+def test_robustness_sweep_runs_on_mujoco(write, tmp_path) -> None:
+    """The paper's claim on a second engine: soft and stiff blocks, off by -5 and +5 mm."""
+    from coopgrasp.analysis.sweep import SweepConfig, run_sweep
+    from coopgrasp.config.load import validate_doc
+    from coopgrasp.config.yamldoc import parse_file
+
+    sweep = validate_doc(parse_file(write("sweep.yaml", ROBOT_SWEEP)), SweepConfig)
+    rows = run_sweep(sweep, tmp_path / "out", workers=2, backend="mujoco")
+    assert len(rows) == 4
+    for row in rows:
+        assert row["status"] == "completed" and row["grasp_held"], row
+        assert row["steady_state_error_n"] < 0.05 and row["slip_mm"] < 5.0, row
