@@ -48,8 +48,8 @@ def mesh_for_mujoco(path: Path, where: tuple[str | int, ...] = ()) -> Path:
 
 
 def convert_to_stl(path: Path, where: tuple[str | int, ...] = ()) -> Path:
-    """Collada (or any trimesh-readable mesh) -> a cached binary STL, one solid in the file's
-    units and axes (trimesh applies the Collada unit and up-axis)."""
+    """Collada (or any trimesh-readable mesh) -> a cached binary STL in metres (the Collada
+    `<unit>` applied), its axes as written (as ROS viewers draw a URDF's meshes)."""
     digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
     out = cache_dir() / "meshes" / f"{path.stem}-{digest}.stl"
     if out.is_file():
@@ -62,6 +62,8 @@ def convert_to_stl(path: Path, where: tuple[str | int, ...] = ()) -> Path:
         raise BuildError(where, f"cannot convert the mesh {path}: {exc}") from None
     if loaded.is_empty:
         raise BuildError(where, f"the mesh {path} holds no triangles")
+    if loaded.units and loaded.units != "meters":  # Collada's <unit meter=...>; URDF is in m
+        loaded.convert_units("meters")
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(f".{os.getpid()}.tmp")
     loaded.export(str(tmp), file_type="stl")

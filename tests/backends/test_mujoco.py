@@ -3,6 +3,7 @@ every object event, reproducibility, and the paper's experiments on a second eng
 
 from __future__ import annotations
 
+import itertools
 import json
 import subprocess
 import sys
@@ -331,3 +332,78 @@ def test_robustness_sweep_runs_on_mujoco(write, tmp_path) -> None:
     for row in rows:
         assert row["status"] == "completed" and row["grasp_held"], row
         assert row["steady_state_error_n"] < 0.05 and row["slip_mm"] < 5.0, row
+
+
+# --- meshes MuJoCo cannot read ---------------------------------------------------------------
+
+
+def _robot_with_mesh(tmp_path, mesh_name: str) -> None:
+    """A copy of the planar arm whose last bar is drawn and collides as a mesh file."""
+    src = ROOT / "robots" / "planar_3r"
+    urdf = (src / "planar_3r.urdf").read_text()
+    bar = '<geometry><box size="0.07 0.02 0.009525"/></geometry>'
+    assert bar in urdf
+    urdf = urdf.replace(bar, f'<geometry><mesh filename="{mesh_name}"/></geometry>', 1)
+    (tmp_path / "arm.urdf").write_text(urdf)
+    spec = (src / "robot.yaml").read_text().replace("urdf: planar_3r.urdf", "urdf: arm.urdf")
+    (tmp_path / "robot.yaml").write_text(spec)
+
+
+def _collada_box(size: tuple[float, float, float], unit_m: float = 1.0) -> str:
+    """A Collada document of one box (12 triangles), lengths in units of `unit_m` metres."""
+    corners = [
+        [sx * s / 2 / unit_m for sx, s in zip(signs, size, strict=True)]
+        for signs in itertools.product((-1, 1), repeat=3)
+    ]
+    faces = [
+        (0, 1, 3), (0, 3, 2), (4, 6, 7), (4, 7, 5), (0, 4, 5), (0, 5, 1),
+        (2, 3, 7), (2, 7, 6), (0, 2, 6), (0, 6, 4), (1, 5, 7), (1, 7, 3),
+    ]  # fmt: skip
+    pos = " ".join(f"{v:.9g}" for c in corners for v in c)
+    idx = " ".join(str(i) for f in faces for i in f)
+    return f"""<?xml version="1.0" encoding="utf-8"?>
+<COLLADA xmlns="http://www.collada.org/2005/11/COLLADASchema" version="1.4.1">
+  <asset><unit name="unit" meter="{unit_m}"/><up_axis>Z_UP</up_axis></asset>
+  <library_geometries><geometry id="box"><mesh>
+    <source id="box-pos"><float_array id="box-arr" count="24">{pos}</float_array>
+      <technique_common><accessor source="#box-arr" count="8" stride="3">
+        <param name="X" type="float"/><param name="Y" type="float"/><param name="Z" type="float"/>
+      </accessor></technique_common></source>
+    <vertices id="box-vtx"><input semantic="POSITION" source="#box-pos"/></vertices>
+    <triangles count="12"><input semantic="VERTEX" source="#box-vtx" offset="0"/><p>{idx}</p></triangles>
+  </mesh></geometry></library_geometries>
+  <library_visual_scenes><visual_scene id="scene"><node id="n">
+    <instance_geometry url="#box"/></node></visual_scene></library_visual_scenes>
+  <scene><instance_visual_scene url="#scene"/></scene>
+</COLLADA>"""
+
+
+def test_collada_meshes_are_converted_once_and_cached(registries, tmp_path, monkeypatch) -> None:
+    """A .dae in millimetres: converted to a cached STL in metres (Collada's unit applied)."""
+    monkeypatch.setenv("COOPGRASP_CACHE", str(tmp_path / "cache"))
+    (tmp_path / "bar.dae").write_text(_collada_box((0.07, 0.02, 0.009525), unit_m=0.001))
+    _robot_with_mesh(tmp_path, "bar.dae")
+    spec = f"robots.serial.spec=!include {tmp_path / 'robot.yaml'}"
+    runtime = _runtime(registries, "duration_s=0.1", spec)
+    stl = list((tmp_path / "cache" / "meshes").glob("bar-*.stl"))
+    assert len(stl) == 1
+    m = runtime.backend.model
+    assert m.nmesh == 1
+    extent = m.mesh_vert.max(axis=0) - m.mesh_vert.min(axis=0)
+    assert np.allclose(sorted(extent), sorted([0.07, 0.02, 0.009525]), rtol=1e-4)
+    assert run(runtime).status == "completed"
+    stamp = stl[0].stat().st_mtime_ns
+    _runtime(registries, "duration_s=0.1", spec).backend.close()
+    assert stl[0].stat().st_mtime_ns == stamp  # the second build reads the cache
+
+
+def test_a_mesh_format_nothing_reads_is_a_located_error(registries, tmp_path) -> None:
+    from coopgrasp.config.errors import ConfigError
+
+    (tmp_path / "bar.3ds").write_bytes(b"not a mesh MuJoCo reads")
+    _robot_with_mesh(tmp_path, "bar.3ds")
+    with pytest.raises(ConfigError) as err:
+        _runtime(registries, f"robots.serial.spec=!include {tmp_path / 'robot.yaml'}")
+    text = str(err.value)
+    assert "robot.yaml:" in text and "robots.serial.spec.urdf" in text
+    assert "bar.3ds" in text and ".dae" in text and ".stl" in text
