@@ -118,6 +118,7 @@ class RobotNames:
     tip_geoms: list[str]  # the fingertip's collision geoms (they touch the object's pads)
     tip_mass_kg: float  # mass of the fingertip's link (URDF)
     effort: np.ndarray  # torque limits of the actuated joints (N*m or N)
+    force_sensor: str = ""  # contact sensor: net force of the object on the fingertip (world)
 
 
 @dataclass
@@ -412,7 +413,7 @@ def scene_xml(
     world = ET.SubElement(root, "worldbody")
     actuators = ET.SubElement(root, "actuator")
     equality = ET.SubElement(root, "equality")
-    contact = ET.SubElement(root, "contact")
+    sensors = ET.SubElement(root, "sensor")
 
     scene = Scene(xml="", robots=[])
     if config.floor:
@@ -469,7 +470,13 @@ def scene_xml(
     for r in setup.robots:
         scene.pads.append(_pad(body, r, obj, half, pad_mass, config))
 
-    for parent in (assets, actuators, equality, contact):
+    for names in scene.robots:  # the net force of the object on each fingertip, world frame
+        ET.SubElement(
+            sensors, "contact", name=names.prefix + "tip_force", body1=names.ee_body,
+            subtree2=scene.object_body, data="force", reduce="netforce",
+        )  # fmt: skip
+        names.force_sensor = names.prefix + "tip_force"
+    for parent in (assets, actuators, equality, sensors):
         if len(parent) == 0:
             root.remove(parent)
     ET.indent(root)

@@ -51,9 +51,8 @@ class _Robot:
         self.home_adr = np.array([m.jnt_qposadr[j] for j in every], dtype=int)
         self.home_q = np.asarray(home_q, float).copy()  # Pinocchio q order = names.joints order
         self.ee_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, names.ee_body)
-        self.tip_geoms = frozenset(
-            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in names.tip_geoms
-        )
+        sensor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, names.force_sensor)
+        self.force_adr = int(m.sensor_adr[sensor])
         self.approach = np.asarray(setup.entry.approach_axis, float)
         self.tip_offset = setup.entry.spec.tip_radius_m * self.approach
         self.effort = names.effort.copy()
@@ -121,7 +120,6 @@ class MujocoBackend:
             [ident(mujoco.mjtObj.mjOBJ_GEOM, g) for _, g in self.scene.pads], dtype=int
         )
         self._core_geom = ident(mujoco.mjtObj.mjOBJ_GEOM, "object/core")
-        self._pads = frozenset(self._pad_geoms.tolist())
         self._support = (
             ident(mujoco.mjtObj.mjOBJ_GEOM, self.scene.support_geom)
             if self.scene.support_geom
@@ -135,9 +133,10 @@ class MujocoBackend:
             "geom_conaffinity": m.geom_conaffinity.copy(),
             "geom_rgba": m.geom_rgba.copy(),
         }
-        # tip geom -> robot index, for the contact loop
-        self._tip_of = {g: i for i, r in enumerate(self.robots) for g in r.tip_geoms}
-        self._wrench = np.zeros(6)
+        # views into MjData (its buffers never move): no binding lookups on the hot path
+        d = self.data
+        self._qpos, self._qvel, self._xpos, self._xquat = d.qpos, d.qvel, d.xpos, d.xquat
+        self._sensordata = d.sensordata
         self._obj_pos = np.zeros(3)
         self._obj_quat = np.zeros(4)
         self.external = np.zeros(3)
@@ -160,32 +159,20 @@ class MujocoBackend:
         self._refresh()
 
     def _refresh(self) -> None:
-        mj, m, d = self._mj, self.model, self.data
-        self._obj_pos[:] = d.xpos[self.object_body]
-        self._obj_quat[:] = d.xquat[self.object_body]
-        forces = [0.0] * len(self.robots)
-        if d.ncon:
-            tip_of, pads, wrench = self._tip_of, self._pads, self._wrench
-            geoms = d.contact.geom
-            for c in range(d.ncon):
-                g1, g2 = int(geoms[c, 0]), int(geoms[c, 1])
-                if g1 in pads and g2 in tip_of:
-                    i, sign = tip_of[g2], -1.0  # the force acts on geom2, the tip
-                elif g2 in pads and g1 in tip_of:
-                    i, sign = tip_of[g1], 1.0  # on geom2, the pad: the tip gets its opposite
-                else:
-                    continue
-                mj.mj_contactForce(m, d, c, wrench)
-                # contact frame rows: normal (geom1 -> geom2), two tangents
-                f_world = d.contact.frame[c].reshape(3, 3).T @ wrench[:3]
-                forces[i] += sign * float(f_world @ self.robots[i].approach)
-        for i, r in enumerate(self.robots):
+        """Readings from the state after the last step (kinematics current: see `step`)."""
+        np.copyto(self._obj_pos, self._xpos[self.object_body])
+        np.copyto(self._obj_quat, self._xquat[self.object_body])
+        qpos, qvel, xpos, sensors = self._qpos, self._qvel, self._xpos, self._sensordata
+        for r in self.robots:
             rd = r.reading
-            rd.q_rad[:] = d.qpos[r.qadr]
-            rd.dq_rad_s[:] = d.qvel[r.dadr]
+            np.take(qpos, r.qadr, out=rd.q_rad)
+            np.take(qvel, r.dadr, out=rd.dq_rad_s)
             rd.tau_nm[:] = r.torque
-            np.add(d.xpos[r.ee_body], r.tip_offset, out=rd.ee_position_m)
-            rd.force_true_n = max(forces[i], 0.0)  # an FSR reads compression only
+            np.add(xpos[r.ee_body], r.tip_offset, out=rd.ee_position_m)
+            # the sensor's net force is the fingertip's (body1) on the object, world frame:
+            # compression pushes the object along the approach, so it is f . a
+            f = float(sensors[r.force_adr : r.force_adr + 3] @ r.approach)
+            rd.force_true_n = f if f > 0.0 else 0.0  # an FSR reads compression only
 
     def read(self, index: int) -> RobotReading:
         """The reading of robot `index`."""
@@ -197,13 +184,19 @@ class MujocoBackend:
         np.minimum(np.maximum(cmd, -r.effort, out=r.torque), r.effort, out=r.torque)
 
     def step(self) -> None:
-        """Apply torques and external forces, advance one control period, refresh readings."""
+        """Apply torques and external forces, advance one control period, refresh readings.
+
+        Each physics step is mj_step2 (forces from the current torques, integration) then
+        mj_step1 (kinematics, contacts and velocities of the new state), which together are
+        one mj_step; the readings are then all of the state after the step, and the contact
+        forces those that acted during it."""
         d = self.data
         for r in self.robots:
             d.ctrl[r.motors] = r.torque
-        step, m = self._mj.mj_step, self.model
+        mj, m = self._mj, self.model
         for _ in range(self.steps_per_tick):
-            step(m, d)
+            mj.mj_step2(m, d)
+            mj.mj_step1(m, d)
         if self._bad_qacc.number:  # MuJoCo reset the state after a divergence: stop, say so
             raise RuntimeError(
                 f"MuJoCo diverged: accelerations blew up at {_dof_name(m, self._bad_qacc.lastinfo)}"
