@@ -27,7 +27,7 @@ from coopgrasp.backends.mjcf import Scene, scene_xml
 from coopgrasp.config.components import MujocoBackendConfig
 from coopgrasp.core.commands import CommandKind
 from coopgrasp.core.errors import BuildError
-from coopgrasp.core.records import RobotReading
+from coopgrasp.core.records import ContactForces, RobotReading
 from coopgrasp.core.setup import BackendSetup
 
 #: name of the generated scene among the log's attachments
@@ -51,6 +51,9 @@ class _Robot:
         self.home_adr = np.array([m.jnt_qposadr[j] for j in every], dtype=int)
         self.home_q = np.asarray(home_q, float).copy()  # Pinocchio q order = names.joints order
         self.ee_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, names.ee_body)
+        self.tip_geoms = frozenset(
+            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in names.tip_geoms
+        )
         sensor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, names.force_sensor)
         self.force_adr = int(m.sensor_adr[sensor])
         self.approach = np.asarray(setup.entry.approach_axis, float)
@@ -120,19 +123,23 @@ class MujocoBackend:
             [ident(mujoco.mjtObj.mjOBJ_GEOM, g) for _, g in self.scene.pads], dtype=int
         )
         self._core_geom = ident(mujoco.mjtObj.mjOBJ_GEOM, "object/core")
+        self._pads = frozenset(self._pad_geoms.tolist())
         self._support = (
             ident(mujoco.mjtObj.mjOBJ_GEOM, self.scene.support_geom)
             if self.scene.support_geom
             else -1
         )
-        # the model parameters events change, as built (reset restores them)
-        self._initial = {
-            "jnt_stiffness": m.jnt_stiffness.copy(),
-            "geom_friction": m.geom_friction.copy(),
-            "geom_contype": m.geom_contype.copy(),
-            "geom_conaffinity": m.geom_conaffinity.copy(),
-            "geom_rgba": m.geom_rgba.copy(),
-        }
+        # the model parameters events change, as built (reset restores them): (live, copy)
+        self._initial = [
+            (array, array.copy())
+            for array in (
+                m.jnt_stiffness,
+                m.geom_friction,
+                m.geom_contype,
+                m.geom_conaffinity,
+                m.geom_rgba,
+            )
+        ]
         # views into MjData (its buffers never move): no binding lookups on the hot path
         d = self.data
         self._qpos, self._qvel, self._xpos, self._xquat = d.qpos, d.qvel, d.xpos, d.xquat
@@ -140,6 +147,7 @@ class MujocoBackend:
         self._obj_pos = np.zeros(3)
         self._obj_quat = np.zeros(4)
         self.external = np.zeros(3)
+        self._ticks = 0
         self._closed = False
 
     # --- the Backend protocol ---------------------------------------------------------------
@@ -147,13 +155,14 @@ class MujocoBackend:
     def reset(self) -> None:
         """Everything at its initial state (robots at home, object on its support, unpushed)."""
         mj, m, d = self._mj, self.model, self.data
-        for key, value in self._initial.items():
-            getattr(m, key)[:] = value
+        for live, built in self._initial:
+            live[:] = built
         mj.mj_resetData(m, d)
         for r in self.robots:
             d.qpos[r.home_adr] = r.home_q
             r.torque[:] = 0.0
         self.external = np.zeros(3)
+        self._ticks = 0
         d.xfrc_applied[:] = 0.0
         mj.mj_forward(m, d)
         self._refresh()
@@ -197,6 +206,7 @@ class MujocoBackend:
         for _ in range(self.steps_per_tick):
             mj.mj_step2(m, d)
             mj.mj_step1(m, d)
+        self._ticks += 1
         if self._bad_qacc.number:  # MuJoCo reset the state after a divergence: stop, say so
             raise RuntimeError(
                 f"MuJoCo diverged: accelerations blew up at {_dof_name(m, self._bad_qacc.lastinfo)}"
@@ -208,9 +218,31 @@ class MujocoBackend:
         """The object's true centre (world, m)."""
         return self._obj_pos
 
+    # --- capabilities ---------------------------------------------------------------------
+
+    def simulated_time_s(self) -> float:
+        """Simulated time since reset (s)."""
+        return self._ticks * self.setup.dt_s
+
     def object_pose(self) -> tuple[np.ndarray, np.ndarray]:
-        """The object's centre (world, m) and orientation (unit quaternion w, x, y, z)."""
-        return self._obj_pos, self._obj_quat
+        """The block's centre (world, m) and orientation (quaternion x, y, z, w)."""
+        w, x, y, z = self._obj_quat  # MuJoCo's order is w, x, y, z
+        return self._obj_pos.copy(), np.array([x, y, z, w])
+
+    def true_contact(self, index: int) -> ContactForces:
+        """Robot `index`'s fingertip contact with the block: normal and friction force (N),
+        summed over its contact points with the block's pads."""
+        mj, m, d = self._mj, self.model, self.data
+        tips, pads = self.robots[index].tip_geoms, self._pads
+        normal, tangential, wrench = 0.0, np.zeros(3), np.zeros(6)
+        for c in range(d.ncon):
+            g1, g2 = (int(g) for g in d.contact.geom[c])
+            if (g1 in tips and g2 in pads) or (g2 in tips and g1 in pads):
+                mj.mj_contactForce(m, d, c, wrench)
+                frame = d.contact.frame[c].reshape(3, 3)  # rows: normal, two tangents
+                normal += wrench[0]
+                tangential += frame[1:].T @ wrench[1:3]
+        return ContactForces(float(normal), float(np.linalg.norm(tangential)))
 
     def add_object_force(self, force_n: np.ndarray) -> None:
         """Add a force on the object's centre (world, N) until removed."""

@@ -129,6 +129,16 @@ def test_closure_holds_while_grasping(registries) -> None:
     b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "parallel/closure0/b")
     assert runtime.history.force_true[-1, 0] > 0.5  # pressing the block
     assert np.linalg.norm(d.site_xpos[a] - d.site_xpos[b]) < 2e-5
+    # the capabilities agree with the readings: the contact's normal force is the force along
+    # the sensor axis; friction holds the block inside its cone; the pose is a unit quaternion
+    for i in range(2):
+        contact = runtime.backend.true_contact(i)
+        assert contact.normal_n == pytest.approx(runtime.history.force_true[-1, i], rel=0.01)
+        assert 0.0 < contact.cone_ratio < 0.5
+    position, quat = runtime.backend.object_pose()  # one tick after the history's last row
+    assert np.allclose(position, runtime.history.object[-1], atol=1e-5)
+    assert np.linalg.norm(quat) == pytest.approx(1.0)
+    assert abs(quat[3]) > 0.999  # x, y, z, w: nearly unturned
 
 
 def _idle(registries, events: str, duration: float = 0.6):
