@@ -59,9 +59,8 @@ class _Robot:
         self.approach = np.asarray(setup.entry.approach_axis, float)
         self.tip_offset = setup.entry.spec.tip_radius_m * self.approach
         self.effort = names.effort.copy()
-        n = len(jid)
-        self.reading = RobotReading.empty(n)
-        self.torque = np.zeros(n)
+        self.reading = RobotReading.empty(len(jid))  # replaced by views (_shared_readings)
+        self.torque = np.zeros(len(jid))  # the last applied torques (N*m), likewise
 
 
 class MujocoBackend:
@@ -110,6 +109,7 @@ class MujocoBackend:
             _Robot(m, names, s, s.kinematics.home_q, s.kinematics.robot.joint_names)
             for names, s in zip(self.scene.robots, setup.robots, strict=True)
         ]
+        self._shared_readings()
         self.object_body = ident(mujoco.mjtObj.mjOBJ_BODY, self.scene.object_body)
         self.object_start = np.asarray(setup.experiment.object.position_m, float)
         j = ident(mujoco.mjtObj.mjOBJ_JOINT, self.scene.object_joint)
@@ -150,6 +150,32 @@ class MujocoBackend:
         self._ticks = 0
         self._closed = False
 
+    def _shared_readings(self) -> None:
+        """Every robot's reading and torque as views into arrays of all robots, so a refresh
+        is a handful of numpy calls whatever the number of robots (each costs ~1 us)."""
+        robots = self.robots
+        sizes = [len(r.qadr) for r in robots]
+        cuts = np.cumsum([0, *sizes])
+        self._qadr_all = np.concatenate([r.qadr for r in robots])
+        self._dadr_all = np.concatenate([r.dadr for r in robots])
+        self._ee_bodies = np.array([r.ee_body for r in robots], dtype=int)
+        self._tip_offsets = np.array([r.tip_offset for r in robots])
+        self._approaches = np.array([r.approach for r in robots])
+        self._force_idx = np.array([r.force_adr + k for r in robots for k in range(3)], dtype=int)
+        self._motors_all = np.concatenate([r.motors for r in robots])
+        n = int(cuts[-1])
+        self._q_all, self._dq_all = np.zeros(n), np.zeros(n)
+        self._tau_all, self._torque_all = np.zeros(n), np.zeros(n)
+        self._ee_all = np.zeros((len(robots), 3))
+        self._ee_tmp = np.zeros((len(robots), 3))
+        self._f_tmp = np.zeros(3 * len(robots))
+        for i, r in enumerate(robots):
+            part = slice(cuts[i], cuts[i + 1])
+            r.torque = self._torque_all[part]
+            r.reading = RobotReading(
+                self._q_all[part], self._dq_all[part], self._tau_all[part], self._ee_all[i]
+            )
+
     # --- the Backend protocol ---------------------------------------------------------------
 
     def reset(self) -> None:
@@ -160,7 +186,7 @@ class MujocoBackend:
         mj.mj_resetData(m, d)
         for r in self.robots:
             d.qpos[r.home_adr] = r.home_q
-            r.torque[:] = 0.0
+        self._torque_all[:] = 0.0
         self.external = np.zeros(3)
         self._ticks = 0
         d.xfrc_applied[:] = 0.0
@@ -171,17 +197,17 @@ class MujocoBackend:
         """Readings from the state after the last step (kinematics current: see `step`)."""
         np.copyto(self._obj_pos, self._xpos[self.object_body])
         np.copyto(self._obj_quat, self._xquat[self.object_body])
-        qpos, qvel, xpos, sensors = self._qpos, self._qvel, self._xpos, self._sensordata
-        for r in self.robots:
-            rd = r.reading
-            np.take(qpos, r.qadr, out=rd.q_rad)
-            np.take(qvel, r.dadr, out=rd.dq_rad_s)
-            rd.tau_nm[:] = r.torque
-            np.add(xpos[r.ee_body], r.tip_offset, out=rd.ee_position_m)
-            # the sensor's net force is the fingertip's (body1) on the object, world frame:
-            # compression pushes the object along the approach, so it is f . a
-            f = float(sensors[r.force_adr : r.force_adr + 3] @ r.approach)
-            rd.force_true_n = f if f > 0.0 else 0.0  # an FSR reads compression only
+        np.take(self._qpos, self._qadr_all, out=self._q_all)
+        np.take(self._qvel, self._dadr_all, out=self._dq_all)
+        np.copyto(self._tau_all, self._torque_all)
+        np.take(self._xpos, self._ee_bodies, axis=0, out=self._ee_tmp)
+        np.add(self._ee_tmp, self._tip_offsets, out=self._ee_all)
+        # each sensor's net force is the fingertip's (body1) on the object, world frame:
+        # compression pushes the object along the approach, so it is f . a
+        np.take(self._sensordata, self._force_idx, out=self._f_tmp)
+        forces = (self._f_tmp.reshape(-1, 3) * self._approaches).sum(axis=1).tolist()
+        for r, f in zip(self.robots, forces, strict=True):
+            r.reading.force_true_n = f if f > 0.0 else 0.0  # an FSR reads compression only
 
     def read(self, index: int) -> RobotReading:
         """The reading of robot `index`."""
@@ -200,8 +226,7 @@ class MujocoBackend:
         one mj_step; the readings are then all of the state after the step, and the contact
         forces those that acted during it."""
         d = self.data
-        for r in self.robots:
-            d.ctrl[r.motors] = r.torque
+        d.ctrl[self._motors_all] = self._torque_all
         mj, m = self._mj, self.model
         for _ in range(self.steps_per_tick):
             mj.mj_step2(m, d)
