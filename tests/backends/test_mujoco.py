@@ -417,3 +417,20 @@ def test_a_mesh_format_nothing_reads_is_a_located_error(registries, tmp_path) ->
     text = str(err.value)
     assert "robot.yaml:" in text and "robots.serial.spec.urdf" in text
     assert "bar.3ds" in text and ".dae" in text and ".stl" in text
+
+
+def test_sweep_command_takes_the_backend_option(write, tmp_path) -> None:
+    """`coopgrasp sweep FILE --backend mujoco`: every point on MuJoCo, its own default folder."""
+    sweep = write(
+        "one.yaml",
+        f"""
+        name: one
+        base: {STABLE}
+        overrides: [duration_s=0.2, "events=[]"]
+        axes: [{{path: seed, values: [1]}}]
+        """,
+    )
+    proc = _cli("sweep", str(sweep), "--backend", "mujoco", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    rows = (tmp_path / "logs" / "sweeps" / "one-mujoco" / "points.jsonl").read_text().splitlines()
+    assert len(rows) == 1 and json.loads(rows[0])["status"] == "completed"
