@@ -401,7 +401,8 @@ def scene_xml(
         impratio=_f(config.impratio),
         noslip_iterations=str(config.noslip_iterations),
         iterations=str(config.solver_iterations),
-        tolerance="1e-10",
+        tolerance="1e-10",  # Newton needs ~3 iterations in the grasp: converge, do not stop
+        # early (the forces would depend on where the solver stopped)
     )
     stiff = f"{2 * config.time_step_s!r} 1"  # the fastest stable time constant: two steps
     rigid = "0.99 0.999 0.0001 0.5 2"  # impedance near 1: a near-rigid contact, a tiny width

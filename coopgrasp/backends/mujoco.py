@@ -9,14 +9,16 @@
   slide joint whose spring is K_o (N/m, joint `stiffness`) and damping the object's (N*s/m);
   the fingertip-pad contact is near-rigid (time constant of two steps, impedance 0.99-0.999).
   Force over penetration (fingertip against the block's face) is K_o to the contact's own
-  sub-percent give, whatever the masses (tests/backends/test_mujoco.py checks it in the grasp).
+  give (~1 %), whatever the masses (tests/backends/test_mujoco.py checks it in the grasp).
 - Friction: elliptic cones, `impratio` 10 and 10 no-slip iterations by default. MuJoCo's
   friction is a soft constraint too: below the friction limit it still yields a creep velocity
   proportional to the force, and a block held only by friction slides out of the grasp at
   impratio 1 without no-slip. The no-slip pass removes that creep; the pad's own friction
   (geom priority) is the object's `friction`, so the contact has the experiment's coefficient.
-- The true force of a robot is the contact force its fingertip gets from the block's pads,
-  projected on the sensor axis (the approach direction, compressive positive).
+- The true force of a robot is the net contact force between its fingertip and the block (a
+  MuJoCo contact sensor, computed in C), projected on the sensor axis (the approach direction,
+  compressive positive).
+- Readings are views into arrays of all robots, refreshed by a few numpy calls a tick.
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ MJCF_ATTACHMENT = "scene.mjcf.xml"
 class _Robot:
     """Index arrays of one robot in the compiled model, and its preallocated reading."""
 
-    def __init__(self, m, names, setup, home_q: np.ndarray, joint_names: list[str]) -> None:
+    def __init__(self, m, names, setup, home_q: np.ndarray) -> None:
         import mujoco
 
         jid = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names.actuated]
@@ -106,7 +108,7 @@ class MujocoBackend:
             return mujoco.mj_name2id(m, kind, name)
 
         self.robots = [
-            _Robot(m, names, s, s.kinematics.home_q, s.kinematics.robot.joint_names)
+            _Robot(m, names, s, s.kinematics.home_q)
             for names, s in zip(self.scene.robots, setup.robots, strict=True)
         ]
         self._shared_readings()
