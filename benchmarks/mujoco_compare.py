@@ -18,10 +18,10 @@ from pathlib import Path
 import numpy as np
 
 from coopgrasp.analysis.metrics import compute_metrics
+from coopgrasp.builtins import default_registries
 from coopgrasp.config.load import load_experiment
 from coopgrasp.pipeline.build import build
 from coopgrasp.pipeline.runner import run
-from coopgrasp.builtins import default_registries
 
 ROOT = Path(__file__).resolve().parents[1]
 BACKENDS = ("pybullet", "mujoco")

@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import itertools
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -15,7 +13,7 @@ from coopgrasp.analysis.metrics import compute_metrics
 from coopgrasp.config.load import load_experiment
 from coopgrasp.pipeline.build import build
 from coopgrasp.pipeline.runner import run
-from tests.conftest import ROOT
+from tests.conftest import ROOT, run_cli
 
 STABLE = ROOT / "experiments" / "stable_grasp.yaml"
 MUJOCO = "backend={type: mujoco}"
@@ -186,40 +184,36 @@ def test_friction_change_reaches_the_pads(registries) -> None:
 
 # --- the CLI's --backend ---------------------------------------------------------------------
 
-CLI = [sys.executable, "-m", "coopgrasp.cli"]
-
-
-def _cli(*args: str, cwd=None) -> subprocess.CompletedProcess:
-    return subprocess.run([*CLI, *args], capture_output=True, text=True, cwd=cwd, timeout=600)
-
 
 def test_backend_option_refuses_point_fingers_in_one_line() -> None:
-    proc = _cli("validate", str(ROOT / "experiments/ideal_grasp.yaml"), "--backend", "mujoco")
+    proc = run_cli("validate", str(ROOT / "experiments/ideal_grasp.yaml"), "--backend", "mujoco")
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1, proc.stderr
     assert "ideal_grasp.yaml:" in lines[0] and "--backend mujoco" in lines[0]
     assert "point fingers (no spec:)" in lines[0] and "Traceback" not in proc.stderr
-    sweep = _cli("validate", str(ROOT / "experiments/robustness_sweep.yaml"), "--backend", "mujoco")
+    sweep = run_cli(
+        "validate", str(ROOT / "experiments/robustness_sweep.yaml"), "--backend", "mujoco"
+    )
     assert sweep.returncode == 2 and len(sweep.stderr.strip().splitlines()) == 1, sweep.stderr
 
 
 def test_backend_option_swaps_in_the_backends_defaults(registries) -> None:
     from coopgrasp.config.components import MujocoBackendConfig
 
-    proc = _cli(
+    proc = run_cli(
         "validate", str(STABLE), str(ROOT / "experiments/transport.yaml"), "--backend", "mujoco"
     )
     assert proc.returncode == 0, proc.stderr
     loaded = load_experiment(STABLE, registries, backend="mujoco")
     assert loaded.model.backend == MujocoBackendConfig(type="mujoco")
-    bad = _cli("validate", str(STABLE), "--backend", "mujuco")
+    bad = run_cli("validate", str(STABLE), "--backend", "mujuco")
     assert bad.returncode == 2 and "did you mean 'mujoco'?" in bad.stderr
 
 
 def test_impossible_first_contact_fails_clearly() -> None:
     """As on pybullet: the block 6 cm from the pinch, no contact, a clear failure, no hang."""
-    proc = _cli(
+    proc = run_cli(
         "run", str(STABLE), "--backend", "mujoco", "--no-log", "-q", "--duration", "6",
         "--set", "object.position_m=[0.09, 0.25, 0.10]", "--set", "events=[]",
     )  # fmt: skip
@@ -280,10 +274,10 @@ def test_stable_grasp_on_mujoco_holds_recovers_and_reports(tmp_path) -> None:
     from coopgrasp.recording.reader import read_log
 
     log = tmp_path / "stable_mujoco.mcap"
-    ran = _cli("run", str(STABLE), "--backend", "mujoco", "--out", str(log), "-q", cwd=tmp_path)
+    ran = run_cli("run", str(STABLE), "--backend", "mujoco", "--out", str(log), "-q", cwd=tmp_path)
     assert ran.returncode == 0, ran.stderr
     assert "grasp held" in ran.stderr
-    rep = _cli("report", str(log), "--out", str(tmp_path / "rep"))
+    rep = run_cli("report", str(log), "--out", str(tmp_path / "rep"))
     assert rep.returncode == 0, rep.stderr
     m = json.loads((tmp_path / "rep" / "metrics.json").read_text())
     assert m["perturbations_s"] == [24.0]
@@ -430,7 +424,7 @@ def test_sweep_command_takes_the_backend_option(write, tmp_path) -> None:
         axes: [{{path: seed, values: [1]}}]
         """,
     )
-    proc = _cli("sweep", str(sweep), "--backend", "mujoco", cwd=tmp_path)
+    proc = run_cli("sweep", str(sweep), "--backend", "mujoco", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     rows = (tmp_path / "logs" / "sweeps" / "one-mujoco" / "points.jsonl").read_text().splitlines()
     assert len(rows) == 1 and json.loads(rows[0])["status"] == "completed"
