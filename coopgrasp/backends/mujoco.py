@@ -12,9 +12,9 @@
   give (~1 %), whatever the masses (tests/backends/test_mujoco.py checks it in the grasp).
 - Friction: elliptic cones, `impratio` 10 and 10 no-slip iterations by default. MuJoCo's
   friction is a soft constraint too: below the friction limit it still yields a creep velocity
-  proportional to the force, and a block held only by friction slides out of the grasp at
-  impratio 1 without no-slip. The no-slip pass removes that creep; the pad's own friction
-  (geom priority) is the object's `friction`, so the contact has the experiment's coefficient.
+  proportional to the force; with MuJoCo's defaults (impratio 1, no no-slip) the block slips
+  10.8 mm in 22 s of stable_grasp, with impratio 10 alone 1.1 mm, with both 0.01 mm. The pad's
+  own friction (geom priority) is the object's `friction`: the experiment's coefficient.
 - The true force of a robot is the net contact force between its fingertip and the block (a
   MuJoCo contact sensor, computed in C), projected on the sensor axis (the approach direction,
   compressive positive).
