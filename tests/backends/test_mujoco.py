@@ -428,3 +428,22 @@ def test_sweep_command_takes_the_backend_option(write, tmp_path) -> None:
     assert proc.returncode == 0, proc.stderr
     rows = (tmp_path / "logs" / "sweeps" / "one-mujoco" / "points.jsonl").read_text().splitlines()
     assert len(rows) == 1 and json.loads(rows[0])["status"] == "completed"
+
+
+@pytest.mark.slow
+def test_without_the_friction_defaults_the_block_creeps_out(registries) -> None:
+    """Why impratio 10 and no-slip are the defaults: with MuJoCo's own (impratio 1, no no-slip)
+    the soft friction lets the held block creep down more than 5 mm in 22 s."""
+    loaded = load_experiment(
+        STABLE,
+        registries,
+        [
+            "recording.enabled=false",
+            "duration_s=22",
+            "backend={type: mujoco, impratio: 1, noslip_iterations: 0}",
+        ],
+    )
+    runtime = build(loaded, registries)
+    result = run(runtime)
+    m = compute_metrics(runtime.history, result.events, runtime.grasp_width_m)
+    assert m.slip_m > 0.005 and not m.grasp_held, m.slip_m
