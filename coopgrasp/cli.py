@@ -351,6 +351,23 @@ def report(
     console.print(f"report: {folder / 'metrics.json'} and {len(paths)} figures in {folder}")
 
 
+REPLAY_CHOICES = """show the log another way: coopgrasp replay {log} with one of
+  --web                  serve Rerun's web viewer from this machine and print its URL (from
+                         elsewhere: ssh -L 9090:localhost:9090 -L 9876:localhost:9876 HOST)
+  --save FILE.rrd        write a recording; open it where there is a display: rerun FILE.rrd
+  --connect URL          send it to a viewer running elsewhere (rerun+http://HOST:9876/proxy)
+  --screenshot FILE.png  a picture of the viewer, drawn off-screen (--at T: at T seconds)"""
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        _err(f"error: --size must be WIDTHxHEIGHT in pixels, e.g. 1600x900, not {text!r}")
+        raise typer.Exit(EXIT_CONFIG) from None
+    return w, h
+
+
 @app.command()
 def replay(
     log: Annotated[Path, typer.Argument(help="An MCAP log written by coopgrasp run.")],
@@ -358,27 +375,84 @@ def replay(
         Path | None,
         typer.Option("--save", help="Write an .rrd file instead of opening the viewer."),
     ] = None,
+    connect: Annotated[
+        str | None,
+        typer.Option(
+            "--connect", help="Send to a viewer running elsewhere: rerun+http://HOST:PORT/proxy."
+        ),
+    ] = None,
+    web: Annotated[
+        bool,
+        typer.Option("--web", help="Serve Rerun's web viewer from this machine; print its URL."),
+    ] = False,
+    web_port: Annotated[int, typer.Option("--web-port", help="HTTP port of --web.")] = 9090,
+    grpc_port: Annotated[
+        int, typer.Option("--grpc-port", help="gRPC port of --web (the page reads from it).")
+    ] = 9876,
+    screenshot: Annotated[
+        Path | None,
+        typer.Option("--screenshot", help="Save a PNG of the viewer, drawn off-screen."),
+    ] = None,
+    at: Annotated[
+        float | None, typer.Option("--at", help="Time shown by --screenshot, s (default: end).")
+    ] = None,
+    size: Annotated[
+        str, typer.Option("--size", help="--screenshot size in points, WIDTHxHEIGHT.")
+    ] = "1600x900",
 ) -> None:
-    """Show a log in the Rerun viewer: robots in 3-D, forces, trajectories, events."""
+    """Show a log in the Rerun viewer: robots in 3-D, forces, trajectories, events.
+
+    With no display (an ssh session) use --web, --save, --connect or --screenshot."""
+    chosen = [
+        name
+        for name, on in (
+            ("--save", save is not None),
+            ("--connect", connect is not None),
+            ("--web", web),
+            ("--screenshot", screenshot is not None),
+        )
+        if on
+    ]
+    if len(chosen) > 1:
+        _err(f"error: give one of {', '.join(chosen)}, not several")
+        raise typer.Exit(EXIT_CONFIG)
+    if at is not None and screenshot is None:
+        _err("error: --at is the time shown by --screenshot; give --screenshot FILE.png too")
+        raise typer.Exit(EXIT_CONFIG)
     _check_log_arg(log)
-    if save is not None and save.is_dir():
-        _err(f"error: --save {save} is a folder; give an .rrd file name")
-        raise typer.Exit(EXIT_CONFIG)
-    if save is not None and not save.parent.is_dir():
-        _err(f"error: --save {save}: no folder {save.parent}")
-        raise typer.Exit(EXIT_CONFIG)
+    for option, out in (("--save", save), ("--screenshot", screenshot)):
+        if out is not None and out.is_dir():
+            _err(f"error: {option} {out} is a folder; give a file name")
+            raise typer.Exit(EXIT_CONFIG)
+        if out is not None and not out.parent.is_dir():
+            _err(f"error: {option} {out}: no folder {out.parent}")
+            raise typer.Exit(EXIT_CONFIG)
     import time
     import warnings
 
-    from coopgrasp.replay.rerun import replay as send
+    from coopgrasp.replay import viewer
 
+    viewer.quiet_sdk_logs()
+    choices = REPLAY_CHOICES.format(log=log)
+    if not chosen:
+        why = viewer.no_display()
+        if why is not None:
+            _err(f"error: the Rerun viewer cannot open a window here: {why}\n{choices}")
+            raise typer.Exit(EXIT_CONFIG)
     t0 = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            send(log, save)
+            where = _replay_to(log, save, connect, web, web_port, grpc_port, screenshot, at, size)
+        except viewer.ViewerError as exc:
+            extra = f"\n{choices}" if not chosen else ""
+            _err(f"error: {exc}{extra}")
+            raise typer.Exit(EXIT_CONFIG) from None
+        except viewer.ViewerGone as exc:
+            _err(f"error: {exc}")
+            raise typer.Exit(EXIT_FAILED) from None
         except OSError as exc:
-            raise _write_failed(save, exc) from None
+            raise _write_failed(save or screenshot, exc) from None
         except RuntimeError as exc:  # Rerun's own I/O errors (e.g. "No space left on device")
             if save is None:
                 raise
@@ -387,8 +461,67 @@ def replay(
             raise typer.Exit(EXIT_FAILED) from None
     for w in caught:
         _err(f"warning: {w.message}")
-    where = f"wrote {save}" if save is not None else "sent to the Rerun viewer"
-    typer.echo(f"{log}: {where} in {time.perf_counter() - t0:.2f} s")
+    if where is not None:
+        typer.echo(f"{log}: {where} in {time.perf_counter() - t0:.2f} s")
+
+
+def _replay_to(
+    log: Path,
+    save: Path | None,
+    connect: str | None,
+    web: bool,
+    web_port: int,
+    grpc_port: int,
+    screenshot: Path | None,
+    at: float | None,
+    size: str,
+) -> str | None:
+    """Do the replay the options ask for; returns what was done (None: said already)."""
+    from coopgrasp.replay import viewer
+
+    if save is not None:
+        from coopgrasp.replay.rerun import replay as write_rrd
+
+        write_rrd(log, save)
+        return f"wrote {save}"
+    if connect is not None:
+        url = viewer.proxy_url(connect)[0]
+        viewer.send_to_viewer(log, url)
+        return f"sent to the Rerun viewer at {url}"
+    if screenshot is not None:
+        import tempfile
+
+        from coopgrasp.replay.rerun import replay as write_rrd
+
+        dims = _size(size)
+        with tempfile.TemporaryDirectory(prefix="coopgrasp-shot-") as tmp:
+            rrd = write_rrd(log, Path(tmp) / "replay.rrd")
+            png, _ = viewer.screenshot(rrd, at, dims)
+        screenshot.parent.mkdir(parents=True, exist_ok=True)
+        screenshot.write_bytes(png)
+        return f"wrote {screenshot}"
+    if web:
+        import time
+
+        server = viewer.serve_web(log, web_port, grpc_port)
+        typer.echo(f"{log}: serving Rerun's web viewer; open {server.page_url}")
+        typer.echo(
+            f"  from another machine: ssh -L {web_port}:localhost:{web_port} "
+            f"-L {grpc_port}:localhost:{grpc_port} THIS_HOST, then open the URL there"
+        )
+        typer.echo(f"  a native viewer can connect too: rerun --connect {server.grpc_url}")
+        typer.echo("  Ctrl-C stops serving")
+        sys.stdout.flush()
+        try:
+            while True:
+                time.sleep(1.0)
+        except KeyboardInterrupt:
+            typer.echo("stopped serving")
+        return None
+    proc = viewer.start_viewer(viewer.DEFAULT_GRPC_PORT)
+    url = f"rerun+http://127.0.0.1:{viewer.DEFAULT_GRPC_PORT}/proxy"
+    viewer.send_to_viewer(log, url, proc)
+    return "sent to the Rerun viewer"
 
 
 @app.command()

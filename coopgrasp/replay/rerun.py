@@ -4,8 +4,10 @@
   one entity per link whose transform is the logged /tf_static or /tf parent->child transform,
   so Rerun composes the chain; link geometry (boxes, spheres, cylinders, meshes) from the URDF;
   the object as a box following /object/pose; the force as an arrow at each fingertip.
-- Plots: forces against F_r, X_d / X_c / X along the grasp axis, X_r, H against W, and the
-  events as a text log and as markers. One `send_columns` call per signal: no per-sample log.
+- Plots (N and mm): forces against F_r, X_d / X_c / X along the grasp axis, X_r, H against W,
+  and the events as a text log and as markers. One `send_columns` call per signal.
+
+Where the stream goes (a viewer, the web, a file, a picture) is `replay/viewer.py`'s business.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from coopgrasp.recording.reader import LogData, read_log
 from coopgrasp.recording.topics import TF, TF_STATIC, TF_TOPIC
 
 COLORS = [(70, 130, 230), (230, 120, 50), (60, 170, 90), (180, 80, 180)]
+GREY = (170, 170, 170)
 
 
 def _read_tf(path: Path) -> tuple[list[dict], list[str], list[str], np.ndarray, np.ndarray]:
@@ -153,10 +156,12 @@ def _blueprint(names: list[str]) -> Any:
         rrb.Horizontal(
             rrb.Spatial3DView(origin="world", name="robots and object"),
             rrb.Vertical(
-                rrb.TimeSeriesView(origin="plots/force", name="forces vs F_r"),
-                rrb.TimeSeriesView(origin="plots/position", name="X_d, X_c, X (grasp axis)"),
-                rrb.TimeSeriesView(origin="plots/offset", name="X_r"),
-                rrb.TimeSeriesView(origin="plots/separation", name="H vs W"),
+                rrb.TimeSeriesView(origin="plots/force", name="forces vs F_r (N)"),
+                rrb.TimeSeriesView(
+                    origin="plots/position", name="X_d, X_c, X on the grasp axis (mm)"
+                ),
+                rrb.TimeSeriesView(origin="plots/offset", name="X_r (mm)"),
+                rrb.TimeSeriesView(origin="plots/separation", name="H vs W (mm)"),
                 rrb.TextLogView(origin="events", name="events"),
             ),
             column_shares=[2, 3],
@@ -165,20 +170,33 @@ def _blueprint(names: list[str]) -> Any:
     )
 
 
-def replay(log: Path, save: Path | None = None, *, spawn: bool = True) -> Path | None:
-    """Send a log to the Rerun viewer, or write it to `save` (.rrd)."""
+def open_stream(log: Path) -> tuple[Any, LogData]:
+    """A recording stream for `log` (no sink yet) and the log read back as arrays."""
     import rerun as rr
 
     data: LogData = read_log(log)
-    exp = data.experiment
     rec = rr.RecordingStream(
         "coopgrasp",
         recording_id=f"{data.metadata.get('coopgrasp', {}).get('experiment', 'run')}-{log.stem}",
     )
-    if save is not None:
-        rec.save(str(save))
-    elif spawn:
-        rec.spawn()
+    return rec, data
+
+
+def empty_layout(log: Path, save: Path) -> None:
+    """An .rrd holding only the replay's layout (blueprint) for `log`, no data: what the viewer
+    shows before anything has loaded (the reference picture of the screenshot test)."""
+    rec, data = open_stream(log)
+    rec.save(str(save))
+    rec.send_blueprint(_blueprint(data.robot_names))
+    rec.flush()
+    rec.disconnect()
+
+
+def send(rec: Any, data: LogData, log: Path) -> None:
+    """Send a log's contents into a recording stream that already has its sink."""
+    import rerun as rr
+
+    exp = data.experiment
     rec.send_blueprint(_blueprint(data.robot_names))
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     times = rr.TimeColumn("time", duration=data.t_ns * 1e-9)
@@ -233,23 +251,26 @@ def replay(log: Path, save: Path | None = None, *, spawn: bool = True) -> Path |
             ),
         )
 
-    # plots
-    def series(entity: str, values: np.ndarray, label: str, width: float = 1.0) -> None:
-        rec.log(entity, rr.SeriesLines(names=label, widths=width), static=True)
+    # plots, in display units (mm); each robot in its 3-D colour, references in grey
+    def series(entity: str, values: np.ndarray, label: str, color: Any, width: float = 1.0) -> None:
+        rec.log(entity, rr.SeriesLines(names=label, widths=width, colors=color), static=True)
         rec.send_columns(entity, indexes=[times], columns=rr.Scalars.columns(scalars=values))
 
     for i, name in enumerate(data.robot_names):
-        series(f"plots/force/{name}/measured", data.force[:, i], f"F {name}")
+        c = COLORS[i % len(COLORS)]
+        light = tuple(int(v + (255 - v) * 0.5) for v in c)
+        series(f"plots/force/{name}/measured", data.force[:, i], f"F {name} (N)", c, 1.5)
         if np.isfinite(data.force_true[:, i]).all():
-            series(f"plots/force/{name}/true", data.force_true[:, i], f"F true {name}", 0.5)
-        series(f"plots/force/{name}/reference", data.force_ref[:, i], f"F_r {name}", 0.5)
-        for key, arr in (("X_d", data.x_d), ("X_c", data.x_c), ("X", data.x)):
-            series(f"plots/position/{name}/{key}", arr[:, i, 0], f"{key} {name} (m)")
-        series(f"plots/offset/{name}", data.x_r[:, i], f"X_r {name} (m)")
+            series(f"plots/force/{name}/true", data.force_true[:, i], f"F true {name}", light, 0.5)
+        series(f"plots/force/{name}/reference", data.force_ref[:, i], f"F_r {name}", GREY, 1.0)
+        series(f"plots/position/{name}/X_d", data.x_d[:, i, 0] * 1e3, f"X_d {name} (mm)", GREY)
+        series(f"plots/position/{name}/X_c", data.x_c[:, i, 0] * 1e3, f"X_c {name}", light, 2.5)
+        series(f"plots/position/{name}/X", data.x[:, i, 0] * 1e3, f"X {name}", c, 1.0)
+        series(f"plots/offset/{name}", data.x_r[:, i] * 1e3, f"X_r {name} (mm)", c, 1.5)
     if data.separation is not None:
-        series("plots/separation/H", data.separation, "H (m)")
+        series("plots/separation/H", data.separation * 1e3, "H (mm)", COLORS[2], 1.5)
         if data.width_m is not None:
-            series("plots/separation/W", np.full(data.count, data.width_m), "W (m)", 0.5)
+            series("plots/separation/W", np.full(data.count, data.width_m * 1e3), "W (mm)", GREY)
     if data.events:
         ev_t = rr.TimeColumn("time", duration=[e.t_s for e in data.events])
         texts = [
@@ -271,6 +292,12 @@ def replay(log: Path, save: Path | None = None, *, spawn: bool = True) -> Path |
             "plots/force/events", indexes=[ev_t], columns=rr.Scalars.columns(scalars=ev_force)
         )
     rec.flush()
-    if save is not None:
-        rec.disconnect()
+
+
+def replay(log: Path, save: Path) -> Path:
+    """Write a log as a Rerun recording (.rrd) to `save`."""
+    rec, data = open_stream(log)
+    rec.save(str(save))
+    send(rec, data, log)
+    rec.disconnect()
     return save
