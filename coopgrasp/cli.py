@@ -772,14 +772,28 @@ def plugins() -> None:
 
 
 @app.command()
-def schema() -> None:
-    """Print the JSON Schema of an experiment file (for editor completion and checks)."""
+def schema(
+    sweep: Annotated[bool, typer.Option("--sweep", help="The schema of a sweep file.")] = False,
+    robot: Annotated[bool, typer.Option("--robot", help="The schema of a robot.yaml.")] = False,
+) -> None:
+    """Print the JSON Schema of an experiment file (or a sweep file, or a robot.yaml) for editor
+    completion and checks; docs/experiment-files.md says how to point an editor at it."""
     import json
 
-    from coopgrasp.config.schema import experiment_model
+    from coopgrasp.config.schema import RobotSpec, editor_schema, experiment_model
 
-    model = experiment_model(_registries())
-    typer.echo(json.dumps(model.model_json_schema(), indent=2))
+    if sweep and robot:
+        _err("error: give --sweep or --robot, not both")
+        raise typer.Exit(EXIT_CONFIG)
+    if sweep:
+        from coopgrasp.analysis.sweep import SweepConfig
+
+        doc = editor_schema(SweepConfig, "coopgrasp sweep file")
+    elif robot:
+        doc = editor_schema(RobotSpec, "coopgrasp robot.yaml")
+    else:
+        doc = editor_schema(experiment_model(_registries()), "coopgrasp experiment file")
+    typer.echo(json.dumps(doc, indent=2))
 
 
 def main() -> None:

@@ -276,3 +276,96 @@ def _experiment_model(key: tuple[tuple[str, tuple[type, ...]], ...]) -> type[Exp
         robots=(dict[str, robot_entry], ...),
         events=(list[tagged_union(classes["event"], "event")], Field(default_factory=list)),
     )
+
+
+# --- JSON Schema for editors ------------------------------------------------------------------
+
+#: a block written `!include FILE.yaml`: an editor with the tag declared (`"!include scalar"`)
+#: sees the file name as a string; the loader replaces it with the file's content
+INCLUDE = {
+    "type": "string",
+    "pattern": r"\.ya?ml$",
+    "description": "!include FILE.yaml (or, for spec:, a robot.yaml path): that file's content",
+}
+
+
+def field_comments(cls: type) -> dict[str, str]:
+    """The one-line `# comment` after each field of a config class and its bases (the project's
+    convention for saying what a field means), by field name."""
+    import inspect
+    import re
+
+    found: dict[str, str] = {}
+    for klass in reversed(cls.__mro__):
+        try:
+            source = inspect.getsource(klass)
+        except (OSError, TypeError):  # built with create_model, or not from a file
+            continue
+        for m in re.finditer(r"^    (\w+): [^\n#]*?#\s*(.+)$", source, re.MULTILINE):
+            found[m.group(1)] = m.group(2).strip()
+    return found
+
+
+def _is_block(schema: dict[str, Any]) -> bool:
+    """Whether a property's schema is a mapping or a list (what an !include can stand for)."""
+    if "$ref" in schema or schema.get("type") in ("object", "array"):
+        return True
+    options = [s for s in schema.get("anyOf", schema.get("oneOf", [])) if s.get("type") != "null"]
+    return bool(options) and all(_is_block(s) for s in options)
+
+
+def _allow_include(schema: dict[str, Any]) -> dict[str, Any]:
+    """`schema`, or an include file name in its place; titles and defaults stay outside."""
+    outer = {k: schema[k] for k in ("title", "description", "default") if k in schema}
+    inner = {k: v for k, v in schema.items() if k not in outer}
+    return {**outer, "anyOf": [inner, INCLUDE]}
+
+
+def _walk(schema: Any) -> None:
+    """Let every block (property value, list item, mapping value) be an !include."""
+    if isinstance(schema, list):
+        for s in schema:
+            _walk(s)
+        return
+    if not isinstance(schema, dict):
+        return
+    for key in ("properties",):
+        for name, prop in schema.get(key, {}).items():
+            _walk(prop)
+            if _is_block(prop):
+                schema[key][name] = _allow_include(prop)
+    for key in ("items", "additionalProperties"):
+        sub = schema.get(key)
+        if isinstance(sub, dict):
+            _walk(sub)
+            if _is_block(sub):
+                schema[key] = _allow_include(sub)
+    for key in ("anyOf", "oneOf", "allOf", "prefixItems"):
+        if key in schema:
+            _walk(schema[key])
+    if "prefixItems" in schema:  # a tuple, in draft 7's words (what editors support)
+        schema["items"] = schema.pop("prefixItems")
+        schema["additionalItems"] = False
+    for sub in schema.get("$defs", {}).values():
+        _walk(sub)
+
+
+def editor_schema(model: type, title: str) -> dict[str, Any]:
+    """The JSON Schema (draft 7: what yaml-language-server supports) of a config file for
+    editors: the model as validated, each field described by its comment, plus what the loader
+    resolves before validation: any mapping or list may be `!include FILE.yaml`, and so `spec:`
+    a robot.yaml."""
+    from pydantic.json_schema import GenerateJsonSchema
+
+    class _WithComments(GenerateJsonSchema):
+        def model_schema(self, schema: Any) -> Any:
+            out = super().model_schema(schema)
+            comments = field_comments(schema["cls"])
+            for name, prop in out.get("properties", {}).items():
+                if name in comments and "description" not in prop:
+                    prop["description"] = comments[name]
+            return out
+
+    doc = model.model_json_schema(schema_generator=_WithComments)
+    _walk(doc)
+    return {"$schema": "http://json-schema.org/draft-07/schema#", **doc, "title": title}
