@@ -304,16 +304,22 @@ def validate(
 def report(
     log: Annotated[Path, typer.Argument(help="An MCAP log written by coopgrasp run.")],
     out: Annotated[
-        Path | None, typer.Option("--out", "-o", help="Output folder (default: <log>-report/).")
+        Path | None,
+        typer.Option(
+            "--out", "-o", help="Output folder (default: <log>-report/, or the sweep's folder)."
+        ),
     ] = None,
 ) -> None:
-    """Metrics (metrics.json) and the paper's figures (PNG) from a log, or a sweep folder's maps."""
+    """Metrics (metrics.json) and the paper's figures (PDF, PNG) from a log, or a sweep's maps."""
     if log.is_dir() and (log / "summary.csv").is_file():
         from coopgrasp.analysis.sweep_report import sweep_report
 
-        paths, region = sweep_report(log)
-        typer.echo(f"{log}: {len(paths)} maps and report.md; {region}")
+        paths, region = sweep_report(log, out=out)
+        typer.echo(f"{out or log}: {len(paths)} maps and report.md; {region}")
         return
+    if log.is_dir():
+        _err(f"error: {log} is a folder without summary.csv: give a log, or a sweep's folder")
+        raise typer.Exit(EXIT_CONFIG)
     _check_log_arg(log)
     folder = out if out is not None else log.with_name(log.stem + "-report")
     if folder.exists() and not folder.is_dir():
@@ -548,7 +554,7 @@ def sweep(
     from coopgrasp.analysis.sweep import expand, run_sweep, validate_points
     from coopgrasp.analysis.sweep_report import sweep_report
     from coopgrasp.config.errors import ConfigError
-    from coopgrasp.config.load import validate_doc
+    from coopgrasp.config.load import validate_doc, wrong_kind
     from coopgrasp.config.sweep import SweepConfig
     from coopgrasp.config.yamldoc import parse_file
 
@@ -557,7 +563,11 @@ def sweep(
         raise typer.Exit(EXIT_CONFIG)
     registries = _registries()
     try:
-        config = validate_doc(parse_file(sweep_file), SweepConfig)
+        doc = parse_file(sweep_file)
+        wrong = wrong_kind(doc, sweep_file, "sweep")
+        if wrong is not None:
+            raise wrong
+        config = validate_doc(doc, SweepConfig)
         points = expand(config)
     except ConfigError as exc:
         _err(str(exc))

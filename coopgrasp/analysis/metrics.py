@@ -50,8 +50,36 @@ class RunMetrics:
     perturbations_s: list[float] = field(default_factory=list)  # times of pushes etc.
 
     def as_dict(self) -> dict[str, Any]:
-        """JSON-ready dictionary."""
+        """JSON-ready dictionary (full precision; `rounded` makes it readable)."""
         return asdict(self)
+
+
+#: decimals that mean something, by the unit suffix of a field name (the project's naming):
+#: forces to 0.1 mN (a 10-bit ADC on a 10 N full scale resolves 10 mN), lengths to 1 µm,
+#: percentages to 0.1 %; times are rounded to the control period (`tick_decimals`)
+DECIMALS = {"_n": 4, "_m": 6, "_mm": 3, "_percent": 1}
+
+
+def tick_decimals(dt_s: float) -> int:
+    """Decimals of a time that is a whole number of control periods: 3 at 1 kHz or 500 Hz."""
+    import math
+
+    return max(0, math.ceil(-math.log10(dt_s) - 1e-9)) if dt_s > 0 else 6
+
+
+def rounded(value: Any, dt_s: float, key: str = "") -> Any:
+    """A JSON-ready structure with each number rounded to what its field's unit resolves."""
+    if isinstance(value, dict):
+        return {k: rounded(v, dt_s, k) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [rounded(v, dt_s, key) for v in value]
+    if isinstance(value, float) and np.isfinite(value):
+        if key.endswith("_s"):
+            return round(value, tick_decimals(dt_s))
+        for suffix, digits in DECIMALS.items():
+            if key.endswith(suffix):
+                return round(value, digits)
+    return value
 
 
 def settling_time(t_s: np.ndarray, error: np.ndarray, band: float) -> float | None:
@@ -68,7 +96,7 @@ def settling_time(t_s: np.ndarray, error: np.ndarray, band: float) -> float | No
 def compute_metrics(data: Any, events: list[Any], width_m: float | None) -> RunMetrics:
     """All metrics of one run; `data` is a History or a LogData, `events` its EventRecords."""
     n = data.count
-    t = data.t_s[:n]
+    t = data.t_ns[:n] / 1e9  # from the integer tick stamps: 1.817, not 1.8170000000000002
     force = data.force[:n]
     fref = data.force_ref[:n]
     perturb = sorted(e.t_s for e in events if e.name in PERTURBATIONS)

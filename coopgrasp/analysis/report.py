@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coopgrasp.analysis.metrics import RunMetrics, compute_metrics
+from coopgrasp.analysis.metrics import RunMetrics, compute_metrics, rounded
 from coopgrasp.recording.reader import LogData
 
 
@@ -123,5 +123,7 @@ def write_report(data: LogData, out: Path) -> tuple[RunMetrics, list[Path]]:
         ],
         **metrics.as_dict(),
     }
+    dt_s = float(np.median(np.diff(data.t_ns))) / 1e9 if data.count > 1 else 1e-3
+    doc = rounded(doc, dt_s)
     (out / "metrics.json").write_text(json.dumps(doc, indent=2, default=float))
     return metrics, figures(data, out)

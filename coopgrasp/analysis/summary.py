@@ -16,6 +16,23 @@ def run_metrics(runtime: Any, result: Any) -> RunMetrics | None:
     return compute_metrics(runtime.history, result.events, runtime.grasp_width_m)
 
 
+def print_phrases(console: Any, phrases: list[str], sep: str = ", ") -> None:
+    """Print phrases joined by `sep`, wrapping only between phrases (never inside "50.0 mm"),
+    continuation lines indented; markup in a phrase is not counted in its width."""
+    from rich.text import Text
+
+    width = max(console.width, 40)
+    lines: list[str] = []
+    for k, phrase in enumerate(phrases):
+        piece = phrase + (sep if k < len(phrases) - 1 else "")
+        if lines and len(Text.from_markup(lines[-1] + piece.rstrip())) <= width:
+            lines[-1] += piece
+        else:
+            lines.append(("  " if lines else "") + piece)
+    for line in lines:
+        console.print(line.rstrip(), soft_wrap=True)
+
+
 def _fmt(v: float | None, unit: str, scale: float = 1.0, digits: int = 3) -> str:
     return "never" if v is None else f"{v * scale:.{digits}f} {unit}"
 
@@ -53,29 +70,38 @@ def print_metrics(console: Any, metrics: RunMetrics) -> None:
         table.add_row(label, *(cell(m) for m in metrics.forces))
     console.print(table)
     if metrics.final_separation_m is not None:
-        console.print(
-            f"separation H: final {_fmt(metrics.final_separation_m, 'mm', 1e3, 2)}, "
-            f"min {_fmt(metrics.min_separation_m, 'mm', 1e3, 2)}, "
-            f"max while holding {_fmt(metrics.max_separation_in_hold_m, 'mm', 1e3, 2)}; "
-            f"W {_fmt(metrics.width_m, 'mm', 1e3, 1)}"
+        print_phrases(
+            console,
+            [
+                f"separation H: final {_fmt(metrics.final_separation_m, 'mm', 1e3, 2)}",
+                f"min {_fmt(metrics.min_separation_m, 'mm', 1e3, 2)}",
+                f"max while holding {_fmt(metrics.max_separation_in_hold_m, 'mm', 1e3, 2)}",
+                f"W {_fmt(metrics.width_m, 'mm', 1e3, 1)}",
+            ],
         )
     held = "[green]held[/]" if metrics.grasp_held else "[red]NOT held[/]"
     if metrics.slip_m != metrics.slip_m:  # NaN: the object is not observed (hardware)
         console.print(f"grasp {held} (by contact: the object itself is not observed)")
         return
-    console.print(
-        f"grasp {held}: slip {metrics.slip_m * 1e3:.2f} mm, "
-        f"object moved {metrics.object_displacement_m * 1e3:.2f} mm"
+    print_phrases(
+        console,
+        [
+            f"grasp {held}: slip {metrics.slip_m * 1e3:.2f} mm",
+            f"object moved {metrics.object_displacement_m * 1e3:.2f} mm",
+        ],
     )
 
 
 def print_summary(console: Any, runtime: Any, result: Any, metrics: RunMetrics | None) -> None:
     """Status, speed, metrics and the log path of a run."""
     exp = runtime.experiment
-    console.print(
-        f"[bold]{exp.name}[/]: {result.status} - {result.sim_s:.2f} s simulated in "
-        f"{result.wall_s:.2f} s ({result.real_time_factor:.1f}x real time), "
-        f"{len(result.events)} events"
+    print_phrases(
+        console,
+        [
+            f"[bold]{exp.name}[/]: {result.status} - {result.sim_s:.2f} s simulated "
+            f"in {result.wall_s:.2f} s ({result.real_time_factor:.1f}x real time)",
+            f"{len(result.events)} events",
+        ],
     )
     if metrics is not None:
         print_metrics(console, metrics)
@@ -84,7 +110,8 @@ def print_summary(console: Any, runtime: Any, result: Any, metrics: RunMetrics |
             console.print(f"[red]t = {e.t_s:.3f} s: {e.name}[/] {e.values.get('message', '')}")
     counts = runtime.supervisor.counts
     if counts:
-        console.print("safety: " + ", ".join(f"{k} x{v}" for k, v in sorted(counts.items())))
+        items = [f"{k} x{v}" for k, v in sorted(counts.items())]
+        print_phrases(console, [f"safety: {items[0]}", *items[1:]])
     if runtime.clock.wall:
         from coopgrasp.core.timing import loop_timing
 

@@ -28,20 +28,35 @@ def _num(v: Any) -> float:
         return math.nan
 
 
+def _cell(key: str, value: Any) -> str:
+    """A table cell: times to the millisecond, other numbers to 4 significant digits."""
+    v = _num(value)
+    if value in ("True", "False") or not math.isfinite(v) or isinstance(value, bool):
+        return "" if value in (None, "") else str(value)
+    if key.endswith("_s"):
+        return f"{v:.3f}"
+    return f"{v:.4g}"
+
+
 def read_summary(folder: Path) -> list[dict[str, Any]]:
     """The rows of summary.csv."""
     with open(folder / "summary.csv", newline="") as f:
         return list(csv.DictReader(f))
 
 
-def sweep_report(folder: Path, axes: list[str] | None = None) -> tuple[list[Path], str]:
-    """Heatmap PNGs and a markdown table (report.md) of a sweep folder; returns (paths, region)."""
+def sweep_report(
+    folder: Path, axes: list[str] | None = None, out: Path | None = None
+) -> tuple[list[Path], str]:
+    """Heatmaps and a markdown table (report.md) of a sweep folder, written into `out` (default:
+    the folder itself); returns (paths, region)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     rows = read_summary(folder)
+    out = folder if out is None else out
+    out.mkdir(parents=True, exist_ok=True)
     keys = [k for k in rows[0] if k not in ("point", "key", "status", "error")]
     axes = (
         axes
@@ -74,7 +89,7 @@ def sweep_report(folder: Path, axes: list[str] | None = None) -> tuple[list[Path
             if np.isfinite(v):
                 ax.text(j, i, f"{v:.2g}", ha="center", va="center", fontsize=7, color="w")
         fig.tight_layout()
-        path = folder / f"map_{metric}.png"
+        path = out / f"map_{metric}.png"
         fig.savefig(path, dpi=100)
         plt.close(fig)
         paths.append(path)
@@ -98,6 +113,6 @@ def sweep_report(folder: Path, axes: list[str] | None = None) -> tuple[list[Path
         "|" + "---|" * (len(keys) + 1),
     ]
     for r in rows:
-        lines.append("| " + " | ".join(str(r.get(k, "")) for k in keys + ["status"]) + " |")
-    (folder / "report.md").write_text("\n".join(lines) + "\n")
+        lines.append("| " + " | ".join(_cell(k, r.get(k, "")) for k in keys + ["status"]) + " |")
+    (out / "report.md").write_text("\n".join(lines) + "\n")
     return paths, region

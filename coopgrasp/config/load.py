@@ -197,11 +197,52 @@ def _experiment(doc: LocatedDoc, registries: Registries, overrides: Sequence[Ove
     return Loaded(model, doc)
 
 
+def file_kind(data: Any) -> str:
+    """What a parsed YAML file is by its top-level keys: 'experiment', 'sweep' (has `axes:`) or
+    'robot' (a robot.yaml: has `urdf:`)."""
+    data = data if isinstance(data, dict) else {}
+    if "robots" in data:
+        return "experiment"
+    if "axes" in data:
+        return "sweep"
+    if "urdf" in data:
+        return "robot"
+    return "experiment"
+
+
+#: the command that takes each kind of file, and the key that gives the kind away
+COMMAND_FOR = {
+    "experiment": ("run", "robots:"),
+    "sweep": ("sweep", "axes:"),
+    "robot": ("", "urdf:"),
+}
+
+
+def wrong_kind(doc: LocatedDoc, path: Path, expected: str) -> ConfigError | None:
+    """A one-line error if the file is not of the `expected` kind, naming the right command."""
+    kind = file_kind(doc.data)
+    if kind == expected:
+        return None
+    command, key = COMMAND_FOR[kind]
+    fix = (
+        f"use `coopgrasp {command} {path}`"
+        if command
+        else f"an experiment names it under a robot's `spec:` ({expected} files need "
+        f"`{COMMAND_FOR[expected][1]}`)"
+    )
+    article = "an" if kind[0] in "aeiou" else "a"
+    return ConfigError([doc.problem((), f"this is {article} {kind} file (it has `{key}`): {fix}")])
+
+
 def load_experiment(
     path: str | Path, registries: Registries, overrides: Sequence[Override] = ()
 ) -> Loaded:
     """Parse, override (`--set` strings) and validate an experiment file."""
-    return _experiment(parse_file(Path(path)), registries, overrides)
+    doc = parse_file(Path(path))
+    err = wrong_kind(doc, Path(path), "experiment")
+    if err is not None:
+        raise err
+    return _experiment(doc, registries, overrides)
 
 
 def load_robot_spec(path: str | Path) -> Loaded:

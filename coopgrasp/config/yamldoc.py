@@ -173,7 +173,8 @@ class _Builder:
             loc = _loc(mark, name, line_offset, col_offset) if mark else Location(name, 1, 1)
             what = " ".join(s for s in (exc.context, exc.problem) if s)
             prefix_ = "" if isinstance(exc, _LimitError) else "YAML syntax: "
-            self.problems.append(Problem(loc, prefix, f"{prefix_}{what}"))
+            plain = None if isinstance(exc, _LimitError) else indentation_slip(exc, text)
+            self.problems.append(Problem(loc, prefix, plain or f"{prefix_}{what}"))
             return None
         except yaml.reader.ReaderError as exc:  # a character YAML does not allow
             before = text[: exc.position]
@@ -350,6 +351,56 @@ class _Builder:
         if target not in self.doc.files:
             self.doc.files.append(target)
         return self.parse(text, str(target), target, path, stack=(*stack, target))
+
+
+def _levels(lines: list[str]) -> list[int]:
+    """Indentations (spaces) at which the given lines start keys or list items."""
+    found: set[int] = set()
+    for line in lines:
+        body = line.lstrip(" ")
+        if not body or body.startswith("#"):
+            continue
+        indent = len(line) - len(body)
+        found.add(indent)
+        while body.startswith("- "):  # a list item: its mapping's keys start after the dash
+            indent += 2 + len(body[2:]) - len(body[2:].lstrip(" "))
+            body = body[2:].lstrip(" ")
+            if body and not body.startswith("#"):
+                found.add(indent)
+    return sorted(found)
+
+
+def indentation_slip(exc: yaml.MarkedYAMLError, text: str) -> str | None:
+    """PyYAML's report of an indentation mistake in plain words (None: not one)."""
+    mark = exc.problem_mark
+    if mark is None:
+        return None
+    lines = text.splitlines()
+    here = lines[mark.line] if mark.line < len(lines) else ""
+    indent = len(here) - len(here.lstrip(" "))
+    problem = exc.problem or ""
+    if "found character '\\t'" in problem:
+        return "a tab in the indentation: YAML indents with spaces only"
+    if problem.startswith("expected <block end>, but found"):
+        levels = [n for n in _levels(lines[: mark.line]) if n != indent]
+        above = ", ".join(str(n) for n in levels) or "0"
+        return (
+            f"indentation slip: this line is indented {indent} space{'s' if indent != 1 else ''}, "
+            "which lines up with no "
+            f"line above it (they are indented {above}); indent it like the keys it belongs with"
+        )
+    if problem == "mapping values are not allowed here":
+        previous = next((ln for ln in reversed(lines[: mark.line]) if ln.strip()), "")
+        prev_indent = len(previous) - len(previous.lstrip(" "))
+        prev_value = previous.split("#")[0].partition(":")[2].strip()
+        if indent > prev_indent and prev_value and mark.line < len(lines):
+            return (
+                f"indentation slip: this line is indented deeper ({indent} spaces) than the key "
+                f"above it ({prev_indent}), which already has a value; line them up, or, to "
+                "nest it, leave the value of the key above empty"
+            )
+        return "a ': ' inside a value: quote the value ('...') or remove the second colon"
+    return None
 
 
 class _LimitError(yaml.MarkedYAMLError):

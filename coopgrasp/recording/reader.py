@@ -66,8 +66,8 @@ class LogData:
 
     @property
     def t_s(self) -> np.ndarray:
-        """Tick times in seconds."""
-        return self.t_ns * 1e-9
+        """Tick times in seconds (divided, not multiplied: the nearest double to each stamp)."""
+        return self.t_ns / 1e9
 
     @property
     def experiment(self) -> dict[str, Any]:
@@ -93,7 +93,7 @@ def read_log(path: str | Path) -> LogData:
         decode = decoder_for(msgs, EVENTS)
         for raw in msgs.data[EVENTS]:
             decoded = decode(raw)
-            t = decoded.header.stamp.sec + decoded.header.stamp.nanosec * 1e-9
+            t = (decoded.header.stamp.sec * 1_000_000_000 + decoded.header.stamp.nanosec) / 1e9
             for st in decoded.status:
                 values = {kv.key: kv.value for kv in st.values}
                 events.append(EventRecord(t, st.name, int(st.level), values))

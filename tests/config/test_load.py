@@ -206,3 +206,38 @@ def test_random_documents_give_a_clean_error_or_success(registries, tmp_path, da
         load_any(path, registries)
     except ConfigError as exc:
         assert exc.problems
+
+
+@pytest.mark.parametrize(
+    ("command", "file", "expected"),
+    [
+        (
+            "run",
+            "experiments/robustness_sweep.yaml",
+            "this is a sweep file (it has `axes:`): use `coopgrasp sweep {path}`",
+        ),
+        (
+            "sweep",
+            "experiments/ideal_grasp.yaml",
+            "this is an experiment file (it has `robots:`): use `coopgrasp run {path}`",
+        ),
+        (
+            "run",
+            "robots/five_bar/robot.yaml",
+            "this is a robot file (it has `urdf:`): an experiment names it under a robot's "
+            "`spec:` (experiment files need `robots:`)",
+        ),
+    ],
+)
+def test_the_wrong_kind_of_file_names_the_right_command(command, file, expected) -> None:
+    path = ROOT / file
+    proc = subprocess.run(
+        [sys.executable, "-m", "coopgrasp.cli", command, str(path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].endswith(expected.format(path=path)), lines[0]

@@ -95,3 +95,47 @@ def test_split_path_accepts_dots_and_brackets() -> None:
     assert split_path("events.1.t_s") == ("events", 1, "t_s")
     with pytest.raises(ValueError):
         split_path("a..b[")
+
+
+@pytest.mark.parametrize(
+    ("text", "line", "expected"),
+    [
+        (
+            "object:\n  position_m: [0, 0, 0]\n   mass_kg: 0.03\n",
+            3,
+            "indentation slip: this line is indented 3 spaces, which lines up with no line "
+            "above it (they are indented 0, 2); indent it like the keys it belongs with",
+        ),
+        (
+            "object:\n  position_m: [0, 0, 0]\n mass_kg: 0.03\nname: x\n",
+            3,
+            "indentation slip: this line is indented 1 space, which lines up with no line "
+            "above it (they are indented 0, 2); indent it like the keys it belongs with",
+        ),
+        (
+            "events:\n  - type: push\n   t_s: 2\n",
+            3,
+            "indentation slip: this line is indented 3 spaces, which lines up with no line "
+            "above it (they are indented 0, 2, 4); indent it like the keys it belongs with",
+        ),
+        (
+            "object:\n  mass_kg: 0.03\n    friction: 0.5\n",
+            3,
+            "indentation slip: this line is indented deeper (4 spaces) than the key above it "
+            "(2), which already has a value; line them up, or, to nest it, leave the value of "
+            "the key above empty",
+        ),
+        (
+            "object:\n\tmass_kg: 0.03\n",
+            2,
+            "a tab in the indentation: YAML indents with spaces only",
+        ),
+    ],
+)
+def test_an_indentation_slip_is_said_in_plain_words(text, line, expected) -> None:
+    with pytest.raises(ConfigError) as info:
+        parse_text(text, name="i.yaml")
+    (problem,) = info.value.problems
+    assert problem.location.line == line
+    assert problem.message == expected
+    assert "block end" not in str(problem) and "YAML syntax" not in str(problem)
