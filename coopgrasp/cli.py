@@ -315,7 +315,8 @@ def report(
         from coopgrasp.analysis.sweep_report import sweep_report
 
         paths, region = sweep_report(log, out=out)
-        typer.echo(f"{out or log}: {len(paths)} maps and report.md; {region}")
+        maps = len([p for p in paths if p.suffix == ".png"])
+        typer.echo(f"{out or log}: {maps} maps (PDF and PNG) and report.md; {region}")
         return
     if log.is_dir():
         _err(f"error: {log} is a folder without summary.csv: give a log, or a sweep's folder")
@@ -354,7 +355,8 @@ def report(
         _err(f"error: {log}: no report from what it holds ({type(exc).__name__}: {exc})")
         raise typer.Exit(EXIT_CONFIG) from None
     print_metrics(console, metrics)
-    console.print(f"report: {folder / 'metrics.json'} and {len(paths)} figures in {folder}")
+    figs = len([p for p in paths if p.suffix == ".png"])
+    console.print(f"report: {folder / 'metrics.json'} and {figs} figures (PDF and PNG) in {folder}")
 
 
 REPLAY_CHOICES = """show the log another way: coopgrasp replay {log} with one of
@@ -606,7 +608,7 @@ def sweep(
         _, region = sweep_report(folder)
     except OSError as exc:
         raise _write_failed(folder, exc) from None
-    typer.echo(f"{len(rows)} runs in {folder} (summary.csv, map_*.png, report.md): {region}")
+    typer.echo(f"{len(rows)} runs in {folder} (summary.csv, map_*.pdf/png, report.md): {region}")
     for r in failed:
         typer.echo(f"  failed: point {r['point']}: {r.get('error', '')}", err=True)
 

@@ -1,24 +1,162 @@
-"""`coopgrasp report`: metrics.json and the paper's figures (Figs. 7-12) from a log."""
+"""`coopgrasp report`: metrics.json and the paper's figures (Figs. 7-12) from a log.
+
+Every figure is written twice: a PDF (vector, for the paper) and a PNG at `DPI` (for slides and
+the web); each has a title naming what it shows and the paper figure it corresponds to, event
+markers with their names (support withdrawn, push, safety stop, ...), and the same colour per
+robot throughout. `summary.pdf/png` is one page with the key panels and the metrics.
+"""
 
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from coopgrasp.analysis.metrics import RunMetrics, compute_metrics, rounded
+from coopgrasp.analysis.metrics import BAND, RunMetrics, compute_metrics, rounded
 from coopgrasp.recording.reader import LogData
 
+DPI = 220  # PNG resolution: >= 200 dpi at the printed size
+WIDTH_IN = 7.0  # a two-column paper's text width
+COLORS = ["#4682e6", "#e67832", "#3caa5a", "#b450b4"]  # the replay's robot colours
+AXES = ("x", "y", "z")
+STYLE = {
+    "font.size": 8.5,
+    "axes.titlesize": 9,
+    "axes.labelsize": 8.5,
+    "legend.fontsize": 7.5,
+    "xtick.labelsize": 7.5,
+    "ytick.labelsize": 7.5,
+    "axes.grid": True,
+    "grid.alpha": 0.3,
+    "grid.linewidth": 0.5,
+    "axes.spines.top": False,
+    "axes.spines.right": False,
+    "pdf.fonttype": 42,  # TrueType in the PDF: editable text, accepted by publishers
+    "savefig.bbox": "tight",
+    "savefig.pad_inches": 0.04,
+}
 
-def _events(ax, data: LogData) -> None:
+
+@dataclass(frozen=True)
+class Marker:
+    """An event as drawn: a line at t_s (or a span to end_s) with a label."""
+
+    t_s: float
+    label: str
+    color: str
+    end_s: float | None = None
+
+
+def markers(data: LogData) -> list[Marker]:
+    """The events worth marking in a figure, in words (pushes and faults as spans)."""
+    out: list[Marker] = []
+    open_spans: dict[str, float] = {}
     for e in data.events:
-        style = {"color": "tab:red" if e.level >= 2 else "0.5", "lw": 0.8, "ls": ":"}
-        ax.axvline(e.t_s, **style)
+        name = e.name
+        if name.endswith(".start"):
+            open_spans[name[: -len(".start")]] = e.t_s
+            continue
+        if name.endswith(".end") and name[: -len(".end")] in open_spans:
+            base = name[: -len(".end")]
+            start = open_spans.pop(base)
+            label = "push" if base == "push_object" else base.replace("_", " ")
+            out.append(
+                Marker(start, label, "tab:purple" if base == "push_object" else "0.4", e.t_s)
+            )
+            continue
+        if name == "withdraw_support":
+            out.append(Marker(e.t_s, "support withdrawn", "0.35"))
+        elif name == "set_object_stiffness":
+            k = e.values.get("stiffness_n_per_m", "?")
+            out.append(Marker(e.t_s, f"K_o -> {k} N/m", "0.35"))
+        elif name == "safety.safe_stop":
+            out.append(Marker(e.t_s, "safety stop", "tab:red"))
+        elif e.level >= 2:
+            out.append(Marker(e.t_s, name.replace("_", " "), "tab:red"))
+    end = float(data.t_s[-1]) if data.count else 0.0
+    for base, start in open_spans.items():  # a span still open at the end of the log
+        label = "push" if base == "push_object" else base.replace("_", " ")
+        out.append(Marker(start, label, "0.4", end))
+    return sorted(out, key=lambda m: m.t_s)
 
 
-def figures(data: LogData, out: Path) -> list[Path]:
-    """Write the PNG figures; returns their paths."""
+def _mark(ax: Any, marks: list[Marker], labels: bool) -> None:
+    """Draw the event markers on one panel; their names on the top panels only."""
+    for m in marks:
+        if m.end_s is not None:
+            ax.axvspan(m.t_s, m.end_s, color=m.color, alpha=0.12, lw=0)
+        ax.axvline(m.t_s, color=m.color, lw=0.8, ls="--")
+        if labels:
+            ax.annotate(
+                m.label,
+                xy=(m.t_s, 1.0),
+                xycoords=("data", "axes fraction"),
+                xytext=(2, -2),
+                textcoords="offset points",
+                rotation=90,
+                ha="left",
+                va="top",
+                fontsize=6.5,
+                color=m.color,
+            )
+
+
+def _task_axes(data: LogData) -> dict[str, list[int]]:
+    """Per robot, the indices (0 x, 1 y, 2 z) of its translational task coordinates."""
+    robots = data.experiment.get("robots", {})
+    out = {}
+    for name in data.robot_names:
+        spec = robots.get(name, {}).get("spec") or {}
+        axes = spec.get("task_axes", list(AXES)) if isinstance(spec, dict) else list(AXES)
+        out[name] = [AXES.index(a) for a in axes if a in AXES] or [0]
+    return out
+
+
+def _rotational(data: LogData) -> dict[str, list[str]]:
+    robots = data.experiment.get("robots", {})
+    out = {}
+    for name in data.robot_names:
+        spec = robots.get(name, {}).get("spec") or {}
+        axes = spec.get("task_axes", []) if isinstance(spec, dict) else []
+        out[name] = [a for a in axes if a not in AXES]
+    return out
+
+
+def _title(fig: Any, what: str, paper: str, data: LogData, note: str = "") -> None:
+    name = data.metadata.get("coopgrasp", {}).get("experiment") or data.path.stem
+    fig.suptitle(f"{what}: {name}  ({paper})", fontsize=10, fontweight="bold")
+    if note:
+        fig.supxlabel(note, fontsize=7)
+
+
+def _light(color: str, amount: float = 0.55) -> tuple[float, float, float]:
+    from matplotlib.colors import to_rgb
+
+    r, g, b = to_rgb(color)
+    return (r + (1 - r) * amount, g + (1 - g) * amount, b + (1 - b) * amount)
+
+
+def figures(data: LogData, out: Path, metrics: RunMetrics | None = None) -> list[Path]:
+    """Write the figures as PDF and PNG into `out`; returns their paths (PDF, then PNG)."""
+    import matplotlib.pyplot as plt
+
+    paths: list[Path] = []
+    with plt.rc_context(STYLE):
+        for stem, fig in build_figures(data, metrics).items():
+            for suffix in (".pdf", ".png"):
+                path = out / f"{stem}{suffix}"
+                fig.savefig(path, dpi=DPI)
+                paths.append(path)
+            plt.close(fig)
+    return paths
+
+
+def build_figures(data: LogData, metrics: RunMetrics | None = None) -> dict[str, Any]:
+    """The report's matplotlib figures by file stem (cartesian, forces, offsets_separation,
+    errors, object, summary); the caller saves and closes them."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -26,86 +164,287 @@ def figures(data: LogData, out: Path) -> list[Path]:
 
     t = data.t_s
     names = data.robot_names
-    paths: list[Path] = []
+    marks = markers(data)
+    figs: dict[str, Any] = {}
+    color = {n: COLORS[i % len(COLORS)] for i, n in enumerate(names)}
 
-    def save(fig, name: str) -> None:
-        path = out / name
-        fig.tight_layout()
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        paths.append(path)
+    def save(fig: Any, stem: str) -> None:
+        figs[stem] = fig
 
-    # Fig. 7/10: Cartesian trajectories X_d, X_c, X along the grasp axis (world x)
+    def finish(axes: list[Any]) -> None:
+        for k, ax in enumerate(axes):
+            _mark(ax, marks, labels=k == 0)
+            ax.set_xlim(t[0], t[-1])
+        axes[-1].set_xlabel("time t (s)")
+
+    with plt.rc_context(STYLE):
+        # Figs. 7/10: X_d, X_c and X, every translational task coordinate of each robot
+        task = _task_axes(data)
+        cols = sorted({a for axes in task.values() for a in axes})
+        fig, grid = plt.subplots(
+            len(names),
+            len(cols),
+            figsize=(WIDTH_IN, 1.9 * len(names) + 0.9),
+            sharex=True,
+            squeeze=False,
+            layout="constrained",
+        )
+        for i, name in enumerate(names):
+            for j, a in enumerate(cols):
+                ax = grid[i, j]
+                if a not in task[name]:
+                    ax.set_axis_off()
+                    ax.text(
+                        0.5,
+                        0.5,
+                        f"{AXES[a]}: not a task\ncoordinate of {name}",
+                        ha="center",
+                        va="center",
+                        transform=ax.transAxes,
+                        fontsize=7,
+                    )
+                    continue
+                ax.plot(
+                    t,
+                    data.x_c[:, i, a] * 1e3,
+                    color=_light(color[name]),
+                    lw=3.2,
+                    label="X_c commanded",
+                    solid_capstyle="butt",
+                )
+                ax.plot(t, data.x[:, i, a] * 1e3, color=color[name], lw=1.0, label="X actual")
+                ax.plot(
+                    t,
+                    data.x_d[:, i, a] * 1e3,
+                    color="k",
+                    lw=0.9,
+                    ls=(0, (4, 2)),
+                    label="X_d desired",
+                )
+                ax.set_ylabel(f"{name} {AXES[a]} (mm)")
+                ax.ticklabel_format(axis="y", useOffset=False)
+        for j in range(len(cols)):
+            col = [grid[i, j] for i in range(len(names)) if grid[i, j].axison]
+            for k, ax in enumerate(col):
+                _mark(ax, marks, labels=k == 0)
+                ax.set_xlim(t[0], t[-1])
+            if col:
+                col[-1].set_xlabel("time t (s)")
+        rot = {n: r for n, r in _rotational(data).items() if r}
+        note = "; ".join(f"{n}: {', '.join(r)}" for n, r in rot.items())
+        note = f"rotational task coordinates ({note}) are not logged" if note else ""
+        _title(fig, "Cartesian trajectories X_d, X_c, X", "paper Figs. 7 and 10", data)
+        first = next(ax for ax in grid.ravel() if ax.axison)
+        if note:
+            first.set_title(note, loc="left", fontsize=7, color="0.3")
+        fig.legend(
+            *first.get_legend_handles_labels(),
+            loc="outside lower center",
+            ncols=3,
+            frameon=False,
+        )
+        save(fig, "cartesian")
+
+        # Fig. 8: measured (and true) force against F_r, with the settling band
+        fig, axes = plt.subplots(
+            len(names),
+            1,
+            figsize=(WIDTH_IN, 1.8 * len(names) + 0.9),
+            sharex=True,
+            squeeze=False,
+            layout="constrained",
+        )
+        for i, name in enumerate(names):
+            ax = axes[i, 0]
+            fr = data.force_ref[:, i]
+            ax.fill_between(
+                t, fr * (1 - BAND), fr * (1 + BAND), color="0.85", lw=0, label="F_r ± 5 %"
+            )
+            ax.plot(t, fr, "k--", lw=0.9, label="F_r reference")
+            if np.isfinite(data.force_true[:, i]).any():
+                ax.plot(
+                    t,
+                    data.force_true[:, i],
+                    color=_light(color[name], 0.45),
+                    lw=0.8,
+                    label="F true (simulation)",
+                )
+            ax.plot(t, data.force[:, i], color=color[name], lw=1.0, label="F measured")
+            ax.set_ylabel(f"{name} force (N)")
+        finish(list(axes[:, 0]))
+        _title(fig, "Force regulation", "paper Fig. 8", data)
+        fig.legend(
+            *axes[0, 0].get_legend_handles_labels(),
+            loc="outside lower center",
+            ncols=4,
+            frameon=False,
+        )
+        save(fig, "forces")
+
+        # Figs. 9/12: X_r of each robot, and the separation H against the width W
+        rows = 2 if data.separation is not None else 1
+        fig, axes = plt.subplots(
+            rows, 1, figsize=(WIDTH_IN, 1.9 * rows + 0.6), sharex=True, squeeze=False
+        )
+        for i, name in enumerate(names):
+            axes[0, 0].plot(t, data.x_r[:, i] * 1e3, color=color[name], lw=1.0, label=name)
+        axes[0, 0].set_ylabel("offset X_r (mm)")
+        axes[0, 0].legend(loc="best", frameon=False)
+        if data.separation is not None:
+            ax = axes[1, 0]
+            ax.plot(t, data.separation * 1e3, color="#3caa5a", lw=1.0, label="H separation")
+            if data.width_m is not None:
+                ax.axhline(data.width_m * 1e3, color="k", ls="--", lw=0.9, label="W object width")
+            ax.set_ylabel("H, W (mm)")
+            ax.legend(loc="best", frameon=False)
+        finish(list(axes[:, 0]))
+        _title(fig, "Optimal reference trajectories X_r and grasp", "paper Figs. 9 and 12", data)
+        save(fig, "offsets_separation")
+
+        # Fig. 11: force tracking errors
+        fig, ax = plt.subplots(figsize=(WIDTH_IN, 2.6), layout="constrained")
+        for i, name in enumerate(names):
+            ax.plot(t, data.error[:, i], color=color[name], lw=1.0, label=name)
+        ax.axhline(0, color="k", lw=0.6)
+        ax.set_ylabel("E = F_r - F (N)")
+        ax.legend(loc="best", frameon=False)
+        finish([ax])
+        _title(fig, "Force tracking errors", "paper Fig. 11", data)
+        save(fig, "errors")
+
+        # the object: slip along gravity and motion along the grasp axis
+        fig, ax = plt.subplots(figsize=(WIDTH_IN, 2.6), layout="constrained")
+        if np.isfinite(data.object).all() and data.count:
+            ax.plot(
+                t,
+                (data.object[:, 2] - data.object[0, 2]) * 1e3,
+                color="0.2",
+                lw=1.0,
+                label="z - z0 (slip along gravity)",
+            )
+            ax.plot(
+                t,
+                (data.object[:, 0] - data.object[0, 0]) * 1e3,
+                color="tab:purple",
+                lw=1.0,
+                ls="-.",
+                label="x - x0 (along the grasp axis)",
+            )
+            ax.legend(loc="best", frameon=False)
+        else:
+            ax.text(
+                0.5,
+                0.5,
+                "the object is not observed (hardware)",
+                ha="center",
+                transform=ax.transAxes,
+            )
+        ax.set_ylabel("object motion (mm)")
+        finish([ax])
+        _title(fig, "Object motion", "no paper figure: slip check", data)
+        save(fig, "object")
+
+        save(summary_figure(data, metrics, marks, color), "summary")
+    return figs
+
+
+def _metrics_text(metrics: RunMetrics | None) -> str:
+    if metrics is None:
+        return ""
+
+    def s(v: float | None) -> str:
+        return "never" if v is None else f"{v:.2f} s"
+
+    lines = []
+    for f in metrics.forces:
+        lines.append(
+            f"{f.robot}: settles {s(f.settling_time_s)}, steady error {f.steady_state_error_n:+.4f}"
+            f" N, peak {f.peak_force_n:.2f} N"
+        )
+    held = "held" if metrics.grasp_held else "NOT held"
+    slip = "" if metrics.slip_m != metrics.slip_m else f", slip {metrics.slip_m * 1e3:.2f} mm"
+    lines.append(f"grasp {held}{slip}")
+    return "\n".join(lines)
+
+
+def summary_figure(
+    data: LogData, metrics: RunMetrics | None, marks: list[Marker], color: dict
+) -> Any:
+    """One page: forces, the grasp-axis trajectories, X_r, H vs W, errors, and the metrics."""
+    import matplotlib.pyplot as plt
+
+    t = data.t_s
+    names = data.robot_names
     fig, axes = plt.subplots(
-        len(names), 1, figsize=(8, 2.6 * len(names)), sharex=True, squeeze=False
+        3, 2, figsize=(WIDTH_IN * 1.45, 8.2), sharex=True, layout="constrained"
     )
-    for i, name in enumerate(names):
-        ax = axes[i, 0]
-        ax.plot(t, data.x_d[:, i, 0] * 1e3, "--", label="X_d")
-        ax.plot(t, data.x_c[:, i, 0] * 1e3, label="X_c")
-        ax.plot(t, data.x[:, i, 0] * 1e3, label="X")
-        ax.set_ylabel(f"{name} x (mm)")
-        _events(ax, data)
-        ax.legend(loc="best", fontsize=8)
-    axes[-1, 0].set_xlabel("t (s)")
-    save(fig, "cartesian.png")
-
-    # Fig. 8: forces against F_r
-    fig, axes = plt.subplots(
-        len(names), 1, figsize=(8, 2.6 * len(names)), sharex=True, squeeze=False
-    )
-    for i, name in enumerate(names):
-        ax = axes[i, 0]
-        ax.plot(t, data.force[:, i], label="F measured")
-        if np.isfinite(data.force_true[:, i]).any():
-            ax.plot(t, data.force_true[:, i], lw=0.8, alpha=0.7, label="F true")
-        ax.plot(t, data.force_ref[:, i], "k--", lw=1, label="F_r")
-        ax.set_ylabel(f"{name} F (N)")
-        _events(ax, data)
-        ax.legend(loc="best", fontsize=8)
-    axes[-1, 0].set_xlabel("t (s)")
-    save(fig, "forces.png")
-
-    # Fig. 9/12: X_r, and H against W
-    rows = 2 if data.separation is not None else 1
-    fig, axes = plt.subplots(rows, 1, figsize=(8, 2.8 * rows), sharex=True, squeeze=False)
-    for i, name in enumerate(names):
-        axes[0, 0].plot(t, data.x_r[:, i] * 1e3, label=f"X_r {name}")
-    axes[0, 0].set_ylabel("X_r (mm)")
-    axes[0, 0].legend(loc="best", fontsize=8)
-    _events(axes[0, 0], data)
+    ax = axes[0, 0]
+    for i, n in enumerate(names):
+        ax.plot(t, data.force[:, i], color=color[n], lw=1.0, label=f"F {n}")
+    ax.plot(t, data.force_ref[:, 0], "k--", lw=0.9, label="F_r")
+    ax.set_ylabel("force (N)")
+    ax.set_title("force regulation (Fig. 8)", loc="left")
+    ax.legend(loc="lower right", frameon=False, ncols=3)
+    ax = axes[0, 1]
+    for i, n in enumerate(names):
+        ax.plot(t, data.x_c[:, i, 0] * 1e3, color=_light(color[n]), lw=3.0)
+        ax.plot(t, data.x[:, i, 0] * 1e3, color=color[n], lw=1.0, label=f"X {n}")
+        ax.plot(t, data.x_d[:, i, 0] * 1e3, "k", lw=0.8, ls=(0, (4, 2)))
+    ax.plot([], [], color="0.7", lw=3.0, label="X_c (wide)")
+    ax.plot([], [], "k", lw=0.8, ls=(0, (4, 2)), label="X_d")
+    ax.set_ylabel("x, grasp axis (mm)")
+    ax.set_title("Cartesian trajectories (Figs. 7, 10)", loc="left")
+    ax.legend(loc="best", frameon=False, ncols=2)
+    ax = axes[1, 0]
+    for i, n in enumerate(names):
+        ax.plot(t, data.x_r[:, i] * 1e3, color=color[n], lw=1.0, label=n)
+    ax.set_ylabel("X_r (mm)")
+    ax.set_title("optimal reference X_r (Figs. 9, 12)", loc="left")
+    ax.legend(loc="best", frameon=False)
+    ax = axes[1, 1]
     if data.separation is not None:
-        ax = axes[1, 0]
-        ax.plot(t, data.separation * 1e3, label="H")
+        ax.plot(t, data.separation * 1e3, color="#3caa5a", lw=1.0, label="H")
         if data.width_m is not None:
-            ax.axhline(data.width_m * 1e3, color="k", ls="--", lw=1, label="W")
-        ax.set_ylabel("separation (mm)")
-        ax.legend(loc="best", fontsize=8)
-        _events(ax, data)
-    axes[-1, 0].set_xlabel("t (s)")
-    save(fig, "offsets_separation.png")
-
-    # Fig. 11: force errors
-    fig, ax = plt.subplots(figsize=(8, 2.8))
-    for i, name in enumerate(names):
-        ax.plot(t, data.error[:, i], label=f"E {name}")
+            ax.axhline(data.width_m * 1e3, color="k", ls="--", lw=0.9, label="W")
+        ax.legend(loc="best", frameon=False)
+    ax.set_ylabel("H, W (mm)")
+    ax.set_title("separation against width (Figs. 9, 12)", loc="left")
+    ax = axes[2, 0]
+    for i, n in enumerate(names):
+        ax.plot(t, data.error[:, i], color=color[n], lw=1.0, label=n)
     ax.axhline(0, color="k", lw=0.6)
     ax.set_ylabel("E = F_r - F (N)")
-    ax.set_xlabel("t (s)")
-    _events(ax, data)
-    ax.legend(loc="best", fontsize=8)
-    save(fig, "errors.png")
-
-    # the object: position along gravity (slip) and along the grasp axis
-    fig, ax = plt.subplots(figsize=(8, 2.8))
-    ax.plot(t, (data.object[:, 2] - data.object[0, 2]) * 1e3, label="z - z0 (slip)")
-    ax.plot(t, (data.object[:, 0] - data.object[0, 0]) * 1e3, label="x - x0")
+    ax.set_title("force tracking errors (Fig. 11)", loc="left")
+    ax = axes[2, 1]
+    if np.isfinite(data.object).all() and data.count:
+        ax.plot(
+            t,
+            (data.object[:, 2] - data.object[0, 2]) * 1e3,
+            color="0.2",
+            lw=1.0,
+            label="z - z0 (slip)",
+        )
+        ax.plot(
+            t,
+            (data.object[:, 0] - data.object[0, 0]) * 1e3,
+            color="tab:purple",
+            lw=1.0,
+            ls="-.",
+            label="x - x0",
+        )
+        ax.legend(loc="best", frameon=False)
     ax.set_ylabel("object (mm)")
-    ax.set_xlabel("t (s)")
-    _events(ax, data)
-    ax.legend(loc="best", fontsize=8)
-    save(fig, "object.png")
-    return paths
+    ax.set_title("object motion", loc="left")
+    for k, ax in enumerate(axes.ravel()):
+        _mark(ax, marks, labels=k < 2)
+        ax.set_xlim(t[0], t[-1])
+    for ax in axes[-1]:
+        ax.set_xlabel("time t (s)")
+    _title(fig, "Summary", "paper Figs. 7-12", data)
+    text = _metrics_text(metrics)
+    if text:
+        fig.supxlabel(text, fontsize=7.5, family="monospace", ha="left", x=0.01)
+    return fig
 
 
 def write_report(data: LogData, out: Path) -> tuple[RunMetrics, list[Path]]:
@@ -126,4 +465,4 @@ def write_report(data: LogData, out: Path) -> tuple[RunMetrics, list[Path]]:
     dt_s = float(np.median(np.diff(data.t_ns))) / 1e9 if data.count > 1 else 1e-3
     doc = rounded(doc, dt_s)
     (out / "metrics.json").write_text(json.dumps(doc, indent=2, default=float))
-    return metrics, figures(data, out)
+    return metrics, figures(data, out, metrics)
