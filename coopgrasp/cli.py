@@ -798,7 +798,7 @@ def schema(
         _err("error: give --sweep or --robot, not both")
         raise typer.Exit(EXIT_CONFIG)
     if sweep:
-        from coopgrasp.analysis.sweep import SweepConfig
+        from coopgrasp.config.sweep import SweepConfig
 
         doc = editor_schema(SweepConfig, "coopgrasp sweep file")
     elif robot:

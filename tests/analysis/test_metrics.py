@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from coopgrasp.analysis.metrics import compute_metrics, rounded, tick_decimals
-from coopgrasp.pipeline.events import EventRecord
+from coopgrasp.core.records import EventRecord
 
 
 class _Run:

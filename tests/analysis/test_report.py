@@ -26,7 +26,7 @@ STEMS = ("cartesian", "forces", "offsets_separation", "errors", "object", "summa
 @pytest.fixture(scope="module")
 def log(tmp_path_factory) -> Path:
     """3 s of stable_grasp in pybullet with the push moved in: every kind of marker."""
-    from coopgrasp.registry import default_registries
+    from coopgrasp.builtins import default_registries
 
     registries = default_registries(plugins=False)
     loaded = load_experiment(
@@ -37,6 +37,7 @@ def log(tmp_path_factory) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_report_writes_every_figure_as_pdf_and_high_resolution_png(log, tmp_path) -> None:
     out = tmp_path / "rep"
     proc = subprocess.run(

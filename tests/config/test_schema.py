@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 from pathlib import Path
 
@@ -23,10 +24,15 @@ class EditorLoader(yaml.SafeLoader):
 EditorLoader.add_constructor("!include", lambda loader, node: loader.construct_scalar(node))
 
 
-def _schema(*flags: str) -> dict:
+@functools.cache
+def _schema_text(*flags: str) -> str:
     result = CliRunner().invoke(app, ["schema", *flags])
     assert result.exit_code == 0, result.output
-    return json.loads(result.stdout)
+    return result.stdout
+
+
+def _schema(*flags: str) -> dict:
+    return json.loads(_schema_text(*flags))
 
 
 @pytest.fixture(scope="module")

@@ -27,7 +27,7 @@ CHOICES = ("--web", "--save FILE.rrd", "--connect URL")
 @pytest.fixture(scope="module")
 def stable_log(tmp_path_factory) -> Path:
     """3 s of stable_grasp in pybullet (both robots' URDFs, the block, a push at 2.5 s)."""
-    from coopgrasp.registry import default_registries
+    from coopgrasp.builtins import default_registries
 
     registries = default_registries(plugins=False)
     loaded = load_experiment(
