@@ -160,7 +160,8 @@ def run(
             raise
 
     from rich.console import Console
-    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from coopgrasp.api import progress_bar
 
     console = Console(stderr=True)
     wall = runtime.clock.wall  # real time: the loop must not share its ticks with a drawing
@@ -172,24 +173,7 @@ def run(
             runtime, log_path=log_path, progress=_wall_progress(exp), progress_period_s=1.0
         )
     else:
-        with Progress(
-            TextColumn(f"[bold]{exp.name}[/]"),
-            BarColumn(),
-            TextColumn("{task.fields[sim]:>7.2f} / {task.fields[total_s]:.1f} s sim"),
-            TextColumn("{task.fields[rtf]:>6.1f}x real time"),
-            TimeRemainingColumn(),
-            console=console,
-            transient=True,
-        ) as bar:
-            task = bar.add_task("run", total=exp.n_ticks, sim=0.0, total_s=exp.duration_s, rtf=0.0)
-            import time
-
-            t0 = time.perf_counter()
-
-            def progress(done: int, total: int) -> None:
-                spent = max(time.perf_counter() - t0, 1e-9)
-                bar.update(task, completed=done, sim=done * exp.dt_s, rtf=done * exp.dt_s / spent)
-
+        with progress_bar(exp, console) as progress:
             result = run_loop(runtime, log_path=log_path, progress=progress)
     metrics = run_metrics(runtime, result)
     print_summary(console, runtime, result, metrics)

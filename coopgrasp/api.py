@@ -1,0 +1,202 @@
+"""The Python API: what `coopgrasp run` does, for notebooks and scripts (docs/python-api.md).
+
+    from coopgrasp import api
+
+    exp = api.load("experiments/stable_grasp.yaml", {"duration_s": 10})
+    result = api.run(exp, progress=True)
+    result.status, result.metrics.forces[0].settling_time_s, result.log_path
+    data = result.data()          # every per-tick signal as numpy arrays
+
+The same functions as the CLI's: `load_experiment` (with its located errors), `build`, the
+loop's `run`, `run_metrics`, `read_log`; no subprocess. A config mistake raises `ConfigError`,
+whose message is the CLI's `file:line:col: error: path: message` lines.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from coopgrasp.analysis.metrics import RunMetrics, rounded
+from coopgrasp.analysis.summary import print_summary, run_metrics
+from coopgrasp.config.errors import ConfigError
+from coopgrasp.config.load import Loaded, load_experiment
+from coopgrasp.core.records import EventRecord
+from coopgrasp.pipeline.build import Runtime, build, default_log_path
+from coopgrasp.pipeline.runner import RunResult
+from coopgrasp.pipeline.runner import run as run_loop
+from coopgrasp.recording.reader import LogData, read_log
+from coopgrasp.registry import Registries
+
+__all__ = ["ConfigError", "Experiment", "Result", "load", "read_log", "run"]
+
+Overrides = Mapping[str, Any] | Sequence[str]
+
+
+def _set_args(overrides: Overrides) -> list[str]:
+    """`--set` strings from {"object.stiffness_n_per_m": 300} (values as JSON, which is YAML)
+    or from ["object.stiffness_n_per_m=300"] as given."""
+    if isinstance(overrides, Mapping):
+        return [f"{k}={json.dumps(v)}" for k, v in overrides.items()]
+    return [str(s) for s in overrides]
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A validated experiment file with its overrides, ready to run (any number of times)."""
+
+    path: Path  # the experiment file
+    overrides: tuple[str, ...]  # the `--set` strings applied, in order
+    loaded: Loaded  # the validated model and where each value came from
+    registries: Registries  # the component types it was validated against
+
+    @property
+    def config(self) -> Any:
+        """The validated, frozen config model (`config.duration_s`, `config.robots[...]`)."""
+        return self.loaded.model
+
+    @property
+    def name(self) -> str:
+        """The experiment's name."""
+        return str(self.loaded.model.name)
+
+    def with_overrides(self, overrides: Overrides) -> Experiment:
+        """The same file with more overrides applied after these (validated again)."""
+        return load(self.path, [*self.overrides, *_set_args(overrides)], registries=self.registries)
+
+
+def load(
+    path: str | Path, overrides: Overrides = (), *, registries: Registries | None = None
+) -> Experiment:
+    """Load and validate an experiment file, with overrides as a mapping of dotted paths
+    (`{"robots.serial.controller.gamma": 0.002, "events": []}`) or `--set` strings; raises
+    ConfigError naming file:line:col of every mistake."""
+    if registries is None:
+        from coopgrasp.builtins import default_registries
+
+        registries = default_registries()
+    args = _set_args(overrides)
+    return Experiment(Path(path), tuple(args), load_experiment(path, registries, args), registries)
+
+
+@dataclass
+class Result:
+    """What a run produced: its status, metrics, events and log, and its arrays (`data()`)."""
+
+    status: str  # 'completed', 'safe_stop', 'interrupted' or 'failed'
+    metrics: RunMetrics | None  # the numbers `coopgrasp run` prints (None: no tick ran)
+    log_path: Path | None  # the MCAP log (None: not recorded)
+    events: list[EventRecord]  # everything that happened, with times in s
+    sim_s: float  # simulated (or, on hardware, real) seconds run
+    wall_s: float  # wall-clock seconds the loop took
+    error: str | None  # what failed or stopped the run, if anything
+    runtime: Runtime = field(repr=False)  # the built run (history, supervisor, backend setup)
+    raw: RunResult = field(repr=False)  # the loop's own result
+
+    @property
+    def real_time_factor(self) -> float:
+        """Simulated seconds per wall-clock second."""
+        return self.raw.real_time_factor
+
+    @property
+    def ok(self) -> bool:
+        """The run completed and every robot touched the object (what exit code 0 means)."""
+        return (
+            self.status == "completed"
+            and self.metrics is not None
+            and all(m.first_contact_s is not None for m in self.metrics.forces)
+        )
+
+    def metrics_dict(self) -> dict[str, Any]:
+        """The metrics as metrics.json has them: plain data, rounded to what each unit resolves."""
+        if self.metrics is None:
+            return {}
+        return rounded(self.metrics.as_dict(), self.runtime.experiment.dt_s)
+
+    def data(self) -> LogData | Any:
+        """Every per-tick signal as arrays (t_s, force, force_ref, x, x_d, x_c, x_r, object,
+        separation, ...; robot columns in `robot_names` order): read back from the log, or,
+        for a run without one, the run's own History (the same field names)."""
+        if self.log_path is not None:
+            return read_log(self.log_path)
+        return self.runtime.history
+
+    def summary(self, width: int = 100) -> str:
+        """The text `coopgrasp run` prints at the end."""
+        import io
+
+        from rich.console import Console
+
+        buf = io.StringIO()
+        console = Console(file=buf, width=width, color_system=None)
+        print_summary(console, self.runtime, self.raw, self.metrics)
+        return buf.getvalue()
+
+
+@contextlib.contextmanager
+def progress_bar(exp: Any, console: Any = None) -> Iterator[Callable[[int, int], None]]:
+    """A rich progress bar for a simulated run (the CLI's): yields the loop's progress callback."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    with Progress(
+        TextColumn(f"[bold]{exp.name}[/]"),
+        BarColumn(),
+        TextColumn("{task.fields[sim]:>7.2f} / {task.fields[total_s]:.1f} s sim"),
+        TextColumn("{task.fields[rtf]:>6.1f}x real time"),
+        TimeRemainingColumn(),
+        console=console,
+        transient=True,
+    ) as bar:
+        task = bar.add_task("run", total=exp.n_ticks, sim=0.0, total_s=exp.duration_s, rtf=0.0)
+        t0 = time.perf_counter()
+
+        def progress(done: int, total: int) -> None:
+            spent = max(time.perf_counter() - t0, 1e-9)
+            bar.update(task, completed=done, sim=done * exp.dt_s, rtf=done * exp.dt_s / spent)
+
+        yield progress
+
+
+def run(
+    experiment: Experiment | str | Path,
+    overrides: Overrides = (),
+    *,
+    log: str | Path | bool = True,
+    progress: bool | Callable[[int, int], None] = False,
+) -> Result:
+    """Build and run an experiment (an `Experiment`, or a file path loaded with `overrides`).
+
+    `log`: True writes logs/<name>-<UTC>.mcap (if the experiment records at all), a path writes
+    there, False writes none. `progress`: True draws the CLI's progress bar, a callable is
+    called as progress(ticks_done, ticks_total) about every 0.1 s of wall time. A fault or a
+    safety stop is a status in the result, not an exception (as in the CLI)."""
+    exp = experiment if isinstance(experiment, Experiment) else load(experiment, overrides)
+    if isinstance(experiment, Experiment) and overrides:
+        exp = experiment.with_overrides(overrides)
+    runtime = build(exp.loaded, exp.registries)
+    cfg = runtime.experiment
+    log_path: Path | None = None
+    if log is not False and cfg.recording.enabled:
+        log_path = default_log_path(cfg.name) if log is True else Path(log)
+    if progress is True and not runtime.clock.wall:
+        with progress_bar(cfg) as callback:
+            raw = run_loop(runtime, log_path=log_path, progress=callback)
+    else:
+        callback = progress if callable(progress) else None
+        raw = run_loop(runtime, log_path=log_path, progress=callback)
+    return Result(
+        status=raw.status,
+        metrics=run_metrics(runtime, raw),
+        log_path=raw.log_path,
+        events=list(raw.events),
+        sim_s=raw.sim_s,
+        wall_s=raw.wall_s,
+        error=raw.error,
+        runtime=runtime,
+        raw=raw,
+    )

@@ -1,0 +1,103 @@
+"""The Python API: load with overrides, run, metrics, the log's arrays, from a plain script."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from coopgrasp import api
+from coopgrasp.analysis.metrics import compute_metrics
+from tests.conftest import ROOT
+
+IDEAL = ROOT / "experiments/ideal_grasp.yaml"
+
+
+def test_load_applies_overrides_given_as_a_mapping_or_as_set_strings() -> None:
+    exp = api.load(IDEAL, {"duration_s": 3, "object.stiffness_n_per_m": 300, "events": []})
+    assert exp.config.duration_s == 3 and exp.config.object.stiffness_n_per_m == 300
+    assert exp.config.events == [] and exp.name == "ideal_grasp"
+    same = api.load(IDEAL, ["duration_s=3", "object.stiffness_n_per_m=300", "events=[]"])
+    assert same.config == exp.config
+    more = exp.with_overrides({"robots.serial.controller.gamma": 0.002})
+    assert more.config.robots["serial"].controller.gamma == 0.002
+    assert more.config.duration_s == 3  # the earlier overrides stay
+
+
+def test_a_config_mistake_raises_with_its_location() -> None:
+    with pytest.raises(api.ConfigError) as info:
+        api.load(IDEAL, {"object.mass_kgs": 1.0})
+    assert str(info.value).startswith("<--set>:1:")
+    assert "unknown key 'mass_kgs'; did you mean 'mass_kg'?" in str(info.value)
+
+
+def test_run_without_a_log_gives_metrics_and_the_runs_arrays() -> None:
+    seen = []
+    result = api.run(
+        IDEAL, {"duration_s": 4, "events": []}, log=False, progress=lambda d, t: seen.append((d, t))
+    )
+    assert result.status == "completed" and result.ok and result.log_path is None
+    assert result.sim_s == pytest.approx(4.0) and result.real_time_factor > 0
+    assert seen and seen[-1] == (4000, 4000)
+    data = result.data()
+    assert data.count == 4000 and data.force.shape == (4000, 2)
+    assert result.metrics.forces[0].first_contact_s is not None
+    doc = result.metrics_dict()
+    assert json.loads(json.dumps(doc))["forces"][0]["robot"] == "parallel"
+    assert "ideal_grasp: completed" in result.summary()
+
+
+def test_run_with_a_log_reads_back_the_same_numbers(tmp_path) -> None:
+    exp = api.load(IDEAL, {"duration_s": 4})
+    log = tmp_path / "run.mcap"
+    result = api.run(exp, log=log)
+    assert result.status == "completed" and result.log_path == log and log.is_file()
+    data = result.data()  # read back from the log, as `coopgrasp report` does
+    assert data.robot_names == ["parallel", "serial"] and data.count == 4000
+    again = compute_metrics(data, data.events, data.width_m)
+    assert again.forces[0].first_contact_s == result.metrics.forces[0].first_contact_s
+    assert np.allclose(data.force, result.runtime.history.force[: data.count])
+
+
+@pytest.mark.slow
+def test_a_script_runs_stable_grasp_and_gets_its_metrics(tmp_path) -> None:
+    script = tmp_path / "grasp.py"
+    script.write_text(
+        textwrap.dedent(
+            f"""
+            import json
+            from coopgrasp import api
+
+            exp = api.load({str(ROOT / "experiments/stable_grasp.yaml")!r})
+            result = api.run(exp, log={str(tmp_path / "stable.mcap")!r})
+            data = result.data()
+            print(json.dumps({{
+                "status": result.status,
+                "log": str(result.log_path),
+                "metrics": result.metrics_dict(),
+                "ticks": int(data.count),
+                "max_force_n": float(data.force.max()),
+            }}))
+            """
+        )
+    )
+    proc = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=900, cwd=tmp_path
+    )
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert out["status"] == "completed" and out["ticks"] == 40_000
+    m = out["metrics"]
+    assert m["grasp_held"] is True and m["slip_m"] < 0.001
+    assert m["final_separation_m"] < m["width_m"]  # H < W: the block is squeezed
+    for f in m["forces"]:  # the paper's 6.2: F_r = 1 N +- 5 % in about 10.5 s, push recovered
+        assert 9.0 < f["settling_time_s"] < 12.0, f
+        assert f["recovery_s"][0] is not None and f["recovery_s"][0] < 1.5, f
+        assert abs(f["steady_state_error_n"]) < 0.05, f
+    assert out["max_force_n"] == pytest.approx(
+        max(f["peak_force_n"] for f in m["forces"]), abs=1e-4
+    )
