@@ -1,6 +1,7 @@
 # The paper's own model (its sections 2.3-2.4) on the ideal backend: two point fingers with the
 # paper's gains pinch a block from X_d separated 40 mm (W = 50 mm); an unknown push at 24 s.
-# The fast reference of the tests and the robustness sweep (~30x real time).
+# The fast reference of the tests and the robustness sweep (17-25x real time with and without the
+# log: docs/simulation.md, "Speed", says when and where that was measured).
 name: ideal_grasp
 duration_s: 40
 backend: {type: ideal}
