@@ -11,13 +11,12 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from coopgrasp.analysis.report import DPI, build_figures, markers
+from coopgrasp.analysis.report import build_figures, markers
 from coopgrasp.analysis.sweep_report import display
 from coopgrasp.config.load import load_experiment
 from coopgrasp.pipeline.build import build
 from coopgrasp.pipeline.runner import run
 from coopgrasp.recording.reader import read_log
-from tests.analysis.test_sweep_report import _sweep_folder
 from tests.conftest import ROOT
 
 STEMS = ("cartesian", "forces", "offsets_separation", "errors", "object", "summary")
@@ -112,29 +111,6 @@ def test_display_units_of_sweep_columns() -> None:
     assert display("stiffness_n_per_m") == ("object stiffness K_o (N/m)", 1.0)
     assert display("object.damping_n_s_per_m") == ("damping (N s/m)", 1.0)
     assert display("gain") == ("gain", 1.0)
-
-
-def test_sweep_maps_are_pdf_and_png_in_display_units(tmp_path) -> None:
-    from coopgrasp.analysis.sweep_report import sweep_report
-
-    folder = _sweep_folder(tmp_path)
-    paths, region = sweep_report(folder)
-    assert sorted(p.name for p in paths if p.suffix == ".pdf") == [
-        "map_grasp_held.pdf",
-        "map_peak_force_n.pdf",
-        "map_settling_time_s.pdf",
-        "map_steady_state_error_n.pdf",
-    ]
-    for p in paths:
-        if p.suffix == ".png":
-            assert Image.open(p).info["dpi"][0] >= 200
-    assert region == (
-        "the grasp held in 1 of 4 runs; held runs span object stiffness K_o (N/m) in "
-        "[4000, 4000] x object position error (mm) in [-10, -10]"
-    )
-    pdf = (folder / "map_settling_time_s.pdf").read_bytes()
-    assert pdf.startswith(b"%PDF")
-    assert DPI >= 200
 
 
 def test_the_held_region_is_outlined_along_cell_edges() -> None:

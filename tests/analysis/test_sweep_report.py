@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import csv
-import subprocess
-import sys
 from pathlib import Path
+
+from PIL import Image
+from typer.testing import CliRunner
+
+from coopgrasp.cli import app
 
 ROWS = [
     {
@@ -39,15 +42,24 @@ def _sweep_folder(tmp_path: Path) -> Path:
 def test_report_of_a_sweep_honours_out(tmp_path) -> None:
     folder = _sweep_folder(tmp_path)
     out = tmp_path / "elsewhere"
-    proc = subprocess.run(
-        [sys.executable, "-m", "coopgrasp.cli", "report", str(folder), "--out", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert proc.returncode == 0, proc.stderr
+    result = CliRunner().invoke(app, ["report", str(folder), "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert "4 maps (PDF and PNG) and report.md" in result.stdout
     assert (out / "report.md").is_file() and list(out.glob("map_*.png"))
     assert sorted(p.name for p in folder.iterdir()) == ["summary.csv"]  # nothing written there
+    assert sorted(p.name for p in out.glob("map_*.pdf")) == [
+        "map_grasp_held.pdf",
+        "map_peak_force_n.pdf",
+        "map_settling_time_s.pdf",
+        "map_steady_state_error_n.pdf",
+    ]
+    for png in out.glob("map_*.png"):
+        assert Image.open(png).info["dpi"][0] >= 200
+    assert (out / "map_grasp_held.pdf").read_bytes().startswith(b"%PDF")
+    assert (
+        "the grasp held in 1 of 4 runs; held runs span object stiffness K_o (N/m) in "
+        "[4000, 4000] x object position error (mm) in [-10, -10]"
+    ) in result.stdout
     table = (out / "report.md").read_text()
     assert "1.8170000000000002" not in table and "| 1.817 |" in table
     assert "| 1.123 |" in table  # 4 significant digits

@@ -230,14 +230,14 @@ def test_random_documents_give_a_clean_error_or_success(registries, tmp_path, da
     ],
 )
 def test_the_wrong_kind_of_file_names_the_right_command(command, file, expected) -> None:
+    from typer.testing import CliRunner
+
+    from coopgrasp.cli import app
+
     path = ROOT / file
-    proc = subprocess.run(
-        [sys.executable, "-m", "coopgrasp.cli", command, str(path)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert proc.returncode == 2
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1, proc.stderr
+    result = CliRunner().invoke(app, [command, str(path)])
+    assert result.exit_code == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
     assert lines[0].endswith(expected.format(path=path)), lines[0]
+    assert result.exception is None or isinstance(result.exception, SystemExit)

@@ -38,6 +38,18 @@ def stable_log(tmp_path_factory) -> Path:
     return log
 
 
+@pytest.fixture(scope="module")
+def quick_log(tmp_path_factory) -> Path:
+    """1 s of ideal_grasp (point fingers): enough for what happens before or around a viewer."""
+    from coopgrasp.builtins import default_registries
+
+    registries = default_registries(plugins=False)
+    loaded = load_experiment(ROOT / "experiments/ideal_grasp.yaml", registries, ["duration_s=1"])
+    log = tmp_path_factory.mktemp("log") / "ideal.mcap"
+    assert run(build(loaded, registries), log_path=log).status == "completed"
+    return log
+
+
 def _cli(*args: str, env: dict[str, str] | None = None, timeout: float = 120.0):
     return subprocess.run(
         [sys.executable, "-m", "coopgrasp.cli", *args],
@@ -52,33 +64,51 @@ def _without_display() -> dict[str, str]:
     return {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
 
 
-def test_no_display_exits_2_at_once_naming_the_choices(stable_log) -> None:
-    proc = _cli("replay", str(stable_log), env=_without_display())
-    assert proc.returncode == 2, proc.stderr
-    assert "neither DISPLAY nor WAYLAND_DISPLAY is set" in proc.stderr
+def _invoke(*args: str, env: dict[str, str | None] | None = None):
+    """The CLI in this process (the environment set for the call only)."""
+    from typer.testing import CliRunner
+
+    from coopgrasp.cli import app
+
+    result = CliRunner().invoke(app, list(args), env=env)
+    assert result.exception is None or isinstance(result.exception, SystemExit), result.exception
+    return result
+
+
+NO_DISPLAY = {"DISPLAY": None, "WAYLAND_DISPLAY": None}
+
+
+def test_no_display_exits_2_at_once_naming_the_choices(quick_log) -> None:
+    result = _invoke("replay", str(quick_log), env=NO_DISPLAY)
+    assert result.exit_code == 2, result.output
+    assert "neither DISPLAY nor WAYLAND_DISPLAY is set" in result.stderr
     for choice in CHOICES:
-        assert choice in proc.stderr, choice
-    assert "Traceback" not in proc.stderr and proc.stdout == ""
+        assert choice in result.stderr, choice
+    assert result.stdout == ""
 
 
-def test_a_viewer_that_cannot_start_is_said_at_once(stable_log) -> None:
+def test_no_display_from_the_installed_command_has_no_traceback(quick_log) -> None:
+    proc = _cli("replay", str(quick_log), env=_without_display())
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert "--web" in proc.stderr
+
+
+def test_a_viewer_that_cannot_start_is_said_at_once(quick_log) -> None:
     # a display is named but there is no X server behind it (ssh -X without a working server)
     free = next(n for n in range(90, 200) if not Path(f"/tmp/.X11-unix/X{n}").exists())
-    env = {**_without_display(), "DISPLAY": f":{free}"}
-    proc = _cli("replay", str(stable_log), env=env)
-    assert proc.returncode == 2, proc.stderr
-    assert "the Rerun viewer exited at start" in proc.stderr
-    assert "X server" in proc.stderr  # the viewer's own reason, in one line
+    result = _invoke("replay", str(quick_log), env={"WAYLAND_DISPLAY": None, "DISPLAY": f":{free}"})
+    assert result.exit_code == 2, result.output
+    assert "the Rerun viewer exited at start" in result.stderr
+    assert "X server" in result.stderr  # the viewer's own reason, in one line
     for choice in CHOICES:
-        assert choice in proc.stderr, choice
-    assert "Traceback" not in proc.stderr
+        assert choice in result.stderr, choice
 
 
-def test_connect_to_nothing_is_one_line(stable_log) -> None:
+def test_connect_to_nothing_is_one_line(quick_log) -> None:
     port = viewer.free_port()
-    proc = _cli("replay", str(stable_log), "--connect", str(port))
-    assert proc.returncode == 2
-    assert proc.stderr.strip() == (
+    result = _invoke("replay", str(quick_log), "--connect", str(port))
+    assert result.exit_code == 2
+    assert result.stderr.strip() == (
         f"error: nothing listens at rerun+http://127.0.0.1:{port}/proxy: "
         "start a viewer there (`rerun`) first"
     )
@@ -105,7 +135,7 @@ def _stop(proc: subprocess.Popen, sig: int = signal.SIGTERM) -> None:
             proc.wait()
 
 
-def test_a_viewer_that_vanishes_mid_replay_is_one_line(stable_log, monkeypatch) -> None:
+def test_a_viewer_that_vanishes_mid_replay_is_one_line(quick_log, monkeypatch) -> None:
     from typer.testing import CliRunner
 
     import coopgrasp.replay.rerun as replay_rerun
@@ -126,7 +156,7 @@ def test_a_viewer_that_vanishes_mid_replay_is_one_line(stable_log, monkeypatch) 
             real_send(rec, data, log)
 
         monkeypatch.setattr(replay_rerun, "send", send_after_the_viewer_died)
-        result = CliRunner().invoke(app, ["replay", str(stable_log), "--connect", str(port)])
+        result = CliRunner().invoke(app, ["replay", str(quick_log), "--connect", str(port)])
     finally:
         _stop(server)
     assert result.exit_code == 1, result.output
