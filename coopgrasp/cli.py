@@ -5,6 +5,7 @@ Exit codes: 0 success, 1 a run that failed, 2 a usage or config error, 130 inter
 
 from __future__ import annotations
 
+import contextlib
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
@@ -123,8 +124,23 @@ def run(
     ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
     debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of failures.")] = False,
+    view: Annotated[
+        bool, typer.Option("--view", help="Watch the run live in the Rerun viewer.")
+    ] = False,
+    web: Annotated[
+        bool,
+        typer.Option("--web", help="Watch it live in Rerun's web viewer served from here."),
+    ] = False,
+    connect: Annotated[
+        str | None,
+        typer.Option(
+            "--connect", help="Stream it live to a viewer at rerun+http://HOST:PORT/proxy."
+        ),
+    ] = None,
+    web_port: Annotated[int, typer.Option("--web-port", help="HTTP port of --web.")] = 9090,
+    grpc_port: Annotated[int, typer.Option("--grpc-port", help="gRPC port of --web.")] = 9876,
 ) -> None:
-    """Run an experiment and write its MCAP log."""
+    """Run an experiment and write its MCAP log (--view, --web, --connect: watch it live)."""
     import math
 
     from coopgrasp.analysis.summary import print_summary, run_metrics
@@ -133,6 +149,20 @@ def run(
     from coopgrasp.pipeline.build import build, default_log_path
     from coopgrasp.pipeline.runner import run as run_loop
 
+    live_sinks = [n for n, on in (("--view", view), ("--web", web), ("--connect", connect)) if on]
+    if len(live_sinks) > 1:
+        _err(f"error: give one of {', '.join(live_sinks)}, not several")
+        raise typer.Exit(EXIT_CONFIG)
+    if view:
+        from coopgrasp.replay.viewer import no_display
+
+        why = no_display()
+        if why is not None:
+            _err(
+                f"error: --view cannot open a window here: {why}; watch it with --web (served "
+                "from this machine) or --connect URL (a viewer elsewhere), or replay the log later"
+            )
+            raise typer.Exit(EXIT_CONFIG)
     registries = _registries()
     overrides: list[str | tuple[str, str]] = list(set_ or [])
     if duration is not None:  # its errors name --duration, not a --set never typed
@@ -158,6 +188,9 @@ def run(
         except BaseException:
             runtime.backend.close()
             raise
+    live = None
+    if live_sinks:
+        live = _start_live(runtime, log_path, live_sinks[0], connect, web_port, grpc_port)
 
     from rich.console import Console
 
@@ -165,16 +198,37 @@ def run(
 
     console = Console(stderr=True)
     wall = runtime.clock.wall  # real time: the loop must not share its ticks with a drawing
+
+    def with_live(progress: Any) -> Any:
+        """The progress callback, which also hands the live view the loop's History (the
+        runner has replaced it with the writer's shared one by the first call)."""
+        if live is None:
+            return progress
+
+        def both(done: int, total: int) -> None:
+            live.attach(runtime.history)
+            if progress is not None:
+                progress(done, total)
+
+        return both
+
     _catch_signals()
-    if quiet:
-        result = run_loop(runtime, log_path=log_path)
-    elif wall:
-        result = run_loop(
-            runtime, log_path=log_path, progress=_wall_progress(exp), progress_period_s=1.0
-        )
-    else:
-        with progress_bar(exp, console) as progress:
-            result = run_loop(runtime, log_path=log_path, progress=progress)
+    try:
+        if quiet:
+            result = run_loop(runtime, log_path=log_path, progress=with_live(None))
+        elif wall:
+            result = run_loop(
+                runtime,
+                log_path=log_path,
+                progress=with_live(_wall_progress(exp)),
+                progress_period_s=1.0,
+            )
+        else:
+            with progress_bar(exp, console) as progress:
+                result = run_loop(runtime, log_path=log_path, progress=with_live(progress))
+    finally:
+        if live is not None:
+            _finish_live(live, runtime, locals().get("result"), web)
     metrics = run_metrics(runtime, result)
     print_summary(console, runtime, result, metrics)
     if result.status == "completed" and metrics is not None:
@@ -232,6 +286,56 @@ def _claim_log(out: Path | None, force: bool, exp: Any, default_log_path: Any) -
         )
         raise typer.Exit(EXIT_FAILED)
     return path
+
+
+def _start_live(
+    runtime: Any,
+    log_path: Path | None,
+    sink: str,
+    connect: str | None,
+    web_port: int,
+    grpc_port: int,
+) -> Any:
+    """Start the live-view process (before the loop: its start-up is not the loop's)."""
+    from coopgrasp.replay.live import LiveError, LiveView, setup_for, share_history
+    from coopgrasp.replay.viewer import ViewerError, quiet_sdk_logs
+
+    quiet_sdk_logs()
+    try:
+        share_history(runtime)
+        live = LiveView(setup_for(runtime, log_path, sink, connect, web_port, grpc_port))
+    except (LiveError, ViewerError, OSError) as exc:
+        runtime.history.release()
+        runtime.backend.close()
+        _err(f"error: {exc}")
+        raise typer.Exit(EXIT_CONFIG) from None
+    if live.info.page_url:
+        typer.echo(f"live view: open {live.info.page_url}", err=True)
+        typer.echo(
+            f"  (from another machine: ssh -L {web_port}:localhost:{web_port} "
+            f"-L {grpc_port}:localhost:{grpc_port} THIS_HOST)",
+            err=True,
+        )
+    else:
+        typer.echo(f"live view: streaming to {live.info.where}", err=True)
+    return live
+
+
+def _finish_live(live: Any, runtime: Any, result: Any, web: bool) -> None:
+    """Send the rest of the run to the live view; a web view keeps serving until Ctrl-C."""
+    ticks = runtime.history.count
+    problem = live.stop(ticks, result.events if result is not None else [])
+    if problem is not None:
+        _err(f"warning: {problem}")
+    if web and problem is None:
+        import signal
+
+        _err(f"the run is over; still serving {live.info.page_url} (Ctrl-C stops)")
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        with contextlib.suppress(KeyboardInterrupt):
+            live.wait()
+    live.close()
+    runtime.history.release()
 
 
 @app.command()

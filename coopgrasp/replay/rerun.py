@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -252,46 +253,106 @@ def send(rec: Any, data: LogData, log: Path) -> None:
         )
 
     # plots, in display units (mm); each robot in its 3-D colour, references in grey
-    def series(entity: str, values: np.ndarray, label: str, color: Any, width: float = 1.0) -> None:
-        rec.log(entity, rr.SeriesLines(names=label, widths=width, colors=color), static=True)
-        rec.send_columns(entity, indexes=[times], columns=rr.Scalars.columns(scalars=values))
+    plots = plot_series(data.robot_names, bool(np.isfinite(data.force_true).all()), data)
+    log_series_styles(rec, plots)
+    for entity, _, _, _, values in plots:
+        column = values(data)
+        rec.send_columns(entity, indexes=[times], columns=rr.Scalars.columns(scalars=column))
+    if data.events:
+        ev_force = [float(np.interp(e.t_s, data.t_s, data.force[:, 0])) for e in data.events]
+        send_events(rec, data.events, ev_force)
+    rec.flush()
 
-    for i, name in enumerate(data.robot_names):
+
+Series = tuple[str, str, tuple, float, Callable[[Any], np.ndarray]]
+
+
+def plot_series(names: list[str], with_true: bool, data: Any) -> list[Series]:
+    """The replay's (and the live view's) plotted signals: (entity, label, colour, width,
+    values(rows) in display units), `rows` holding History/LogData-named arrays."""
+    out: list[Series] = []
+    for i, name in enumerate(names):
         c = COLORS[i % len(COLORS)]
         light = tuple(int(v + (255 - v) * 0.5) for v in c)
-        series(f"plots/force/{name}/measured", data.force[:, i], f"F {name} (N)", c, 1.5)
-        if np.isfinite(data.force_true[:, i]).all():
-            series(f"plots/force/{name}/true", data.force_true[:, i], f"F true {name}", light, 0.5)
-        series(f"plots/force/{name}/reference", data.force_ref[:, i], f"F_r {name}", GREY, 1.0)
-        series(f"plots/position/{name}/X_d", data.x_d[:, i, 0] * 1e3, f"X_d {name} (mm)", GREY)
-        series(f"plots/position/{name}/X_c", data.x_c[:, i, 0] * 1e3, f"X_c {name}", light, 2.5)
-        series(f"plots/position/{name}/X", data.x[:, i, 0] * 1e3, f"X {name}", c, 1.0)
-        series(f"plots/offset/{name}", data.x_r[:, i] * 1e3, f"X_r {name} (mm)", c, 1.5)
-    if data.separation is not None:
-        series("plots/separation/H", data.separation * 1e3, "H (mm)", COLORS[2], 1.5)
-        if data.width_m is not None:
-            series("plots/separation/W", np.full(data.count, data.width_m * 1e3), "W (mm)", GREY)
-    if data.events:
-        ev_t = rr.TimeColumn("time", duration=[e.t_s for e in data.events])
-        texts = [
-            f"{e.name} " + " ".join(f"{k}={v}" for k, v in e.values.items()) for e in data.events
+        out.append(
+            (f"plots/force/{name}/measured", f"F {name} (N)", c, 1.5, lambda d, i=i: d.force[:, i])
+        )
+        if with_true:
+            out.append(
+                (
+                    f"plots/force/{name}/true",
+                    f"F true {name}",
+                    light,
+                    0.5,
+                    lambda d, i=i: d.force_true[:, i],
+                )
+            )
+        out += [
+            (
+                f"plots/force/{name}/reference",
+                f"F_r {name}",
+                GREY,
+                1.0,
+                lambda d, i=i: d.force_ref[:, i],
+            ),
+            (
+                f"plots/position/{name}/X_d",
+                f"X_d {name} (mm)",
+                GREY,
+                1.0,
+                lambda d, i=i: d.x_d[:, i, 0] * 1e3,
+            ),
+            (
+                f"plots/position/{name}/X_c",
+                f"X_c {name}",
+                light,
+                2.5,
+                lambda d, i=i: d.x_c[:, i, 0] * 1e3,
+            ),
+            (f"plots/position/{name}/X", f"X {name}", c, 1.0, lambda d, i=i: d.x[:, i, 0] * 1e3),
+            (f"plots/offset/{name}", f"X_r {name} (mm)", c, 1.5, lambda d, i=i: d.x_r[:, i] * 1e3),
         ]
-        levels = [
-            "ERROR" if e.level >= 2 else "WARN" if e.level == 1 else "INFO" for e in data.events
-        ]
-        rec.send_columns(
-            "events", indexes=[ev_t], columns=rr.TextLog.columns(text=texts, level=levels)
+    separation = getattr(data, "separation", None)
+    if separation is not None and np.isfinite(separation[: max(1, data.count)]).any():
+        out.append(("plots/separation/H", "H (mm)", COLORS[2], 1.5, lambda d: d.separation * 1e3))
+    width = getattr(data, "width_m", None)
+    if width is not None:
+        out.append(
+            (
+                "plots/separation/W",
+                "W (mm)",
+                GREY,
+                1.0,
+                lambda d: np.full(len(d.force), width * 1e3),
+            )
         )
-        rec.log(
-            "plots/force/events",
-            rr.SeriesPoints(names="events", markers="diamond", marker_sizes=6),
-            static=True,
-        )
-        ev_force = [float(np.interp(e.t_s, data.t_s, data.force[:, 0])) for e in data.events]
-        rec.send_columns(
-            "plots/force/events", indexes=[ev_t], columns=rr.Scalars.columns(scalars=ev_force)
-        )
-    rec.flush()
+    return out
+
+
+def log_series_styles(rec: Any, series: list[Series]) -> None:
+    """The static line style (name, colour, width) of each plotted signal."""
+    import rerun as rr
+
+    for entity, label, color, width, _ in series:
+        rec.log(entity, rr.SeriesLines(names=label, widths=width, colors=color), static=True)
+
+
+def send_events(rec: Any, events: list[Any], force_at: list[float]) -> None:
+    """Events as a text log and as markers on the force plot (at the first robot's force)."""
+    import rerun as rr
+
+    ev_t = rr.TimeColumn("time", duration=[e.t_s for e in events])
+    texts = [f"{e.name} " + " ".join(f"{k}={v}" for k, v in e.values.items()) for e in events]
+    levels = ["ERROR" if e.level >= 2 else "WARN" if e.level == 1 else "INFO" for e in events]
+    rec.send_columns("events", indexes=[ev_t], columns=rr.TextLog.columns(text=texts, level=levels))
+    rec.log(
+        "plots/force/events",
+        rr.SeriesPoints(names="events", markers="diamond", marker_sizes=6),
+        static=True,
+    )
+    rec.send_columns(
+        "plots/force/events", indexes=[ev_t], columns=rr.Scalars.columns(scalars=force_at)
+    )
 
 
 def replay(log: Path, save: Path) -> Path:

@@ -1,0 +1,528 @@
+"""`coopgrasp run --view | --web | --connect URL`: the run streamed to Rerun while it happens.
+
+A process of its own (this module's `__main__`, like the log's writer process) maps the loop's
+History read-only from its shared file mapping, the same rows the writer encodes, and sends
+every `1 / DISPLAY_HZ` s the rows finished since, decimated to DISPLAY_HZ: the robots in 3-D
+(link transforms from Pinocchio FK of the measured joints, geometry from the URDFs), the
+object, the force arrows, forces against F_r, X_d / X_c / X, X_r, H against W, and the events
+(read as they are written from the growing log's chunks). The loop's only extra work is one
+short message when the run starts and one when it ends; the plots use the replay's layout.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import socket
+import struct
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from multiprocessing.connection import Connection
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+DISPLAY_HZ = 25.0  # rows a second sent to the viewer (a 1 kHz loop: every 40th tick)
+START_TIMEOUT_S = 60.0  # the viewer process must be ready (viewer up, servers bound) by then
+EVENTS_PERIOD_S = 1.0  # how often the growing log is read for new events
+
+
+class LiveError(Exception):
+    """The live view cannot be started; the message says why."""
+
+
+@dataclass
+class LiveSetup:
+    """What the live-view process needs to know (pickled to it)."""
+
+    sink: str  # 'view' (native viewer here), 'web' (served from here) or 'connect'
+    name: str  # experiment name
+    rate_hz: float  # control rate
+    robots: list[Any]  # recording.recorder.RobotLog per robot, in History column order
+    urdfs: dict[str, str]  # URDF text per robot name (robots with a spec)
+    approaches: list[tuple[float, float, float]]  # approach axis per robot (force arrows)
+    object_size_m: tuple[float, float, float]  # the block's edges
+    width_m: float | None  # W of the grasp pair
+    with_true: bool  # the backend knows the true force (a simulator)
+    log_path: str | None  # the log being written (events are read from it), if any
+    url: str | None = None  # --connect
+    web_port: int = 9090
+    grpc_port: int = 9876
+    display_hz: float = DISPLAY_HZ
+
+
+@dataclass
+class LiveInfo:
+    """What the live-view process reports once ready."""
+
+    where: str  # 'the Rerun viewer', 'rerun+http://...', or the web page's URL
+    page_url: str | None = None
+    grpc_url: str | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+class LiveView:
+    """The loop process's handle on the live-view process."""
+
+    def __init__(self, setup: LiveSetup) -> None:
+        ours, theirs = socket.socketpair()
+        self._proc = subprocess.Popen(
+            [sys.executable, "-m", "coopgrasp.replay.live", str(theirs.fileno())],
+            pass_fds=(theirs.fileno(),),
+            stdin=subprocess.DEVNULL,
+            start_new_session=True,  # Ctrl-C stops the loop, which then ends this process
+            env={**os.environ, "RUST_LOG": os.environ.get("RUST_LOG", _quiet())},
+        )
+        theirs.close()
+        self._conn = Connection(ours.detach())
+        self._conn.send(("setup", setup))
+        if not self._conn.poll(START_TIMEOUT_S):
+            self.close()
+            raise LiveError(f"the live view did not start within {START_TIMEOUT_S:.0f} s")
+        try:
+            kind, arg = self._conn.recv()
+        except (EOFError, OSError):
+            self.close()
+            raise LiveError("the live-view process ended as it started") from None
+        if kind == "error":
+            self.close()
+            raise LiveError(arg)
+        self.info: LiveInfo = arg
+        self.attached = False
+
+    def attach(self, history: Any) -> None:
+        """Point the live view at the loop's shared History (a few bytes: cheap in a tick)."""
+        if self.attached or history.shared_path is None:
+            return
+        self.attached = True
+        with contextlib.suppress(OSError):
+            self._conn.send(("attach", (str(history.shared_path), history.shape)))
+
+    def stop(self, ticks: int, events: list[Any], timeout_s: float = 30.0) -> str | None:
+        """Send the rest of the run; returns a problem to report (None: all sent)."""
+        try:
+            self._conn.send(("stop", (ticks, list(events))))
+            if not self._conn.poll(timeout_s):
+                return "the live view did not finish sending in time"
+            kind, arg = self._conn.recv()
+            return arg if kind == "error" else None
+        except (EOFError, OSError):
+            return "the live-view process ended during the run"
+
+    def wait(self) -> None:
+        """Block until the live-view process ends (a web server: until Ctrl-C)."""
+        self._proc.wait()
+
+    def close(self) -> None:
+        """End the live-view process (a viewer it started keeps running)."""
+        with contextlib.suppress(OSError):
+            self._conn.close()
+        try:
+            self._proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self._proc.terminate()
+            try:
+                self._proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self._proc.kill()
+                self._proc.wait()
+
+
+def share_history(runtime: Any) -> None:
+    """Give the run a History in a shared mapping if it has none (no log, or a writer thread;
+    with a writer process the runner makes its own shared one, handed over by `attach`)."""
+    from coopgrasp.core.history import History
+
+    if runtime.history.shared_path is None:
+        runtime.history = History.shared(runtime.history.shape)
+
+
+def setup_for(
+    runtime: Any,
+    log_path: Path | None,
+    sink: str,
+    url: str | None = None,
+    web_port: int = 9090,
+    grpc_port: int = 9876,
+) -> LiveSetup:
+    """The live view's setup for a built run; `sink` is --view, --web or --connect."""
+    from coopgrasp.recording.recorder import RobotLog
+
+    exp = runtime.experiment
+    robots = [
+        RobotLog(
+            name=name,
+            joint_names=list(entry.spec.actuated_joints) if entry.spec is not None else [],
+            spec=entry.spec,
+            base_position_m=entry.base.position_m,
+            base_rpy_rad=entry.base.rpy_rad,
+        )
+        for name, entry in exp.robots.items()
+    ]
+    return LiveSetup(
+        sink=sink.lstrip("-"),
+        name=exp.name,
+        rate_hz=exp.rate_hz,
+        robots=robots,
+        urdfs={
+            r.name: runtime.attachments[f"{r.name}.urdf"].decode()
+            for r in robots
+            if f"{r.name}.urdf" in runtime.attachments
+        },
+        approaches=[tuple(float(v) for v in ch.approach) for ch in runtime.channels],
+        object_size_m=tuple(exp.object.shape.size_m),
+        width_m=runtime.grasp_width_m,
+        with_true=runtime.simulated,
+        log_path=str(log_path) if log_path is not None else None,
+        url=url,
+        web_port=web_port,
+        grpc_port=grpc_port,
+    )
+
+
+def _quiet() -> str:
+    from coopgrasp.replay.viewer import QUIET_RUST_LOG
+
+    return QUIET_RUST_LOG
+
+
+# --- the live-view process ---------------------------------------------------------------------
+
+_RECORD = struct.Struct("<BQ")
+_U16 = struct.Struct("<H")
+_U32 = struct.Struct("<I")
+_U64 = struct.Struct("<Q")
+OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x03, 0x04, 0x05, 0x06
+MAGIC = b"\x89MCAP0\r\n"
+
+
+class EventTail:
+    """New /events messages of an MCAP file that is still being written: each call reads only
+    the complete records appended since the last one (chunks decompressed once)."""
+
+    def __init__(self, path: Path) -> None:
+        from coopgrasp.recording.fastread import Messages
+
+        self.path = path
+        self.pos = len(MAGIC)
+        self.msgs = Messages()
+        self.events_id: int | None = None
+        self.decode: Any = None
+
+    def _string(self, buf: bytes, pos: int) -> tuple[str, int]:
+        (n,) = _U32.unpack_from(buf, pos)
+        return buf[pos + 4 : pos + 4 + n].decode(), pos + 4 + n
+
+    def _records(self, buf: bytes, out: list[bytes]) -> None:
+        pos = 0
+        while pos + 9 <= len(buf):
+            op, length = _RECORD.unpack_from(buf, pos)
+            body, pos = pos + 9, pos + 9 + length
+            if op == OP_MESSAGE and self.events_id is not None:
+                if _U16.unpack_from(buf, body)[0] == self.events_id:
+                    out.append(buf[body + 22 : pos])
+            elif op == OP_CHANNEL:
+                cid, sid = _U16.unpack_from(buf, body)[0], _U16.unpack_from(buf, body + 2)[0]
+                topic, _ = self._string(buf, body + 4)
+                self.msgs.channels[cid] = (topic, sid)
+                if topic == "/events":
+                    self.events_id = cid
+            elif op == OP_SCHEMA:
+                sid = _U16.unpack_from(buf, body)[0]
+                name, p = self._string(buf, body + 2)
+                _, p = self._string(buf, p)
+                (n,) = _U32.unpack_from(buf, p)
+                self.msgs.schemas[sid] = (name, buf[p + 4 : p + 4 + n])
+
+    def poll(self) -> list[Any]:
+        """EventRecords written since the last call."""
+        from coopgrasp.core.records import EventRecord
+        from coopgrasp.recording.fastread import decoder_for
+
+        try:
+            with open(self.path, "rb") as f:
+                f.seek(self.pos)
+                buf = f.read()
+        except OSError:
+            return []
+        raw: list[bytes] = []
+        pos = 0
+        while pos + 9 <= len(buf):
+            op, length = _RECORD.unpack_from(buf, pos)
+            end = pos + 9 + length
+            if end > len(buf):
+                break  # still being written
+            body = pos + 9
+            if op == OP_CHUNK:
+                p = body + 24 + 4
+                compression, p = self._string(buf, p)
+                (n,) = _U64.unpack_from(buf, p)
+                data = buf[p + 8 : p + 8 + n]
+                if compression == "zstd":
+                    import zstandard
+
+                    data = zstandard.ZstdDecompressor().decompress(
+                        data, max_output_size=_U64.unpack_from(buf, body + 16)[0]
+                    )
+                elif compression == "lz4":
+                    import lz4.frame
+
+                    data = lz4.frame.decompress(data)
+                self._records(data, raw)
+            elif op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE):
+                self._records(buf[pos:end], raw)
+            pos = end
+        self.pos += pos
+        if not raw:
+            return []
+        if self.decode is None:
+            self.decode = decoder_for(self.msgs, "/events")
+        out = []
+        for payload in raw:
+            msg = self.decode(payload)
+            t = (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec) / 1e9
+            for st in msg.status:
+                values = {kv.key: kv.value for kv in st.values}
+                out.append(EventRecord(t, st.name, int(st.level), values))
+        return out
+
+
+class _Rows:
+    """History rows at the given ticks, under the History's field names."""
+
+    def __init__(self, h: Any, ks: np.ndarray, width_m: float | None) -> None:
+        self.force = h.force[ks]
+        self.force_true = h.force_true[ks]
+        self.force_ref = h.force_ref[ks]
+        self.x_d, self.x_c, self.x = h.x_d[ks], h.x_c[ks], h.x[ks]
+        self.x_r = h.x_r[ks]
+        self.separation = h.separation[ks]
+        self.width_m = width_m
+        self.count = len(ks)
+
+
+class _Feed:
+    """The live view's side: a recording stream with a sink, fed from the History."""
+
+    def __init__(self, setup: LiveSetup) -> None:
+        import rerun as rr
+
+        from coopgrasp.replay import viewer
+
+        self.rr, self.setup = rr, setup
+        self.rec = rr.RecordingStream(
+            "coopgrasp", recording_id=f"{setup.name}-live-{time.strftime('%Y%m%dT%H%M%S')}"
+        )
+        if setup.sink == "web":
+            for port, option in ((setup.web_port, "--web-port"), (setup.grpc_port, "--grpc-port")):
+                if not viewer.port_free(port):
+                    raise viewer.ViewerError(f"port {port} is taken: pick another with {option}")
+            grpc_url = self.rec.serve_grpc(grpc_port=setup.grpc_port, server_memory_limit="2GiB")
+            local = f"rerun+http://localhost:{setup.grpc_port}/proxy"
+            rr.serve_web_viewer(web_port=setup.web_port, open_browser=False, connect_to=local)
+            from urllib.parse import quote
+
+            page = f"http://localhost:{setup.web_port}/?url={quote(local, safe='')}"
+            self.info = LiveInfo(page, page_url=page, grpc_url=grpc_url)
+        elif setup.sink == "connect":
+            url, host, port = viewer.proxy_url(setup.url or "")
+            if not viewer.listening(host, port, 2.0):
+                raise viewer.ViewerError(f"nothing listens at {url}: start a viewer there first")
+            self.rec.connect_grpc(url)
+            self.info = LiveInfo(url)
+        else:
+            viewer.start_viewer(viewer.DEFAULT_GRPC_PORT)
+            self.rec.connect_grpc(f"rerun+http://127.0.0.1:{viewer.DEFAULT_GRPC_PORT}/proxy")
+            self.info = LiveInfo("the Rerun viewer")
+        self._static()
+        self.history: Any = None
+        self.next_k = 0
+        self.every = max(1, int(round(setup.rate_hz / setup.display_hz)))
+        self.events = EventTail(Path(setup.log_path)) if setup.log_path else None
+        self.sent_events = 0
+        self.last_events = 0.0
+
+    def _static(self) -> None:
+        from coopgrasp.recording.recorder import _RobotTf
+        from coopgrasp.replay.rerun import (
+            COLORS,
+            _blueprint,
+            _entity_paths,
+            _log_geometry,
+            log_series_styles,
+            plot_series,
+        )
+
+        rr, rec, s = self.rr, self.rec, self.setup
+        names = [r.name for r in s.robots]
+        rec.send_blueprint(_blueprint(names))
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        self.tfs: list[tuple[int, Any, list[str]]] = []
+        for i, robot in enumerate(s.robots):
+            urdf = s.urdfs.get(robot.name)
+            if robot.spec is None or urdf is None:
+                continue
+            rtf = _RobotTf(robot, urdf)
+            static = rtf.static()
+            movable = [(f"{robot.name}/{p}", f"{robot.name}/{c}") for p, c in rtf.movable]
+            edges = [(t["header"]["frame_id"], t["child_frame_id"]) for t in static] + movable
+            paths = _entity_paths(edges)
+            for t in static:
+                tr, q = t["transform"]["translation"], t["transform"]["rotation"]
+                rec.log(
+                    paths[t["child_frame_id"]],
+                    rr.Transform3D(
+                        translation=[tr["x"], tr["y"], tr["z"]],
+                        quaternion=[q["x"], q["y"], q["z"], q["w"]],
+                    ),
+                    static=True,
+                )
+            _log_geometry(rr, rec, urdf, robot.name, paths, COLORS[i % len(COLORS)])
+            self.tfs.append((i, rtf, [paths[c] for _, c in movable]))
+        rec.log(
+            "world/object",
+            rr.Boxes3D(
+                half_sizes=[[v / 2 for v in s.object_size_m]],
+                colors=[(235, 235, 220)],
+                fill_mode="solid",
+            ),
+            static=True,
+        )
+        shape = type("Shape", (), {"separation": np.zeros(1), "width_m": s.width_m, "count": 1})
+        self.series = plot_series(names, s.with_true, shape)
+        log_series_styles(rec, self.series)
+
+    def attach(self, path: str, shape: Any) -> None:
+        from coopgrasp.core.history import History
+
+        self.history = History.attach(shape, Path(path))
+
+    def _written(self) -> int:
+        """Rows the loop has finished: the row being written may be half done, so not it."""
+        t_ns = self.history.t_ns
+        start = max(self.next_k, 1)
+        zero = np.flatnonzero(t_ns[start:] == 0)
+        return (start + int(zero[0]) if zero.size else len(t_ns)) - 1
+
+    def push(self, upto: int | None = None) -> None:
+        """Send the decimated rows finished since the last call (all up to `upto` if given)."""
+        h, rr, rec = self.history, self.rr, self.rec
+        if h is None:
+            return
+        end = self._written() if upto is None else upto
+        ks = np.arange(self.next_k, end, self.every)
+        if upto is not None and end > 0 and (ks.size == 0 or ks[-1] != end - 1):
+            ks = np.append(ks, end - 1)  # the last row, so the view ends where the run did
+        if ks.size == 0:
+            return
+        self.next_k = int(ks[-1]) + self.every
+        rows = _Rows(h, ks, self.setup.width_m)
+        times = rr.TimeColumn("time", duration=h.t_ns[ks] / 1e9)
+        for entity, _, _, _, values in self.series:
+            rec.send_columns(
+                entity, indexes=[times], columns=rr.Scalars.columns(scalars=values(rows))
+            )
+        rec.send_columns(
+            "world/object",
+            indexes=[times],
+            columns=rr.Transform3D.columns(translation=h.object[ks]),
+        )
+        from coopgrasp.replay.rerun import COLORS
+
+        for i, approach in enumerate(self.setup.approaches):
+            vectors = rows.force[:, i : i + 1] * np.asarray(approach)[None, :] * 0.02
+            rec.send_columns(
+                f"world/forces/{self.setup.robots[i].name}",
+                indexes=[times],
+                columns=rr.Arrows3D.columns(
+                    origins=rows.x[:, i] - vectors,
+                    vectors=vectors,
+                    colors=np.tile(COLORS[i % len(COLORS)], (len(ks), 1)),
+                ),
+            )
+        for i, rtf, entities in self.tfs:
+            trans = np.zeros((len(ks), len(entities), 3))
+            quat = np.zeros((len(ks), len(entities), 4))
+            for r, k in enumerate(ks):
+                q, _ = rtf.kin.full_q(h.q[i][k])
+                for j, (t, qq) in enumerate(rtf._relative(q, rtf.movable)):
+                    trans[r, j], quat[r, j] = t, qq
+            for j, entity in enumerate(entities):
+                rec.send_columns(
+                    entity,
+                    indexes=[times],
+                    columns=rr.Transform3D.columns(translation=trans[:, j], quaternion=quat[:, j]),
+                )
+
+    def send_events(self, events: list[Any]) -> None:
+        from coopgrasp.replay.rerun import send_events
+
+        new = events[self.sent_events :]
+        if not new or self.history is None:
+            return
+        self.sent_events += len(new)
+        h = self.history
+        force = [
+            float(h.force[min(int(e.t_s * self.setup.rate_hz), len(h.t_ns) - 1), 0]) for e in new
+        ]
+        send_events(self.rec, new, force)
+
+    def poll_events(self) -> None:
+        if self.events is None or time.monotonic() - self.last_events < EVENTS_PERIOD_S:
+            return
+        self.last_events = time.monotonic()
+        got = self.events.poll()
+        if got:
+            self._seen = getattr(self, "_seen", []) + got
+            self.send_events(self._seen)
+
+
+def _main(conn: Connection) -> None:
+    from coopgrasp.replay import viewer
+
+    kind, setup = conn.recv()
+    try:
+        feed = _Feed(setup)
+    except (viewer.ViewerError, OSError, RuntimeError) as exc:
+        conn.send(("error", str(exc)))
+        return
+    conn.send(("ready", feed.info))
+    period = 1.0 / setup.display_hz * 2  # the viewer draws at its own pace: batch 2 frames
+    stopped = False
+    while True:
+        try:
+            ready = conn.poll(period)
+            message = conn.recv() if ready else None
+        except (EOFError, OSError):
+            break
+        try:
+            if message is not None and message[0] == "attach":
+                feed.attach(*message[1])
+            elif message is not None and message[0] == "stop":
+                ticks, events = message[1]
+                feed.push(upto=ticks)
+                feed.send_events(events)
+                feed.rec.flush(timeout_sec=20.0)
+                stopped = True
+                conn.send(("done", None))
+            if not stopped:
+                feed.push()
+                feed.poll_events()
+        except RuntimeError as exc:  # the SDK: the viewer went away
+            with contextlib.suppress(OSError):
+                conn.send(("error", f"the live view lost its viewer ({str(exc).splitlines()[0]})"))
+            break
+    with contextlib.suppress(RuntimeError):
+        feed.rec.flush(timeout_sec=5.0)
+        feed.rec.disconnect()
+
+
+if __name__ == "__main__":
+    # run the importable module's copy, so what it pickles back names coopgrasp.replay.live
+    from coopgrasp.replay import live as _live
+
+    with contextlib.suppress(KeyboardInterrupt):
+        _live._main(Connection(int(sys.argv[1])))
