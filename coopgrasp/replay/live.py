@@ -346,7 +346,7 @@ class _Feed:
         self.last_events = 0.0
 
     def _static(self) -> None:
-        from coopgrasp.recording.recorder import _RobotTf
+        from coopgrasp.recording.tf import RobotTf
         from coopgrasp.replay.rerun import (
             COLORS,
             _blueprint,
@@ -365,7 +365,7 @@ class _Feed:
             urdf = s.urdfs.get(robot.name)
             if robot.spec is None or urdf is None:
                 continue
-            rtf = _RobotTf(robot, urdf)
+            rtf = RobotTf(robot, urdf)
             static = rtf.static()
             movable = [(f"{robot.name}/{p}", f"{robot.name}/{c}") for p, c in rtf.movable]
             edges = [(t["header"]["frame_id"], t["child_frame_id"]) for t in static] + movable

@@ -26,5 +26,5 @@ def test_a_short_log_replays_to_an_rrd(cli, tmp_path) -> None:
         "run", ROOT / "experiments" / "one_finger.yaml", "--out", log, "--duration", "2", "-q"
     )
     assert ran.returncode == 0, ran.stderr
-    out = replay(log, tmp_path / "one.rrd", spawn=False)
+    out = replay(log, tmp_path / "one.rrd")
     assert out is not None and out.stat().st_size > 1000
