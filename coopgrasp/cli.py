@@ -213,6 +213,7 @@ def run(
         return both
 
     _catch_signals()
+    result = None
     try:
         if quiet:
             result = run_loop(runtime, log_path=log_path, progress=with_live(None))
@@ -227,10 +228,13 @@ def run(
             with progress_bar(exp, console) as progress:
                 result = run_loop(runtime, log_path=log_path, progress=with_live(progress))
     finally:
-        if live is not None:
-            _finish_live(live, runtime, locals().get("result"), web)
+        problem = None
+        if live is not None:  # the rest of the run to the live view, even if the run raised
+            problem = live.stop(runtime.history.count, result.events if result else [])
     metrics = run_metrics(runtime, result)
     print_summary(console, runtime, result, metrics)
+    if live is not None:
+        _finish_live(live, runtime, problem, web)
     if result.status == "completed" and metrics is not None:
         never = [m.robot for m in metrics.forces if m.first_contact_s is None]
         if never:
@@ -321,10 +325,8 @@ def _start_live(
     return live
 
 
-def _finish_live(live: Any, runtime: Any, result: Any, web: bool) -> None:
-    """Send the rest of the run to the live view; a web view keeps serving until Ctrl-C."""
-    ticks = runtime.history.count
-    problem = live.stop(ticks, result.events if result is not None else [])
+def _finish_live(live: Any, runtime: Any, problem: str | None, web: bool) -> None:
+    """End the live view; a web view keeps being served until Ctrl-C."""
     if problem is not None:
         _err(f"warning: {problem}")
     if web and problem is None:
