@@ -306,3 +306,58 @@ def test_screenshot_shows_both_robots_the_block_and_filled_plots(stable_log, tmp
     # and the CLI's picture is the same layout with the same content drawn (not an empty one)
     assert _robot_and_block_pixels(picture)["block"] > 0.001 * picture[..., 0].size
     assert _coloured(picture) > 2 * _coloured(_pixels(empty_whole))
+
+
+@pytest.fixture
+def x_display():
+    """A virtual X display (Xvfb) for the native viewer; .ci/run installs Xvfb."""
+    import shutil
+
+    if shutil.which("Xvfb") is None:
+        pytest.skip("Xvfb is not installed (Debian: apt-get install xvfb)")
+    n = next(n for n in range(90, 200) if not Path(f"/tmp/.X11-unix/X{n}").exists())
+    proc = subprocess.Popen(
+        ["Xvfb", f":{n}", "-screen", "0", "1600x900x24", "-nolisten", "tcp"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.monotonic() + 20
+    while not Path(f"/tmp/.X11-unix/X{n}").exists():
+        assert proc.poll() is None and time.monotonic() < deadline, "Xvfb did not start"
+        time.sleep(0.05)
+    yield f":{n}"
+    proc.terminate()
+    proc.wait()
+
+
+@pytest.mark.slow
+def test_with_a_display_the_native_viewer_starts_and_shows_the_log(
+    stable_log, x_display, monkeypatch
+) -> None:
+    from rerun.experimental import ViewerClient
+
+    monkeypatch.setenv("DISPLAY", x_display)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert viewer.no_display() is None
+    port = viewer.free_port()  # not 9876: another viewer on this machine must not be reused
+    proc = viewer.start_viewer(port, timeout_s=60)
+    assert proc is not None
+    try:
+        url = f"rerun+http://127.0.0.1:{port}/proxy"
+        viewer.send_to_viewer(stable_log, url, proc)
+        client = ViewerClient.connect(url)
+        deadline = time.monotonic() + 30
+        while True:
+            state = client.get_state()
+            lines = [t for r in state.recordings for t in r.timelines if t.name == "time"]
+            if lines and lines[0].end:
+                break
+            assert time.monotonic() < deadline, state
+            time.sleep(0.2)
+        assert lines[0].end == 2_999_000_000  # the whole log arrived
+        assert {v.name for v in state.views} >= {"robots and object", "forces vs F_r (N)"}
+        assert all(not v.reports for v in state.views), [v.reports for v in state.views]
+        assert proc.poll() is None  # the viewer stays up after the log is sent
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
