@@ -138,7 +138,9 @@ def run(
         ),
     ] = None,
     web_port: Annotated[int, typer.Option("--web-port", help="HTTP port of --web.")] = 9090,
-    grpc_port: Annotated[int, typer.Option("--grpc-port", help="gRPC port of --web.")] = 9876,
+    grpc_port: Annotated[
+        int, typer.Option("--grpc-port", help="gRPC port of --web, or of the --view viewer.")
+    ] = 9876,
 ) -> None:
     """Run an experiment and write its MCAP log (--view, --web, --connect: watch it live)."""
     import math
@@ -485,7 +487,10 @@ def replay(
     ] = False,
     web_port: Annotated[int, typer.Option("--web-port", help="HTTP port of --web.")] = 9090,
     grpc_port: Annotated[
-        int, typer.Option("--grpc-port", help="gRPC port of --web (the page reads from it).")
+        int,
+        typer.Option(
+            "--grpc-port", help="gRPC port of --web (the page reads from it), or of the viewer."
+        ),
     ] = 9876,
     screenshot: Annotated[
         Path | None,
@@ -616,8 +621,8 @@ def _replay_to(
         except KeyboardInterrupt:
             typer.echo("stopped serving")
         return None
-    proc = viewer.start_viewer(viewer.DEFAULT_GRPC_PORT)
-    url = f"rerun+http://127.0.0.1:{viewer.DEFAULT_GRPC_PORT}/proxy"
+    proc = viewer.start_viewer(grpc_port)  # a viewer already on the port is reused
+    url = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
     viewer.send_to_viewer(log, url, proc)
     return "sent to the Rerun viewer"
 

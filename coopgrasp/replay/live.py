@@ -333,10 +333,10 @@ class _Feed:
                 raise viewer.ViewerError(f"nothing listens at {url}: start a viewer there first")
             self.rec.connect_grpc(url)
             self.info = LiveInfo(url)
-        else:
-            viewer.start_viewer(viewer.DEFAULT_GRPC_PORT)
-            self.rec.connect_grpc(f"rerun+http://127.0.0.1:{viewer.DEFAULT_GRPC_PORT}/proxy")
-            self.info = LiveInfo("the Rerun viewer")
+        else:  # the native viewer here, on grpc_port (Rerun's 9876: a running one is reused)
+            viewer.start_viewer(setup.grpc_port)
+            self.rec.connect_grpc(f"rerun+http://127.0.0.1:{setup.grpc_port}/proxy")
+            self.info = LiveInfo(f"the Rerun viewer on port {setup.grpc_port}")
         self._static()
         self.history: Any = None
         self.next_k = 0

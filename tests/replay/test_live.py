@@ -199,3 +199,63 @@ def test_connect_to_nothing_fails_before_running(tmp_path) -> None:
     assert result.exit_code == 2, result.output
     assert f"nothing listens at rerun+http://127.0.0.1:{port}/proxy" in result.stderr
     assert result.stderr.count("\n") == 1
+
+
+def _kill_viewer_on(port: int) -> None:
+    """End the viewer `run --view` started (detached, as for a user) and left listening."""
+    import psutil
+
+    for p in psutil.process_iter():
+        try:
+            if any(
+                c.laddr and c.laddr.port == port and c.status == psutil.CONN_LISTEN
+                for c in p.net_connections(kind="tcp")
+            ):
+                p.terminate()
+                p.wait(timeout=20)
+        except (psutil.NoSuchProcess, psutil.AccessDenied):
+            continue
+
+
+@pytest.mark.slow
+def test_view_streams_the_run_to_a_native_viewer_on_a_display(x_display) -> None:
+    from rerun.experimental import ViewerClient
+
+    port = viewer.free_port()  # not 9876: another viewer on this machine must not be reused
+    env = {**os.environ, "DISPLAY": x_display}
+    env.pop("WAYLAND_DISPLAY", None)
+    try:
+        proc = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "coopgrasp.cli",
+                "run",
+                str(ROOT / "experiments/ideal_grasp.yaml"),
+                "--duration",
+                "5",
+                "-q",
+                "--no-log",
+                "--view",
+                "--grpc-port",
+                str(port),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=300,
+            env=env,
+        )
+        assert proc.returncode == 0, proc.stderr
+        assert f"live view: streaming to the Rerun viewer on port {port}" in proc.stderr
+        client = ViewerClient.connect(f"rerun+http://127.0.0.1:{port}/proxy")
+        deadline = time.monotonic() + 30
+        while True:  # the viewer, left running for the user, holds the whole run
+            state = client.get_state()
+            ends = [t.end for r in state.recordings for t in r.timelines if t.name == "time"]
+            if ends and ends[0] == 4_999_000_000:
+                break
+            assert time.monotonic() < deadline, state
+            time.sleep(0.2)
+        assert {v.name for v in state.views} >= {"robots and object", "forces vs F_r (N)"}
+    finally:
+        _kill_viewer_on(port)

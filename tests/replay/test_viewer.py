@@ -308,28 +308,6 @@ def test_screenshot_shows_both_robots_the_block_and_filled_plots(stable_log, tmp
     assert _coloured(picture) > 2 * _coloured(_pixels(empty_whole))
 
 
-@pytest.fixture
-def x_display():
-    """A virtual X display (Xvfb) for the native viewer; .ci/run installs Xvfb."""
-    import shutil
-
-    if shutil.which("Xvfb") is None:
-        pytest.skip("Xvfb is not installed (Debian: apt-get install xvfb)")
-    n = next(n for n in range(90, 200) if not Path(f"/tmp/.X11-unix/X{n}").exists())
-    proc = subprocess.Popen(
-        ["Xvfb", f":{n}", "-screen", "0", "1600x900x24", "-nolisten", "tcp"],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    deadline = time.monotonic() + 20
-    while not Path(f"/tmp/.X11-unix/X{n}").exists():
-        assert proc.poll() is None and time.monotonic() < deadline, "Xvfb did not start"
-        time.sleep(0.05)
-    yield f":{n}"
-    proc.terminate()
-    proc.wait()
-
-
 @pytest.mark.slow
 def test_with_a_display_the_native_viewer_starts_and_shows_the_log(
     stable_log, x_display, monkeypatch
