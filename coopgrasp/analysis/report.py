@@ -125,6 +125,11 @@ def _rotational(data: LogData) -> dict[str, list[str]]:
     return out
 
 
+def _has_separation(data: LogData) -> bool:
+    """Whether the run has an opposing pair of fingers, so H (their distance) is defined."""
+    return data.separation is not None and bool(np.isfinite(data.separation).any())
+
+
 def _title(fig: Any, what: str, paper: str, data: LogData, note: str = "") -> None:
     name = data.metadata.get("coopgrasp", {}).get("experiment") or data.path.stem
     fig.suptitle(f"{what}: {name}  ({paper})", fontsize=10, fontweight="bold")
@@ -282,7 +287,8 @@ def build_figures(data: LogData, metrics: RunMetrics | None = None) -> dict[str,
         save(fig, "forces")
 
         # Figs. 9/12: X_r of each robot, and the separation H against the width W
-        rows = 2 if data.separation is not None else 1
+        has_h = _has_separation(data)
+        rows = 2 if has_h else 1
         fig, axes = plt.subplots(
             rows, 1, figsize=(WIDTH_IN, 1.9 * rows + 0.6), sharex=True, squeeze=False
         )
@@ -290,7 +296,7 @@ def build_figures(data: LogData, metrics: RunMetrics | None = None) -> dict[str,
             axes[0, 0].plot(t, data.x_r[:, i] * 1e3, color=color[name], lw=1.0, label=name)
         axes[0, 0].set_ylabel("offset X_r (mm)")
         axes[0, 0].legend(loc="best", frameon=False)
-        if data.separation is not None:
+        if has_h:
             ax = axes[1, 0]
             ax.plot(t, data.separation * 1e3, color="#3caa5a", lw=1.0, label="H separation")
             if data.width_m is not None:
@@ -402,7 +408,17 @@ def summary_figure(
     ax.set_title("optimal reference X_r (Figs. 9, 12)", loc="left")
     ax.legend(loc="best", frameon=False)
     ax = axes[1, 1]
-    if data.separation is not None:
+    if not _has_separation(data):
+        ax.text(
+            0.5,
+            0.5,
+            "no opposing pair of fingers:\nH is not defined",
+            ha="center",
+            va="center",
+            transform=ax.transAxes,
+            color="0.4",
+        )
+    else:
         ax.plot(t, data.separation * 1e3, color="#3caa5a", lw=1.0, label="H")
         if data.width_m is not None:
             ax.axhline(data.width_m * 1e3, color="k", ls="--", lw=0.9, label="W")

@@ -128,3 +128,25 @@ def test_the_held_region_is_outlined_along_cell_edges() -> None:
         assert ((0.5, 0.5), (1.5, 0.5)) in segments  # above the held cell at (0, 1)
     finally:
         plt.close(fig)
+
+
+def test_three_fingers_have_no_h_and_the_figures_say_so(tmp_path) -> None:
+    import matplotlib.pyplot as plt
+
+    from coopgrasp.builtins import default_registries
+
+    registries = default_registries(plugins=False)
+    loaded = load_experiment(
+        ROOT / "experiments/three_fingers_ideal.yaml", registries, ["duration_s=1"]
+    )
+    path = tmp_path / "three.mcap"
+    assert run(build(loaded, registries), log_path=path).status == "completed"
+    figs = build_figures(read_log(path))
+    try:
+        texts = [t.get_text() for ax in figs["summary"].axes for t in ax.texts]
+        assert any(t.startswith("no opposing pair of fingers") for t in texts)
+        assert len(figs["offsets_separation"].axes) == 1  # X_r only
+        assert len([ax for ax in figs["forces"].axes if ax.get_ylabel()]) == 3
+    finally:
+        for f in figs.values():
+            plt.close(f)
