@@ -335,7 +335,13 @@ def _finish_live(live: Any, runtime: Any, problem: str | None, web: bool) -> Non
         import signal
 
         _err(f"the run is over; still serving {live.info.page_url} (Ctrl-C stops)")
-        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+        def stop_serving(signum: int, frame: object) -> None:
+            raise KeyboardInterrupt
+
+        # the run's handlers ignore a second signal; here one ends the serving
+        signal.signal(signal.SIGINT, stop_serving)
+        signal.signal(signal.SIGTERM, stop_serving)
         with contextlib.suppress(KeyboardInterrupt):
             live.wait()
     live.close()
