@@ -7,7 +7,8 @@ client reading from it: no viewer drawing, which would itself take this machine'
     python benchmarks/live_view.py [duration_s] [repeats]
 
 Prints, per variant, the median wall-clock µs per tick and the median of the loop's own work
-per tick (the run's busy_ns column), and the medians of the per-pair ratios.
+per tick (the run's busy_ns column), the medians of the per-pair ratios, and the share of one
+core the live-view process used (its CPU time over the run's wall time).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import psutil
 
 from coopgrasp.builtins import default_registries
 from coopgrasp.config.load import load_experiment
@@ -39,7 +41,9 @@ def _port() -> int:
         return int(s.getsockname()[1])
 
 
-def once(registries, duration: float, log: Path, live_port: int | None) -> tuple[float, float]:
+def once(
+    registries, duration: float, log: Path, live_port: int | None
+) -> tuple[float, float, float]:
     loaded = load_experiment(
         ROOT / "experiments" / "stable_grasp.yaml", registries, [f"duration_s={duration}"]
     )
@@ -48,18 +52,26 @@ def once(registries, duration: float, log: Path, live_port: int | None) -> tuple
     if live_port is not None:
         share_history(runtime)
         live = LiveView(setup_for(runtime, log, "--connect", str(live_port)))
+        before = psutil.Process(live._proc.pid).cpu_times()  # its start-up is not the run's
     result = run(
         runtime,
         log_path=log,
         progress=(lambda d, t: live.attach(runtime.history)) if live else None,
     )
+    cpu_s = 0.0
     if live is not None:
         problem = live.stop(runtime.history.count, result.events)
         assert problem is None, problem
+        after = psutil.Process(live._proc.pid).cpu_times()  # the live-view process's CPU
+        cpu_s = after.user + after.system - before.user - before.system
         live.close()
         runtime.history.release()
     h = runtime.history
-    return result.wall_s / result.ticks * 1e6, float(np.median(h.busy_ns[: h.count])) / 1e3
+    return (
+        result.wall_s / result.ticks * 1e6,
+        float(np.median(h.busy_ns[: h.count])) / 1e3,
+        cpu_s / result.wall_s,
+    )
 
 
 def main() -> None:
@@ -104,6 +116,8 @@ def main() -> None:
     print(
         f"  live view: wall time per tick x{wall_ratio:.3f}, loop work per tick x{busy_ratio:.3f}"
     )
+    share = statistics.median(b[2] for b in live)
+    print(f"  the live-view process used {share:.1%} of one core during the runs (median)")
     print("  pairs (wall us/tick without -> with):")
     for a, b in zip(plain, live, strict=True):
         print(f"    {a[0]:7.1f} -> {b[0]:7.1f}")
