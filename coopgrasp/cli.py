@@ -5,6 +5,7 @@ Exit codes: 0 success, 1 a run that failed, 2 a usage or config error, 130 inter
 
 from __future__ import annotations
 
+import contextlib
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
@@ -132,8 +133,25 @@ def run(
         bool, typer.Option("--no-native", help="Run the Python control path (not the compiled).")
     ] = False,
     backend: Annotated[str | None, BACKEND_OPTION] = None,
+    view: Annotated[
+        bool, typer.Option("--view", help="Watch the run live in the Rerun viewer.")
+    ] = False,
+    web: Annotated[
+        bool,
+        typer.Option("--web", help="Watch it live in Rerun's web viewer served from here."),
+    ] = False,
+    connect: Annotated[
+        str | None,
+        typer.Option(
+            "--connect", help="Stream it live to a viewer at rerun+http://HOST:PORT/proxy."
+        ),
+    ] = None,
+    web_port: Annotated[int, typer.Option("--web-port", help="HTTP port of --web.")] = 9090,
+    grpc_port: Annotated[
+        int, typer.Option("--grpc-port", help="gRPC port of --web, or of the --view viewer.")
+    ] = 9876,
 ) -> None:
-    """Run an experiment and write its MCAP log."""
+    """Run an experiment and write its MCAP log (--view, --web, --connect: watch it live)."""
     import math
 
     from coopgrasp.analysis.summary import print_summary, run_metrics
@@ -142,6 +160,20 @@ def run(
     from coopgrasp.pipeline.build import build, default_log_path
     from coopgrasp.pipeline.runner import run as run_loop
 
+    live_sinks = [n for n, on in (("--view", view), ("--web", web), ("--connect", connect)) if on]
+    if len(live_sinks) > 1:
+        _err(f"error: give one of {', '.join(live_sinks)}, not several")
+        raise typer.Exit(EXIT_CONFIG)
+    if view:
+        from coopgrasp.replay.viewer import no_display
+
+        why = no_display()
+        if why is not None:
+            _err(
+                f"error: --view cannot open a window here: {why}; watch it with --web (served "
+                "from this machine) or --connect URL (a viewer elsewhere), or replay the log later"
+            )
+            raise typer.Exit(EXIT_CONFIG)
     registries = _registries()
     overrides: list[str | tuple[str, str]] = list(set_ or [])
     if duration is not None:  # its errors name --duration, not a --set never typed
@@ -167,41 +199,53 @@ def run(
         except BaseException:
             runtime.backend.close()
             raise
+    live = None
+    if live_sinks:
+        live = _start_live(runtime, log_path, live_sinks[0], connect, web_port, grpc_port)
 
     from rich.console import Console
-    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from coopgrasp.api import progress_bar
 
     console = Console(stderr=True)
     wall = runtime.clock.wall  # real time: the loop must not share its ticks with a drawing
+
+    def with_live(progress: Any) -> Any:
+        """The progress callback, which also hands the live view the loop's History (the
+        runner has replaced it with the writer's shared one by the first call)."""
+        if live is None:
+            return progress
+
+        def both(done: int, total: int) -> None:
+            live.attach(runtime.history)
+            if progress is not None:
+                progress(done, total)
+
+        return both
+
     _catch_signals()
-    if quiet:
-        result = run_loop(runtime, log_path=log_path)
-    elif wall:
-        result = run_loop(
-            runtime, log_path=log_path, progress=_wall_progress(exp), progress_period_s=1.0
-        )
-    else:
-        with Progress(
-            TextColumn(f"[bold]{exp.name}[/]"),
-            BarColumn(),
-            TextColumn("{task.fields[sim]:>7.2f} / {task.fields[total_s]:.1f} s sim"),
-            TextColumn("{task.fields[rtf]:>6.1f}x real time"),
-            TimeRemainingColumn(),
-            console=console,
-            transient=True,
-        ) as bar:
-            task = bar.add_task("run", total=exp.n_ticks, sim=0.0, total_s=exp.duration_s, rtf=0.0)
-            import time
-
-            t0 = time.perf_counter()
-
-            def progress(done: int, total: int) -> None:
-                spent = max(time.perf_counter() - t0, 1e-9)
-                bar.update(task, completed=done, sim=done * exp.dt_s, rtf=done * exp.dt_s / spent)
-
-            result = run_loop(runtime, log_path=log_path, progress=progress)
+    result = None
+    try:
+        if quiet:
+            result = run_loop(runtime, log_path=log_path, progress=with_live(None))
+        elif wall:
+            result = run_loop(
+                runtime,
+                log_path=log_path,
+                progress=with_live(_wall_progress(exp)),
+                progress_period_s=1.0,
+            )
+        else:
+            with progress_bar(exp, console) as progress:
+                result = run_loop(runtime, log_path=log_path, progress=with_live(progress))
+    finally:
+        problem = None
+        if live is not None:  # the rest of the run to the live view, even if the run raised
+            problem = live.stop(runtime.history.count, result.events if result else [])
     metrics = run_metrics(runtime, result)
     print_summary(console, runtime, result, metrics)
+    if live is not None:
+        _finish_live(live, runtime, problem, web)
     if result.status == "completed" and metrics is not None:
         never = [m.robot for m in metrics.forces if m.first_contact_s is None]
         if never:
@@ -259,6 +303,60 @@ def _claim_log(out: Path | None, force: bool, exp: Any, default_log_path: Any) -
     return path
 
 
+def _start_live(
+    runtime: Any,
+    log_path: Path | None,
+    sink: str,
+    connect: str | None,
+    web_port: int,
+    grpc_port: int,
+) -> Any:
+    """Start the live-view process (before the loop: its start-up is not the loop's)."""
+    from coopgrasp.replay.live import LiveError, LiveView, setup_for, share_history
+    from coopgrasp.replay.viewer import ViewerError, quiet_sdk_logs
+
+    quiet_sdk_logs()
+    try:
+        share_history(runtime)
+        live = LiveView(setup_for(runtime, log_path, sink, connect, web_port, grpc_port))
+    except (LiveError, ViewerError, OSError) as exc:
+        runtime.history.release()
+        runtime.backend.close()
+        _err(f"error: {exc}")
+        raise typer.Exit(EXIT_CONFIG) from None
+    if live.info.page_url:
+        typer.echo(f"live view: open {live.info.page_url}", err=True)
+        typer.echo(
+            f"  (from another machine: ssh -L {web_port}:localhost:{web_port} "
+            f"-L {grpc_port}:localhost:{grpc_port} THIS_HOST)",
+            err=True,
+        )
+    else:
+        typer.echo(f"live view: streaming to {live.info.where}", err=True)
+    return live
+
+
+def _finish_live(live: Any, runtime: Any, problem: str | None, web: bool) -> None:
+    """End the live view; a web view keeps being served until Ctrl-C."""
+    if problem is not None:
+        _err(f"warning: {problem}")
+    if web and problem is None:
+        import signal
+
+        _err(f"the run is over; still serving {live.info.page_url} (Ctrl-C stops)")
+
+        def stop_serving(signum: int, frame: object) -> None:
+            raise KeyboardInterrupt
+
+        # the run's handlers ignore a second signal; here one ends the serving
+        signal.signal(signal.SIGINT, stop_serving)
+        signal.signal(signal.SIGTERM, stop_serving)
+        with contextlib.suppress(KeyboardInterrupt):
+            live.wait()
+    live.close()
+    runtime.history.release()
+
+
 @app.command()
 def validate(
     files: Annotated[list[Path], typer.Argument(help="Experiment or robot YAML files.")],
@@ -314,16 +412,23 @@ def validate(
 def report(
     log: Annotated[Path, typer.Argument(help="An MCAP log written by coopgrasp run.")],
     out: Annotated[
-        Path | None, typer.Option("--out", "-o", help="Output folder (default: <log>-report/).")
+        Path | None,
+        typer.Option(
+            "--out", "-o", help="Output folder (default: <log>-report/, or the sweep's folder)."
+        ),
     ] = None,
 ) -> None:
-    """Metrics (metrics.json) and the paper's figures (PNG) from a log, or a sweep folder's maps."""
+    """Metrics (metrics.json) and the paper's figures (PDF, PNG) from a log, or a sweep's maps."""
     if log.is_dir() and (log / "summary.csv").is_file():
         from coopgrasp.analysis.sweep_report import sweep_report
 
-        paths, region = sweep_report(log)
-        typer.echo(f"{log}: {len(paths)} maps and report.md; {region}")
+        paths, region = sweep_report(log, out=out)
+        maps = len([p for p in paths if p.suffix == ".png"])
+        typer.echo(f"{out or log}: {maps} maps (PDF and PNG) and report.md; {region}")
         return
+    if log.is_dir():
+        _err(f"error: {log} is a folder without summary.csv: give a log, or a sweep's folder")
+        raise typer.Exit(EXIT_CONFIG)
     _check_log_arg(log)
     folder = out if out is not None else log.with_name(log.stem + "-report")
     if folder.exists() and not folder.is_dir():
@@ -358,7 +463,25 @@ def report(
         _err(f"error: {log}: no report from what it holds ({type(exc).__name__}: {exc})")
         raise typer.Exit(EXIT_CONFIG) from None
     print_metrics(console, metrics)
-    console.print(f"report: {folder / 'metrics.json'} and {len(paths)} figures in {folder}")
+    figs = len([p for p in paths if p.suffix == ".png"])
+    console.print(f"report: {folder / 'metrics.json'} and {figs} figures (PDF and PNG) in {folder}")
+
+
+REPLAY_CHOICES = """show the log another way: coopgrasp replay {log} with one of
+  --web                  serve Rerun's web viewer from this machine and print its URL (from
+                         elsewhere: ssh -L 9090:localhost:9090 -L 9876:localhost:9876 HOST)
+  --save FILE.rrd        write a recording; open it where there is a display: rerun FILE.rrd
+  --connect URL          send it to a viewer running elsewhere (rerun+http://HOST:9876/proxy)
+  --screenshot FILE.png  a picture of the viewer, drawn off-screen (--at T: at T seconds)"""
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        _err(f"error: --size must be WIDTHxHEIGHT in pixels, e.g. 1600x900, not {text!r}")
+        raise typer.Exit(EXIT_CONFIG) from None
+    return w, h
 
 
 @app.command()
@@ -368,27 +491,87 @@ def replay(
         Path | None,
         typer.Option("--save", help="Write an .rrd file instead of opening the viewer."),
     ] = None,
+    connect: Annotated[
+        str | None,
+        typer.Option(
+            "--connect", help="Send to a viewer running elsewhere: rerun+http://HOST:PORT/proxy."
+        ),
+    ] = None,
+    web: Annotated[
+        bool,
+        typer.Option("--web", help="Serve Rerun's web viewer from this machine; print its URL."),
+    ] = False,
+    web_port: Annotated[int, typer.Option("--web-port", help="HTTP port of --web.")] = 9090,
+    grpc_port: Annotated[
+        int,
+        typer.Option(
+            "--grpc-port", help="gRPC port of --web (the page reads from it), or of the viewer."
+        ),
+    ] = 9876,
+    screenshot: Annotated[
+        Path | None,
+        typer.Option("--screenshot", help="Save a PNG of the viewer, drawn off-screen."),
+    ] = None,
+    at: Annotated[
+        float | None, typer.Option("--at", help="Time shown by --screenshot, s (default: end).")
+    ] = None,
+    size: Annotated[
+        str, typer.Option("--size", help="--screenshot size in points, WIDTHxHEIGHT.")
+    ] = "1600x900",
 ) -> None:
-    """Show a log in the Rerun viewer: robots in 3-D, forces, trajectories, events."""
+    """Show a log in the Rerun viewer: robots in 3-D, forces, trajectories, events.
+
+    With no display (an ssh session) use --web, --save, --connect or --screenshot."""
+    chosen = [
+        name
+        for name, on in (
+            ("--save", save is not None),
+            ("--connect", connect is not None),
+            ("--web", web),
+            ("--screenshot", screenshot is not None),
+        )
+        if on
+    ]
+    if len(chosen) > 1:
+        _err(f"error: give one of {', '.join(chosen)}, not several")
+        raise typer.Exit(EXIT_CONFIG)
+    if at is not None and screenshot is None:
+        _err("error: --at is the time shown by --screenshot; give --screenshot FILE.png too")
+        raise typer.Exit(EXIT_CONFIG)
     _check_log_arg(log)
-    if save is not None and save.is_dir():
-        _err(f"error: --save {save} is a folder; give an .rrd file name")
-        raise typer.Exit(EXIT_CONFIG)
-    if save is not None and not save.parent.is_dir():
-        _err(f"error: --save {save}: no folder {save.parent}")
-        raise typer.Exit(EXIT_CONFIG)
+    for option, out in (("--save", save), ("--screenshot", screenshot)):
+        if out is not None and out.is_dir():
+            _err(f"error: {option} {out} is a folder; give a file name")
+            raise typer.Exit(EXIT_CONFIG)
+        if out is not None and not out.parent.is_dir():
+            _err(f"error: {option} {out}: no folder {out.parent}")
+            raise typer.Exit(EXIT_CONFIG)
     import time
     import warnings
 
-    from coopgrasp.replay.rerun import replay as send
+    from coopgrasp.replay import viewer
 
+    viewer.quiet_sdk_logs()
+    choices = REPLAY_CHOICES.format(log=log)
+    if not chosen:
+        why = viewer.no_display()
+        if why is not None:
+            _err(f"error: the Rerun viewer cannot open a window here: {why}\n{choices}")
+            raise typer.Exit(EXIT_CONFIG)
     t0 = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            send(log, save)
+            where = _replay_to(log, save, connect, web, web_port, grpc_port, screenshot, at, size)
+        except viewer.ViewerError as exc:
+            extra = f"\n{choices}" if not chosen else ""
+            _err(f"error: {exc}{extra}")
+            raise typer.Exit(EXIT_CONFIG) from None
+        except viewer.ViewerGone as exc:
+            _err(f"error: {exc}")
+            raise typer.Exit(EXIT_FAILED) from None
         except OSError as exc:
-            raise _write_failed(save, exc) from None
+            raise _write_failed(save or screenshot, exc) from None
         except RuntimeError as exc:  # Rerun's own I/O errors (e.g. "No space left on device")
             if save is None:
                 raise
@@ -397,8 +580,67 @@ def replay(
             raise typer.Exit(EXIT_FAILED) from None
     for w in caught:
         _err(f"warning: {w.message}")
-    where = f"wrote {save}" if save is not None else "sent to the Rerun viewer"
-    typer.echo(f"{log}: {where} in {time.perf_counter() - t0:.2f} s")
+    if where is not None:
+        typer.echo(f"{log}: {where} in {time.perf_counter() - t0:.2f} s")
+
+
+def _replay_to(
+    log: Path,
+    save: Path | None,
+    connect: str | None,
+    web: bool,
+    web_port: int,
+    grpc_port: int,
+    screenshot: Path | None,
+    at: float | None,
+    size: str,
+) -> str | None:
+    """Do the replay the options ask for; returns what was done (None: said already)."""
+    from coopgrasp.replay import viewer
+
+    if save is not None:
+        from coopgrasp.replay.rerun import replay as write_rrd
+
+        write_rrd(log, save)
+        return f"wrote {save}"
+    if connect is not None:
+        url = viewer.proxy_url(connect)[0]
+        viewer.send_to_viewer(log, url)
+        return f"sent to the Rerun viewer at {url}"
+    if screenshot is not None:
+        import tempfile
+
+        from coopgrasp.replay.rerun import replay as write_rrd
+
+        dims = _size(size)
+        with tempfile.TemporaryDirectory(prefix="coopgrasp-shot-") as tmp:
+            rrd = write_rrd(log, Path(tmp) / "replay.rrd")
+            png, _ = viewer.screenshot(rrd, at, dims)
+        screenshot.parent.mkdir(parents=True, exist_ok=True)
+        screenshot.write_bytes(png)
+        return f"wrote {screenshot}"
+    if web:
+        import time
+
+        server = viewer.serve_web(log, web_port, grpc_port)
+        typer.echo(f"{log}: serving Rerun's web viewer; open {server.page_url}")
+        typer.echo(
+            f"  from another machine: ssh -L {web_port}:localhost:{web_port} "
+            f"-L {grpc_port}:localhost:{grpc_port} THIS_HOST, then open the URL there"
+        )
+        typer.echo(f"  a native viewer can connect too: rerun --connect {server.grpc_url}")
+        typer.echo("  Ctrl-C stops serving")
+        sys.stdout.flush()
+        try:
+            while True:
+                time.sleep(1.0)
+        except KeyboardInterrupt:
+            typer.echo("stopped serving")
+        return None
+    proc = viewer.start_viewer(grpc_port)  # a viewer already on the port is reused
+    url = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
+    viewer.send_to_viewer(log, url, proc)
+    return "sent to the Rerun viewer"
 
 
 @app.command()
@@ -427,7 +669,7 @@ def sweep(
     from coopgrasp.analysis.sweep import expand, run_sweep, validate_points
     from coopgrasp.analysis.sweep_report import sweep_report
     from coopgrasp.config.errors import ConfigError
-    from coopgrasp.config.load import validate_doc
+    from coopgrasp.config.load import validate_doc, wrong_kind
     from coopgrasp.config.sweep import SweepConfig
     from coopgrasp.config.yamldoc import parse_file
 
@@ -436,7 +678,11 @@ def sweep(
         raise typer.Exit(EXIT_CONFIG)
     registries = _registries()
     try:
-        config = validate_doc(parse_file(sweep_file), SweepConfig)
+        doc = parse_file(sweep_file)
+        wrong = wrong_kind(doc, sweep_file, "sweep")
+        if wrong is not None:
+            raise wrong
+        config = validate_doc(doc, SweepConfig)
         points = expand(config, backend)
     except ConfigError as exc:
         _err(str(exc))
@@ -477,7 +723,7 @@ def sweep(
         _, region = sweep_report(folder)
     except OSError as exc:
         raise _write_failed(folder, exc) from None
-    typer.echo(f"{len(rows)} runs in {folder} (summary.csv, map_*.png, report.md): {region}")
+    typer.echo(f"{len(rows)} runs in {folder} (summary.csv, map_*.pdf/png, report.md): {region}")
     for r in failed:
         typer.echo(f"  failed: point {r['point']}: {r.get('error', '')}", err=True)
 
@@ -653,14 +899,28 @@ def plugins() -> None:
 
 
 @app.command()
-def schema() -> None:
-    """Print the JSON Schema of an experiment file (for editor completion and checks)."""
+def schema(
+    sweep: Annotated[bool, typer.Option("--sweep", help="The schema of a sweep file.")] = False,
+    robot: Annotated[bool, typer.Option("--robot", help="The schema of a robot.yaml.")] = False,
+) -> None:
+    """Print the JSON Schema of an experiment file (or a sweep file, or a robot.yaml) for editor
+    completion and checks; docs/experiment-files.md says how to point an editor at it."""
     import json
 
-    from coopgrasp.config.schema import experiment_model
+    from coopgrasp.config.schema import RobotSpec, editor_schema, experiment_model
 
-    model = experiment_model(_registries())
-    typer.echo(json.dumps(model.model_json_schema(), indent=2))
+    if sweep and robot:
+        _err("error: give --sweep or --robot, not both")
+        raise typer.Exit(EXIT_CONFIG)
+    if sweep:
+        from coopgrasp.config.sweep import SweepConfig
+
+        doc = editor_schema(SweepConfig, "coopgrasp sweep file")
+    elif robot:
+        doc = editor_schema(RobotSpec, "coopgrasp robot.yaml")
+    else:
+        doc = editor_schema(experiment_model(_registries()), "coopgrasp experiment file")
+    typer.echo(json.dumps(doc, indent=2))
 
 
 def main() -> None:
