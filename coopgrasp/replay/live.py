@@ -344,6 +344,7 @@ class _Feed:
         self.events = EventTail(Path(setup.log_path)) if setup.log_path else None
         self.sent_events = 0
         self.last_events = 0.0
+        self.seen: list = []  # every event so far (the viewer redraws them all)
 
     def _static(self) -> None:
         from coopgrasp.recording.tf import RobotTf
@@ -476,8 +477,8 @@ class _Feed:
         self.last_events = time.monotonic()
         got = self.events.poll()
         if got:
-            self._seen = getattr(self, "_seen", []) + got
-            self.send_events(self._seen)
+            self.seen += got
+            self.send_events(self.seen)
 
 
 def _main(conn: Connection) -> None:

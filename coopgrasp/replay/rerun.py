@@ -312,10 +312,10 @@ def plot_series(names: list[str], with_true: bool, data: Any) -> list[Series]:
             (f"plots/position/{name}/X", f"X {name}", c, 1.0, lambda d, i=i: d.x[:, i, 0] * 1e3),
             (f"plots/offset/{name}", f"X_r {name} (mm)", c, 1.5, lambda d, i=i: d.x_r[:, i] * 1e3),
         ]
-    separation = getattr(data, "separation", None)
+    separation = data.separation
     if separation is not None and np.isfinite(separation[: max(1, data.count)]).any():
         out.append(("plots/separation/H", "H (mm)", COLORS[2], 1.5, lambda d: d.separation * 1e3))
-    width = getattr(data, "width_m", None)
+    width = data.width_m
     if width is not None:
         out.append(
             (
