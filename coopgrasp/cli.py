@@ -5,6 +5,7 @@ Exit codes: 0 success, 1 a run that failed, 2 a usage or config error, 130 inter
 
 from __future__ import annotations
 
+import contextlib
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
@@ -25,6 +26,11 @@ app = typer.Typer(
 EXIT_FAILED = 1
 EXIT_CONFIG = 2
 EXIT_INTERRUPTED = 130
+
+BACKEND_OPTION = typer.Option(
+    "--backend",
+    help="Run on this backend with its defaults (e.g. mujoco, pybullet) instead of the file's.",
+)
 
 log_app = typer.Typer(help="Look into and repair MCAP logs.", no_args_is_help=True)
 app.add_typer(log_app, name="log")
@@ -47,6 +53,31 @@ def _catch_signals() -> None:
 
 def _err(text: str) -> None:
     typer.echo(text, err=True)
+
+
+def _check_log_arg(log: Path) -> None:
+    """An input log must be an MCAP file: one-line errors and exit 2 otherwise."""
+    from coopgrasp.recording.scan import is_mcap
+
+    if not log.exists():
+        _err(f"error: no such log: {log}")
+        raise typer.Exit(EXIT_CONFIG)
+    if not log.is_file():
+        _err(f"error: {log} is not a file (give an MCAP log)")
+        raise typer.Exit(EXIT_CONFIG)
+    if not is_mcap(log):
+        _err(f"error: {log}: not an MCAP log")
+        raise typer.Exit(EXIT_CONFIG)
+
+
+def _write_failed(what: object, exc: OSError) -> typer.Exit:
+    """A one-line error for an output that cannot be written: exit 1 when the disk is full
+    (the machine's fault), 2 when the path itself is wrong (the user's)."""
+    import errno
+
+    full = exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EIO)
+    _err(f"error: cannot write {exc.filename or what}: {exc.strerror or exc}")
+    return typer.Exit(EXIT_FAILED if full else EXIT_CONFIG)
 
 
 def _registries() -> Registries:
@@ -93,66 +124,129 @@ def run(
         float | None, typer.Option("--duration", help="Override duration_s (seconds).")
     ] = None,
     no_log: Annotated[bool, typer.Option("--no-log", help="Do not write a log.")] = False,
+    force: Annotated[
+        bool, typer.Option("--force", help="Overwrite an existing log given with --out.")
+    ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
     debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of failures.")] = False,
+    no_native: Annotated[
+        bool, typer.Option("--no-native", help="Run the Python control path (not the compiled).")
+    ] = False,
+    backend: Annotated[str | None, BACKEND_OPTION] = None,
+    view: Annotated[
+        bool, typer.Option("--view", help="Watch the run live in the Rerun viewer.")
+    ] = False,
+    web: Annotated[
+        bool,
+        typer.Option("--web", help="Watch it live in Rerun's web viewer served from here."),
+    ] = False,
+    connect: Annotated[
+        str | None,
+        typer.Option(
+            "--connect", help="Stream it live to a viewer at rerun+http://HOST:PORT/proxy."
+        ),
+    ] = None,
+    web_port: Annotated[int, typer.Option("--web-port", help="HTTP port of --web.")] = 9090,
+    grpc_port: Annotated[
+        int, typer.Option("--grpc-port", help="gRPC port of --web, or of the --view viewer.")
+    ] = 9876,
 ) -> None:
-    """Run an experiment and write its MCAP log."""
+    """Run an experiment and write its MCAP log (--view, --web, --connect: watch it live)."""
+    import math
+
     from coopgrasp.analysis.summary import print_summary, run_claims, run_metrics
     from coopgrasp.config.errors import ConfigError
     from coopgrasp.config.load import load_experiment
     from coopgrasp.pipeline.build import build, default_log_path
     from coopgrasp.pipeline.runner import run as run_loop
 
+    live_sinks = [n for n, on in (("--view", view), ("--web", web), ("--connect", connect)) if on]
+    if len(live_sinks) > 1:
+        _err(f"error: give one of {', '.join(live_sinks)}, not several")
+        raise typer.Exit(EXIT_CONFIG)
+    if view:
+        from coopgrasp.replay.viewer import no_display
+
+        why = no_display()
+        if why is not None:
+            _err(
+                f"error: --view cannot open a window here: {why}; watch it with --web (served "
+                "from this machine) or --connect URL (a viewer elsewhere), or replay the log later"
+            )
+            raise typer.Exit(EXIT_CONFIG)
     registries = _registries()
-    overrides = list(set_ or [])
-    if duration is not None:
-        overrides.append(f"duration_s={duration}")
+    overrides: list[str | tuple[str, str]] = list(set_ or [])
+    if duration is not None:  # its errors name --duration, not a --set never typed
+        value = (
+            repr(duration)
+            if math.isfinite(duration)
+            else ".nan"
+            if duration != duration
+            else (".inf" if duration > 0 else "-.inf")
+        )
+        overrides.append(("<--duration>", f"duration_s={value}"))
     try:
-        loaded = load_experiment(experiment, registries, overrides)
-        runtime = build(loaded, registries)
+        loaded = load_experiment(experiment, registries, overrides, backend)
+        runtime = build(loaded, registries, native=not no_native)
     except ConfigError as exc:
         _err(str(exc))
         raise typer.Exit(EXIT_CONFIG) from None
     exp = runtime.experiment
     log_path = None
     if exp.recording.enabled and not no_log:
-        log_path = out if out is not None else default_log_path(exp.name)
+        try:
+            log_path = _claim_log(out, force, exp, default_log_path)
+        except BaseException:
+            runtime.backend.close()
+            raise
+    live = None
+    if live_sinks:
+        live = _start_live(runtime, log_path, live_sinks[0], connect, web_port, grpc_port)
 
     from rich.console import Console
-    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from coopgrasp.api import progress_bar
 
     console = Console(stderr=True)
     wall = runtime.clock.wall  # real time: the loop must not share its ticks with a drawing
+
+    def with_live(progress: Any) -> Any:
+        """The progress callback, which also hands the live view the loop's History (the
+        runner has replaced it with the writer's shared one by the first call)."""
+        if live is None:
+            return progress
+
+        def both(done: int, total: int) -> None:
+            live.attach(runtime.history)
+            if progress is not None:
+                progress(done, total)
+
+        return both
+
     _catch_signals()
-    if quiet:
-        result = run_loop(runtime, log_path=log_path)
-    elif wall:
-        result = run_loop(
-            runtime, log_path=log_path, progress=_wall_progress(exp), progress_period_s=1.0
-        )
-    else:
-        with Progress(
-            TextColumn(f"[bold]{exp.name}[/]"),
-            BarColumn(),
-            TextColumn("{task.fields[sim]:>7.2f} / {task.fields[total_s]:.1f} s sim"),
-            TextColumn("{task.fields[rtf]:>6.1f}x real time"),
-            TimeRemainingColumn(),
-            console=console,
-            transient=True,
-        ) as bar:
-            task = bar.add_task("run", total=exp.n_ticks, sim=0.0, total_s=exp.duration_s, rtf=0.0)
-            import time
-
-            t0 = time.perf_counter()
-
-            def progress(done: int, total: int) -> None:
-                spent = max(time.perf_counter() - t0, 1e-9)
-                bar.update(task, completed=done, sim=done * exp.dt_s, rtf=done * exp.dt_s / spent)
-
-            result = run_loop(runtime, log_path=log_path, progress=progress)
+    result = None
+    try:
+        if quiet:
+            result = run_loop(runtime, log_path=log_path, progress=with_live(None))
+        elif wall:
+            result = run_loop(
+                runtime,
+                log_path=log_path,
+                progress=with_live(_wall_progress(exp)),
+                progress_period_s=1.0,
+            )
+        else:
+            with progress_bar(exp, console) as progress:
+                result = run_loop(runtime, log_path=log_path, progress=with_live(progress))
+    finally:
+        problem = None
+        if live is not None:  # the rest of the run to the live view, even if the run raised
+            problem = live.stop(runtime.history.count, result.events if result else [])
     metrics = run_metrics(runtime, result)
     claims = run_claims(runtime, result) if metrics is not None else []
     print_summary(console, runtime, result, metrics, claims)
+    if live is not None:
+        _finish_live(live, runtime, problem, web)
     if result.status == "completed" and metrics is not None:
         never = [m.robot for m in metrics.forces if m.first_contact_s is None]
         if never:
@@ -185,18 +279,106 @@ def run(
         raise typer.Exit(EXIT_FAILED)
 
 
+def _claim_log(out: Path | None, force: bool, exp: Any, default_log_path: Any) -> Path:
+    """The run's log path: a fresh default name (never shared with another run) or `out`,
+    which must not be a folder nor an existing log (unless `force`); the disk must have room
+    for the log estimated from the experiment. One-line errors."""
+    from coopgrasp.recording.space import estimated_log_bytes, free_bytes
+
+    if out is not None:
+        if out.is_dir():
+            _err(f"error: --out {out} is a folder; give a file name such as {out / 'run.mcap'}")
+            raise typer.Exit(EXIT_CONFIG)
+        if out.is_file() and not force:
+            _err(f"error: {out} exists; pass --force to overwrite it, or choose another --out")
+            raise typer.Exit(EXIT_CONFIG)
+        path = out
+    else:
+        try:
+            path = default_log_path(exp.name)
+        except OSError as exc:
+            raise _write_failed("the log folder", exc) from None
+    need, free = estimated_log_bytes(exp), free_bytes(path)
+    if free is not None and free < need:
+        if out is None:
+            path.unlink(missing_ok=True)  # the empty name claimed above
+        _err(
+            f"error: the log needs about {need / 1e6:.1f} MB ({exp.duration_s:g} s at "
+            f"{exp.rate_hz:g} Hz, {len(exp.robots)} robots) but {path.parent} has "
+            f"{free / 1e6:.1f} MB free; free some space, --out elsewhere or --no-log"
+        )
+        raise typer.Exit(EXIT_FAILED)
+    return path
+
+
+def _start_live(
+    runtime: Any,
+    log_path: Path | None,
+    sink: str,
+    connect: str | None,
+    web_port: int,
+    grpc_port: int,
+) -> Any:
+    """Start the live-view process (before the loop: its start-up is not the loop's)."""
+    from coopgrasp.replay.live import LiveError, LiveView, setup_for, share_history
+    from coopgrasp.replay.viewer import ViewerError, quiet_sdk_logs
+
+    quiet_sdk_logs()
+    try:
+        share_history(runtime)
+        live = LiveView(setup_for(runtime, log_path, sink, connect, web_port, grpc_port))
+    except (LiveError, ViewerError, OSError) as exc:
+        runtime.history.release()
+        runtime.backend.close()
+        _err(f"error: {exc}")
+        raise typer.Exit(EXIT_CONFIG) from None
+    if live.info.page_url:
+        typer.echo(f"live view: open {live.info.page_url}", err=True)
+        typer.echo(
+            f"  (from another machine: ssh -L {web_port}:localhost:{web_port} "
+            f"-L {grpc_port}:localhost:{grpc_port} THIS_HOST)",
+            err=True,
+        )
+    else:
+        typer.echo(f"live view: streaming to {live.info.where}", err=True)
+    return live
+
+
+def _finish_live(live: Any, runtime: Any, problem: str | None, web: bool) -> None:
+    """End the live view; a web view keeps being served until Ctrl-C."""
+    if problem is not None:
+        _err(f"warning: {problem}")
+    if web and problem is None:
+        import signal
+
+        _err(f"the run is over; still serving {live.info.page_url} (Ctrl-C stops)")
+
+        def stop_serving(signum: int, frame: object) -> None:
+            raise KeyboardInterrupt
+
+        # the run's handlers ignore a second signal; here one ends the serving
+        signal.signal(signal.SIGINT, stop_serving)
+        signal.signal(signal.SIGTERM, stop_serving)
+        with contextlib.suppress(KeyboardInterrupt):
+            live.wait()
+    live.close()
+    runtime.history.release()
+
+
 @app.command()
 def validate(
     files: Annotated[list[Path], typer.Argument(help="Experiment or robot YAML files.")],
     set_: Annotated[
         list[str] | None, typer.Option("--set", help="Override: path.to.key=value (repeatable).")
     ] = None,
+    backend: Annotated[str | None, BACKEND_OPTION] = None,
 ) -> None:
     """Check YAML files; print file:line:col: error: path: message for every problem."""
     from coopgrasp.config.errors import ConfigError
     from coopgrasp.config.load import load_any
-    from coopgrasp.config.schema import ExperimentBase
+    from coopgrasp.config.schema import ExperimentBase, RobotSpec
     from coopgrasp.config.sweep import SweepConfig
+    from coopgrasp.core.errors import BuildError
     from coopgrasp.pipeline.build import build
     from coopgrasp.pipeline.checks import delay_bound_warnings
 
@@ -204,15 +386,25 @@ def validate(
     failed = False
     for f in files:
         try:
-            loaded = load_any(f, registries, list(set_ or []))
+            loaded = load_any(f, registries, list(set_ or []), backend)
             if isinstance(loaded.model, ExperimentBase):
                 build(loaded, registries, connect=False).backend.close()
                 for warning in delay_bound_warnings(loaded):
                     _err(warning)
+            if isinstance(loaded.model, RobotSpec):  # a robot.yaml: its URDF is checked too
+                from coopgrasp.robots.model import load_robot_model
+
+                try:
+                    load_robot_model(loaded.model)
+                except BuildError as exc:
+                    raise ConfigError([loaded.problem(exc.path, exc.message)]) from None
             if isinstance(loaded.model, SweepConfig):  # a sweep: every point must validate too
                 from coopgrasp.analysis.sweep import expand, point_warnings, validate_points
 
-                points = expand(loaded.model)
+                try:
+                    points = expand(loaded.model, backend)
+                except ValueError as exc:  # too many points, zip axes of unequal length
+                    raise ConfigError([loaded.problem(("axes",), str(exc))]) from None
                 problems = validate_points(loaded.model, points, registries)
                 if problems:
                     _err("\n".join(problems))
@@ -233,18 +425,27 @@ def validate(
 def report(
     log: Annotated[Path, typer.Argument(help="An MCAP log written by coopgrasp run.")],
     out: Annotated[
-        Path | None, typer.Option("--out", "-o", help="Output folder (default: <log>-report/).")
+        Path | None,
+        typer.Option(
+            "--out", "-o", help="Output folder (default: <log>-report/, or the sweep's folder)."
+        ),
     ] = None,
 ) -> None:
-    """Metrics (metrics.json) and the paper's figures (PNG) from a log, or a sweep folder's maps."""
+    """Metrics (metrics.json) and the paper's figures (PDF, PNG) from a log, or a sweep's maps."""
     if log.is_dir() and (log / "summary.csv").is_file():
         from coopgrasp.analysis.sweep_report import sweep_report
 
-        paths, region = sweep_report(log)
-        typer.echo(f"{log}: {len(paths)} maps and report.md; {region}")
+        paths, region = sweep_report(log, out=out)
+        maps = len([p for p in paths if p.suffix == ".png"])
+        typer.echo(f"{out or log}: {maps} maps (PDF and PNG) and report.md; {region}")
         return
-    if not log.is_file():
-        _err(f"error: no such log: {log}")
+    if log.is_dir():
+        _err(f"error: {log} is a folder without summary.csv: give a log, or a sweep's folder")
+        raise typer.Exit(EXIT_CONFIG)
+    _check_log_arg(log)
+    folder = out if out is not None else log.with_name(log.stem + "-report")
+    if folder.exists() and not folder.is_dir():
+        _err(f"error: --out {folder} is a file; give a folder for the report")
         raise typer.Exit(EXIT_CONFIG)
     import warnings
 
@@ -258,18 +459,28 @@ def report(
     console = Console()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        data = read_log(log)
+        try:
+            data = read_log(log)
+        except Exception as exc:  # a damaged log is a one-line error, never a traceback
+            _err(f"error: {log}: cannot be read ({type(exc).__name__}: {exc})")
+            raise typer.Exit(EXIT_CONFIG) from None
     for w in caught:
         _err(f"warning: {w.message}")
     if data.count == 0:
         _err(f"error: {log} holds no controller samples")
         raise typer.Exit(EXIT_FAILED)
-    folder = out if out is not None else log.with_name(log.stem + "-report")
-    metrics, paths, claims = write_report(data, folder)
+    try:
+        metrics, paths, claims = write_report(data, folder)
+    except OSError as exc:
+        raise _write_failed(folder, exc) from None
+    except Exception as exc:  # what a damaged log holds must not end in a traceback
+        _err(f"error: {log}: no report from what it holds ({type(exc).__name__}: {exc})")
+        raise typer.Exit(EXIT_CONFIG) from None
     print_metrics(console, metrics)
     print_cone_usage(console, cone_usage(data, data.events, friction_of(data)))
     print_claims(console, claims)
-    console.print(f"report: {folder / 'metrics.json'} and {len(paths)} figures in {folder}")
+    figs = len([p for p in paths if p.suffix == ".png"])
+    console.print(f"report: {folder / 'metrics.json'} and {figs} figures (PDF and PNG) in {folder}")
     unmet = [c for c in claims if c.passed is False]
     if unmet:
         _err(
@@ -279,6 +490,23 @@ def report(
         raise typer.Exit(EXIT_FAILED)
 
 
+REPLAY_CHOICES = """show the log another way: coopgrasp replay {log} with one of
+  --web                  serve Rerun's web viewer from this machine and print its URL (from
+                         elsewhere: ssh -L 9090:localhost:9090 -L 9876:localhost:9876 HOST)
+  --save FILE.rrd        write a recording; open it where there is a display: rerun FILE.rrd
+  --connect URL          send it to a viewer running elsewhere (rerun+http://HOST:9876/proxy)
+  --screenshot FILE.png  a picture of the viewer, drawn off-screen (--at T: at T seconds)"""
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        _err(f"error: --size must be WIDTHxHEIGHT in pixels, e.g. 1600x900, not {text!r}")
+        raise typer.Exit(EXIT_CONFIG) from None
+    return w, h
+
+
 @app.command()
 def replay(
     log: Annotated[Path, typer.Argument(help="An MCAP log written by coopgrasp run.")],
@@ -286,24 +514,156 @@ def replay(
         Path | None,
         typer.Option("--save", help="Write an .rrd file instead of opening the viewer."),
     ] = None,
+    connect: Annotated[
+        str | None,
+        typer.Option(
+            "--connect", help="Send to a viewer running elsewhere: rerun+http://HOST:PORT/proxy."
+        ),
+    ] = None,
+    web: Annotated[
+        bool,
+        typer.Option("--web", help="Serve Rerun's web viewer from this machine; print its URL."),
+    ] = False,
+    web_port: Annotated[int, typer.Option("--web-port", help="HTTP port of --web.")] = 9090,
+    grpc_port: Annotated[
+        int,
+        typer.Option(
+            "--grpc-port", help="gRPC port of --web (the page reads from it), or of the viewer."
+        ),
+    ] = 9876,
+    screenshot: Annotated[
+        Path | None,
+        typer.Option("--screenshot", help="Save a PNG of the viewer, drawn off-screen."),
+    ] = None,
+    at: Annotated[
+        float | None, typer.Option("--at", help="Time shown by --screenshot, s (default: end).")
+    ] = None,
+    size: Annotated[
+        str, typer.Option("--size", help="--screenshot size in points, WIDTHxHEIGHT.")
+    ] = "1600x900",
 ) -> None:
-    """Show a log in the Rerun viewer: robots in 3-D, forces, trajectories, events."""
-    if not log.is_file():
-        _err(f"error: no such log: {log}")
+    """Show a log in the Rerun viewer: robots in 3-D, forces, trajectories, events.
+
+    With no display (an ssh session) use --web, --save, --connect or --screenshot."""
+    chosen = [
+        name
+        for name, on in (
+            ("--save", save is not None),
+            ("--connect", connect is not None),
+            ("--web", web),
+            ("--screenshot", screenshot is not None),
+        )
+        if on
+    ]
+    if len(chosen) > 1:
+        _err(f"error: give one of {', '.join(chosen)}, not several")
         raise typer.Exit(EXIT_CONFIG)
+    if at is not None and screenshot is None:
+        _err("error: --at is the time shown by --screenshot; give --screenshot FILE.png too")
+        raise typer.Exit(EXIT_CONFIG)
+    _check_log_arg(log)
+    for option, out in (("--save", save), ("--screenshot", screenshot)):
+        if out is not None and out.is_dir():
+            _err(f"error: {option} {out} is a folder; give a file name")
+            raise typer.Exit(EXIT_CONFIG)
+        if out is not None and not out.parent.is_dir():
+            _err(f"error: {option} {out}: no folder {out.parent}")
+            raise typer.Exit(EXIT_CONFIG)
     import time
     import warnings
 
-    from coopgrasp.replay.rerun import replay as send
+    from coopgrasp.replay import viewer
 
+    viewer.quiet_sdk_logs()
+    choices = REPLAY_CHOICES.format(log=log)
+    if not chosen:
+        why = viewer.no_display()
+        if why is not None:
+            _err(f"error: the Rerun viewer cannot open a window here: {why}\n{choices}")
+            raise typer.Exit(EXIT_CONFIG)
     t0 = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        send(log, save)
+        try:
+            where = _replay_to(log, save, connect, web, web_port, grpc_port, screenshot, at, size)
+        except viewer.ViewerError as exc:
+            extra = f"\n{choices}" if not chosen else ""
+            _err(f"error: {exc}{extra}")
+            raise typer.Exit(EXIT_CONFIG) from None
+        except viewer.ViewerGone as exc:
+            _err(f"error: {exc}")
+            raise typer.Exit(EXIT_FAILED) from None
+        except OSError as exc:
+            raise _write_failed(save or screenshot, exc) from None
+        except RuntimeError as exc:  # Rerun's own I/O errors (e.g. "No space left on device")
+            if save is None:
+                raise
+            save.unlink(missing_ok=True)
+            _err(f"error: cannot write {save}: {exc}")
+            raise typer.Exit(EXIT_FAILED) from None
     for w in caught:
         _err(f"warning: {w.message}")
-    where = f"wrote {save}" if save is not None else "sent to the Rerun viewer"
-    typer.echo(f"{log}: {where} in {time.perf_counter() - t0:.2f} s")
+    if where is not None:
+        typer.echo(f"{log}: {where} in {time.perf_counter() - t0:.2f} s")
+
+
+def _replay_to(
+    log: Path,
+    save: Path | None,
+    connect: str | None,
+    web: bool,
+    web_port: int,
+    grpc_port: int,
+    screenshot: Path | None,
+    at: float | None,
+    size: str,
+) -> str | None:
+    """Do the replay the options ask for; returns what was done (None: said already)."""
+    from coopgrasp.replay import viewer
+
+    if save is not None:
+        from coopgrasp.replay.rerun import replay as write_rrd
+
+        write_rrd(log, save)
+        return f"wrote {save}"
+    if connect is not None:
+        url = viewer.proxy_url(connect)[0]
+        viewer.send_to_viewer(log, url)
+        return f"sent to the Rerun viewer at {url}"
+    if screenshot is not None:
+        import tempfile
+
+        from coopgrasp.replay.rerun import replay as write_rrd
+
+        dims = _size(size)
+        with tempfile.TemporaryDirectory(prefix="coopgrasp-shot-") as tmp:
+            rrd = write_rrd(log, Path(tmp) / "replay.rrd")
+            png, _ = viewer.screenshot(rrd, at, dims)
+        screenshot.parent.mkdir(parents=True, exist_ok=True)
+        screenshot.write_bytes(png)
+        return f"wrote {screenshot}"
+    if web:
+        import time
+
+        server = viewer.serve_web(log, web_port, grpc_port)
+        typer.echo(f"{log}: serving Rerun's web viewer; open {server.page_url}")
+        typer.echo(
+            f"  from another machine: ssh -L {web_port}:localhost:{web_port} "
+            f"-L {grpc_port}:localhost:{grpc_port} THIS_HOST, then open the URL there"
+        )
+        typer.echo(f"  a native viewer can connect too: rerun --connect {server.grpc_url}")
+        typer.echo("  Ctrl-C stops serving")
+        sys.stdout.flush()
+        try:
+            while True:
+                time.sleep(1.0)
+        except KeyboardInterrupt:
+            typer.echo("stopped serving")
+        return None
+    proc = viewer.start_viewer(grpc_port)  # a viewer already on the port is reused
+    url = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
+    viewer.send_to_viewer(log, url, proc)
+    return "sent to the Rerun viewer"
 
 
 @app.command()
@@ -314,8 +674,10 @@ def sweep(
         str, typer.Option("--executor", help="local (processes) or ray.")
     ] = "local",
     out: Annotated[
-        Path | None, typer.Option("--out", "-o", help="Output folder (default logs/sweeps/<name>).")
+        Path | None,
+        typer.Option("--out", "-o", help="Output folder (default logs/sweeps/<name>[-<backend>])."),
     ] = None,
+    backend: Annotated[str | None, BACKEND_OPTION] = None,
 ) -> None:
     """Run every point of a sweep (resumable) and write summary.csv and the maps."""
     from rich.console import Console
@@ -330,7 +692,7 @@ def sweep(
     from coopgrasp.analysis.sweep import expand, run_sweep, validate_points
     from coopgrasp.analysis.sweep_report import sweep_report
     from coopgrasp.config.errors import ConfigError
-    from coopgrasp.config.load import validate_doc
+    from coopgrasp.config.load import validate_doc, wrong_kind
     from coopgrasp.config.sweep import SweepConfig
     from coopgrasp.config.yamldoc import parse_file
 
@@ -339,8 +701,12 @@ def sweep(
         raise typer.Exit(EXIT_CONFIG)
     registries = _registries()
     try:
-        config = validate_doc(parse_file(sweep_file), SweepConfig)
-        points = expand(config)
+        doc = parse_file(sweep_file)
+        wrong = wrong_kind(doc, sweep_file, "sweep")
+        if wrong is not None:
+            raise wrong
+        config = validate_doc(doc, SweepConfig)
+        points = expand(config, backend)
     except ConfigError as exc:
         _err(str(exc))
         raise typer.Exit(EXIT_CONFIG) from None
@@ -352,7 +718,8 @@ def sweep(
         for p in problems:
             _err(p)
         raise typer.Exit(EXIT_CONFIG)
-    folder = out if out is not None else Path("logs") / "sweeps" / config.name
+    default = config.name if backend is None else f"{config.name}-{backend}"
+    folder = out if out is not None else Path("logs") / "sweeps" / default
     console = Console(stderr=True)
     with Progress(
         TextColumn(f"[bold]{config.name}[/]"),
@@ -363,16 +730,23 @@ def sweep(
         transient=True,
     ) as bar:
         task = bar.add_task("sweep", total=len(points))
-        rows = run_sweep(
-            config,
-            folder,
-            workers=workers,
-            executor=executor,
-            progress=lambda done, total: bar.update(task, completed=done, total=total),
-        )
+        try:
+            rows = run_sweep(
+                config,
+                folder,
+                backend=backend,
+                workers=workers,
+                executor=executor,
+                progress=lambda done, total: bar.update(task, completed=done, total=total),
+            )
+        except OSError as exc:  # a full disk, an output folder that cannot be made
+            raise _write_failed(folder, exc) from None
     failed = [r for r in rows if r.get("status") == "failed"]
-    _, region = sweep_report(folder)
-    typer.echo(f"{len(rows)} runs in {folder} (summary.csv, map_*.png, report.md): {region}")
+    try:
+        _, region = sweep_report(folder)
+    except OSError as exc:
+        raise _write_failed(folder, exc) from None
+    typer.echo(f"{len(rows)} runs in {folder} (summary.csv, map_*.pdf/png, report.md): {region}")
     for r in failed:
         typer.echo(f"  failed: point {r['point']}: {r.get('error', '')}", err=True)
 
@@ -382,15 +756,17 @@ def log_info_cmd(log: Annotated[Path, typer.Argument(help="An MCAP log.")]) -> N
     """Topics, message counts, duration, metadata; warns about an unfinalized log."""
     from coopgrasp.recording.tools import log_info
 
-    if not log.is_file():
-        _err(f"error: no such log: {log}")
-        raise typer.Exit(EXIT_CONFIG)
+    _check_log_arg(log)
     info = log_info(log)
+    fix = f"`coopgrasp log recover {log} OUT.mcap` writes a finalized copy"
     if not info.finalized:
-        _err(
-            f"warning: {log} is unfinalized (cut short: {info.damaged_tail or 'no summary'}); "
-            f"`coopgrasp log recover {log} OUT.mcap` writes a finalized copy"
-        )
+        _err(f"warning: {log} is unfinalized (no intact summary: cut short?); {fix}")
+    for line in info.damage:
+        _err(f"warning: {log}: {line}")
+    for line in info.mismatches:
+        _err(f"warning: {log}: counts disagree: {line}")
+    if info.orphans:
+        _err(f"warning: {log}: {info.orphans} messages on channels whose definition is damaged")
     typer.echo(f"{log}: profile {info.profile!r}, library {info.library!r}")
     typer.echo(f"  {info.messages} messages over {info.duration_s:.3f} s")
     width = max((len(t) for t in info.topics), default=0)
@@ -409,8 +785,12 @@ def log_recover_cmd(
     """Copy every complete record into a finalized, indexed log."""
     from coopgrasp.recording.tools import log_info, recover
 
-    if not src.is_file():
-        _err(f"error: no such log: {src}")
+    _check_log_arg(src)
+    if dst.is_dir():
+        _err(f"error: {dst} is a folder; give a file name for the recovered log")
+        raise typer.Exit(EXIT_CONFIG)
+    if not dst.parent.is_dir():
+        _err(f"error: cannot write {dst}: no folder {dst.parent}")
         raise typer.Exit(EXIT_CONFIG)
     try:
         before = log_info(src)
@@ -418,10 +798,16 @@ def log_recover_cmd(
     except ValueError as exc:
         _err(f"error: {exc}")
         raise typer.Exit(EXIT_CONFIG) from None
+    except OSError as exc:
+        raise _write_failed(dst, exc) from None
+    for line in after.dropped:
+        _err(f"dropped: {line}")
     typer.echo(
         f"{dst}: {after.messages} messages over {after.duration_s:.3f} s recovered "
         f"({'finalized' if before.finalized else 'unfinalized'} source; "
-        f"{len(after.attachments)} attachments)"
+        f"{len(after.attachments)} attachments"
+        + (f"; {len(after.dropped)} damaged parts dropped" if after.dropped else "")
+        + ")"
     )
 
 
@@ -536,14 +922,28 @@ def plugins() -> None:
 
 
 @app.command()
-def schema() -> None:
-    """Print the JSON Schema of an experiment file (for editor completion and checks)."""
+def schema(
+    sweep: Annotated[bool, typer.Option("--sweep", help="The schema of a sweep file.")] = False,
+    robot: Annotated[bool, typer.Option("--robot", help="The schema of a robot.yaml.")] = False,
+) -> None:
+    """Print the JSON Schema of an experiment file (or a sweep file, or a robot.yaml) for editor
+    completion and checks; docs/experiment-files.md says how to point an editor at it."""
     import json
 
-    from coopgrasp.config.schema import experiment_model
+    from coopgrasp.config.schema import RobotSpec, editor_schema, experiment_model
 
-    model = experiment_model(_registries())
-    typer.echo(json.dumps(model.model_json_schema(), indent=2))
+    if sweep and robot:
+        _err("error: give --sweep or --robot, not both")
+        raise typer.Exit(EXIT_CONFIG)
+    if sweep:
+        from coopgrasp.config.sweep import SweepConfig
+
+        doc = editor_schema(SweepConfig, "coopgrasp sweep file")
+    elif robot:
+        doc = editor_schema(RobotSpec, "coopgrasp robot.yaml")
+    else:
+        doc = editor_schema(experiment_model(_registries()), "coopgrasp experiment file")
+    typer.echo(json.dumps(doc, indent=2))
 
 
 def main() -> None:

@@ -3,11 +3,14 @@
 A sweep file names a base experiment and axes; every point becomes `--set path=value`
 overrides of the base, validated before anything runs. Points run in a process pool (or as Ray
 tasks); each finished point is appended to `points.jsonl` at once, so an interrupted sweep
-resumes where it stopped, and `summary.csv` is rewritten from it at the end.
+resumes where it stopped, and `summary.csv` is rewritten from it at the end. The process that
+ran a point writes its row, with one O_APPEND write, so a killed sweep loses no finished point;
+a line cut by a kill is dropped on the next run. Pool workers die with the sweep's process.
 """
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import itertools
 import json
@@ -44,11 +47,13 @@ class Point:
     index: int
     values: dict[str, Any]  # axis label -> value
     overrides: list[str]  # every --set of this run
+    backend: str | None = None  # `--backend NAME`: that backend's defaults (None: the file's)
 
     @property
     def key(self) -> str:
-        """A stable id of the point's overrides (for resuming)."""
-        return hashlib.sha1("\n".join(self.overrides).encode()).hexdigest()[:12]
+        """A stable id of the point's overrides and backend (for resuming)."""
+        lines = self.overrides if self.backend is None else [*self.overrides, self.backend]
+        return hashlib.sha1("\n".join(lines).encode()).hexdigest()[:12]
 
 
 def _set_path(path: str, value: Any) -> str:
@@ -56,10 +61,18 @@ def _set_path(path: str, value: Any) -> str:
     return f"{path}={json.dumps(value)}"
 
 
-def expand(sweep: SweepConfig) -> list[Point]:
-    """Every point of a sweep, in order."""
+#: Most points a sweep may have (a grid grows as the product of its axes).
+MAX_POINTS = 100_000
+
+
+def expand(sweep: SweepConfig, backend: str | None = None) -> list[Point]:
+    """Every point of a sweep, in order (on `backend`'s defaults if given); ValueError for
+    more than MAX_POINTS."""
     rng = np.random.default_rng(sweep.seed)
     columns = [axis_values(a, rng) for a in sweep.axes]
+    total = math.prod(len(c) for c in columns) if sweep.mode == "grid" else len(columns[0])
+    if total > MAX_POINTS:
+        raise ValueError(f"the sweep has {total} points; at most {MAX_POINTS} are run")
     labels = [a.label or a.path for a in sweep.axes]
     if sweep.mode == "grid":
         combos: Iterator[tuple] = itertools.product(*columns)
@@ -71,7 +84,7 @@ def expand(sweep: SweepConfig) -> list[Point]:
     for i, combo in enumerate(combos):
         overrides = list(sweep.overrides)
         overrides += [_set_path(a.path, v) for a, v in zip(sweep.axes, combo, strict=True)]
-        points.append(Point(i, dict(zip(labels, combo, strict=True)), overrides))
+        points.append(Point(i, dict(zip(labels, combo, strict=True)), overrides, backend))
     return points
 
 
@@ -102,8 +115,35 @@ def row_from_run(point: Point, runtime: Any, result: Any) -> dict[str, Any]:
     return row
 
 
-def run_point(base: str, point: Point, log_dir: str | None) -> dict[str, Any]:
-    """Run one point in this process (what a worker executes); never raises."""
+def run_point(
+    base: str, point: Point, log_dir: str | None, sink: str | None = None
+) -> dict[str, Any]:
+    """Run one point in this process (what a worker executes); never raises.
+
+    With `sink`, the row is appended to that points.jsonl at once, by the process that ran the
+    point, so a finished point survives whatever happens to the sweep's own process."""
+    row = _run_point(base, point, log_dir)
+    if sink is not None:
+        try:
+            append_row(Path(sink), row)
+        except OSError as exc:  # the parent raises it: a full disk ends the sweep
+            row["_unsaved"] = f"{exc.strerror or exc}"
+    return row
+
+
+def append_row(sink: Path, row: dict[str, Any]) -> None:
+    """Append one row as one line with one write() (O_APPEND: lines never interleave)."""
+    line = (json.dumps(row, default=float) + "\n").encode()
+    fd = os.open(sink, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        view = memoryview(line)
+        while view:
+            view = view[os.write(fd, view) :]
+    finally:
+        os.close(fd)
+
+
+def _run_point(base: str, point: Point, log_dir: str | None) -> dict[str, Any]:
     try:
         from coopgrasp.builtins import default_registries
         from coopgrasp.config.load import load_experiment
@@ -111,7 +151,8 @@ def run_point(base: str, point: Point, log_dir: str | None) -> dict[str, Any]:
         from coopgrasp.pipeline.runner import run
 
         registries = default_registries()
-        runtime = build(load_experiment(base, registries, point.overrides), registries)
+        loaded = load_experiment(base, registries, point.overrides, point.backend)
+        runtime = build(loaded, registries)
         log = Path(log_dir) / f"point{point.index:05d}.mcap" if log_dir else None
         result = run(runtime, log_path=log)
         return row_from_run(point, runtime, result)
@@ -130,10 +171,15 @@ def validate_points(sweep: SweepConfig, points: list[Point], registries: Any) ->
     from coopgrasp.config.errors import ConfigError
     from coopgrasp.config.load import load_experiment
 
+    backend = points[0].backend if points else None
+    try:  # the base with the sweep's own overrides: a mistake there is one line, not one a point
+        load_experiment(sweep.base, registries, sweep.overrides, backend)
+    except ConfigError as exc:
+        return [f"base: {prob}" for prob in exc.problems]
     problems = []
     for p in points:
         try:
-            load_experiment(sweep.base, registries, p.overrides)
+            load_experiment(sweep.base, registries, p.overrides, p.backend)
         except ConfigError as exc:
             where = ", ".join(f"{k}={v!r}" for k, v in p.values.items())
             problems += [f"point {p.index} ({where}): {prob}" for prob in exc.problems]
@@ -148,7 +194,7 @@ def point_warnings(sweep: SweepConfig, points: list[Point], registries: Any) -> 
     out = []
     for p in points:
         where = ", ".join(f"{k}={v!r}" for k, v in p.values.items())
-        loaded = load_experiment(sweep.base, registries, p.overrides)
+        loaded = load_experiment(sweep.base, registries, p.overrides, p.backend)
         out += [f"point {p.index} ({where}): {w}" for w in delay_bound_warnings(loaded)]
     return out
 
@@ -158,13 +204,37 @@ def done_points(out: Path) -> dict[str, dict[str, Any]]:
     path = out / "points.jsonl"
     rows = {}
     if path.exists():
-        for line in path.read_text().splitlines():
+        for line in path.read_bytes().split(b"\n"):
             try:
                 row = json.loads(line)
-            except json.JSONDecodeError:  # a line cut by an interrupted write
+            except (json.JSONDecodeError, UnicodeDecodeError):  # cut by an interrupted write
                 continue
-            rows[row["key"]] = row
+            if isinstance(row, dict) and isinstance(row.get("key"), str):
+                rows[row["key"]] = row
     return rows
+
+
+def drop_partial_line(path: Path) -> int:
+    """Cut a last line without its newline (a write cut by a kill) off points.jsonl, so the
+    next row starts on a line of its own; returns the bytes removed."""
+    if not path.is_file():
+        return 0
+    with open(path, "rb+") as f:
+        size = f.seek(0, os.SEEK_END)
+        if size == 0:
+            return 0
+        f.seek(max(0, size - 65536))
+        tail = f.read()
+        if tail.endswith(b"\n"):
+            return 0
+        cut = tail.rfind(b"\n")
+        keep = size - len(tail) + cut + 1 if cut >= 0 else (0 if size <= 65536 else None)
+        if keep is None:  # one line over 64 kB without a newline: not ours; leave it
+            f.seek(size)
+            f.write(b"\n")
+            return 0
+        f.truncate(keep)
+        return size - keep
 
 
 def write_summary(out: Path, rows: list[dict[str, Any]]) -> Path:
@@ -200,10 +270,14 @@ def run_sweep(
     workers: int = 1,
     executor: str = "local",
     progress: Callable[[int, int], None] | None = None,
+    backend: str | None = None,
 ) -> list[dict[str, Any]]:
-    """Run every point not already done; returns all rows (old and new)."""
+    """Run every point not already done (on `backend`'s defaults if given); returns all rows
+    (old and new)."""
     out.mkdir(parents=True, exist_ok=True)
-    points = expand(sweep)
+    points = expand(sweep, backend)
+    sink = out / "points.jsonl"
+    drop_partial_line(sink)
     done = done_points(out)
     todo = [p for p in points if p.key not in done]
     log_dir = str(out / "logs") if sweep.keep_logs else None
@@ -213,24 +287,58 @@ def run_sweep(
     finished = len(rows)
     if progress:
         progress(finished, len(points))
-    with open(out / "points.jsonl", "a") as sink:
-
-        def keep(row: dict[str, Any]) -> None:
-            nonlocal finished
-            sink.write(json.dumps(row, default=float) + "\n")
-            sink.flush()
+    runs = _execute(executor, workers, str(sweep.base), todo, log_dir, str(sink))
+    try:
+        for row in runs:
+            unsaved = row.pop("_unsaved", "")
+            if unsaved:  # a full disk: stop now rather than run points whose rows are lost
+                code = errno.ENOSPC if "space" in unsaved else errno.EIO
+                raise OSError(code, unsaved, str(sink))
             rows.append(row)
             finished += 1
             if progress:
                 progress(finished, len(points))
-
-        for row in _execute(executor, workers, str(sweep.base), todo, log_dir):
-            keep(row)
+    finally:
+        runs.close()  # a pool cancels the points not started
     write_summary(out, rows)
     return rows
 
 
-def _execute(executor: str, workers: int, base: str, todo: list[Point], log_dir: str | None):
+def _die_with_parent(parent: int) -> None:
+    """Pool-worker initializer: the worker ends when the sweep's process does, SIGKILL too.
+
+    PR_SET_PDEATHSIG has the kernel kill it at once (Linux); a thread watching the parent's
+    pid covers other systems and the window before prctl."""
+    import signal
+    import threading
+    import time
+
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != parent:  # the parent died before prctl took effect
+        os._exit(1)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+def _execute(
+    executor: str,
+    workers: int,
+    base: str,
+    todo: list[Point],
+    log_dir: str | None,
+    sink: str,
+):
     if executor == "ray":
         try:
             import ray
@@ -239,20 +347,28 @@ def _execute(executor: str, workers: int, base: str, todo: list[Point], log_dir:
         if not ray.is_initialized():
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
         task = ray.remote(run_point)
-        pending = [task.remote(base, p, log_dir) for p in todo]
+        pending = [task.remote(base, p, log_dir, sink) for p in todo]
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
             yield ray.get(ready[0])
         return
     if workers <= 1:
         for p in todo:
-            yield run_point(base, p, log_dir)
+            yield run_point(base, p, log_dir, sink)
         return
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     # fresh interpreters: no pybullet or thread state carried over from this process
-    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
-        futures = [pool.submit(run_point, base, p, log_dir) for p in todo]
-        for f in as_completed(futures):
-            yield f.result()
+    with ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=mp.get_context("spawn"),
+        initializer=_die_with_parent,
+        initargs=(os.getpid(),),
+    ) as pool:
+        futures = [pool.submit(run_point, base, p, log_dir, sink) for p in todo]
+        try:
+            for f in as_completed(futures):
+                yield f.result()
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)

@@ -12,6 +12,10 @@ from coopgrasp.config.schema import EventBase
 # --- backends -------------------------------------------------------------------------------
 
 
+class RobotModelBackendConfig(Config):
+    """Base of the backends that simulate or drive robot models: every robot needs a `spec:`."""
+
+
 class IdealBackendConfig(Config):
     """The paper's own model: lagged end effectors, a rigid object, linear contact springs."""
 
@@ -192,7 +196,7 @@ class SetObjectStiffnessConfig(EventBase):
     stiffness_n_per_m: float = Field(gt=0)  # new true stiffness K_o
 
 
-class PybulletBackendConfig(Config):
+class PybulletBackendConfig(RobotModelBackendConfig):
     """Rigid-body physics in pybullet (DIRECT mode): torque-driven robots, a soft-contact block."""
 
     type: Literal["pybullet"]  # backend kind
@@ -204,6 +208,35 @@ class PybulletBackendConfig(Config):
     # it with the object's friction, so 1.0 leaves the object's coefficient as the contact's)
     fingertip_spin_friction: float = Field(0.01, ge=0)  # silicone resists spinning on the face
     fingertip_roll_friction: float = Field(0.01, ge=0)  # ... and rolling along it (as a link turns)
+    support: bool = True  # the object starts on a support (withdraw_support removes it)
+    support_friction: float = Field(0.3, ge=0)  # friction of the support's top
+    floor: bool = True  # a ground plane at z = 0 catches a dropped object
+    object_fixed: bool = False  # the object is static (a wall), e.g. to calibrate contacts
+
+
+class MujocoBackendConfig(RobotModelBackendConfig):
+    """Rigid-body physics in MuJoCo: torque-driven robots, a block with explicit N/m compliance."""
+
+    type: Literal["mujoco"]  # backend kind
+    time_step_s: float = Field(0.001, gt=0, le=0.01)  # physics step; divides the control period
+    gravity_m_s2: Vec3 = (0.0, 0.0, -9.81)  # gravity in the world frame
+    integrator: Literal["implicitfast", "Euler", "implicit"] = "implicitfast"  # joint
+    # damping and actuator velocity terms implicit (stable with light links), no Coriolis cost
+    cone: Literal["elliptic", "pyramidal"] = "elliptic"  # friction cone (elliptic: the true one)
+    impratio: float = Field(10.0, ge=1)  # friction-to-normal impedance ratio: > 1 stiffens
+    # the soft friction constraint, so a held block creeps less
+    noslip_iterations: int = Field(10, ge=0)  # no-slip post-solve: removes the soft model's
+    # creep under static friction (without it the block slides out of the grasp)
+    solver_iterations: int = Field(100, ge=1)  # Newton solver iterations per step (a cap)
+    condim: Literal[3, 4, 6] = 4  # fingertip-pad contact: 3 sliding, 4 + torsion, 6 + rolling
+    torsional_friction_m: float = Field(0.0005, ge=0)  # silicone resists spinning on the face
+    rolling_friction_m: float = Field(0.0005, ge=0)  # ... and rolling (condim 6 only)
+    pad_fingertip_mass_ratio: float = Field(0.1, gt=0, le=1)  # a compliant pad weighs this x
+    # the lightest fingertip link: light against the finger that presses it (heavier pads
+    # bounce between finger and spring), heavy enough for a well-conditioned contact solve
+    pad_min_period_steps: float = Field(6.0, ge=4)  # ... and at least what keeps the period
+    # of its mass on its spring (at the run's stiffest K_o) this many physics steps: stable
+    pad_thickness_m: float = Field(0.002, gt=0)  # thickness of a pad (flush with its face)
     support: bool = True  # the object starts on a support (withdraw_support removes it)
     support_friction: float = Field(0.3, ge=0)  # friction of the support's top
     floor: bool = True  # a ground plane at z = 0 catches a dropped object
@@ -249,7 +282,7 @@ class SetObjectFrictionConfig(EventBase):
 # --- hardware ---------------------------------------------------------------------------------
 
 
-class HardwareBackendConfig(Config):
+class HardwareBackendConfig(RobotModelBackendConfig):
     """Real robots through their drivers (each robot's `driver:`), on the wall clock."""
 
     type: Literal["hardware"]  # backend kind

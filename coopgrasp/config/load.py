@@ -11,6 +11,7 @@ from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
+from coopgrasp.config.base import NotANumber
 from coopgrasp.config.errors import ConfigError, Problem
 from coopgrasp.config.schema import RobotSpec, experiment_model
 from coopgrasp.config.yamldoc import LocatedDoc, Path_, apply_override, parse_file
@@ -119,6 +120,10 @@ def problems_from_validation(exc: ValidationError, doc: LocatedDoc, model: Any) 
                 msg = "missing 'type:' (which kind of component this is)"
             problems.append(doc.problem(at, msg))
             continue
+        if isinstance(err.get("input"), NotANumber):
+            msg = err["input"].why
+        elif msg == "Input should be a finite number":
+            msg = "must be a finite number (not .inf or .nan)"
         if msg.startswith("Value error, "):
             msg = msg[len("Value error, ") :]
         problems.append(doc.problem(path, msg))
@@ -165,17 +170,126 @@ def validate_doc(doc: LocatedDoc, model: type[BaseModel]) -> Any:
         raise ConfigError(problems_from_validation(exc, doc, model)) from None
 
 
-def _experiment(doc: LocatedDoc, registries: Registries, overrides: Sequence[str]) -> Loaded:
-    for i, arg in enumerate(overrides, start=1):
-        apply_override(doc, arg, i)
-    return Loaded(validate_doc(doc, experiment_model(registries)), doc)
+#: An override: `path=value` from `--set`, or (source, `path=value`) from a named option such
+#: as ("<--duration>", "duration_s=5"), so that its errors name that option.
+Override = str | tuple[str, str]
+
+
+def _experiment(
+    doc: LocatedDoc,
+    registries: Registries,
+    overrides: Sequence[Override],
+    backend: str | None = None,
+) -> Loaded:
+    n_set = 0
+    for arg in overrides:
+        if isinstance(arg, tuple):
+            apply_override(doc, arg[1], source=arg[0])
+        else:
+            n_set += 1
+            apply_override(doc, arg, n_set)
+    if backend is not None:
+        swap_backend(doc, backend, registries)
+    model = validate_doc(doc, experiment_model(registries))
+    if model.n_ticks < 1:
+        raise ConfigError(
+            [
+                doc.problem(
+                    ("duration_s",),
+                    f"{model.duration_s:g} s at rate_hz {model.rate_hz:g} is no control tick; "
+                    f"run for at least one period ({model.dt_s:g} s)",
+                )
+            ]
+        )
+    loaded = Loaded(model, doc)
+    if backend is not None:
+        _check_robot_models(loaded, backend)
+    return loaded
+
+
+def swap_backend(doc: LocatedDoc, backend: str, registries: Registries) -> None:
+    """Replace the document's `backend:` block by `{type: backend}`: that backend's defaults
+    (`--backend NAME`)."""
+    known = [entry.tag for entry in registries.backend]
+    if backend not in known:
+        hint = difflib.get_close_matches(backend, known, n=1)
+        fix = f" (did you mean '{hint[0]}'?)" if hint else ""
+        message = f"--backend: unknown backend '{backend}'; known: {', '.join(known)}{fix}"
+        raise ConfigError([doc.problem(("backend",), message)])
+    if not isinstance(doc.data, dict):
+        return  # validation reports the malformed file
+    doc.data["backend"] = {"type": backend}
+    for table in (doc.values, doc.keys):
+        for p in [p for p in table if p[:1] == ("backend",)]:
+            del table[p]
+
+
+def _check_robot_models(loaded: Loaded, backend: str) -> None:
+    """A backend of robot models cannot run point fingers: refuse in one line."""
+    from coopgrasp.config.components import RobotModelBackendConfig
+
+    exp = loaded.model
+    if not isinstance(exp.backend, RobotModelBackendConfig):
+        return
+    points = [name for name, entry in exp.robots.items() if entry.spec is None]
+    if points:
+        message = (
+            f"--backend {backend}: robots {', '.join(points)} are point fingers (no spec:), "
+            "which only the ideal backend simulates"
+        )
+        raise ConfigError([loaded.problem(("robots",), message)])
+
+
+def file_kind(data: Any) -> str:
+    """What a parsed YAML file is by its top-level keys: 'experiment', 'sweep' (has `axes:`) or
+    'robot' (a robot.yaml: has `urdf:`)."""
+    data = data if isinstance(data, dict) else {}
+    if "robots" in data:
+        return "experiment"
+    if "axes" in data:
+        return "sweep"
+    if "urdf" in data:
+        return "robot"
+    return "experiment"
+
+
+#: the command that takes each kind of file, and the key that gives the kind away
+COMMAND_FOR = {
+    "experiment": ("run", "robots:"),
+    "sweep": ("sweep", "axes:"),
+    "robot": ("", "urdf:"),
+}
+
+
+def wrong_kind(doc: LocatedDoc, path: Path, expected: str) -> ConfigError | None:
+    """A one-line error if the file is not of the `expected` kind, naming the right command."""
+    kind = file_kind(doc.data)
+    if kind == expected:
+        return None
+    command, key = COMMAND_FOR[kind]
+    fix = (
+        f"use `coopgrasp {command} {path}`"
+        if command
+        else f"an experiment names it under a robot's `spec:` ({expected} files need "
+        f"`{COMMAND_FOR[expected][1]}`)"
+    )
+    article = "an" if kind[0] in "aeiou" else "a"
+    return ConfigError([doc.problem((), f"this is {article} {kind} file (it has `{key}`): {fix}")])
 
 
 def load_experiment(
-    path: str | Path, registries: Registries, overrides: Sequence[str] = ()
+    path: str | Path,
+    registries: Registries,
+    overrides: Sequence[Override] = (),
+    backend: str | None = None,
 ) -> Loaded:
-    """Parse, override (`--set` strings) and validate an experiment file."""
-    return _experiment(parse_file(Path(path)), registries, overrides)
+    """Parse, override (`--set` strings) and validate an experiment file; `backend` swaps in
+    that backend's defaults (`--backend NAME`)."""
+    doc = parse_file(Path(path))
+    err = wrong_kind(doc, Path(path), "experiment")
+    if err is not None:
+        raise err
+    return _experiment(doc, registries, overrides, backend)
 
 
 def load_robot_spec(path: str | Path) -> Loaded:
@@ -184,9 +298,14 @@ def load_robot_spec(path: str | Path) -> Loaded:
     return Loaded(validate_doc(doc, RobotSpec), doc)
 
 
-def load_any(path: str | Path, registries: Registries, overrides: Sequence[str] = ()) -> Loaded:
+def load_any(
+    path: str | Path,
+    registries: Registries,
+    overrides: Sequence[Override] = (),
+    backend: str | None = None,
+) -> Loaded:
     """Validate a file as whatever it is: an experiment, a robot spec (has `urdf:`) or a sweep
-    (has `axes:`)."""
+    (has `axes:`); `backend` applies to experiments (`--backend NAME`)."""
     doc = parse_file(Path(path))
     data = doc.data if isinstance(doc.data, dict) else {}
     if "urdf" in data and "robots" not in data:
@@ -195,4 +314,4 @@ def load_any(path: str | Path, registries: Registries, overrides: Sequence[str] 
         from coopgrasp.config.sweep import SweepConfig
 
         return Loaded(validate_doc(doc, SweepConfig), doc)
-    return _experiment(doc, registries, overrides)
+    return _experiment(doc, registries, overrides, backend)

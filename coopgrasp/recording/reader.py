@@ -83,8 +83,8 @@ class LogData:
 
     @property
     def t_s(self) -> np.ndarray:
-        """Tick times in seconds."""
-        return self.t_ns * 1e-9
+        """Tick times in seconds (divided, not multiplied: the nearest double to each stamp)."""
+        return self.t_ns / 1e9
 
     @property
     def experiment(self) -> dict[str, Any]:
@@ -100,8 +100,8 @@ def read_log(path: str | Path) -> LogData:
     msgs = read_messages(path)
     if not msgs.complete:
         warnings.warn(
-            f"{path} is unfinalized ({msgs.stopped}): read linearly up to its last complete "
-            "chunk; `coopgrasp log recover` writes a finalized copy",
+            f"{path} is unfinalized or damaged ({msgs.stopped}): read every intact chunk; "
+            "`coopgrasp log recover` writes a finalized copy",
             UnfinalizedLogWarning,
             stacklevel=2,
         )
@@ -110,7 +110,7 @@ def read_log(path: str | Path) -> LogData:
         decode = decoder_for(msgs, EVENTS)
         for raw in msgs.data[EVENTS]:
             decoded = decode(raw)
-            t = decoded.header.stamp.sec + decoded.header.stamp.nanosec * 1e-9
+            t = (decoded.header.stamp.sec * 1_000_000_000 + decoded.header.stamp.nanosec) / 1e9
             for st in decoded.status:
                 values = {kv.key: kv.value for kv in st.values}
                 events.append(EventRecord(t, st.name, int(st.level), values))
@@ -123,18 +123,50 @@ def read_log(path: str | Path) -> LogData:
 
 
 def _decode(layout: FixedLayout, chunks: list[bytes]) -> np.ndarray:
-    return np.frombuffer(b"".join(chunks), dtype=layout.dtype)
+    """The messages of one fixed-layout topic; a message of another size (not written by
+    this layout) is left out rather than shifting every one after it."""
+    size = layout.dtype.itemsize
+    whole = [c for c in chunks if len(c) == size]
+    return np.frombuffer(b"".join(whole), dtype=layout.dtype)
 
 
-def _contacts(raw, names, n) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """Each robot's true contact, normal and friction force (N), if the log has them."""
+def _stamps(rows: np.ndarray) -> np.ndarray:
+    return rows["header.stamp.sec"].astype(np.int64) * 1_000_000_000 + rows[
+        "header.stamp.nanosec"
+    ].astype(np.int64)
+
+
+def _on(rows: np.ndarray, ticks: np.ndarray) -> np.ndarray:
+    """The rows of a per-tick topic at the given tick stamps (first row of each stamp)."""
+    stamps = _stamps(rows)
+    _, first = np.unique(stamps, return_index=True)
+    rows, stamps = rows[first], stamps[first]
+    return rows[np.isin(stamps, ticks)]
+
+
+def _object(pose: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray | None]:
+    """The object's centre (n, 3) and orientation quaternion x, y, z, w (None: not logged)."""
+    if not pose.size:
+        return np.zeros((n, 3)), None
+    obj = np.stack([pose[f"pose.position.{a}"] for a in "xyz"], axis=1)
+    return obj, np.stack([pose[f"pose.orientation.{a}"] for a in "xyzw"], axis=1)
+
+
+def _contacts(raw, names, ticks) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Each robot's true contact, normal and friction force (N), at the kept ticks, if the
+    log has them (a damaged log missing some of them: not read)."""
     topics = [robot_topic(name, CONTACT_LEAF) for name in names]
     if not names or not all(raw.get(tp) for tp in topics):
         return None, None
     decoded = [
-        _decode(FixedLayout(WRENCH, {"header": {"frame_id": f"{name}/contact"}}), raw[tp])[:n]
+        _on(
+            _decode(FixedLayout(WRENCH, {"header": {"frame_id": f"{name}/contact"}}), raw[tp]),
+            ticks,
+        )
         for name, tp in zip(names, topics, strict=True)
     ]
+    if any(d.size != ticks.size for d in decoded):
+        return None, None
     normal = np.stack([d["wrench.force.z"] for d in decoded], axis=1)
     return normal, np.stack([d["wrench.force.x"] for d in decoded], axis=1)
 
@@ -142,8 +174,16 @@ def _contacts(raw, names, n) -> tuple[np.ndarray | None, np.ndarray | None]:
 def _assemble(path, names, raw, events, metadata, attachments, finalized) -> LogData:
     state = FixedLayout(CONTROLLER_STATE, WORLD)
     cols = [_decode(state, raw.get(robot_topic(n, "controller_state"), [])) for n in names]
-    n = min((c.size for c in cols), default=0)
-    cols = [c[:n] for c in cols]
+    # a damaged log may lack a span of one topic and not another: keep the ticks every robot's
+    # state has (and the object pose, if logged), each once, in time order
+    ticks = np.unique(_stamps(cols[0])) if cols else np.zeros(0, np.int64)
+    for c in cols[1:]:
+        ticks = np.intersect1d(ticks, _stamps(c))
+    pose = _decode(FixedLayout(POSE, WORLD), raw.get(OBJECT_POSE, []))
+    if pose.size:
+        ticks = np.intersect1d(ticks, _stamps(pose))
+    cols = [_on(c, ticks) for c in cols]
+    n = ticks.size
 
     def stack(field: str) -> np.ndarray:
         return np.stack([c[field] for c in cols], axis=1) if cols else np.zeros((n, 0))
@@ -151,28 +191,21 @@ def _assemble(path, names, raw, events, metadata, attachments, finalized) -> Log
     def point(field: str) -> np.ndarray:
         return np.stack([stack(f"{field}.{a}") for a in "xyz"], axis=2)
 
-    t_ns = (
-        (
-            cols[0]["header.stamp.sec"].astype(np.int64) * 1_000_000_000
-            + cols[0]["header.stamp.nanosec"]
-        )
-        if cols
-        else np.zeros(0, np.int64)
-    )
-    pose = _decode(FixedLayout(POSE, WORLD), raw.get(OBJECT_POSE, []))[:n]
-    obj = (
-        np.stack([pose[f"pose.position.{a}"] for a in "xyz"], axis=1)
-        if pose.size
-        else np.zeros((n, 3))
-    )
-    quat = np.stack([pose[f"pose.orientation.{a}"] for a in "xyzw"], axis=1) if pose.size else None
-    normal, tangential = _contacts(raw, names, n)
+    t_ns = ticks.astype(np.int64)
+    pose = _on(pose, ticks) if pose.size else pose
+    obj, quat = _object(pose, n)
+    normal, tangential = _contacts(raw, names, ticks)
     grasp_raw = raw.get(GRASP_TOPIC)
     separation = width = None
     if grasp_raw:
-        g = _decode(FixedLayout(GRASP, WORLD), grasp_raw)[:n]
-        separation = np.array(g["separation_m"])
+        g = _decode(FixedLayout(GRASP, WORLD), grasp_raw)
         width = float(g["width_m"][0]) if g.size else None
+        g = _on(g, ticks)
+        if g.size == n:
+            separation = np.array(g["separation_m"])
+        else:  # a span of /grasp lost: the separation at the kept ticks, NaN where missing
+            separation = np.full(n, np.nan)
+            separation[np.isin(ticks, _stamps(g))] = g["separation_m"]
     return LogData(
         path=path,
         robot_names=list(names),

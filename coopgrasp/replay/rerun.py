@@ -4,14 +4,17 @@
   one entity per link whose transform is the logged /tf_static or /tf parent->child transform,
   so Rerun composes the chain; link geometry (boxes, spheres, cylinders, meshes) from the URDF;
   the object as a box following /object/pose; the force as an arrow at each fingertip.
-- Plots: forces against F_r, X_d / X_c / X along the grasp axis, X_r, H against W, and the
-  events as a text log and as markers. One `send_columns` call per signal: no per-sample log.
+- Plots (N and mm): forces against F_r, X_d / X_c / X along the grasp axis, X_r, H against W,
+  and the events as a text log and as markers. One `send_columns` call per signal.
+
+Where the stream goes (a viewer, the web, a file, a picture) is `replay/viewer.py`'s business.
 """
 
 from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +26,7 @@ from coopgrasp.recording.reader import LogData, read_log
 from coopgrasp.recording.topics import TF, TF_STATIC, TF_TOPIC
 
 COLORS = [(70, 130, 230), (230, 120, 50), (60, 170, 90), (180, 80, 180)]
+GREY = (170, 170, 170)
 
 
 def _read_tf(path: Path) -> tuple[list[dict], list[str], list[str], np.ndarray, np.ndarray]:
@@ -153,10 +157,12 @@ def _blueprint(names: list[str]) -> Any:
         rrb.Horizontal(
             rrb.Spatial3DView(origin="world", name="robots and object"),
             rrb.Vertical(
-                rrb.TimeSeriesView(origin="plots/force", name="forces vs F_r"),
-                rrb.TimeSeriesView(origin="plots/position", name="X_d, X_c, X (grasp axis)"),
-                rrb.TimeSeriesView(origin="plots/offset", name="X_r"),
-                rrb.TimeSeriesView(origin="plots/separation", name="H vs W"),
+                rrb.TimeSeriesView(origin="plots/force", name="forces vs F_r (N)"),
+                rrb.TimeSeriesView(
+                    origin="plots/position", name="X_d, X_c, X on the grasp axis (mm)"
+                ),
+                rrb.TimeSeriesView(origin="plots/offset", name="X_r (mm)"),
+                rrb.TimeSeriesView(origin="plots/separation", name="H vs W (mm)"),
                 rrb.TextLogView(origin="events", name="events"),
             ),
             column_shares=[2, 3],
@@ -165,20 +171,33 @@ def _blueprint(names: list[str]) -> Any:
     )
 
 
-def replay(log: Path, save: Path | None = None, *, spawn: bool = True) -> Path | None:
-    """Send a log to the Rerun viewer, or write it to `save` (.rrd)."""
+def open_stream(log: Path) -> tuple[Any, LogData]:
+    """A recording stream for `log` (no sink yet) and the log read back as arrays."""
     import rerun as rr
 
     data: LogData = read_log(log)
-    exp = data.experiment
     rec = rr.RecordingStream(
         "coopgrasp",
         recording_id=f"{data.metadata.get('coopgrasp', {}).get('experiment', 'run')}-{log.stem}",
     )
-    if save is not None:
-        rec.save(str(save))
-    elif spawn:
-        rec.spawn()
+    return rec, data
+
+
+def empty_layout(log: Path, save: Path) -> None:
+    """An .rrd holding only the replay's layout (blueprint) for `log`, no data: what the viewer
+    shows before anything has loaded (the reference picture of the screenshot test)."""
+    rec, data = open_stream(log)
+    rec.save(str(save))
+    rec.send_blueprint(_blueprint(data.robot_names))
+    rec.flush()
+    rec.disconnect()
+
+
+def send(rec: Any, data: LogData, log: Path) -> None:
+    """Send a log's contents into a recording stream that already has its sink."""
+    import rerun as rr
+
+    exp = data.experiment
     rec.send_blueprint(_blueprint(data.robot_names))
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     times = rr.TimeColumn("time", duration=data.t_ns * 1e-9)
@@ -242,44 +261,113 @@ def replay(log: Path, save: Path | None = None, *, spawn: bool = True) -> Path |
             ),
         )
 
-    # plots
-    def series(entity: str, values: np.ndarray, label: str, width: float = 1.0) -> None:
-        rec.log(entity, rr.SeriesLines(names=label, widths=width), static=True)
-        rec.send_columns(entity, indexes=[times], columns=rr.Scalars.columns(scalars=values))
-
-    for i, name in enumerate(data.robot_names):
-        series(f"plots/force/{name}/measured", data.force[:, i], f"F {name}")
-        if np.isfinite(data.force_true[:, i]).all():
-            series(f"plots/force/{name}/true", data.force_true[:, i], f"F true {name}", 0.5)
-        series(f"plots/force/{name}/reference", data.force_ref[:, i], f"F_r {name}", 0.5)
-        for key, arr in (("X_d", data.x_d), ("X_c", data.x_c), ("X", data.x)):
-            series(f"plots/position/{name}/{key}", arr[:, i, 0], f"{key} {name} (m)")
-        series(f"plots/offset/{name}", data.x_r[:, i], f"X_r {name} (m)")
-    if data.separation is not None:
-        series("plots/separation/H", data.separation, "H (m)")
-        if data.width_m is not None:
-            series("plots/separation/W", np.full(data.count, data.width_m), "W (m)", 0.5)
+    # plots, in display units (mm); each robot in its 3-D colour, references in grey
+    plots = plot_series(data.robot_names, bool(np.isfinite(data.force_true).all()), data)
+    log_series_styles(rec, plots)
+    for entity, _, _, _, values in plots:
+        column = values(data)
+        rec.send_columns(entity, indexes=[times], columns=rr.Scalars.columns(scalars=column))
     if data.events:
-        ev_t = rr.TimeColumn("time", duration=[e.t_s for e in data.events])
-        texts = [
-            f"{e.name} " + " ".join(f"{k}={v}" for k, v in e.values.items()) for e in data.events
-        ]
-        levels = [
-            "ERROR" if e.level >= 2 else "WARN" if e.level == 1 else "INFO" for e in data.events
-        ]
-        rec.send_columns(
-            "events", indexes=[ev_t], columns=rr.TextLog.columns(text=texts, level=levels)
-        )
-        rec.log(
-            "plots/force/events",
-            rr.SeriesPoints(names="events", markers="diamond", marker_sizes=6),
-            static=True,
-        )
         ev_force = [float(np.interp(e.t_s, data.t_s, data.force[:, 0])) for e in data.events]
-        rec.send_columns(
-            "plots/force/events", indexes=[ev_t], columns=rr.Scalars.columns(scalars=ev_force)
-        )
+        send_events(rec, data.events, ev_force)
     rec.flush()
-    if save is not None:
-        rec.disconnect()
+
+
+Series = tuple[str, str, tuple, float, Callable[[Any], np.ndarray]]
+
+
+def plot_series(names: list[str], with_true: bool, data: Any) -> list[Series]:
+    """The replay's (and the live view's) plotted signals: (entity, label, colour, width,
+    values(rows) in display units), `rows` holding History/LogData-named arrays."""
+    out: list[Series] = []
+    for i, name in enumerate(names):
+        c = COLORS[i % len(COLORS)]
+        light = tuple(int(v + (255 - v) * 0.5) for v in c)
+        out.append(
+            (f"plots/force/{name}/measured", f"F {name} (N)", c, 1.5, lambda d, i=i: d.force[:, i])
+        )
+        if with_true:
+            out.append(
+                (
+                    f"plots/force/{name}/true",
+                    f"F true {name}",
+                    light,
+                    0.5,
+                    lambda d, i=i: d.force_true[:, i],
+                )
+            )
+        out += [
+            (
+                f"plots/force/{name}/reference",
+                f"F_r {name}",
+                GREY,
+                1.0,
+                lambda d, i=i: d.force_ref[:, i],
+            ),
+            (
+                f"plots/position/{name}/X_d",
+                f"X_d {name} (mm)",
+                GREY,
+                1.0,
+                lambda d, i=i: d.x_d[:, i, 0] * 1e3,
+            ),
+            (
+                f"plots/position/{name}/X_c",
+                f"X_c {name}",
+                light,
+                2.5,
+                lambda d, i=i: d.x_c[:, i, 0] * 1e3,
+            ),
+            (f"plots/position/{name}/X", f"X {name}", c, 1.0, lambda d, i=i: d.x[:, i, 0] * 1e3),
+            (f"plots/offset/{name}", f"X_r {name} (mm)", c, 1.5, lambda d, i=i: d.x_r[:, i] * 1e3),
+        ]
+    separation = data.separation
+    if separation is not None and np.isfinite(separation[: max(1, data.count)]).any():
+        out.append(("plots/separation/H", "H (mm)", COLORS[2], 1.5, lambda d: d.separation * 1e3))
+    width = data.width_m
+    if width is not None:
+        out.append(
+            (
+                "plots/separation/W",
+                "W (mm)",
+                GREY,
+                1.0,
+                lambda d: np.full(len(d.force), width * 1e3),
+            )
+        )
+    return out
+
+
+def log_series_styles(rec: Any, series: list[Series]) -> None:
+    """The static line style (name, colour, width) of each plotted signal."""
+    import rerun as rr
+
+    for entity, label, color, width, _ in series:
+        rec.log(entity, rr.SeriesLines(names=label, widths=width, colors=color), static=True)
+
+
+def send_events(rec: Any, events: list[Any], force_at: list[float]) -> None:
+    """Events as a text log and as markers on the force plot (at the first robot's force)."""
+    import rerun as rr
+
+    ev_t = rr.TimeColumn("time", duration=[e.t_s for e in events])
+    texts = [f"{e.name} " + " ".join(f"{k}={v}" for k, v in e.values.items()) for e in events]
+    levels = ["ERROR" if e.level >= 2 else "WARN" if e.level == 1 else "INFO" for e in events]
+    rec.send_columns("events", indexes=[ev_t], columns=rr.TextLog.columns(text=texts, level=levels))
+    rec.log(
+        "plots/force/events",
+        rr.SeriesPoints(names="events", markers="diamond", marker_sizes=6),
+        static=True,
+    )
+    rec.send_columns(
+        "plots/force/events", indexes=[ev_t], columns=rr.Scalars.columns(scalars=force_at)
+    )
+
+
+def replay(log: Path, save: Path) -> Path:
+    """Write a log as a Rerun recording (.rrd) to `save`."""
+    rec, data = open_stream(log)
+    rec.save(str(save))
+    send(rec, data, log)
+    rec.disconnect()
     return save
