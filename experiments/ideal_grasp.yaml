@@ -22,9 +22,9 @@ events:
 # The paper's claims on its own model: settle to F_r, recover after the push, H < W. The time
 # bounds are this file's own.
 expect:
-  grasp_held: true
+  grasp_held: {}
   settling: {band_fraction: 0.05, within_s: 12.0}
   recovery: {after_event: push_object.start, band_fraction: 0.05, within_s: 2.0}
-  separation_below_width: true
+  separation_below_width: {}
   force_error_rms:
     - {window_s: [20.0, 24.0], max_n: 0.005}

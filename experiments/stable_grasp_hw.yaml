@@ -86,5 +86,5 @@ safety:
 # either): the grasp is judged by contact (analysis/grasp.py), the forces by the sensors.
 # Bounds are this file's own.
 expect:
-  grasp_held: true
+  grasp_held: {}
   settling: {band_fraction: 0.05, within_s: 15.0}

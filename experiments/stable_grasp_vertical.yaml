@@ -80,10 +80,10 @@ safety: {max_force_n: 10.0, max_offset_m: 0.02}
 # H < W while holding. The bounds on time, peak and RMS are this file's own (the paper gives
 # no numbers for them), set with margin over seeds 1-7.
 expect:
-  grasp_held: true                       # the block never drops (paper: a stable grasp)
+  grasp_held: {}                         # the block never drops (paper: a stable grasp)
   settling: {band_fraction: 0.05, within_s: 15.0}   # F within +-5 % of F_r before the push
   recovery: {after_event: push_object.start, band_fraction: 0.05, within_s: 3.0}  # paper Fig. 8
-  separation_below_width: true           # paper Fig. 9: H < W
+  separation_below_width: {}             # paper Fig. 9: H < W
   peak_force: {max_n: 5.0}               # first contact overshoots (3.6 N at seed 7)
   force_error_rms:
     - {window_s: [20.0, 24.0], max_n: 0.02}   # measured force error before the push

@@ -76,7 +76,7 @@ safety: {max_force_n: 10.0, max_offset_m: 0.02}
 # The claims of p fingers (issue 18): every force at F_r +- 5 %, the cylinder held against
 # gravity; the bounds are this file's own.
 expect:
-  grasp_held: true
+  grasp_held: {}
   settling: {band_fraction: 0.05, within_s: 15.0}
   true_force: {windows_s: [[15.0, 20.0]], tolerance_fraction: 0.05}
   force_error_rms:

@@ -26,7 +26,7 @@ events:
   - {type: push_object, t_s: 12, force_n: [0.3, 0.2, 0], duration_s: 0.4}
 # All three forces reach F_r (+-5 %) and return after the push; the bounds are this file's own.
 expect:
-  grasp_held: true
+  grasp_held: {}
   settling: {band_fraction: 0.05, within_s: 10.0}
   recovery: {after_event: push_object.start, band_fraction: 0.05, within_s: 3.0}
   force_error_rms:

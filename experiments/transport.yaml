@@ -81,11 +81,11 @@ safety: {max_force_n: 10.0, max_offset_m: 0.02}
 # errors converge while tracking (Fig. 11), H < W (Fig. 12). Bounds are this file's own (seed
 # 7: contact at 3.92 s, settled at 15.3 s, RMS over 20-40 s 0.007 N measured, 0.013 N true).
 expect:
-  grasp_held: true
+  grasp_held: {}
   settling: {band_fraction: 0.05, within_s: 20.0}
-  separation_below_width: true
+  separation_below_width: {}
   peak_force: {max_n: 5.0}
   force_error_rms:   # over the transport after convergence
     - {window_s: [20.0, 40.0], max_n: 0.02, signal: measured}
-    - {window_s: [20.0, 40.0], max_n: 0.03, signal: true}
+    - {window_s: [20.0, 40.0], max_n: 0.03, signal: "true"}
   friction_margin: {min_margin: 0.05}

@@ -11,7 +11,7 @@ import math
 from functools import cache
 from typing import TYPE_CHECKING, Annotated, Any, Literal, Union
 
-from pydantic import Field, create_model, field_validator, model_validator
+from pydantic import Discriminator, Field, Tag, create_model, field_validator, model_validator
 
 from coopgrasp.config.base import Config, Direction, FilePath, Vec3
 from coopgrasp.config.claims import ExpectConfig
@@ -56,11 +56,25 @@ class CylinderShape(Config):
         return self.radius_m * math.hypot(dx, dy) + self.height_m / 2 * abs(dz)
 
 
+def _shape_kind(value: Any) -> str:
+    """The shape's `type:`; a block without one is a box (files written before cylinders)."""
+    if isinstance(value, dict):
+        return value.get("type", "box")
+    return value.type if isinstance(value, BoxShape | CylinderShape) else "box"
+
+
+#: the object's shape: a box (the default kind) or an upright cylinder
+ObjectShape = Annotated[
+    Annotated[BoxShape, Tag("box")] | Annotated[CylinderShape, Tag("cylinder")],
+    Discriminator(_shape_kind),
+]
+
+
 class ObjectConfig(Config):
     """The grasped object: true properties (unknown to the controllers) and the planner's belief."""
 
-    shape: Annotated[BoxShape | CylinderShape, Field(discriminator="type")] = BoxShape()
-    # geometry: {type: box, size_m} or {type: cylinder, radius_m, height_m}
+    shape: ObjectShape = BoxShape()  # geometry: {size_m} (a box: `type: box` may be left
+    # out, as before cylinders) or {type: cylinder, radius_m, height_m}
     mass_kg: float = Field(0.03, gt=0)  # mass
     friction: float = Field(0.5, ge=0)  # Coulomb friction coefficient against the fingertips
     stiffness_n_per_m: float = Field(800.0, gt=0)  # true contact stiffness K_o of eq. 4

@@ -114,7 +114,7 @@ def test_friction_margin_needs_the_contacts_and_judges_them() -> None:
 
 def test_a_typo_in_expect_is_a_located_error(cli, write) -> None:
     path = write("bad.yaml", Path(IDEAL).read_text())
-    text = path.read_text().replace("  grasp_held: true", "  grasp_hold: true")
+    text = path.read_text().replace("  grasp_held: {}", "  grasp_hold: {}")
     path.write_text(text)
     out = cli("validate", str(path))
     assert out.returncode == 2

@@ -19,6 +19,7 @@ class _Run:
         self.force_ref = np.ones((n, 1))
         self.force_true = self.force.copy()
         self.object = np.zeros((n, 3))
+        self.object_quat = None  # no orientation logged (as a log read back from hardware)
         self.separation = None
 
     @property

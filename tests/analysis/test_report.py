@@ -19,7 +19,16 @@ from coopgrasp.pipeline.runner import run
 from coopgrasp.recording.reader import read_log
 from tests.conftest import ROOT
 
-STEMS = ("cartesian", "forces", "offsets_separation", "errors", "object", "summary")
+STEMS = (
+    "cartesian",
+    "forces",
+    "offsets_separation",
+    "errors",
+    "object",
+    "summary",
+    "object_pose",  # pybullet reports the block's orientation ...
+    "friction_cone",  # ... and its true contacts (issue 18)
+)
 
 
 @pytest.fixture(scope="module")
@@ -29,7 +38,10 @@ def log(tmp_path_factory) -> Path:
 
     registries = default_registries(plugins=False)
     loaded = load_experiment(
-        ROOT / "experiments/stable_grasp.yaml", registries, ["duration_s=3", "events[1].t_s=2.5"]
+        ROOT / "experiments/stable_grasp.yaml",
+        registries,
+        # (no claims: 3 s cannot meet a 40 s run's; the figures are under test here)
+        ["duration_s=3", "events[1].t_s=2.5", "expect={}"],
     )
     path = tmp_path_factory.mktemp("log") / "stable.mcap"
     assert run(build(loaded, registries), log_path=path).status == "completed"
@@ -46,7 +58,7 @@ def test_report_writes_every_figure_as_pdf_and_high_resolution_png(log, tmp_path
         timeout=300,
     )
     assert proc.returncode == 0, proc.stderr
-    assert "6 figures (PDF and PNG)" in proc.stdout
+    assert "8 figures (PDF and PNG)" in proc.stdout
     for stem in STEMS:
         pdf = (out / f"{stem}.pdf").read_bytes()
         assert pdf.startswith(b"%PDF") and b"/Font" in pdf  # vector, with real text

@@ -437,7 +437,8 @@ def test_kp_nan_from_the_file_is_located_in_the_file(registries, tmp_path) -> No
     with pytest.raises(ConfigError) as info:
         load_experiment(path, registries)
     (p,) = info.value.problems
-    assert str(p).startswith(f"{path}:25:")
+    line = next(k for k, ln in enumerate(text.splitlines(), 1) if "kp: [.nan" in ln)
+    assert str(p).startswith(f"{path}:{line}:")
     assert "robots.parallel.motion.kp[0]: must be a finite number" in str(p)
 
 

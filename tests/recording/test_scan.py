@@ -184,7 +184,8 @@ def test_log_info_warns_when_the_summary_disagrees(original, tmp_path) -> None:
     src = _damage(original, [((a + b) // 2, 1)], None, tmp_path / "d.mcap")
     info = log_info(src)
     assert info.finalized and info.damage
-    assert any("the summary counts 16201 messages" in m for m in info.mismatches), info.mismatches
+    # 2 s of ideal_grasp: 2000 ticks x 10 per-tick topics (with /<robot>/contact_true) + 201 /tf
+    assert any("the summary counts 20201 messages" in m for m in info.mismatches), info.mismatches
     res = _cli("log", "info", str(src))
     assert res.returncode == 0
     assert "counts disagree" in res.stderr and "Traceback" not in res.stderr
