@@ -18,7 +18,7 @@ import functools
 import os
 import sys
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -69,6 +69,8 @@ class _Robot:
     effort: np.ndarray  # torque limits of the actuated joints
     reading: RobotReading
     torque: np.ndarray  # last applied torques
+    # mimic followers: (follower joint, master joint, multiplier, offset), driven every tick
+    mimics: list[tuple[int, int, float, float]] = field(default_factory=list)
 
 
 class PybulletBackend:
@@ -172,14 +174,21 @@ class PybulletBackend:
         urdf = Path(self._tmp.name) / f"{r.name}.urdf"
         urdf.write_text(model.urdf_text)
         quat = c.getQuaternionFromEuler(list(r.entry.base.rpy_rad))
-        with _quiet_stdout():
-            body = c.loadURDF(
-                str(urdf),
-                list(r.entry.base.position_m),
-                quat,
-                useFixedBase=True,
-                flags=p.URDF_USE_INERTIA_FROM_FILE,
-            )
+        try:
+            with _quiet_stdout():
+                body = c.loadURDF(
+                    str(urdf),
+                    list(r.entry.base.position_m),
+                    quat,
+                    useFixedBase=True,
+                    flags=p.URDF_USE_INERTIA_FROM_FILE,
+                )
+        except p.error:
+            raise BuildError(
+                (*r.path, "spec", "urdf"),
+                f"pybullet cannot load {model.urdf_path} (its meshes resolved to files that "
+                "exist): check that every mesh is STL, OBJ or Collada",
+            ) from None
         by_joint = {}
         by_link = {}
         for j in range(c.getNumJoints(body)):
@@ -195,6 +204,17 @@ class PybulletBackend:
         q_home = kin.home_q
         for i, name in enumerate(names):
             c.resetJointState(body, by_joint[name], float(q_home[i]))
+        # locked joints are held at their value by a stiff position motor
+        for name, value in model.locked.items():
+            c.resetJointState(body, by_joint[name], float(value))
+            c.setJointMotorControl2(
+                body, by_joint[name], p.POSITION_CONTROL, targetPosition=float(value), force=1e4
+            )
+        mimics = []
+        for m in model.mimics:
+            master = float(q_home[m.master_q])
+            c.resetJointState(body, by_joint[m.follower], m.multiplier * master + m.offset)
+            mimics.append((by_joint[m.follower], by_joint[m.master], m.multiplier, m.offset))
         spec = model.spec
 
         def link(frame: str, where: tuple) -> int:
@@ -217,7 +237,7 @@ class PybulletBackend:
             )
             c.changeConstraint(cid, maxForce=1e4)
         tip = link(spec.ee_frame, (*r.path, "spec", "ee_frame"))
-        joints = [by_joint[n] for n in spec.actuated_joints]
+        joints = [by_joint[n] for n in model.actuated_names]
         c.changeDynamics(
             body,
             tip,
@@ -234,6 +254,7 @@ class PybulletBackend:
             effort=model.effort[model.actuated].copy(),
             reading=RobotReading.empty(n),
             torque=np.zeros(n),
+            mimics=mimics,
         )
 
     # --- the Backend protocol ---------------------------------------------------------------
@@ -286,6 +307,8 @@ class PybulletBackend:
         torque_control = self.p.TORQUE_CONTROL
         for r in self.robots:
             self._motors(r.body, r.joints, torque_control, forces=r.torque.tolist())
+            if r.mimics:
+                self._drive_mimics(r)
         push = self._pushing
         for _ in range(self.steps_per_tick):
             if push:
@@ -299,6 +322,20 @@ class PybulletBackend:
             self._step_sim()
         self._ticks += 1
         self._refresh()
+
+    def _drive_mimics(self, r: _Robot) -> None:
+        """Each mimic follower to multiplier x master + offset, by a stiff position motor
+        (pybullet ignores <mimic>)."""
+        masters = self._joint_states(r.body, [m for _, m, _, _ in r.mimics])
+        for (follower, _, mult, off), (q, dq, *_) in zip(r.mimics, masters, strict=True):
+            self.client.setJointMotorControl2(
+                r.body,
+                follower,
+                self.p.POSITION_CONTROL,
+                targetPosition=mult * q + off,
+                targetVelocity=mult * dq,
+                force=1e4,
+            )
 
     def object_position(self) -> np.ndarray:
         """The object's true centre (world, m)."""

@@ -83,19 +83,36 @@ class KinematicMotionConfig(Config):
 
 
 class JointPidConfig(Config):
-    """The paper's motion controller (eqs. 12-13): q_d = IK(X_c), joint PID torques."""
+    """The paper's motion controller (eqs. 12-13): q_d = IK(X_c), joint PID torques.
+
+    Give the gains (kp, kd, ki: one per actuated joint each), or a closed-loop bandwidth and
+    damping ratio from which each joint's gains follow from its inertia at home (explicit
+    gains win)."""
 
     type: Literal["joint_pid"]  # motion-controller kind
-    kp: list[float]  # proportional gains per actuated joint (N*m/rad)
-    kd: list[float]  # derivative gains per actuated joint (N*m*s/rad)
-    ki: list[float]  # integral gains per actuated joint (N*m/(rad*s))
+    kp: list[float] | None = None  # proportional gains per actuated joint (N*m/rad)
+    kd: list[float] | None = None  # derivative gains per actuated joint (N*m*s/rad)
+    ki: list[float] | None = None  # integral gains per actuated joint (N*m/(rad*s))
+    bandwidth_hz: float | None = Field(None, gt=0)  # joint loop natural frequency (no kp given)
+    damping_ratio: float = Field(1.0, gt=0)  # joint loop damping ratio (with bandwidth_hz)
+    integral_fraction: float = Field(0.0, ge=0)  # ki = this x kp x omega (with bandwidth_hz)
     integral_limit_rad_s: float = Field(0.5, gt=0)  # anti-windup bound on each |integral of e|
-    gravity_compensation: bool = False  # add Pinocchio's gravity torque (the paper: off)
+    # add Pinocchio's gravity torque (the paper: off; None = on exactly when the gains come
+    # from bandwidth_hz)
+    gravity_compensation: bool | None = None
 
     @model_validator(mode="after")
-    def _same_length(self) -> JointPidConfig:
-        if not len(self.kp) == len(self.kd) == len(self.ki):
-            raise ValueError("kp, kd and ki need one gain per actuated joint each")
+    def _gains(self) -> JointPidConfig:
+        given = [g for g in (self.kp, self.kd, self.ki) if g is not None]
+        if self.bandwidth_hz is None and len(given) < 3:
+            raise ValueError(
+                "give kp, kd and ki (one gain per actuated joint each), or bandwidth_hz"
+            )
+        if len({len(g) for g in given}) > 1:
+            raise ValueError(
+                f"kp, kd and ki need one gain per actuated joint each; got "
+                f"{[len(g) for g in given]} gains"
+            )
         return self
 
 

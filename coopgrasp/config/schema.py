@@ -8,11 +8,12 @@ file. `experiment_model(registries)` returns the Experiment model for one set of
 from __future__ import annotations
 
 from functools import cache
+from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, Literal, Union
 
-from pydantic import Field, create_model, field_validator, model_validator
+from pydantic import BeforeValidator, Field, create_model, field_validator, model_validator
 
-from coopgrasp.config.base import Config, Direction, FilePath, Vec3
+from coopgrasp.config.base import Config, Direction, FilePath, Vec3, _resolve_path
 
 if TYPE_CHECKING:
     from coopgrasp.registry import Registries
@@ -59,16 +60,34 @@ class RobotLimits(Config):
     joint_margin_rad: float = Field(0.0, ge=0)  # keep this far from URDF position limits
 
 
+class ToolSpec(Config):
+    """The contact tip as a sphere fixed to any link (arms without a fingertip link): the
+    framework adds its frame and collision sphere to the model, every backend and the log."""
+
+    name: str = Field("tool", pattern=NAME_PATTERN)  # link/frame name added to the URDF tree
+    parent_link: str  # the URDF link the tip is fixed to
+    xyz_m: Vec3 = (0.0, 0.0, 0.0)  # tip-sphere centre in the parent link's frame
+    rpy_rad: Vec3 = (0.0, 0.0, 0.0)  # tip frame orientation in the parent link's frame
+    radius_m: float = Field(0.01, gt=0)  # contact sphere radius (the force is sensed on it)
+    approach_axis: Direction = (0.0, 0.0, 1.0)  # tip-frame axis that points into the object
+    mass_kg: float = Field(0.01, gt=0)  # mass of the sphere (its inertia: a solid sphere)
+
+
 class RobotSpec(Config):
     """A robot as data: a URDF plus what the URDF cannot say (robot.yaml)."""
 
     name: str | None = None  # human-readable model name
-    urdf: FilePath  # URDF file (relative to this YAML file)
-    package_dirs: list[FilePath] = []  # roots searched for package:// mesh URIs
-    ee_frame: str  # frame at the centre of the fingertip (over the force sensor)
+    # URDF or xacro file (relative to this YAML file), or package://<package>/<path>
+    urdf: Annotated[Path | str, BeforeValidator(_resolve_path)]
+    xacro_args: dict[str, str] = {}  # arguments of a .xacro description (name: value)
+    package_dirs: list[FilePath] = []  # roots searched for package:// URIs (before the others)
+    ee_frame: str | None = None  # frame at the centre of the fingertip (None: the tool's)
     tip_radius_m: float = Field(0.0, ge=0)  # fingertip sphere radius (0 = a point contact)
     tool_axis: Direction = (1.0, 0.0, 0.0)  # ee-frame axis kept along the approach (orientation)
-    actuated_joints: list[str] = Field(min_length=1)  # joints with motors, in command order
+    tool: ToolSpec | None = None  # a contact tip on any link (sets ee_frame, radius and axis)
+    actuated_joints: list[str] = []  # joints with motors, in command order ([] = every joint
+    # that is neither locked nor a mimic follower, in URDF order)
+    locked_joints: dict[str, float] = {}  # joints held fixed at this value (rad or m)
     task_axes: list[Literal["x", "y", "z", "roll", "pitch", "yaw"]] = ["x", "y", "z"]
     loop_closures: list[LoopClosure] = []  # closed chains: frames that must coincide
     working_mode: dict[str, float] = {}  # joint angles (rad) near the assembly/working mode
@@ -76,6 +95,29 @@ class RobotSpec(Config):
     ik_tolerance_m: float = Field(1e-9, gt=0)  # IK converged when the task residual is below
     ik_max_iterations: int = Field(50, ge=1)  # IK gives up (unreachable) after this many steps
     limits: RobotLimits = RobotLimits()  # extra motion limits
+
+    @model_validator(mode="before")
+    @classmethod
+    def _tool_sets_tip(cls, data: Any) -> Any:
+        # the tool is the fingertip: its frame, radius and approach axis fill the tip fields
+        if not isinstance(data, dict) or not isinstance(data.get("tool"), dict):
+            return data
+        for key in ("ee_frame", "tip_radius_m", "tool_axis"):
+            if key in data:
+                raise ValueError(f"give either 'tool' or '{key}', not both (the tool sets it)")
+        tool = data["tool"]
+        return {
+            **data,
+            "ee_frame": tool.get("name", "tool"),
+            "tip_radius_m": tool.get("radius_m", 0.01),
+            "tool_axis": tool.get("approach_axis", (0.0, 0.0, 1.0)),
+        }
+
+    @model_validator(mode="after")
+    def _tip(self) -> RobotSpec:
+        if self.ee_frame is None:
+            raise ValueError("say where the fingertip is: 'tool: {parent_link: ...}' or 'ee_frame'")
+        return self
 
 
 class BasePose(Config):

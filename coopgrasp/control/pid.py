@@ -40,6 +40,45 @@ def pid_step(
     return tau, integral
 
 
+def model_gains(
+    inertia: np.ndarray, bandwidth_hz: float, damping_ratio: float, integral_fraction: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-joint PD(+I) gains placing each joint of diagonal inertia M_ii (kg*m^2 or kg) at
+    natural frequency omega = 2 pi bandwidth (rad/s) with damping ratio zeta:
+    kp = M omega^2, kd = 2 zeta omega M, ki = integral_fraction kp omega."""
+    omega = 2.0 * np.pi * bandwidth_hz
+    kp = inertia * omega * omega
+    return kp, 2.0 * damping_ratio * omega * inertia, integral_fraction * kp * omega
+
+
+def joint_gains(config: JointPidConfig, kin: Any, path: tuple) -> PidGains:
+    """The PID gains of `config` for this robot: explicit ones (checked against the number of
+    actuated joints), else from the joint-space inertia at home (Pinocchio's CRBA)."""
+    from coopgrasp.core.errors import BuildError
+
+    n = kin.n_actuated
+    names = [kin.robot.joint_names[i] for i in kin.act] if kin.robot.joint_names else []
+    for key, gains in (("kp", config.kp), ("kd", config.kd), ("ki", config.ki)):
+        if gains is not None and len(gains) != n:
+            raise BuildError(
+                (*path, key),
+                f"give {n} gains (one per actuated joint: {', '.join(names)}), got {len(gains)}",
+            )
+    derived = (np.zeros(n),) * 3
+    if config.bandwidth_hz is not None:
+        derived = model_gains(
+            np.diag(kin.joint_inertia(kin.home_q[kin.act])).copy(),
+            config.bandwidth_hz,
+            config.damping_ratio,
+            config.integral_fraction,
+        )
+    kp, kd, ki = (
+        np.asarray(g, float) if g is not None else d
+        for g, d in zip((config.kp, config.kd, config.ki), derived, strict=True)
+    )
+    return PidGains(kp, kd, ki, config.integral_limit_rad_s)
+
+
 class JointPidMotion:
     """IK of the commanded position each tick, then joint PID torques."""
 
@@ -51,19 +90,13 @@ class JointPidMotion:
         kin = ctx.kinematics
         if kin is None:
             raise BuildError((*ctx.path, "type"), "motion 'joint_pid' needs a robot spec (spec:)")
-        n = kin.n_actuated
-        if len(config.kp) != n:
-            raise BuildError(
-                (*ctx.path, "kp"), f"give {n} gains (one per actuated joint), got {len(config.kp)}"
-            )
         self.kin = kin.solver()  # its own warm start: the recorder or a backend never moves it
-        self.gains = PidGains(
-            np.asarray(config.kp, float),
-            np.asarray(config.kd, float),
-            np.asarray(config.ki, float),
-            config.integral_limit_rad_s,
+        self.gains = joint_gains(config, self.kin, ctx.path)
+        self.gravity = (
+            config.bandwidth_hz is not None
+            if config.gravity_compensation is None
+            else config.gravity_compensation
         )
-        self.gravity = config.gravity_compensation
         self.approach = ctx.approach
         # the IK targets the tip's centre, a radius behind its leading point
         self.tip_offset = kin.robot.spec.tip_radius_m * np.asarray(ctx.approach, float)

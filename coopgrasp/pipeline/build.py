@@ -89,7 +89,18 @@ def robot_kinematics(entry: Any, path: tuple[str | int, ...]) -> Any:
     from coopgrasp.robots.model import load_robot_model
 
     model = load_robot_model(entry.spec, (*path, "spec"))
-    return Kinematics(model, entry.base.position_m, entry.base.rpy_rad)
+    kin = Kinematics(model, entry.base.position_m, entry.base.rpy_rad)
+    if entry.start_position_m is not None:  # home: the tip at the start, by IK
+        approach = np.asarray(entry.approach_axis, float)
+        tip = np.asarray(entry.start_position_m, float) - entry.spec.tip_radius_m * approach
+        res = kin.solve_home(tip, approach)
+        if not res.ok:
+            raise BuildError(
+                (*path, "start_position_m"),
+                f"no home puts the tip here within the joint limits ({res.reason}): move the "
+                "start, the base, or give working_mode joint angles near the start pose",
+            )
+    return kin
 
 
 def resolved_yaml(experiment: Any) -> str:
@@ -314,10 +325,11 @@ def _supervised(exp: Any, backend: Backend, i: int, ch: Channel, s: RobotSetup) 
     if s.kinematics is not None:
         m = s.kinematics.robot
         joints = {
-            "lower_rad": m.lower[m.actuated],
-            "upper_rad": m.upper[m.actuated],
+            # the URDF's own limits: the supervisor's margin is measured from them
+            "lower_rad": m.urdf_lower[m.actuated],
+            "upper_rad": m.urdf_upper[m.actuated],
             "velocity_rad_s": m.velocity[m.actuated],
-            "joint_names": tuple(m.spec.actuated_joints),
+            "joint_names": tuple(m.actuated_names),
         }
     return SupervisedRobot(
         name=ch.name,

@@ -54,12 +54,12 @@ def open_recorder(runtime: Runtime, path: Path) -> tuple[Recorder | ProcessRecor
     robots = [
         RobotLog(
             name=name,
-            joint_names=list(entry.spec.actuated_joints) if entry.spec is not None else [],
+            joint_names=list(kin.robot.actuated_names) if kin is not None else [],
             spec=entry.spec,
             base_position_m=entry.base.position_m,
             base_rpy_rad=entry.base.rpy_rad,
         )
-        for name, entry in exp.robots.items()
+        for (name, entry), kin in zip(exp.robots.items(), runtime.kinematics, strict=True)
     ]
     history = runtime.history
     options: dict = {}

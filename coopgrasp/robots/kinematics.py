@@ -247,6 +247,58 @@ class Kinematics:
         dpas = -np.linalg.pinv(jc[:, self.pas]) @ jc[:, self.act]
         return g[self.act] + dpas.T @ g[self.pas]
 
+    def joint_inertia(self, q_act: np.ndarray) -> np.ndarray:
+        """Joint-space inertia of the actuated joints at q_act (Pinocchio's CRBA; kg*m^2, kg).
+
+        A closed chain's passive joints are eliminated through the closure: M_a = T^T M T with
+        T = [I; dq_p/dq_a]."""
+        q, _ = self.full_q(q_act)
+        mass = np.asarray(self._pin.crba(self.model, self.data, q))
+        mass = np.triu(mass) + np.triu(mass, 1).T  # crba fills the upper triangle
+        if not self.closure_rows:
+            return mass[np.ix_(self.act, self.act)]
+        self._jacobians(q)
+        jc = self._closure_jacobian()
+        t = np.zeros((self.model.nv, len(self.act)))
+        t[self.act, np.arange(len(self.act))] = 1.0
+        t[self.pas] = -np.linalg.pinv(jc[:, self.pas]) @ jc[:, self.act]
+        return t.T @ mass @ t
+
+    def solve_home(
+        self, tip_world_m: np.ndarray, approach_world: np.ndarray, iterations: int = 2000
+    ) -> IkResult:
+        """Make home the configuration whose tip centre is at `tip_world_m` (world, m) with the
+        tool axis along the approach (if the task has orientation axes), solved by IK from the
+        working mode; on success the robot model's home changes too (every solver made from
+        it afterwards starts there)."""
+        R = self.orientation_for(approach_world) if self.rot_rows else None
+        target = self._base_RT @ (np.asarray(tip_world_m, float) - self.base_p)
+        q = self.robot.seed.copy()
+        lower, upper = self.robot.lower, self.robot.upper
+        # from far away: bounded, well-damped steps (the tracking IK's Gauss-Newton would
+        # overshoot across the joint range), then the tracking IK polishes
+        for _ in range(iterations):
+            self._jacobians(q)
+            residual = self._residual(target, R)
+            if residual < 1e-6:
+                break
+            self._fill_jacobian()
+            jac, err = self._jac, self._err
+            step = jac.T @ np.linalg.solve(jac @ jac.T + 1e-3 * self._eye, err)
+            norm = float(np.linalg.norm(step))
+            if norm > 0.2:
+                step *= 0.2 / norm
+            q = np.minimum(np.maximum(q + step, lower), upper)
+        self.q = q
+        self._err_for = None
+        res = self.ik(np.asarray(tip_world_m, float), R, q[self.act])
+        if res.ok:
+            q, _ = self.full_q(res.q)
+            self.robot.home[:] = q
+            self.home_q = q.copy()
+            self.q = q.copy()
+        return res
+
     def orientation_for(self, approach_world: np.ndarray) -> np.ndarray:
         """Base-frame rotation whose tool axis points along `approach_world` (from home)."""
         _, R_home_w = self.frame_pose(self.home_q[self.act])

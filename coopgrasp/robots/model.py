@@ -7,27 +7,63 @@ lists what the URDF has instead.
 
 from __future__ import annotations
 
+import copy
 import difflib
 import math
 import re
-from dataclasses import dataclass
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from coopgrasp.config.errors import ConfigError, Location, Problem
-from coopgrasp.config.schema import RobotSpec
+from coopgrasp.config.schema import RobotSpec, ToolSpec
 from coopgrasp.core.errors import BuildError
 
 Path_ = tuple[str | int, ...]
 _AXES = {"x": 0, "y": 1, "z": 2}
-_PACKAGE_URI = re.compile(r"package://([^/\"']+)/([^\"']*)")
+_PACKAGE_URI = re.compile(r"package://([^/\"']+)/([^\"'<>]*)")
+#: the position bound given to a continuous joint (rad): none in practice
+UNBOUNDED_RAD = 1e6
 
 
 def _suggest(name: str, options: list[str]) -> str:
     close = difflib.get_close_matches(name, options, n=1)
     hint = f" (did you mean '{close[0]}'?)" if close else ""
     return f"{hint}; it has: {', '.join(options)}"
+
+
+def ros_package_dirs() -> list[Path]:
+    """Package roots from the environment: $ROS_PACKAGE_PATH, then the description packages
+    installed in this Python environment (their share/ folders, e.g. example-robot-data's)."""
+    import os
+    import site
+    import sys
+
+    dirs = [Path(p) for p in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if p]
+    prefixes = [*site.getsitepackages(), site.getusersitepackages()]
+    for sp in prefixes:
+        share = Path(sp) / "cmeel.prefix" / "share"  # pip wheels of ROS/robotpkg packages
+        if share.is_dir():
+            dirs.append(share)
+    share = Path(sys.prefix) / "share"
+    if share.is_dir():
+        dirs.append(share)
+    return dirs
+
+
+def search_dirs(package_dirs: list[Path], urdf_dir: Path | None = None) -> list[Path]:
+    """Every root a package:// URI is searched in, in order: robot.yaml's package_dirs, the
+    URDF's own folder (and its parent), $ROS_PACKAGE_PATH, installed description packages."""
+    dirs = list(package_dirs)
+    if urdf_dir is not None:
+        dirs += [urdf_dir, urdf_dir.parent]
+    out: list[Path] = []
+    for d in [*dirs, *ros_package_dirs()]:
+        if d not in out:
+            out.append(d)
+    return out
 
 
 def resolve_package_uri(uri_path: str, package: str, package_dirs: list[Path]) -> Path | None:
@@ -43,23 +79,130 @@ def resolve_package_uri(uri_path: str, package: str, package_dirs: list[Path]) -
     return None
 
 
-def resolved_urdf_text(text: str, urdf_path: Path, package_dirs: list[Path]) -> str:
-    """URDF text with `package://` and relative mesh paths made absolute (for pybullet, Rerun)."""
-    dirs = [*package_dirs, urdf_path.parent]
+def not_found(uri: str, dirs: list[Path]) -> str:
+    """The message for a package:// URI found in none of `dirs`."""
+    searched = "\n  ".join(str(d) for d in dirs) or "(none)"
+    return (
+        f"{uri} is in none of the package roots searched:\n  {searched}\n"
+        "fix: add the folder holding the package to package_dirs (robot.yaml), to "
+        "$ROS_PACKAGE_PATH, or install the description package"
+    )
+
+
+def resolve_urdf_path(spec: RobotSpec, path: Path_ = ()) -> Path:
+    """The URDF (or xacro) file robot.yaml names: a path, or a package:// URI."""
+    ref = spec.urdf
+    if isinstance(ref, str) and ref.startswith("package://"):
+        m = _PACKAGE_URI.fullmatch(ref)
+        dirs = search_dirs([Path(p) for p in spec.package_dirs])
+        found = resolve_package_uri(m.group(2), m.group(1), dirs) if m else None
+        if found is None:
+            raise BuildError((*path, "urdf"), not_found(ref, dirs))
+        return found
+    urdf = Path(ref)
+    if not urdf.is_file():
+        near = sorted(p.name for p in urdf.parent.glob("*.urdf")) if urdf.parent.is_dir() else []
+        where = f"; URDF files there: {', '.join(near)}" if near else ""
+        raise BuildError((*path, "urdf"), f"URDF file not found: {urdf}{where}")
+    return urdf
+
+
+def expand_xacro(urdf: Path, args: dict[str, str], path: Path_ = ()) -> str:
+    """A .xacro description expanded to URDF text by the `xacro` package."""
+    try:
+        import xacro
+    except ImportError:
+        raise BuildError(
+            (*path, "urdf"), f"{urdf.name} is a xacro file: install the 'xacro' package"
+        ) from None
+    try:
+        doc = xacro.process_file(str(urdf), mappings=dict(args))
+    except Exception as exc:  # xacro raises its own XacroException and plain errors
+        raise BuildError((*path, "urdf"), f"cannot expand {urdf}: {exc}") from None
+    return doc.toxml()
+
+
+def resolved_urdf_text(
+    text: str, urdf_path: Path, package_dirs: list[Path], path: Path_ = ()
+) -> str:
+    """URDF text with `package://` and relative mesh paths made absolute (for pybullet, Rerun);
+    a mesh found nowhere is a located error naming the URI and every directory searched."""
+    dirs = search_dirs(package_dirs, urdf_path.parent)
 
     def package(match: re.Match[str]) -> str:
         found = resolve_package_uri(match.group(2), match.group(1), dirs)
-        return str(found) if found is not None else match.group(0)
+        if found is None:
+            raise BuildError((*path, "package_dirs"), not_found(match.group(0), dirs))
+        return str(found)
 
     text = _PACKAGE_URI.sub(package, text)
 
     def relative(match: re.Match[str]) -> str:
         name = match.group(2)
-        if name.startswith(("/", "package://", "file://")) or "://" in name:
+        if name.startswith("file://"):
+            name = name[len("file://") :]
+        elif "://" in name:
             return match.group(0)
-        return f'{match.group(1)}"{(urdf_path.parent / name).resolve()}"'
+        full = (urdf_path.parent / name).resolve()
+        if not full.is_file():
+            raise BuildError((*path, "urdf"), f"mesh file not found: {name} (looked at {full})")
+        return f'{match.group(1)}"{full}"'
 
     return re.sub(r'(<mesh[^>]*filename=)"([^"]+)"', relative, text)
+
+
+def _urdf_element(text: str, path: Path_) -> ET.Element:
+    try:
+        return ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise BuildError((*path, "urdf"), f"the URDF is not valid XML: {exc}") from None
+
+
+def with_tool(text: str, root: ET.Element, tool: ToolSpec, path: Path_) -> str:
+    """The URDF text with the tool: a link holding a collision sphere, fixed to its parent."""
+    links = [link.get("name") for link in root.findall("link")]
+    if tool.parent_link not in links:
+        raise BuildError(
+            (*path, "tool", "parent_link"),
+            f"link '{tool.parent_link}' is not in the URDF{_suggest(tool.parent_link, links)}",
+        )
+    taken = links + [j.get("name") for j in root.findall("joint")]
+    if tool.name in taken or f"{tool.name}_joint" in taken:
+        raise BuildError((*path, "tool", "name"), f"the URDF already has '{tool.name}': rename it")
+    r, m = tool.radius_m, tool.mass_kg
+    inertia = 0.4 * m * r * r
+    xyz = " ".join(repr(float(v)) for v in tool.xyz_m)
+    rpy = " ".join(repr(float(v)) for v in tool.rpy_rad)
+    snippet = (
+        f'\n  <link name="{tool.name}">\n'
+        f'    <inertial><origin xyz="0 0 0"/><mass value="{m!r}"/>'
+        f'<inertia ixx="{inertia!r}" iyy="{inertia!r}" izz="{inertia!r}" ixy="0" ixz="0" '
+        'iyz="0"/></inertial>\n'
+        f'    <visual><geometry><sphere radius="{r!r}"/></geometry></visual>\n'
+        f'    <collision><geometry><sphere radius="{r!r}"/></geometry></collision>\n'
+        "  </link>\n"
+        f'  <joint name="{tool.name}_joint" type="fixed">\n'
+        f'    <parent link="{tool.parent_link}"/><child link="{tool.name}"/>\n'
+        f'    <origin xyz="{xyz}" rpy="{rpy}"/>\n'
+        "  </joint>\n"
+    )
+    end = text.rindex("</robot>")
+    return text[:end] + snippet + text[end:]
+
+
+def pinocchio_text(root: ET.Element) -> str:
+    """The URDF as Pinocchio should read it: continuous joints as unbounded revolute ones (one
+    coordinate, an angle, instead of Pinocchio's cos/sin pair)."""
+    root = copy.deepcopy(root)
+    for j in root.findall("joint"):
+        if j.get("type") == "continuous":
+            j.set("type", "revolute")
+            limit = j.find("limit")
+            if limit is None:
+                limit = ET.SubElement(j, "limit", {"effort": "0", "velocity": "0"})
+            limit.set("lower", repr(-UNBOUNDED_RAD))
+            limit.set("upper", repr(UNBOUNDED_RAD))
+    return ET.tostring(root, encoding="unicode")
 
 
 _MOVING_JOINTS = ("revolute", "continuous", "prismatic")
@@ -162,13 +305,27 @@ class Closure:
     axes: tuple[int, ...]  # position components (0=x, 1=y, 2=z) that must coincide
 
 
+@dataclass(frozen=True)
+class Mimic:
+    """A mimic joint: q_follower = multiplier * q_master + offset (URDF <mimic>)."""
+
+    follower: str  # the mimic joint's name
+    master: str  # the joint it follows
+    master_q: int  # index into q of the master
+    multiplier: float
+    offset: float  # rad or m
+
+
 @dataclass
 class RobotModel:
-    """A checked Pinocchio model of one robot spec (tree of the URDF, closures from robot.yaml)."""
+    """A checked Pinocchio model of one robot spec (tree of the URDF, closures from robot.yaml).
+
+    Mimic joints are Pinocchio mimic joints (no coordinate of their own: they follow their
+    master); locked joints are gone (Pinocchio's reduced model, fixed at their value)."""
 
     spec: RobotSpec
     urdf_path: Path
-    urdf_text: str  # with package:// and relative mesh paths resolved
+    urdf_text: str  # with package:// and relative mesh paths resolved, the tool added
     model: object  # pinocchio.Model
     ee_frame: int
     actuated: np.ndarray  # indices into q of the actuated joints, in spec order
@@ -180,11 +337,31 @@ class RobotModel:
     velocity: np.ndarray  # velocity limits per q index
     home: np.ndarray  # full home configuration
     seed: np.ndarray  # full configuration of the working mode (IK / closure seed)
+    mimics: list[Mimic] = field(default_factory=list)  # followers of another joint
+    locked: dict[str, float] = field(default_factory=dict)  # joints held fixed (rad or m)
+    urdf_lower: np.ndarray | None = None  # the URDF's own q limits (no margin)
+    urdf_upper: np.ndarray | None = None
 
     @property
     def joint_names(self) -> list[str]:
-        """Names of the model's joints, in q order."""
-        return list(self.model.names)[1:]
+        """Names of the joints that own a coordinate of q, in q order (no mimic followers)."""
+        m = self.model
+        owners = [
+            (m.joints[j].idx_q, m.names[j])
+            for j in range(1, m.njoints)
+            if m.joints[j].nq == 1 and m.names[j] not in self._followers
+        ]
+        return [n for _, n in sorted(owners)]
+
+    @property
+    def actuated_names(self) -> list[str]:
+        """Names of the actuated joints, in command order."""
+        names = self.joint_names
+        return [names[i] for i in self.actuated]
+
+    @property
+    def _followers(self) -> set[str]:
+        return {mm.follower for mm in self.mimics}
 
     @property
     def n_actuated(self) -> int:
@@ -192,32 +369,76 @@ class RobotModel:
         return len(self.actuated)
 
 
+def _mimics(root: ET.Element) -> list[tuple[str, str, float, float]]:
+    """(follower, master, multiplier, offset) of every <mimic> of the URDF's joints."""
+    out = []
+    for j in root.findall("joint"):
+        m = j.find("mimic")
+        if m is not None:
+            out.append(
+                (
+                    j.get("name"),
+                    m.get("joint"),
+                    float(m.get("multiplier", 1.0)),
+                    float(m.get("offset", 0.0)),
+                )
+            )
+    return out
+
+
 def load_robot_model(spec: RobotSpec, path: Path_ = ()) -> RobotModel:
     """Build the Pinocchio model of a robot spec; `path` locates the spec in the YAML."""
     import pinocchio as pin
 
-    urdf = Path(spec.urdf)
-    if not urdf.is_file():
-        near = sorted(p.name for p in urdf.parent.glob("*.urdf")) if urdf.parent.is_dir() else []
-        where = f"; URDF files there: {', '.join(near)}" if near else ""
-        raise BuildError((*path, "urdf"), f"URDF file not found: {urdf}{where}")
-    try:
-        text = urdf.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise BuildError((*path, "urdf"), f"cannot read URDF {urdf}: {exc}") from None
+    urdf = resolve_urdf_path(spec, path)
+    if urdf.suffix == ".xacro":
+        text = expand_xacro(urdf, spec.xacro_args, path)
+    else:
+        try:
+            text = urdf.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise BuildError((*path, "urdf"), f"cannot read URDF {urdf}: {exc}") from None
     check_urdf(text, urdf, (*path, "urdf"))
+    root = _urdf_element(text, path)
+    if spec.tool is not None:
+        text = with_tool(text, root, spec.tool, path)
+        root = _urdf_element(text, path)
     try:
-        model = pin.buildModelFromXML(text)
+        full = pin.buildModelFromXML(pinocchio_text(root), mimic=True)
     except Exception as exc:  # pinocchio raises plain exceptions for malformed URDF
         raise BuildError((*path, "urdf"), f"cannot parse URDF {urdf}: {exc}") from None
-    names = list(model.names)[1:]
-    for jid in range(1, model.njoints):
-        if model.joints[jid].nq != 1 or model.joints[jid].nv != 1:
+    for jid in range(1, full.njoints):
+        jm = full.joints[jid]
+        if jm.shortname() != "JointModelMimic" and (jm.nq != 1 or jm.nv != 1):
             raise BuildError(
                 (*path, "urdf"),
-                f"joint '{model.names[jid]}' has {model.joints[jid].nq} coordinates; only "
-                "1-DOF joints (revolute with limits, prismatic) are supported",
+                f"joint '{full.names[jid]}' has {jm.nq} coordinates; only 1-DOF joints "
+                "(revolute, continuous, prismatic) are supported",
             )
+    all_names = list(full.names)[1:]
+    mimic_rows = _mimics(root)
+    followers = {f for f, *_ in mimic_rows}
+    # locked joints: Pinocchio's reduced model, each fixed at its value
+    q_ref = pin.neutral(full)
+    lock_ids = []
+    for name, value in spec.locked_joints.items():
+        where = (*path, "locked_joints", name)
+        if name not in all_names or name in followers:
+            options = [n for n in all_names if n not in followers]
+            raise BuildError(
+                where, f"joint '{name}' is not in {urdf.name}{_suggest(name, options)}"
+            )
+        jid = full.getJointId(name)
+        iq = full.joints[jid].idx_q
+        lo, hi = full.lowerPositionLimit[iq], full.upperPositionLimit[iq]
+        if not lo <= value <= hi:
+            raise BuildError(where, f"{value} is outside the joint's limits [{lo:.4g}, {hi:.4g}]")
+        if any(m == name for _, m, _, _ in mimic_rows):
+            raise BuildError(where, f"joint '{name}' drives mimic joints: it cannot be locked")
+        q_ref[iq] = value
+        lock_ids.append(jid)
+    model = pin.buildReducedModel(full, lock_ids, q_ref) if lock_ids else full
+    names = [n for n in list(model.names)[1:] if n not in followers]
     frames = [f.name for f in model.frames]
 
     def frame(name: str, where: Path_) -> int:
@@ -226,13 +447,30 @@ def load_robot_model(spec: RobotSpec, path: Path_ = ()) -> RobotModel:
         return model.getFrameId(name)
 
     def joint_q(name: str, where: Path_) -> int:
+        if name in spec.locked_joints:
+            raise BuildError(where, f"joint '{name}' is locked (locked_joints): it cannot move")
+        if name in followers:
+            raise BuildError(
+                where, f"joint '{name}' is a mimic joint: it follows its master, give that one"
+            )
         if name not in names:
             raise BuildError(where, f"joint '{name}' is not in {urdf.name}{_suggest(name, names)}")
         return model.joints[model.getJointId(name)].idx_q
 
+    mimics = []
+    for follower, master, mult, off in mimic_rows:
+        if follower in model.names and master in model.names:
+            mimics.append(
+                Mimic(follower, master, model.joints[model.getJointId(master)].idx_q, mult, off)
+            )
     ee = frame(spec.ee_frame, (*path, "ee_frame"))
+    actuated_names = list(spec.actuated_joints) or sorted(
+        names, key=lambda n: model.joints[model.getJointId(n)].idx_q
+    )
     actuated = np.array(
-        [joint_q(n, (*path, "actuated_joints", i)) for i, n in enumerate(spec.actuated_joints)],
+        [joint_q(n, (*path, "actuated_joints", i)) for i, n in enumerate(spec.actuated_joints)]
+        if spec.actuated_joints
+        else [model.joints[model.getJointId(n)].idx_q for n in actuated_names],
         dtype=int,
     )
     if len(set(actuated.tolist())) != len(actuated):
@@ -247,11 +485,13 @@ def load_robot_model(spec: RobotSpec, path: Path_ = ()) -> RobotModel:
         for i, c in enumerate(spec.loop_closures)
     ]
     n_constraints = sum(len(c.axes) for c in closures)
+    q_names = {model.joints[model.getJointId(n)].idx_q: n for n in names}
     if not closures and len(passive):
         raise BuildError(
             (*path, "actuated_joints"),
-            f"joints {[names[i] for i in passive]} are not actuated and no loop closure "
-            "determines them: list them in actuated_joints or declare loop_closures",
+            f"joints {[q_names[i] for i in passive]} are not actuated and no loop closure "
+            "determines them: list them in actuated_joints, lock them (locked_joints), or "
+            "declare loop_closures",
         )
     if closures and n_constraints < len(passive):
         raise BuildError(
@@ -259,8 +499,10 @@ def load_robot_model(spec: RobotSpec, path: Path_ = ()) -> RobotModel:
             f"{len(passive)} passive joints but only {n_constraints} closure equations",
         )
     margin = spec.limits.joint_margin_rad
-    lower = np.asarray(model.lowerPositionLimit, float) + margin
-    upper = np.asarray(model.upperPositionLimit, float) - margin
+    urdf_lower = np.asarray(model.lowerPositionLimit, float).copy()
+    urdf_upper = np.asarray(model.upperPositionLimit, float).copy()
+    lower = urdf_lower + margin
+    upper = urdf_upper - margin
     home = np.clip(np.zeros(model.nq), lower, upper)
     seed = home.copy()
     for table, key, target in (
@@ -268,14 +510,22 @@ def load_robot_model(spec: RobotSpec, path: Path_ = ()) -> RobotModel:
         (spec.working_mode, "working_mode", seed),
     ):
         for name, value in table.items():
-            target[joint_q(name, (*path, key, name))] = value
+            iq = joint_q(name, (*path, key, name))
+            if key == "home" and not lower[iq] <= value <= upper[iq]:
+                raise BuildError(
+                    (*path, key, name),
+                    f"home {value:.4g} is outside joint '{name}''s limits "
+                    f"[{lower[iq]:.4g}, {upper[iq]:.4g}] (the URDF's, less "
+                    f"joint_margin_rad {margin:g}): give a value inside",
+                )
+            target[iq] = value
     for name, value in spec.home.items():  # the seed keeps home's actuated angles unless given
         if name not in spec.working_mode:
             seed[joint_q(name, (*path, "home", name))] = value
     return RobotModel(
         spec=spec,
         urdf_path=urdf,
-        urdf_text=resolved_urdf_text(text, urdf, [Path(p) for p in spec.package_dirs]),
+        urdf_text=resolved_urdf_text(text, urdf, [Path(p) for p in spec.package_dirs], path),
         model=model,
         ee_frame=ee,
         actuated=actuated,
@@ -287,4 +537,8 @@ def load_robot_model(spec: RobotSpec, path: Path_ = ()) -> RobotModel:
         velocity=np.asarray(model.velocityLimit, float).copy(),
         home=home,
         seed=seed,
+        mimics=mimics,
+        locked=dict(spec.locked_joints),
+        urdf_lower=urdf_lower,
+        urdf_upper=urdf_upper,
     )

@@ -132,6 +132,11 @@ def test_package_uris_resolve_through_the_search_path(tmp_path) -> None:
     text = '<robot name="a"><link name="l"><visual><geometry><mesh filename="package://my_arm/meshes/link.stl"/></geometry></visual></link></robot>'
     out = resolved_urdf_text(text, urdf, [tmp_path / "share"])
     assert f'filename="{(pkg / "link.stl").resolve()}"' in out
-    unresolved = resolved_urdf_text(text, urdf, [])
-    assert "package://my_arm" in unresolved
-    assert np.isfinite(1.0)
+    with pytest.raises(BuildError) as err:
+        resolved_urdf_text(text, urdf, [tmp_path / "elsewhere"], ("spec",))
+    # a missing mesh names the URI and every root searched, and says how to fix it
+    assert "package://my_arm/meshes/link.stl" in err.value.message
+    assert str(tmp_path / "elsewhere") in err.value.message
+    assert str(tmp_path) in err.value.message  # the URDF's folder is searched too
+    assert "package_dirs" in err.value.message
+    assert err.value.path == ("spec", "package_dirs")
