@@ -264,34 +264,69 @@ class Kinematics:
         t[self.pas] = -np.linalg.pinv(jc[:, self.pas]) @ jc[:, self.act]
         return t.T @ mass @ t
 
-    def solve_home(
-        self, tip_world_m: np.ndarray, approach_world: np.ndarray, iterations: int = 2000
+    def _solve_far(
+        self,
+        q: np.ndarray,
+        target: np.ndarray,
+        R: np.ndarray | None,
+        tip_world_m: np.ndarray,
+        iterations: int,
     ) -> IkResult:
-        """Make home the configuration whose tip centre is at `tip_world_m` (world, m) with the
-        tool axis along the approach (if the task has orientation axes), solved by IK from the
-        working mode; on success the robot model's home changes too (every solver made from
-        it afterwards starts there)."""
-        R = self.orientation_for(approach_world) if self.rot_rows else None
-        target = self._base_RT @ (np.asarray(tip_world_m, float) - self.base_p)
-        q = self.robot.seed.copy()
+        """IK from far away: bounded, well-damped steps (the tracking IK's Gauss-Newton would
+        overshoot across the joint range), then the tracking IK polishes."""
         lower, upper = self.robot.lower, self.robot.upper
-        # from far away: bounded, well-damped steps (the tracking IK's Gauss-Newton would
-        # overshoot across the joint range), then the tracking IK polishes
+        lo, hi = np.maximum(lower, -np.pi), np.minimum(upper, np.pi)
+        middle, span = (lo + hi) / 2, np.maximum(hi - lo, 1e-6)
         for _ in range(iterations):
             self._jacobians(q)
             residual = self._residual(target, R)
-            if residual < 1e-6:
+            if residual < self.tol:
                 break
             self._fill_jacobian()
             jac, err = self._jac, self._err
             step = jac.T @ np.linalg.solve(jac @ jac.T + 1e-3 * self._eye, err)
+            # a redundant robot's spare motion pulls towards the middle of the joint ranges
+            # (in the task's null space), so home keeps its distance to every limit
+            null = np.eye(len(q)) - np.linalg.pinv(jac) @ jac
+            step += null @ (0.1 * (middle - q) / span**2 * span.min() ** 2)
             norm = float(np.linalg.norm(step))
             if norm > 0.2:
                 step *= 0.2 / norm
             q = np.minimum(np.maximum(q + step, lower), upper)
         self.q = q
         self._err_for = None
-        res = self.ik(np.asarray(tip_world_m, float), R, q[self.act])
+        return self.ik(tip_world_m, R, q[self.act])
+
+    def solve_home(
+        self,
+        tip_world_m: np.ndarray,
+        approach_world: np.ndarray,
+        iterations: int = 300,
+        starts: int = 30,
+    ) -> IkResult:
+        """Make home the configuration whose tip centre is at `tip_world_m` (world, m) with the
+        tool axis along the approach (if the task has orientation axes), solved by IK from the
+        working mode; on success the robot model's home changes too (every solver made from
+        it afterwards starts there)."""
+        # the orientation nearest the working mode's with the tool axis along the approach
+        R = self.orientation_for(approach_world, self.robot.seed) if self.rot_rows else None
+        target = self._base_RT @ (np.asarray(tip_world_m, float) - self.base_p)
+        lower, upper = self.robot.lower, self.robot.upper
+        # starts: the working mode, then configurations drawn in the limits (a fixed stream:
+        # the same home every run); of those that reach, the farthest from the joint limits
+        rng = np.random.default_rng(0)
+        lo, hi = np.maximum(lower, -np.pi), np.minimum(upper, np.pi)
+        best: IkResult | None = None
+        for start in range(starts):
+            q = self.robot.seed.copy()
+            if start:
+                q[self.act] = rng.uniform(lo[self.act], hi[self.act])
+            res = self._solve_far(q, target, R, np.asarray(tip_world_m, float), iterations)
+            if best is None or _home_rank(res, lower, upper, self.act) > _home_rank(
+                best, lower, upper, self.act
+            ):
+                best = res
+        res = best
         if res.ok:
             q, _ = self.full_q(res.q)
             self.robot.home[:] = q
@@ -299,11 +334,15 @@ class Kinematics:
             self.q = q.copy()
         return res
 
-    def orientation_for(self, approach_world: np.ndarray) -> np.ndarray:
-        """Base-frame rotation whose tool axis points along `approach_world` (from home)."""
-        _, R_home_w = self.frame_pose(self.home_q[self.act])
-        tool_w = R_home_w @ np.asarray(self.robot.spec.tool_axis)
-        return self.base_R.T @ _align(tool_w, np.asarray(approach_world, float)) @ R_home_w
+    def orientation_for(
+        self, approach_world: np.ndarray, q_ref: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Base-frame rotation whose tool axis points along `approach_world`: the smallest turn
+        from the tool's orientation at `q_ref` (full q; default home)."""
+        q = self.home_q if q_ref is None else q_ref
+        _, R_ref_w = self.frame_pose(q[self.act])
+        tool_w = R_ref_w @ np.asarray(self.robot.spec.tool_axis)
+        return self.base_R.T @ _align(tool_w, np.asarray(approach_world, float)) @ R_ref_w
 
     def _residual(self, target: np.ndarray, target_R: np.ndarray | None) -> float:
         """Fill self._err with [task error; -closure error] at the stored joint placements (base
@@ -379,6 +418,17 @@ class Kinematics:
             )
         )
         return IkResult(q[self.act], ok, residual, closure_m, iterations, reason)
+
+
+def _home_rank(
+    res: IkResult, lower: np.ndarray, upper: np.ndarray, act: np.ndarray
+) -> tuple[bool, float]:
+    """How good a home solution is: reached first, then the smallest margin to a limit (as a
+    fraction of the joint's range); an unreached one by its residual."""
+    if not res.ok:
+        return False, -res.residual
+    span = np.maximum(np.minimum(upper[act], np.pi) - np.maximum(lower[act], -np.pi), 1e-6)
+    return True, float(np.min(np.minimum(res.q - lower[act], upper[act] - res.q) / span))
 
 
 def _llt_solver():

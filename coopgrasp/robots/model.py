@@ -192,9 +192,15 @@ def with_tool(text: str, root: ET.Element, tool: ToolSpec, path: Path_) -> str:
 
 def pinocchio_text(root: ET.Element) -> str:
     """The URDF as Pinocchio should read it: continuous joints as unbounded revolute ones (one
-    coordinate, an angle, instead of Pinocchio's cos/sin pair)."""
+    coordinate, an angle, instead of Pinocchio's cos/sin pair), fixed joints named like a link
+    renamed."""
     root = copy.deepcopy(root)
+    links = {link.get("name") for link in root.findall("link")}
     for j in root.findall("joint"):
+        if j.get("type") == "fixed" and j.get("name") in links:
+            # a fixed joint named like a link: two frames of one name, which Pinocchio's
+            # reduced model refuses; the joint's frame is the one renamed
+            j.set("name", f"{j.get('name')}__joint")
         if j.get("type") == "continuous":
             j.set("type", "revolute")
             limit = j.find("limit")
@@ -450,8 +456,9 @@ def load_robot_model(spec: RobotSpec, path: Path_ = ()) -> RobotModel:
         if name in spec.locked_joints:
             raise BuildError(where, f"joint '{name}' is locked (locked_joints): it cannot move")
         if name in followers:
+            master = next(m for f, m, _, _ in mimic_rows if f == name)
             raise BuildError(
-                where, f"joint '{name}' is a mimic joint: it follows its master, give that one"
+                where, f"joint '{name}' is a mimic joint: it follows '{master}', give that one"
             )
         if name not in names:
             raise BuildError(where, f"joint '{name}' is not in {urdf.name}{_suggest(name, names)}")

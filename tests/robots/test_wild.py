@@ -1,0 +1,211 @@
+"""Public robot descriptions (example-robot-data), unmodified, by robot.yaml alone: the tool,
+mimic and locked joints, package:// search, located errors, and the acceptance runs (slow)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from coopgrasp.config.load import load_experiment, load_robot_spec
+from coopgrasp.core.errors import BuildError
+from coopgrasp.robots.model import load_robot_model
+from tests.conftest import ROOT
+
+pytest.importorskip("cmeel", reason="example-robot-data (the test extra) is not installed")
+WILD = ROOT / "tests" / "data" / "wild"
+ERD = "package://example-robot-data/robots"
+
+
+def _spec(name: str):
+    return load_robot_spec(ROOT / "robots" / name / "robot.yaml").model
+
+
+def test_ur5_tool_is_a_frame_in_pinocchio_and_a_sphere_link_in_pybullet() -> None:
+    import pybullet
+    from pybullet_utils.bullet_client import BulletClient
+
+    rm = load_robot_model(_spec("ur5"))
+    assert rm.model.frames[rm.ee_frame].name == "tool"
+    assert rm.joint_names[:2] == ["shoulder_pan_joint", "shoulder_lift_joint"]
+    assert "<transmission" in rm.urdf_text and ".dae" in rm.urdf_text  # as published
+    assert "package://" not in rm.urdf_text  # every mesh found
+    client = BulletClient(connection_mode=pybullet.DIRECT)
+    try:
+        path = ROOT / "tests" / "data" / "wild"
+        import tempfile
+
+        with tempfile.NamedTemporaryFile("w", suffix=".urdf", dir=path.parent) as f:
+            f.write(rm.urdf_text)
+            f.flush()
+            body = client.loadURDF(f.name, useFixedBase=True)
+        links = {
+            client.getJointInfo(body, j)[12].decode(): j for j in range(client.getNumJoints(body))
+        }
+        shapes = client.getCollisionShapeData(body, links["tool"])
+        assert shapes and shapes[0][2] == pybullet.GEOM_SPHERE
+        assert shapes[0][3][0] == pytest.approx(0.01)
+    finally:
+        client.disconnect()
+
+
+def test_panda_mimic_joint_follows_in_pinocchio_and_pybullet() -> None:
+    from coopgrasp.builtins import default_registries
+    from coopgrasp.pipeline.build import build
+
+    registries = default_registries()
+    runtime = build(load_experiment(WILD / "stable_grasp_panda.yaml", registries), registries)
+    try:
+        rm = runtime.kinematics[1].robot
+        assert [m.follower for m in rm.mimics] == ["panda_finger_joint2"]
+        assert "panda_finger_joint2" not in rm.joint_names  # no coordinate of its own
+        backend = runtime.backend
+        r = backend.robots[1]
+        follower, master = r.mimics[0][0], r.mimics[0][1]
+        torque = np.zeros(rm.n_actuated)
+        torque[-1] = 5.0  # open the master finger
+        qs = []
+        for _ in range(200):
+            backend.command(1, runtime.kinematics[1].gravity_torque(backend.read(1).q_rad) + torque)
+            backend.step()
+            qm, qf = (s[0] for s in backend.client.getJointStates(r.body, [master, follower]))
+            qs.append((qm, qf))
+        qs = np.array(qs)
+        assert np.ptp(qs[:, 0]) > 1e-3  # the master moved ...
+        # ... and the follower with it: a tick behind while the finger slides (driven from the
+        # master's last state), exactly once it rests
+        assert np.abs(qs[:, 1] - qs[:, 0]).max() < 3e-3
+        assert abs(qs[-1, 1] - qs[-1, 0]) < 1e-6
+        # Pinocchio: the right finger (the follower's link) moves with the master's coordinate
+        kin = runtime.kinematics[1]
+        q = kin.home_q[kin.act].copy()
+        p0 = kin.frame_pose(q, "panda_rightfinger")[0]
+        q[-1] += 0.005
+        p1 = kin.frame_pose(q, "panda_rightfinger")[0]
+        assert np.linalg.norm(p1 - p0) == pytest.approx(0.005, rel=1e-6)
+    finally:
+        runtime.backend.close()
+
+
+def test_locked_joint_leaves_the_model() -> None:
+    rm = load_robot_model(_spec("z1"))
+    assert "jointGripper" not in rm.joint_names and rm.model.nq == 6
+    assert rm.locked == {"jointGripper": 0.0}
+
+
+def _robot(write, body: str):
+    return write("robot.yaml", body)
+
+
+@pytest.mark.parametrize(
+    ("body", "where", "says"),
+    [
+        (
+            "urdf: package://no_such_description/urdf/arm.urdf\ntool: {parent_link: tool0}\n",
+            "urdf",
+            "none of the package roots searched",
+        ),
+        (
+            f"urdf: {ERD}/ur_description/urdf/ur5_robot.urdf\ntool: {{parent_link: tool9}}\n",
+            "tool.parent_link",
+            "did you mean 'tool0'",
+        ),
+        (
+            f"urdf: {ERD}/ur_description/urdf/ur5_robot.urdf\nee_frame: flange\n",
+            "ee_frame",
+            "is not in",
+        ),
+        (
+            f"urdf: {ERD}/ur_description/urdf/ur5_robot.urdf\ntool: {{parent_link: tool0}}\n"
+            "home: {elbow_joint: 4.0}\n",
+            "home.elbow_joint",
+            "outside joint 'elbow_joint''s limits",
+        ),
+        (
+            f"urdf: {ERD}/ur_description/urdf/ur5_robot.urdf\ntool: {{parent_link: tool0}}\n"
+            "locked_joints: {elbow: 0.0}\n",
+            "locked_joints.elbow",
+            "did you mean 'elbow_joint'",
+        ),
+        (
+            f"urdf: {ERD}/panda_description/urdf/panda.urdf\n"
+            "tool: {parent_link: panda_rightfinger}\n"
+            "actuated_joints: [panda_joint1, panda_finger_joint2]\n",
+            "actuated_joints[1]",
+            "mimic joint",
+        ),
+    ],
+)
+def test_robot_file_mistakes_are_located_errors(write, cli, body, where, says) -> None:
+    path = _robot(write, body)
+    proc = cli("validate", path)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert f"error: {where}:" in proc.stderr and says in proc.stderr, proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_missing_package_names_uri_and_roots(tmp_path) -> None:
+    spec = load_robot_spec(_robot_file(tmp_path)).model
+    with pytest.raises(BuildError) as err:
+        load_robot_model(spec)
+    assert "package://no_such_description/urdf/arm.urdf" in err.value.message
+    assert str(tmp_path / "pkgs") in err.value.message
+
+
+def _robot_file(tmp_path):
+    (tmp_path / "pkgs").mkdir()
+    p = tmp_path / "robot.yaml"
+    p.write_text(
+        "urdf: package://no_such_description/urdf/arm.urdf\npackage_dirs: [pkgs]\n"
+        "tool: {parent_link: tool0}\n"
+    )
+    return p
+
+
+def test_gain_count_and_unreachable_start_are_located(write, cli) -> None:
+    text = (WILD / "stable_grasp_ur5.yaml").read_text().replace("../../../", str(ROOT) + "/")
+    bad_gains = text.replace(
+        "motion: {type: joint_pid, bandwidth_hz: 10.0, damping_ratio: 1.0}",
+        "motion: {type: joint_pid, kp: [1, 2, 3], kd: [1, 2, 3], ki: [0, 0, 0]}",
+    )
+    proc = cli("validate", write("gains.yaml", bad_gains))
+    assert proc.returncode == 2 and "give 6 gains" in proc.stderr, proc.stderr
+    assert "shoulder_pan_joint" in proc.stderr
+    far = text.replace("start_position_m: [0.045, 0.25, 0.10]", "start_position_m: [-2, 0.25, 0.1]")
+    proc = cli("validate", write("far.yaml", far))
+    assert proc.returncode == 2 and "start_position_m: no home" in proc.stderr, proc.stderr
+
+
+def test_gains_from_bandwidth_follow_the_inertia() -> None:
+    from coopgrasp.control.pid import model_gains
+
+    kp, kd, ki = model_gains(np.array([2.0, 0.5]), 10.0, 0.7, 0.0)
+    w = 2 * np.pi * 10
+    assert kp == pytest.approx([2 * w * w, 0.5 * w * w])
+    assert kd == pytest.approx([2 * 0.7 * w * 2, 2 * 0.7 * w * 0.5])
+    assert not ki.any()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_public_robot_holds_the_block_through_the_push(name, cli, tmp_path) -> None:
+    log = tmp_path / f"{name}.mcap"
+    proc = cli("run", WILD / f"stable_grasp_{name}.yaml", "-o", log, "-q")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    from coopgrasp.recording.reader import read_log
+
+    data = read_log(log)
+    t = data.t_ns * 1e-9
+    i = data.robot_names.index("serial")
+    before = (t > 20.0) & (t < 24.0)
+    after = (t > 30.0) & (t < 40.0)
+    for window in (before, after):
+        f = data.force[window, i]
+        assert np.all(np.abs(f - 1.0) < 0.05), (f.min(), f.max())
+    proc = cli("report", log, "-o", tmp_path / "report")
+    assert proc.returncode == 0, proc.stderr
+    metrics = json.loads((tmp_path / "report" / "metrics.json").read_text())
+    assert metrics["grasp"]["slip_m"] < 0.005 and metrics["grasp"]["grasp_held"], metrics
+    proc = cli("replay", log, "--save", tmp_path / "run.rrd")
+    assert proc.returncode == 0 and (tmp_path / "run.rrd").stat().st_size > 0, proc.stderr
