@@ -206,6 +206,6 @@ def test_public_robot_holds_the_block_through_the_push(name, cli, tmp_path) -> N
     proc = cli("report", log, "-o", tmp_path / "report")
     assert proc.returncode == 0, proc.stderr
     metrics = json.loads((tmp_path / "report" / "metrics.json").read_text())
-    assert metrics["grasp"]["slip_m"] < 0.005 and metrics["grasp"]["grasp_held"], metrics
+    assert metrics["slip_m"] < 0.005 and metrics["grasp_held"], metrics
     proc = cli("replay", log, "--save", tmp_path / "run.rrd")
     assert proc.returncode == 0 and (tmp_path / "run.rrd").stat().st_size > 0, proc.stderr
