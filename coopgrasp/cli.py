@@ -249,9 +249,18 @@ def run(
     if result.status == "completed" and metrics is not None:
         never = [m.robot for m in metrics.forces if m.first_contact_s is None]
         if never:
+            other = sorted(
+                {
+                    f"{e.values['robot']}'s {e.values['link']}"
+                    for e in result.events
+                    if e.name == "contact.unsensed" and e.values.get("robot") in never
+                }
+            )
+            also = f" (though {', '.join(other)} did, unsensed)" if other else ""
             _err(
-                f"error: {', '.join(never)} never touched the object: the admittance law needs a "
-                "first contact (check the object's position and the trajectories' pinch)"
+                f"error: {', '.join(never)} never touched the object with its tool{also}: the "
+                "admittance law needs a first contact (check the object's position, the "
+                "trajectories' pinch and the tool)"
             )
             raise typer.Exit(EXIT_FAILED)
     if result.status == "interrupted":

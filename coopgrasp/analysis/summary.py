@@ -108,6 +108,8 @@ def print_summary(console: Any, runtime: Any, result: Any, metrics: RunMetrics |
     for e in result.events:
         if e.level >= 2:
             console.print(f"[red]t = {e.t_s:.3f} s: {e.name}[/] {e.values.get('message', '')}")
+        elif e.name == "contact.unsensed":  # a force the controller never saw
+            console.print(f"[yellow]t = {e.t_s:.3f} s: {e.name}[/] {e.values.get('message', '')}")
     counts = runtime.supervisor.counts
     if counts:
         items = [f"{k} x{v}" for k, v in sorted(counts.items())]

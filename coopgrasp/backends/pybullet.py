@@ -237,6 +237,13 @@ class PybulletBackend:
             )
             c.changeConstraint(cid, maxForce=1e4)
         tip = link(spec.ee_frame, (*r.path, "spec", "ee_frame"))
+        if not c.getCollisionShapeData(body, tip):
+            raise BuildError(
+                (*r.path, "spec", "ee_frame"),
+                f"link '{c.getJointInfo(body, tip)[12].decode()}' (of frame '{spec.ee_frame}') "
+                "has no collision shape, so nothing it touches is sensed: declare a tool "
+                "(tool: {parent_link: ..., xyz_m: ..., radius_m: ...}) instead",
+            )
         joints = [by_joint[n] for n in model.actuated_names]
         c.changeDynamics(
             body,

@@ -21,6 +21,7 @@ class EventDrain:
         supervisor: Supervisor,
         link: LinkDiagnostics | None,
         emit: Callable[[EventRecord], None],
+        watch: Callable[[float], list[EventRecord]] | None = None,
     ) -> None:
         self.events = events
         self.world = world
@@ -28,6 +29,7 @@ class EventDrain:
         self.link = link
         self.emit = emit
         self._logged = 0  # supervisor records already emitted
+        self.watch = watch  # e.g. unsensed contacts: more records per tick
 
     def __call__(self, t_s: float, forces_n: np.ndarray) -> None:
         """Update the declared events with this tick's forces; emit what happened."""
@@ -37,6 +39,9 @@ class EventDrain:
                 emit(record)
         if self.link is not None:
             for record in self.link.drain_link_events():
+                emit(record)
+        if self.watch is not None:
+            for record in self.watch(t_s):
                 emit(record)
         records = self.supervisor.events
         if len(records) > self._logged:

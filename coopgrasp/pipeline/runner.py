@@ -15,6 +15,7 @@ from coopgrasp.core.history import History
 from coopgrasp.core.protocols import LinkDiagnostics
 from coopgrasp.core.records import EventRecord
 from coopgrasp.pipeline.build import Runtime
+from coopgrasp.pipeline.contacts import unsensed_contacts
 from coopgrasp.pipeline.drain import EventDrain
 from coopgrasp.pipeline.step import robot_step
 from coopgrasp.pipeline.tuning import wall_clock_tuning
@@ -171,7 +172,9 @@ def _loop(
             recorder.event(record)
 
     link = backend if isinstance(backend, LinkDiagnostics) else None
-    drain = EventDrain(runtime.events, runtime.world, sup, link, emit)
+    drain = EventDrain(
+        runtime.events, runtime.world, sup, link, emit, unsensed_contacts(backend, h.robot_names)
+    )
     readings = [backend.read(i) for i in indices]  # live views
     pair = runtime.grasp_pair
     approach = [ch.approach for ch in runtime.channels]

@@ -209,3 +209,37 @@ def test_public_robot_holds_the_block_through_the_push(name, cli, tmp_path) -> N
     assert metrics["slip_m"] < 0.005 and metrics["grasp_held"], metrics
     proc = cli("replay", log, "--save", tmp_path / "run.rrd")
     assert proc.returncode == 0 and (tmp_path / "run.rrd").stat().st_size > 0, proc.stderr
+
+
+def _ur5_experiment(write, robot_yaml: str, **replace: str):
+    """stable_grasp_ur5 with its own robot.yaml (written next to it) and text replacements."""
+    write("robot.yaml", robot_yaml)
+    text = (WILD / "stable_grasp_ur5.yaml").read_text().replace("../../../", str(ROOT) + "/")
+    text = text.replace(f"{ROOT}/robots/ur5/robot.yaml", "robot.yaml")
+    for old, new in replace.items():
+        assert old in text
+        text = text.replace(old, new)
+    return write("exp.yaml", text)
+
+
+UR5 = f"urdf: {ERD}/ur_description/urdf/ur5_robot.urdf\ntask_axes: [x, y, z, roll, pitch, yaw]\n"
+UR5 += "working_mode: {shoulder_lift_joint: -1.0, elbow_joint: 1.8, wrist_1_joint: -0.8}\n"
+
+
+def test_ee_link_without_collision_is_refused(write, cli) -> None:
+    exp = _ur5_experiment(write, UR5 + "ee_frame: tool0\ntool_axis: [0, 0, 1]\n")
+    proc = cli("validate", exp)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert "spec.ee_frame: link 'tool0'" in proc.stderr and "no collision shape" in proc.stderr
+    assert "declare a tool" in proc.stderr
+
+
+def test_a_link_other_than_the_tool_touching_is_an_unsensed_contact_event(write, cli) -> None:
+    # the sphere sits inside the flange: the wrist's own shape meets the block first
+    robot = UR5 + "tool: {parent_link: tool0, xyz_m: [0, 0, -0.01], radius_m: 0.005}\n"
+    exp = _ur5_experiment(write, robot, **{"duration_s: 40.0": "duration_s: 4.0"})
+    proc = cli("run", exp, "--set", "recording.enabled=false")
+    out = proc.stdout + proc.stderr
+    assert out.count("contact.unsensed serial's link 'wrist_3_link' touches the object") == 1, out
+    # and the run says why the robot "never touched"
+    assert "serial never touched the object with its tool (though serial's wrist_3_link" in out

@@ -1,0 +1,65 @@
+"""Unsensed contact: a robot link other than its sensing tool touching the object.
+
+The force sensor sits on the tool; a forearm or a jaw that pushes the object is a force the
+controller never sees. A backend with the `ReportsLinkContacts` capability says which links
+touch; each (robot, link) contact that starts is a `contact.unsensed` event naming the link."""
+
+from __future__ import annotations
+
+from coopgrasp.core.protocols import ReportsLinkContacts
+from coopgrasp.core.records import EventRecord
+
+#: a link pressing on the object with less than this (N) is not reported (numerical contact)
+THRESHOLD_N = 0.02
+#: how often the contacts are looked at (ticks): a contact that matters lasts longer
+PERIOD_TICKS = 10
+
+EVENT = "contact.unsensed"
+
+
+class UnsensedContacts:
+    """Turns a backend's per-link contacts into `contact.unsensed` events (one per robot and
+    link, at its first contact; the largest force seen is kept in `peak_n`)."""
+
+    def __init__(self, backend: ReportsLinkContacts, robot_names: list[str]) -> None:
+        self.backend = backend
+        self.names = robot_names
+        self.peak_n: dict[tuple[str, str], float] = {}  # (robot, link) -> largest force (N)
+        self._tick = 0
+
+    def __call__(self, t_s: float) -> list[EventRecord]:
+        """This tick's new unsensed contacts (looked at every PERIOD_TICKS ticks)."""
+        self._tick += 1
+        if self._tick % PERIOD_TICKS:
+            return []
+        out = []
+        for i, name in enumerate(self.names):
+            for c in self.backend.link_contacts(i):
+                if c.normal_n < THRESHOLD_N:
+                    continue
+                first = (name, c.link) not in self.peak_n
+                self.peak_n[name, c.link] = max(self.peak_n.get((name, c.link), 0.0), c.normal_n)
+                if first:  # once per link: a contact that flickers is still one finding
+                    out.append(
+                        EventRecord(
+                            t_s,
+                            EVENT,
+                            1,
+                            {
+                                "robot": name,
+                                "link": c.link,
+                                "force_n": f"{c.normal_n:.3f}",
+                                "message": f"{name}'s link '{c.link}' touches the object "
+                                f"({c.normal_n:.2f} N), unsensed: only the tool's force is "
+                                "measured (move the tool out, or the link away)",
+                            },
+                        )
+                    )
+        return out
+
+
+def unsensed_contacts(backend: object, robot_names: list[str]) -> UnsensedContacts | None:
+    """The watch for a backend that reports per-link contacts, else None."""
+    if isinstance(backend, ReportsLinkContacts):
+        return UnsensedContacts(backend, list(robot_names))
+    return None
