@@ -172,9 +172,8 @@ def _loop(
             recorder.event(record)
 
     link = backend if isinstance(backend, LinkDiagnostics) else None
-    drain = EventDrain(
-        runtime.events, runtime.world, sup, link, emit, unsensed_contacts(backend, h.robot_names)
-    )
+    watch = unsensed_contacts(backend, h.robot_names)
+    drain = EventDrain(runtime.events, runtime.world, sup, link, emit, watch)
     readings = [backend.read(i) for i in indices]  # live views
     pair = runtime.grasp_pair
     approach = [ch.approach for ch in runtime.channels]

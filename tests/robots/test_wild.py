@@ -188,7 +188,7 @@ def test_gains_from_bandwidth_follow_the_inertia() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["ur5", "panda"])
+@pytest.mark.parametrize("name", ["ur5", "panda", "finger_edu"])
 def test_public_robot_holds_the_block_through_the_push(name, cli, tmp_path) -> None:
     log = tmp_path / f"{name}.mcap"
     proc = cli("run", WILD / f"stable_grasp_{name}.yaml", "-o", log, "-q")
