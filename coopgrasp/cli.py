@@ -34,6 +34,8 @@ BACKEND_OPTION = typer.Option(
 
 log_app = typer.Typer(help="Look into and repair MCAP logs.", no_args_is_help=True)
 app.add_typer(log_app, name="log")
+robot_app = typer.Typer(help="Look at robot files: their joints and a picture, their reach.")
+app.add_typer(robot_app, name="robot")
 
 
 def _catch_signals() -> None:
@@ -415,6 +417,63 @@ def validate(
         typer.echo(f"{f}: ok")
     if failed:
         raise typer.Exit(EXIT_CONFIG)
+
+
+@robot_app.command("info")
+def robot_info(
+    file: Annotated[Path, typer.Argument(help="A robot.yaml.")],
+    image: Annotated[
+        Path | None, typer.Option("--image", help="Render the robot at home into this PNG.")
+    ] = None,
+) -> None:
+    """Joints, limits, the tool, links and masses of a robot file (and a picture)."""
+    from coopgrasp.config.errors import ConfigError
+    from coopgrasp.config.load import load_robot_spec
+    from coopgrasp.core.errors import BuildError
+    from coopgrasp.robots.model import load_robot_model
+
+    try:
+        loaded = load_robot_spec(file)
+        try:
+            model = load_robot_model(loaded.model)
+        except BuildError as exc:
+            raise ConfigError([loaded.problem(exc.path, exc.message)]) from None
+    except ConfigError as exc:
+        _err(str(exc))
+        raise typer.Exit(EXIT_CONFIG) from None
+    from coopgrasp.analysis.robot_report import render_robot, robot_info
+
+    typer.echo("\n".join(robot_info(model)))
+    if image is not None:
+        typer.echo(f"image: {render_robot(model, image)}")
+
+
+@robot_app.command("check")
+def robot_check(
+    file: Annotated[Path, typer.Argument(help="An experiment YAML.")],
+) -> None:
+    """Per robot: is every point of its path reachable within the joint limits, how close it
+    comes to a limit and to a singularity, and whether its start pose touches the object."""
+    from coopgrasp.config.errors import ConfigError
+    from coopgrasp.config.load import load_experiment
+    from coopgrasp.pipeline.build import build
+
+    registries = _registries()
+    try:
+        runtime = build(load_experiment(file, registries), registries, connect=False)
+    except ConfigError as exc:
+        _err(str(exc))
+        raise typer.Exit(EXIT_CONFIG) from None
+    from coopgrasp.analysis.robot_report import check_reach
+
+    try:
+        reports = check_reach(runtime)
+    finally:
+        runtime.backend.close()
+    for r in reports:
+        typer.echo("\n".join(r.lines()))
+    if not all(r.ok for r in reports):
+        raise typer.Exit(EXIT_FAILED)
 
 
 @app.command()

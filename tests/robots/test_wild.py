@@ -243,3 +243,37 @@ def test_a_link_other_than_the_tool_touching_is_an_unsensed_contact_event(write,
     assert out.count("contact.unsensed serial's link 'wrist_3_link' touches the object") == 1, out
     # and the run says why the robot "never touched"
     assert "serial never touched the object with its tool (though serial's wrist_3_link" in out
+
+
+def test_robot_info_lists_joints_and_renders_a_picture(cli, tmp_path) -> None:
+    png = tmp_path / "panda.png"
+    proc = cli("robot", "info", ROOT / "robots" / "panda" / "robot.yaml", "--image", png)
+    assert proc.returncode == 0, proc.stderr
+    assert "panda_finger_joint2            = 1 x panda_finger_joint1 + 0" in proc.stdout
+    assert "tool 'tool': a 10 mm sphere on panda_rightfinger" in proc.stdout
+    import matplotlib.image
+
+    image = matplotlib.image.imread(png)
+    assert image.shape[:2] == (480, 640)
+    assert image[..., :3].std() > 0.01  # not a blank frame: the robot is in it
+
+
+def test_robot_check_reports_reach_margins_and_start_contact(write, cli) -> None:
+    proc = cli("robot", "check", WILD / "stable_grasp_ur5.yaml")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "serial: every sample reachable" in proc.stdout
+    assert "margin to the joint limits:" in proc.stdout and "singular value" in proc.stdout
+    # a pinch 40 cm beyond the UR5's reach, and a start with the wrist in the block
+    robot = UR5 + "tool: {parent_link: tool0, xyz_m: [0, 0, -0.01], radius_m: 0.005}\n"
+    far = _ur5_experiment(
+        write,
+        robot,
+        **{
+            "position_m: [0.021, 0.25, 0.10]": "position_m: [-0.8, 0.25, 0.10]",
+            "start_position_m: [0.045, 0.25, 0.10]": "start_position_m: [0.02, 0.25, 0.10]",
+        },
+    )
+    proc = cli("robot", "check", far)
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert "serial: UNREACHABLE at" in proc.stdout
+    assert "start pose: TOUCHES the object with wrist_3_link" in proc.stdout
