@@ -139,3 +139,41 @@ def test_package_uris_resolve_through_the_search_path(tmp_path) -> None:
     assert str(tmp_path) in err.value.message  # the URDF's folder is searched too
     assert "package_dirs" in err.value.message
     assert err.value.path == ("spec", "package_dirs")
+
+
+_XACRO = """<?xml version="1.0"?>
+<robot xmlns:xacro="http://www.ros.org/wiki/xacro" name="wheel">
+  <xacro:arg name="radius" default="0.05"/>
+  <xacro:property name="r" value="$(arg radius)"/>
+  <link name="base"/>
+  <link name="wheel">
+    <inertial><mass value="0.1"/><inertia ixx="1e-4" iyy="1e-4" izz="1e-4" ixy="0" ixz="0" iyz="0"/></inertial>
+    <collision><geometry><sphere radius="${r}"/></geometry></collision>
+  </link>
+  <joint name="spin" type="continuous">
+    <parent link="base"/><child link="wheel"/><axis xyz="0 0 1"/>
+    <limit effort="2" velocity="10"/>
+  </joint>
+</robot>
+"""
+
+
+def test_xacro_with_a_continuous_joint_loads(tmp_path) -> None:
+    (tmp_path / "wheel.urdf.xacro").write_text(_XACRO)
+    (tmp_path / "robot.yaml").write_text(
+        "urdf: wheel.urdf.xacro\nxacro_args: {radius: '0.07'}\nee_frame: wheel\n"
+    )
+    rm = load_robot_model(load_robot_spec(tmp_path / "robot.yaml").model)
+    assert rm.joint_names == ["spin"] and rm.model.nq == 1  # an angle, not cos/sin
+    assert rm.urdf_lower[0] < -1e5 and rm.urdf_upper[0] > 1e5  # unbounded
+    assert rm.effort[0] == 2 and rm.velocity[0] == 10  # the URDF's limits
+    assert 'radius="0.07"' in rm.urdf_text  # the argument reached the expansion
+    assert 'type="continuous"' in rm.urdf_text  # pybullet reads it as written
+
+
+def test_a_broken_xacro_is_a_located_error(tmp_path) -> None:
+    (tmp_path / "bad.xacro").write_text(_XACRO.replace("$(arg radius)", "$(arg nope)"))
+    (tmp_path / "robot.yaml").write_text("urdf: bad.xacro\nee_frame: wheel\n")
+    with pytest.raises(BuildError) as err:
+        load_robot_model(load_robot_spec(tmp_path / "robot.yaml").model)
+    assert err.value.path == ("urdf",) and "cannot expand" in err.value.message
