@@ -34,6 +34,7 @@ from coopgrasp.pipeline.clock import SimClock, WallClock
 from coopgrasp.pipeline.events import World
 from coopgrasp.pipeline.faults import SensorFaults
 from coopgrasp.registry import Registries
+from coopgrasp.robots.meshes import mesh_attachments
 
 #: two approach directions this opposed (cosine) make an opposing pair: a pinch
 OPPOSED_COS = -0.99
@@ -198,6 +199,8 @@ def _build(exp: Any, registries: Registries, connect: bool = True, native: bool 
         kin = robot_kinematics(entry, path)
         if kin is not None:
             attachments[f"{name}.urdf"] = kin.robot.urdf_text.encode()
+            # the meshes travel with the log: replay on another machine still draws them
+            attachments.update(mesh_attachments(kin.robot.urdf_text, (*path, "spec", "urdf")))
         channel = _channel(exp, registries, name, entry, kin)
         if entry.start_position_m is not None:
             initial = np.asarray(entry.start_position_m, float)

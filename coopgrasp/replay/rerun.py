@@ -105,8 +105,29 @@ def _origin(el: ET.Element | None) -> tuple[list[float], list[float]]:
     return xyz, quat
 
 
+def mesh_asset(filename: str, attachments: dict[str, bytes]) -> tuple[bytes, str] | None:
+    """A visual mesh's bytes and media type: from the log's attachments (meshes travel with
+    the log), else from the file if it is here and Rerun reads it; None if neither."""
+    from coopgrasp.robots.meshes import RERUN_FORMATS
+
+    name = attachments.get(f"meshes/index/{filename}")
+    if name is not None and name.decode() in attachments:
+        key = name.decode()
+        return attachments[key], RERUN_FORMATS[Path(key).suffix]
+    path = Path(filename)
+    if path.is_file() and path.suffix.lower() in RERUN_FORMATS:
+        return path.read_bytes(), RERUN_FORMATS[path.suffix.lower()]
+    return None
+
+
 def _log_geometry(
-    rr: Any, rec: Any, urdf: str, robot: str, paths: dict[str, str], color: tuple
+    rr: Any,
+    rec: Any,
+    urdf: str,
+    robot: str,
+    paths: dict[str, str],
+    color: tuple,
+    attachments: dict[str, bytes],
 ) -> None:
     for link in ET.fromstring(urdf).iter("link"):
         frame = f"{robot}/{link.get('name')}"
@@ -146,8 +167,10 @@ def _log_geometry(
                     ),
                     static=True,
                 )
-            elif shape.tag == "mesh" and Path(shape.get("filename", "")).is_file():
-                rec.log(entity, rr.Asset3D(path=shape.get("filename")), static=True)
+            elif shape.tag == "mesh":
+                asset = mesh_asset(shape.get("filename", ""), attachments)
+                if asset is not None:
+                    rec.log(entity, rr.Asset3D(contents=asset[0], media_type=asset[1]), static=True)
 
 
 def _blueprint(names: list[str]) -> Any:
@@ -225,7 +248,8 @@ def send(rec: Any, data: LogData, log: Path) -> None:
     for i, name in enumerate(data.robot_names):
         urdf = data.attachments.get(f"{name}.urdf")
         if urdf is not None:
-            _log_geometry(rr, rec, urdf.decode(), name, paths, COLORS[i % len(COLORS)])
+            color = COLORS[i % len(COLORS)]
+            _log_geometry(rr, rec, urdf.decode(), name, paths, color, data.attachments)
     size = exp.get("object", {}).get("shape", {}).get("size_m", [0.05, 0.06, 0.06])
     rec.log(
         "world/object",

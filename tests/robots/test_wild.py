@@ -277,3 +277,30 @@ def test_robot_check_reports_reach_margins_and_start_contact(write, cli) -> None
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert "serial: UNREACHABLE at" in proc.stdout
     assert "start pose: TOUCHES the object with wrist_3_link" in proc.stdout
+
+
+def test_meshes_travel_with_the_log(cli, tmp_path) -> None:
+    from coopgrasp.recording.reader import read_log
+    from coopgrasp.replay.rerun import mesh_asset
+    from coopgrasp.robots.meshes import visual_meshes
+
+    log = tmp_path / "run" / "ur5.mcap"
+    proc = cli("run", WILD / "stable_grasp_ur5.yaml", "--set", "duration_s=2.5", "-o", log, "-q")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    moved = tmp_path / "elsewhere" / "ur5.mcap"
+    moved.parent.mkdir()
+    log.rename(moved)
+    data = read_log(moved)
+    urdf = data.attachments["serial.urdf"].decode()
+    meshes = visual_meshes(urdf)
+    assert any(p.suffix == ".dae" for p in meshes)  # the UR5's visuals are Collada
+    for path in meshes:
+        name = data.attachments[f"meshes/index/{path}"].decode()
+        assert name.endswith(".stl")  # converted: Rerun reads no Collada
+        # on a machine without the source files, replay draws the mesh from the log
+        gone = {k.replace(str(path), f"/nowhere{path}"): v for k, v in data.attachments.items()}
+        contents, media = mesh_asset(f"/nowhere{path}", gone)
+        assert contents == data.attachments[name] and media == "model/stl"
+        assert contents[80:84] != b"\0\0\0\0"  # a binary STL with triangles
+    proc = cli("replay", moved, "--save", tmp_path / "elsewhere" / "run.rrd")
+    assert proc.returncode == 0, proc.stderr
