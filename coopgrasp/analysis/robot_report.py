@@ -58,12 +58,13 @@ def render_robot(model: Any, out: Path, size: tuple[int, int] = (640, 480)) -> P
     import tempfile
 
     import matplotlib.image
-    import pybullet
-    from pybullet_utils.bullet_client import BulletClient
 
     from coopgrasp.backends.pybullet import _quiet_stdout
 
-    with _quiet_stdout():  # pybullet prints its build time and argv on connect
+    with _quiet_stdout():  # pybullet prints its build time on import and argv on connect
+        import pybullet
+        from pybullet_utils.bullet_client import BulletClient
+
         client = BulletClient(connection_mode=pybullet.DIRECT)
     try:
         with tempfile.NamedTemporaryFile("w", suffix=".urdf") as f:
