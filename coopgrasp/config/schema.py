@@ -89,6 +89,7 @@ class RobotSpec(Config):
     # that is neither locked nor a mimic follower, in URDF order)
     locked_joints: dict[str, float] = {}  # joints held fixed at this value (rad or m)
     task_axes: list[Literal["x", "y", "z", "roll", "pitch", "yaw"]] = ["x", "y", "z"]
+    task_frame: Literal["base", "world"] = "base"  # the frame whose axes task_axes names
     loop_closures: list[LoopClosure] = []  # closed chains: frames that must coincide
     working_mode: dict[str, float] = {}  # joint angles (rad) near the assembly/working mode
     home: dict[str, float] = {}  # home joint angles in rad by joint name (missing = 0)

@@ -6,7 +6,8 @@ joint angles only and never says which kind of robot it has.
 
 Frames: positions and Jacobians are in the world frame (the robot's base pose applied); the
 task axes (x, y, z, roll, pitch, yaw) are the axes of the robot's *base* frame, so a planar
-robot's task plane is its own plane wherever its base is. Units: m, rad.
+robot's task plane is its own plane wherever its base is, or with `task_frame: world` the
+world's (a rotated base needs no translating of the axes by hand). Units: m, rad.
 """
 
 from __future__ import annotations
@@ -81,6 +82,10 @@ class Kinematics:
         self._pos_idx = np.array(self.pos_rows, dtype=int)
         self._rot_idx = np.array(self.rot_rows, dtype=int)
         self._jac_rows = np.array(self.pos_rows + [3 + r for r in self.rot_rows], dtype=int)
+        # task axes of the world frame: errors and Jacobian rows turned by the base rotation
+        # first (None: the base frame's, nothing to turn)
+        self._world_R = self.base_R if spec.task_frame == "world" else None
+        self._world_R6 = np.kron(np.eye(2), self.base_R) if self._world_R is not None else None
         self.closure_rows = sum(len(c.axes) for c in robot.closures)
         self._closure_axes = [
             (c.frame_a, c.frame_b, np.array(c.axes, dtype=int)) for c in robot.closures
@@ -188,6 +193,8 @@ class Kinematics:
     def _task_jacobian_full(self) -> np.ndarray:
         pin = self._pin
         j = pin.getFrameJacobian(self.model, self.data, self._ee, pin.LOCAL_WORLD_ALIGNED)
+        if self._world_R6 is not None:
+            return (self._world_R6 @ j)[self._jac_rows]
         return j[self._jac_rows]
 
     # --- public (actuated q, world frame) ---------------------------------------------------
@@ -350,10 +357,14 @@ class Kinematics:
         err, n_pos, pin = self._err, len(self.pos_rows), self._pin
         m, d, place = self.model, self.data, pin.updateFramePlacement
         ee = place(m, d, self._ee)
-        err[:n_pos] = (target - ee.translation)[self._pos_idx]
+        e = target - ee.translation
+        err[:n_pos] = (e if self._world_R is None else self._world_R @ e)[self._pos_idx]
         if self.rot_rows:
             assert target_R is not None
-            err[n_pos : self.n_task] = pin.log3(target_R @ ee.rotation.T)[self._rot_idx]
+            w = pin.log3(target_R @ ee.rotation.T)
+            if self._world_R is not None:
+                w = self._world_R @ w
+            err[n_pos : self.n_task] = w[self._rot_idx]
         if self.closure_rows:
             np.negative(self._closure_error(), out=err[self.n_task :])
         return math.sqrt(err.dot(err))
@@ -392,7 +403,10 @@ class Kinematics:
         if last is not None and last[0] == key and last[2] is target_R_base:
             # starting where the last solve ended: its error, shifted by how far the target
             # moved (the task error is linear in the target position, the closure's is not in it)
-            err[: len(self.pos_rows)] += (target - last[1])[self._pos_idx]
+            moved = target - last[1]
+            if self._world_R is not None:
+                moved = self._world_R @ moved
+            err[: len(self.pos_rows)] += moved[self._pos_idx]
             residual = math.sqrt(err.dot(err))
         else:
             residual = self._residual(target, target_R_base)

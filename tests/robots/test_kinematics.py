@@ -256,3 +256,32 @@ def test_tracking_ik_reusing_the_last_solve_equals_solving_afresh(name: str) -> 
             assert np.linalg.norm(kin.fk(q) - target) < 1e-8
     # the reuse did happen: one evaluation a tick saved, but after the FK calls
     assert evaluations["kin"] <= evaluations["twin"] - 400 + 8
+
+
+def test_task_axes_in_the_world_frame_on_a_turned_base(tmp_path) -> None:
+    """task_frame: world: the task rows are world x and y whatever the base's yaw."""
+    from coopgrasp.robots.kinematics import Kinematics
+    from coopgrasp.robots.model import load_robot_model
+
+    src = ROOT / "robots" / "planar_3r"
+    (tmp_path / "robot.yaml").write_text(
+        (src / "robot.yaml")
+        .read_text()
+        .replace("urdf: planar_3r.urdf", f"urdf: {src}/planar_3r.urdf")
+        .replace("task_axes: [x, y, yaw]", "task_axes: [x, y]\ntask_frame: world")
+        .replace("tool_axis: [1, 0, 0]          # the last link points into the object\n", "")
+    )
+    spec = load_robot_spec(tmp_path / "robot.yaml").model
+    kin = Kinematics(load_robot_model(spec), (0.1, 0.2, 0.0), (0.0, 0.0, 0.7))
+    q = np.array([0.5, -1.0, 0.6])
+    jac = kin.jacobian(q)
+    numeric = np.zeros((2, 3))
+    for j in range(3):
+        dq = np.zeros(3)
+        dq[j] = 1e-7
+        numeric[:, j] = (kin.fk(q + dq) - kin.fk(q - dq))[:2] / 2e-7
+    assert jac == pytest.approx(numeric, abs=1e-6)
+    target = kin.fk(q) + np.array([0.01, -0.02, 0.0])
+    res = kin.ik(target, None, q)
+    assert res.ok
+    assert kin.fk(res.q)[:2] == pytest.approx(target[:2], abs=1e-8)
