@@ -379,6 +379,19 @@ class PybulletBackend:
             LinkContact(self._link_name(r.body, link), f) for link, f in sorted(by_link.items())
         ]
 
+    def robot_contacts(self) -> list[tuple[int, str, int, str, float]]:
+        """Contacts between the robots now (from the last step): (robot a, link, robot b,
+        link, normal force N)."""
+        out = []
+        for a in range(len(self.robots)):
+            for b in range(a + 1, len(self.robots)):
+                ba, bb = self.robots[a].body, self.robots[b].body
+                for cp in self._contacts(ba, bb):
+                    out.append(
+                        (a, self._link_name(ba, cp[3]), b, self._link_name(bb, cp[4]), cp[9])
+                    )
+        return out
+
     def _link_name(self, body: int, link: int) -> str:
         if link < 0:
             return self.client.getBodyInfo(body)[0].decode()

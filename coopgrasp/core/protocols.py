@@ -224,6 +224,14 @@ class ReportsLinkContacts(Protocol):
 
 
 @runtime_checkable
+class ReportsRobotContacts(Protocol):
+    """Knows which links of two robots touch each other."""
+
+    def robot_contacts(self) -> list[tuple[int, str, int, str, float]]:
+        """Contacts between robots now: (robot a, link of a, robot b, link of b, normal N)."""
+
+
+@runtime_checkable
 class OwnForceSensors(Protocol):
     """The robots measure their contact force themselves (hardware): the sensor models step
     aside and the reading's `force_n` is used."""
@@ -261,6 +269,7 @@ CAPABILITIES: dict[str, type] = {
     "object_pose": ReportsObjectPose,
     "true_contacts": ReportsTrueContacts,
     "link_contacts": ReportsLinkContacts,
+    "robot_contacts": ReportsRobotContacts,
     "own_force_sensors": OwnForceSensors,
     "link_diagnostics": LinkDiagnostics,
     "attachments": ProvidesAttachments,

@@ -6,7 +6,7 @@ touch; each (robot, link) contact that starts is a `contact.unsensed` event nami
 
 from __future__ import annotations
 
-from coopgrasp.core.protocols import ReportsLinkContacts
+from coopgrasp.core.protocols import ReportsLinkContacts, ReportsRobotContacts
 from coopgrasp.core.records import EventRecord
 
 #: a link pressing on the object with less than this (N) is not reported (numerical contact)
@@ -15,6 +15,7 @@ THRESHOLD_N = 0.02
 PERIOD_TICKS = 10
 
 EVENT = "contact.unsensed"
+ROBOTS_EVENT = "contact.robots"
 
 
 class UnsensedContacts:
@@ -23,6 +24,8 @@ class UnsensedContacts:
 
     def __init__(self, backend: ReportsLinkContacts, robot_names: list[str]) -> None:
         self.backend = backend
+        self.robots = backend if isinstance(backend, ReportsRobotContacts) else None
+        self.robot_pairs: set[tuple[str, str, str, str]] = set()  # collisions reported
         self.names = robot_names
         self.peak_n: dict[tuple[str, str], float] = {}  # (robot, link) -> largest force (N)
         self._tick = 0
@@ -55,6 +58,25 @@ class UnsensedContacts:
                             },
                         )
                     )
+        if self.robots is not None:
+            out += self._robot_collisions(t_s)
+        return out
+
+    def _robot_collisions(self, t_s: float) -> list[EventRecord]:
+        """One `contact.robots` event per pair of touching links of two robots."""
+        out = []
+        for a, link_a, b, link_b, normal in self.robots.robot_contacts():
+            key = (self.names[a], link_a, self.names[b], link_b)
+            if normal < THRESHOLD_N or key in self.robot_pairs:
+                continue
+            self.robot_pairs.add(key)
+            message = (
+                f"{key[0]}'s link '{link_a}' and {key[2]}'s link '{link_b}' collide "
+                f"({normal:.2f} N): move a base or a path apart"
+            )
+            values = {"robot": key[0], "link": link_a, "other_robot": key[2]}
+            values |= {"other_link": link_b, "force_n": f"{normal:.3f}", "message": message}
+            out.append(EventRecord(t_s, ROBOTS_EVENT, 1, values))
         return out
 
 

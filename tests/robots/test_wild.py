@@ -304,3 +304,34 @@ def test_meshes_travel_with_the_log(cli, tmp_path) -> None:
         assert contents[80:84] != b"\0\0\0\0"  # a binary STL with triangles
     proc = cli("replay", moved, "--save", tmp_path / "elsewhere" / "run.rrd")
     assert proc.returncode == 0, proc.stderr
+
+
+def test_robots_colliding_is_an_event(write, cli) -> None:
+    write("robot.yaml", UR5 + "tool: {parent_link: tool0, xyz_m: [0, 0, 0.04], radius_m: 0.01}\n")
+
+    def arm(side: int) -> str:
+        return f"""
+  arm_{"ab"[side < 0]}:
+    spec: robot.yaml
+    base: {{position_m: [{0.45 * side}, 0.25, 0.0], rpy_rad: [0, 0, {1.5708 * (1 - side)}]}}
+    approach_axis: [{-side}, 0, 0]
+    start_position_m: [{0.12 * side}, 0.55, 0.3]
+    controller: {{type: optimal_admittance, force_ref_n: 1.0, gamma: 0.001, alpha: 0.1}}
+    motion: {{type: joint_pid, bandwidth_hz: 10.0}}
+    trajectory:
+      type: waypoints
+      points: [{{t_s: 0, at: start}}, {{t_s: 1.0, position_m: [{-0.03 * side}, 0.55, 0.3]}}]
+"""
+
+    exp = write(
+        "exp.yaml",
+        f"""name: arms_meet
+duration_s: 1.5
+backend: {{type: pybullet}}
+object: {{position_m: [0.0, 0.25, 0.1]}}
+recording: {{enabled: false}}
+robots:{arm(1)}{arm(-1)}""",
+    )
+    proc = cli("run", exp)
+    out = proc.stdout + proc.stderr
+    assert "contact.robots arm_a's link 'tool' and arm_b's link 'tool' collide" in out, out
