@@ -108,7 +108,7 @@ def print_summary(console: Any, runtime: Any, result: Any, metrics: RunMetrics |
     for e in result.events:
         if e.level >= 2:
             console.print(f"[red]t = {e.t_s:.3f} s: {e.name}[/] {e.values.get('message', '')}")
-        elif e.name in ("contact.unsensed", "contact.robots"):  # forces no sensor saw
+        elif e.name in ("contact.unsensed", "contact.robots", "contact.self"):  # unsensed
             console.print(f"[yellow]t = {e.t_s:.3f} s: {e.name}[/] {e.values.get('message', '')}")
     counts = runtime.supervisor.counts
     if counts:

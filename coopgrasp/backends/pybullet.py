@@ -71,6 +71,8 @@ class _Robot:
     torque: np.ndarray  # last applied torques
     # mimic followers: (follower joint, master joint, multiplier, offset), driven every tick
     mimics: list[tuple[int, int, float, float]] = field(default_factory=list)
+    # link pairs that may collide: neither adjacent nor already touching at home
+    self_pairs: list[tuple[int, int]] = field(default_factory=list)
 
 
 class PybulletBackend:
@@ -262,7 +264,24 @@ class PybulletBackend:
             reading=RobotReading.empty(n),
             torque=np.zeros(n),
             mimics=mimics,
+            self_pairs=self._self_pairs(body),
         )
+
+    def _self_pairs(self, body: int) -> list[tuple[int, int]]:
+        """Link pairs of one robot to watch for self-collision: both with a collision shape,
+        not parent and child, not touching at home (a URDF's neighbours often overlap)."""
+        c = self.client
+        links = [j for j in range(-1, c.getNumJoints(body)) if c.getCollisionShapeData(body, j)]
+        parent = {j: c.getJointInfo(body, j)[16] for j in range(c.getNumJoints(body))}
+        pairs = []
+        for k, a in enumerate(links):
+            for b in links[k + 1 :]:
+                if parent.get(b) == a or parent.get(a) == b:
+                    continue
+                if c.getClosestPoints(body, body, 0.0, a, b):
+                    continue  # overlapping at home: part of the design, not a collision
+                pairs.append((a, b))
+        return pairs
 
     # --- the Backend protocol ---------------------------------------------------------------
 
@@ -390,6 +409,18 @@ class PybulletBackend:
                     out.append(
                         (a, self._link_name(ba, cp[3]), b, self._link_name(bb, cp[4]), cp[9])
                     )
+        return out
+
+    def self_contacts(self, index: int) -> list[tuple[str, str, float]]:
+        """Robot `index`'s link pairs (not touching at home) that touch now: (link, link,
+        penetration m)."""
+        r, c = self.robots[index], self.client
+        out = []
+        for a, b in r.self_pairs:
+            points = c.getClosestPoints(r.body, r.body, 0.0, a, b)
+            if points:
+                depth = -min(p[8] for p in points)
+                out.append((self._link_name(r.body, a), self._link_name(r.body, b), depth))
         return out
 
     def _link_name(self, body: int, link: int) -> str:

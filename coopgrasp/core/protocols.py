@@ -232,6 +232,14 @@ class ReportsRobotContacts(Protocol):
 
 
 @runtime_checkable
+class ReportsSelfContacts(Protocol):
+    """Knows which links of one robot touch each other (beyond those touching at home)."""
+
+    def self_contacts(self, index: int) -> list[tuple[str, str, float]]:
+        """Robot `index`'s colliding link pairs now: (link, link, penetration m)."""
+
+
+@runtime_checkable
 class OwnForceSensors(Protocol):
     """The robots measure their contact force themselves (hardware): the sensor models step
     aside and the reading's `force_n` is used."""
@@ -270,6 +278,7 @@ CAPABILITIES: dict[str, type] = {
     "true_contacts": ReportsTrueContacts,
     "link_contacts": ReportsLinkContacts,
     "robot_contacts": ReportsRobotContacts,
+    "self_contacts": ReportsSelfContacts,
     "own_force_sensors": OwnForceSensors,
     "link_diagnostics": LinkDiagnostics,
     "attachments": ProvidesAttachments,

@@ -6,7 +6,11 @@ touch; each (robot, link) contact that starts is a `contact.unsensed` event nami
 
 from __future__ import annotations
 
-from coopgrasp.core.protocols import ReportsLinkContacts, ReportsRobotContacts
+from coopgrasp.core.protocols import (
+    ReportsLinkContacts,
+    ReportsRobotContacts,
+    ReportsSelfContacts,
+)
 from coopgrasp.core.records import EventRecord
 
 #: a link pressing on the object with less than this (N) is not reported (numerical contact)
@@ -16,6 +20,9 @@ PERIOD_TICKS = 10
 
 EVENT = "contact.unsensed"
 ROBOTS_EVENT = "contact.robots"
+SELF_EVENT = "contact.self"
+#: self-collision costs a distance query per watched link pair: looked at this often (ticks)
+SELF_PERIOD_TICKS = 100
 
 
 class UnsensedContacts:
@@ -26,6 +33,7 @@ class UnsensedContacts:
         self.backend = backend
         self.robots = backend if isinstance(backend, ReportsRobotContacts) else None
         self.robot_pairs: set[tuple[str, str, str, str]] = set()  # collisions reported
+        self.selves = backend if isinstance(backend, ReportsSelfContacts) else None
         self.names = robot_names
         self.peak_n: dict[tuple[str, str], float] = {}  # (robot, link) -> largest force (N)
         self._tick = 0
@@ -60,6 +68,23 @@ class UnsensedContacts:
                     )
         if self.robots is not None:
             out += self._robot_collisions(t_s)
+        if self.selves is not None and self._tick % SELF_PERIOD_TICKS == 0:
+            out += self._self_collisions(t_s)
+        return out
+
+    def _self_collisions(self, t_s: float) -> list[EventRecord]:
+        """One `contact.self` event per pair of a robot's links that collide."""
+        out = []
+        for i, name in enumerate(self.names):
+            for link_a, link_b, depth in self.selves.self_contacts(i):
+                key = (name, link_a, name, link_b)
+                if key in self.robot_pairs:
+                    continue
+                self.robot_pairs.add(key)
+                message = f"{name}'s links '{link_a}' and '{link_b}' collide ({depth * 1e3:.1f} mm)"
+                values = {"robot": name, "link": link_a, "other_link": link_b}
+                values |= {"depth_m": f"{depth:.4f}", "message": message}
+                out.append(EventRecord(t_s, SELF_EVENT, 1, values))
         return out
 
     def _robot_collisions(self, t_s: float) -> list[EventRecord]:

@@ -335,3 +335,23 @@ robots:{arm(1)}{arm(-1)}""",
     proc = cli("run", exp)
     out = proc.stdout + proc.stderr
     assert "contact.robots arm_a's link 'tool' and arm_b's link 'tool' collide" in out, out
+
+
+def test_self_collision_is_found_beyond_what_touches_at_home() -> None:
+    from coopgrasp.builtins import default_registries
+    from coopgrasp.pipeline.build import build
+
+    registries = default_registries()
+    runtime = build(load_experiment(WILD / "stable_grasp_ur5.yaml", registries), registries)
+    try:
+        backend = runtime.backend
+        assert backend.self_contacts(1) == []  # at home: nothing beyond the design's overlaps
+        r = backend.robots[1]
+        joints = {backend.client.getJointInfo(r.body, j)[1].decode(): j for j in r.joints}
+        backend.client.resetJointState(r.body, joints["elbow_joint"], 3.1)  # folded onto itself
+        backend.client.performCollisionDetection()
+        found = backend.self_contacts(1)
+        assert found, "the folded elbow's links overlap"
+        assert all(isinstance(a, str) and isinstance(b, str) and d > 0 for a, b, d in found)
+    finally:
+        runtime.backend.close()
