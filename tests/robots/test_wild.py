@@ -355,3 +355,24 @@ def test_self_collision_is_found_beyond_what_touches_at_home() -> None:
         assert all(isinstance(a, str) and isinstance(b, str) and d > 0 for a, b, d in found)
     finally:
         runtime.backend.close()
+
+
+def test_the_log_tf_moves_the_mimic_finger_with_its_master() -> None:
+    from collections import defaultdict
+
+    from coopgrasp.recording.recorder import RobotLog
+    from coopgrasp.recording.tf import RobotTf
+
+    spec = _spec("panda")
+    rm = load_robot_model(spec)
+    tf = RobotTf(RobotLog("panda", rm.actuated_names, spec, (0, 0, 0), (0, 0, 0)), rm.urdf_text)
+    children = [c for _, c in tf.movable]
+    k = children.index("panda_rightfinger")  # the mimic joint's child link
+    cols: dict[str, list[float]] = defaultdict(list)
+    q = np.zeros(rm.n_actuated)
+    q[3], q[5] = -1.5, 1.5  # inside the limits
+    for finger in (0.01, 0.03):
+        q[-1] = finger
+        tf.columns(q, 0, cols)
+    y = cols[f"transforms.{k}.transform.translation.y"]
+    assert y[1] - y[0] == pytest.approx(-0.02, abs=1e-9)  # multiplier 1 along -y of the hand
