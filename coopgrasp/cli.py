@@ -258,11 +258,11 @@ def run(
                     if e.name == "contact.unsensed" and e.values.get("robot") in never
                 }
             )
-            also = f" (though {', '.join(other)} did, unsensed)" if other else ""
+            also = f"; {', '.join(other)} did touch it, unsensed" if other else ""
             _err(
-                f"error: {', '.join(never)} never touched the object with its tool{also}: the "
-                "admittance law needs a first contact (check the object's position, the "
-                "trajectories' pinch and the tool)"
+                f"error: {', '.join(never)} never touched the object: the admittance law needs a "
+                "first contact (check the object's position, the trajectories' pinch and the "
+                f"tool){also}"
             )
             raise typer.Exit(EXIT_FAILED)
     if result.status == "interrupted":

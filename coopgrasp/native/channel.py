@@ -123,6 +123,8 @@ class NativeChannel:
             raise Unsupported("too many loop closures for the native path")
         if kin.model.nq != kin.model.nv:
             raise Unsupported("continuous joints in a robot's IK")
+        if kin.robot.spec.task_frame != "base":
+            raise Unsupported("task axes in the world frame (task_frame: world)")
 
     # --- parameters (read from the Python components when the run starts) ----------------
 

@@ -40,9 +40,13 @@ class RobotTf:
 
         if native.available():
             from coopgrasp.native.tf import NativeTf
+            from coopgrasp.native.tree import Unsupported
 
             pairs = [(self.frame[p], self.frame[c]) for p, c in self.movable]
-            self.native = NativeTf(self.kin, pairs)
+            try:
+                self.native = NativeTf(self.kin, pairs)
+            except Unsupported:  # e.g. mimic joints: Pinocchio's FK writes this robot's /tf
+                self.native = None
 
     def _relative(
         self, q: np.ndarray, pairs: list[tuple[str, str]]

@@ -242,7 +242,8 @@ def test_a_link_other_than_the_tool_touching_is_an_unsensed_contact_event(write,
     out = proc.stdout + proc.stderr
     assert out.count("contact.unsensed serial's link 'wrist_3_link' touches the object") == 1, out
     # and the run says why the robot "never touched"
-    assert "serial never touched the object with its tool (though serial's wrist_3_link" in out
+    assert "serial never touched the object: the admittance law" in out
+    assert "; serial's wrist_3_link did touch it, unsensed" in out
 
 
 def test_robot_info_lists_joints_and_renders_a_picture(cli, tmp_path) -> None:
