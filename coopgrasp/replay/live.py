@@ -381,7 +381,8 @@ class _Feed:
                     ),
                     static=True,
                 )
-            _log_geometry(rr, rec, urdf, robot.name, paths, COLORS[i % len(COLORS)])
+            # meshes from the robot's files (the live view has no log attachments to read)
+            _log_geometry(rr, rec, urdf, robot.name, paths, COLORS[i % len(COLORS)], {})
             self.tfs.append((i, rtf, [paths[c] for _, c in movable]))
         rec.log(
             "world/object",
