@@ -112,6 +112,23 @@ def _wall_progress(exp: Any) -> Any:
     return progress
 
 
+def _true_contact_note(runtime: Any, robots: list[str]) -> str:
+    """In simulation: the true force of robots that measured no contact (a stuck sensor)."""
+    import numpy as np
+
+    h = runtime.history
+    names = [ch.name for ch in runtime.channels]
+    notes = []
+    for name in robots:
+        true = h.force_true[: h.count, names.index(name)]
+        peak = float(np.max(true)) if true.size and np.all(np.isfinite(true)) else 0.0
+        if peak > 0.1:
+            notes.append(f"{name}'s true contact force reached {peak:.3g} N")
+    if not notes:
+        return ""
+    return ": in this simulation " + ", ".join(notes) + ", so its sensor reads nothing"
+
+
 @app.command()
 def run(
     experiment: Annotated[Path, typer.Argument(help="Experiment YAML file.")],
@@ -248,6 +265,8 @@ def run(
     print_summary(console, runtime, result, metrics)
     if live is not None:
         _finish_live(live, runtime, problem, web)
+    for failure in result.truth_failures:  # simulation truth: the supervisor let it through
+        _err(f"error: truth.force_limit at {failure}")
     if result.status == "completed" and metrics is not None:
         never = [m.robot for m in metrics.forces if m.first_contact_s is None]
         if never:
@@ -262,9 +281,13 @@ def run(
             _err(
                 f"error: {', '.join(never)} never touched the object: the admittance law needs a "
                 "first contact (check the object's position, the trajectories' pinch and the "
-                f"tool){also}"
+                "tool; a force sensor stuck at zero from the start reads the same as no contact, "
+                f"and cannot be told from it by measurement){also}"
+                + _true_contact_note(runtime, never)
             )
             raise typer.Exit(EXIT_FAILED)
+    if result.truth_failures and result.status != "interrupted":
+        raise typer.Exit(EXIT_FAILED)
     if result.status == "interrupted":
         signum = result.signal or 2
         _err(f"interrupted (signal {signum}) at t = {result.sim_s:.3f} s; the log is finalised")

@@ -177,6 +177,11 @@ class SafetyConfig(Config):
     workspace_max_m: Vec3 | None = None  # ... (both or neither)
     joint_margin_rad: float = Field(0.01, ge=0)  # measured q this close to a URDF limit: stop
     max_joint_velocity_fraction: float = Field(1.0, gt=0)  # |dq| above this x URDF limit: stop
+    negative_force_n: float = Field(0.05, ge=0)  # a reading below -this (a force sensor reads
+    # no pull: beyond its noise bound, it is broken or miswired): SAFE_STOP
+    stuck_offset_m: float = Field(0.002, gt=0)  # once the reading has changed, a reading that
+    # stays the same while X_r moves more than this ...
+    stuck_time_s: float = Field(0.1, gt=0)  # ... for at least this long: the sensor is stuck
     sensor_timeout_s: float = Field(0.05, gt=0)  # no fresh force sample: HOLD, then SAFE_STOP
     unreachable_timeout_s: float = Field(0.2, gt=0)  # IK unreachable: HOLD, then SAFE_STOP
     max_consecutive_overruns: int = Field(10, ge=1)  # wall-clock loops: late ticks in a row
@@ -192,6 +197,16 @@ class SafetyConfig(Config):
         ):
             raise ValueError("workspace_min_m must be below workspace_max_m on every axis")
         return self
+
+
+class TruthConfig(Config):
+    """Checks on the true contact force, known only in simulation (never a substitute for the
+    supervisor, which acts on measured data alone)."""
+
+    enabled: bool = True  # check the truth at all (simulated backends only)
+    grasp_lost_force_n: float = Field(0.05, gt=0)  # after a contact above twice this, a true
+    # force below it ...
+    grasp_lost_s: float = Field(0.2, gt=0)  # ... for this long is a `grasp.lost` event
 
 
 class RobotEntryBase(Config):
@@ -214,6 +229,8 @@ class ExperimentBase(Config):
     seed: int = Field(0, ge=0, lt=2**63)  # seed of every random generator in the run
     object: ObjectConfig  # the grasped object
     safety: SafetyConfig = SafetyConfig()  # limits
+    truth: TruthConfig = TruthConfig()  # simulation only: true force above max_force_n fails
+    # the run (`truth.force_limit`), a lost grasp is an event (`grasp.lost`)
     recording: RecordingConfig = RecordingConfig()  # log options
 
     @field_validator("robots", check_fields=False)

@@ -38,12 +38,16 @@ def admittance_step(
 
     Anti-windup: while |X_r| would pass `offset_limit_m`, X_r is held at the limit and the
     integral does not move (it resumes as soon as the error pulls X_r back inside).
+    A non-finite value anywhere in the law (force, reference, gain, state) gives X_r = NaN,
+    never a clamped full push: the supervisor stops on it (`offset.not_finite`).
     """
     error = params.force_ref_n - force_n
     error0 = error if math.isnan(state.error0_n) else state.error0_n
     integral = state.integral_n_s + error * dt_s
     offset = params.gain_m_per_n_s * (integral + params.alpha_s * (error - error0))
     limit = params.offset_limit_m
+    if not math.isfinite(offset):  # an infinite gain or reference: never clamped into a push
+        return math.nan, error, False, AdmittanceState(integral, error0)
     if abs(offset) <= limit:
         return offset, error, False, AdmittanceState(integral, error0)
     held = params.gain_m_per_n_s * (state.integral_n_s + params.alpha_s * (error - error0))

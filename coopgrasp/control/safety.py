@@ -59,10 +59,33 @@ def check_force(lim: SafetyConfig, force_n: float, age_s: float, range_n: float)
         )
     if force_n > lim.max_force_n:
         return Decision(Action.SAFE_STOP, "force.over_limit", force_n, lim.max_force_n)
+    if force_n < -lim.negative_force_n:  # a force sensor reads no pull: it is broken
+        return Decision(Action.SAFE_STOP, "force.negative", force_n, -lim.negative_force_n)
     if age_s > lim.sensor_timeout_s:
         return Decision(Action.SAFE_STOP, "sensor.stale", age_s, lim.sensor_timeout_s)
     if age_s > 0.0:
         return Decision(Action.HOLD, "sensor.stale", age_s, lim.sensor_timeout_s)
+    return OK
+
+
+def check_stuck(lim: SafetyConfig, force_n: float, unchanged_s: float, moved_m: float) -> Decision:
+    """A reading (N) that has not changed for `unchanged_s` while X_r moved `moved_m` (m) since:
+    stuck, unless it sits at zero (no contact reads the same, a stuck zero cannot be told from
+    it by measurement)."""
+    if (
+        unchanged_s >= lim.stuck_time_s
+        and abs(moved_m) > lim.stuck_offset_m
+        and force_n > lim.negative_force_n
+    ):
+        return Decision(
+            Action.SAFE_STOP,
+            "sensor.stuck",
+            moved_m,
+            lim.stuck_offset_m,
+            f"sensor.stuck: the force reading stayed {force_n:.4g} N for {unchanged_s:.3g} s "
+            f"while the offset moved {abs(moved_m) * 1e3:.3g} mm (limit "
+            f"{lim.stuck_offset_m * 1e3:.3g} mm): check the sensor and its cable",
+        )
     return OK
 
 
@@ -172,6 +195,10 @@ class _RobotState:
     offset_m: float = 0.0  # the X_r in force (m)
     active: dict[str, bool] = field(default_factory=dict)  # "ACTION:code" conditions in force
     unreachable_since: float | None = None
+    last_force_n: float = math.nan  # the last fresh reading (N) ...
+    changed_at_s: float = 0.0  # ... since when it has had this value (s) ...
+    offset_at_change_m: float = 0.0  # ... and X_r then (m)
+    changed: bool = False  # the reading has changed at least once (it can be told stuck)
 
 
 class Supervisor:
@@ -269,6 +296,16 @@ class Supervisor:
             self._note(i, t, d)
             return False
         self._clear(i, "sensor.stale")
+        if force_n != st.last_force_n:  # nearly every tick: noise moves the reading
+            st.changed = st.changed or st.last_force_n == st.last_force_n  # not the first
+            st.last_force_n, st.changed_at_s, st.offset_at_change_m = force_n, t, st.offset_m
+        elif st.changed and self.stopped_at is None:
+            d = check_stuck(
+                st.robot.limits, force_n, t - st.changed_at_s, st.offset_m - st.offset_at_change_m
+            )
+            if d.action == Action.SAFE_STOP:
+                self._stop(i, t, d)
+                return False
         return not self.stopped
 
     def command(

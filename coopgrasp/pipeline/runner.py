@@ -12,12 +12,13 @@ import numpy as np
 
 from coopgrasp.core.errors import Signalled
 from coopgrasp.core.history import History
-from coopgrasp.core.protocols import LinkDiagnostics
+from coopgrasp.core.protocols import LinkDiagnostics, Simulated
 from coopgrasp.core.records import EventRecord
 from coopgrasp.pipeline.build import Runtime
 from coopgrasp.pipeline.contacts import unsensed_contacts
 from coopgrasp.pipeline.drain import EventDrain
 from coopgrasp.pipeline.step import robot_step
+from coopgrasp.pipeline.truth import TruthCheck
 from coopgrasp.pipeline.tuning import wall_clock_tuning
 from coopgrasp.recording.process import ProcessRecorder
 from coopgrasp.recording.recorder import RecorderError, RobotLog
@@ -39,6 +40,8 @@ class RunResult:
     error: str | None = None  # what failed, if anything
     exception: BaseException | None = None  # the failure itself, for --debug
     signal: int | None = None  # the signal that interrupted the run
+    truth_failures: list[str] = field(default_factory=list)  # simulation truth: true force
+    # above max_force_n (`truth.force_limit`); the run fails whatever its status
     sim_s: float = 0.0  # simulated duration
 
     @property
@@ -173,8 +176,26 @@ def _loop(
 
     link = backend if isinstance(backend, LinkDiagnostics) else None
     watch = unsensed_contacts(backend, h.robot_names)
-    drain = EventDrain(runtime.events, runtime.world, sup, link, emit, watch)
     readings = [backend.read(i) for i in indices]  # live views
+    truth = None
+    if exp.truth.enabled and isinstance(backend, Simulated):
+        truth = TruthCheck(
+            exp.truth,
+            [ch.name for ch in runtime.channels],
+            readings,
+            [r.limits.max_force_n for r in sup.robots],
+        )
+        result.truth_failures = truth.failures
+    drain = EventDrain(
+        runtime.events,
+        runtime.world,
+        sup,
+        link,
+        emit,
+        watch,
+        truth.events if truth is not None else None,
+    )
+    declared = drain.declared
     pair = runtime.grasp_pair
     approach = [ch.approach for ch in runtime.channels]
     flush_ticks = max(1, int(round(exp.recording.flush_period_s * exp.rate_hz)))
@@ -187,13 +208,16 @@ def _loop(
         h.wall_ns[k] = tick_ns - start_ns
         t_ns = clock.now_ns
         t = t_ns * 1e-9
+        declared(t, forces)  # a fault declared for this tick acts on this tick's samples
         for i in indices:
             forces[i] = steps[i](k, t)
         obj = backend.object_position()
         for i in indices:  # each contact point's distance from the object's centre
             h.gap[k, i] = (obj - readings[i].ee_position_m) @ approach[i]
         h.record(k, t_ns, forces, x_d, x_c, obj, pair)
-        drain(t, forces)
+        if truth is not None:
+            truth.check(t, sup.stopped_at is not None)
+        drain(t)
         if sup.finished(t):
             result.status = "safe_stop"
             result.error = sup.stop_reason

@@ -92,7 +92,7 @@ def test_a_dropout_shorter_than_the_watchdog_holds_and_recovers(registries) -> N
     runtime, result = _run(registries, IDEAL, overrides)
     assert result.status == "completed"
     assert ("safety.hold", "sensor.stale") in _codes(result)
-    assert runtime.supervisor.counts["HOLD:sensor.stale"] in (29, 30)  # events act after sensing
+    assert runtime.supervisor.counts["HOLD:sensor.stale"] == 30  # 12.000 .. 12.029 s: the fault acts from its own tick
     assert abs(runtime.history.force[runtime.history.count - 1, 0] - 1.0) < 0.02  # grasp recovered
 
 
@@ -201,8 +201,8 @@ def test_cli_safe_stop_exits_1_with_one_line_reason_and_a_finalized_log(tmp_path
     )
     assert proc.returncode == 1
     assert (
-        "safe stop at t = 12.001 s: serial: force.not_finite" in proc.stderr
-    )  # events act after sensing
+        "safe stop at t = 12.000 s: serial: force.not_finite" in proc.stderr
+    )  # the fault acts on the tick it is declared for
     assert "Traceback" not in proc.stderr
     assert log_info(log).finalized
 
