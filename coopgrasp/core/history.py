@@ -86,6 +86,7 @@ class History:
         self.nbytes = size
         self._buffer = buffer if buffer is not None else bytearray(size)  # zeros
         self.shared_path: Path | None = None  # the mapped file, for a writer process
+        self.shared_fd = -1  # its descriptor (passed to the writer process)
         arrays = {
             name: np.ndarray(shape, dtype, buffer=self._buffer, offset=offset)
             for name, shape, dtype, offset in layout
@@ -118,19 +119,33 @@ class History:
 
     @classmethod
     def shared(cls, shape: HistoryShape, directory: str | None = None) -> History:
-        """An empty History in a file mapping that another process can map (`attach`)."""
+        """An empty History in memory another process can map (`attach` its `shared_path`).
+
+        Linux: an anonymous memory file (memfd), passed to the writer as the open descriptor
+        `shared_fd`; it has no name, so nothing outlives both processes. Elsewhere (or with a
+        `directory`): a named file that `release` unlinks once the writer has mapped it."""
         size = _offsets(shape)[1]
-        base = directory or ("/dev/shm" if os.path.isdir("/dev/shm") else None)
-        fd, name = tempfile.mkstemp(prefix="coopgrasp-history-", dir=base)
+        fd = -1
+        name = ""
+        if directory is None and hasattr(os, "memfd_create"):  # getattr-ok: the os module
+            fd = os.memfd_create("coopgrasp-history")  # close-on-exec: passed by pass_fds
+            name = f"/proc/self/fd/{fd}"
+        else:
+            base = directory or ("/dev/shm" if os.path.isdir("/dev/shm") else None)
+            fd, name = tempfile.mkstemp(prefix="coopgrasp-history-", dir=base)
         try:
             os.ftruncate(fd, size)
             buf = mmap.mmap(fd, size)
-        finally:
+        except BaseException:
             os.close(fd)
+            if not name.startswith("/proc/"):
+                os.unlink(name)
+            raise
         h = cls(
             shape.n_ticks, list(shape.robot_names), list(shape.joints), list(shape.targets), buf
         )
         h.shared_path = Path(name)
+        h.shared_fd = fd
         return h
 
     @classmethod
@@ -144,11 +159,17 @@ class History:
         )
 
     def release(self) -> None:
-        """Remove the shared file's name (the mappings stay valid); safe to call twice."""
+        """Drop this process's handle on the shared memory (its name, its descriptor): the
+        mappings stay valid, and the memory goes with the last one. Safe to call twice."""
         if self.shared_path is not None:
-            with contextlib.suppress(FileNotFoundError):
-                self.shared_path.unlink()
+            if not str(self.shared_path).startswith("/proc/"):
+                with contextlib.suppress(FileNotFoundError):
+                    self.shared_path.unlink()
             self.shared_path = None
+        if self.shared_fd >= 0:
+            with contextlib.suppress(OSError):
+                os.close(self.shared_fd)
+            self.shared_fd = -1
 
     def record(
         self,

@@ -72,7 +72,6 @@ def open_recorder(runtime: Runtime, path: Path) -> tuple[Recorder | ProcessRecor
         try:
             history = History.shared(history.shape)
             kind = ProcessRecorder
-            options["wait_ready"] = runtime.clock.wall
         except OSError:  # no room for the shared buffers (a file-size limit): use a thread
             pass
     recorder = kind(
@@ -107,13 +106,25 @@ def run(
 ) -> RunResult:
     """Run the experiment to its end (or until interrupted); the log is finalised in any case."""
     recorder = None
+    result = RunResult(status="completed", ticks=0, wall_s=0.0, log_path=log_path)
     if log_path is not None:
+        # the loop starts only with a log whose header is on disk (unless recording is off)
         try:
             recorder, runtime.history = open_recorder(runtime, log_path)
+        except RecorderError as exc:
+            runtime.backend.close()
+            result.log_path = log_path if log_path.exists() else None
+            _fail(result, str(exc), exc, runtime, record=True)
+            return result
+        except KeyboardInterrupt as exc:  # a signal while the writer starts: no tick ran
+            runtime.backend.close()
+            result.log_path = log_path if log_path.exists() else None
+            result.status = "interrupted"
+            result.signal = exc.signum if isinstance(exc, Signalled) else 2
+            return result
         except BaseException:
             runtime.backend.close()
             raise
-    result = RunResult(status="completed", ticks=0, wall_s=0.0, log_path=log_path)
     start = time.perf_counter()
     try:
         with wall_clock_tuning(runtime.clock.wall):

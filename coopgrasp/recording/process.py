@@ -5,6 +5,12 @@ it and gets only "rows up to k are written" and the events through a pipe. Encod
 forward kinematics, compression and file I/O all run there, on the other core. If the loop's
 process dies (even by SIGKILL), the pipe closes and the writer finalises the file with every
 row that had been flushed to it.
+
+The loop starts only once the writer has mapped the History and put the log's header on disk
+(a log that cannot be written stops the run before its first tick); the loop's handle on the
+shared memory is dropped then, so nothing of it outlives both processes. The writer answers
+every flush once it is written, and the loop sends a flush only once the one before it is
+answered: the file trails the loop by at most two flush periods (back-pressure, no queue).
 """
 
 from __future__ import annotations
@@ -45,8 +51,8 @@ def _writer_main(conn: Any) -> None:
         os.nice(WRITER_NICE)
     from coopgrasp.recording.recorder import LogCore
 
-    history = History.attach(shape, Path(shared))
     try:
+        history = History.attach(shape, Path(shared))
         core = LogCore(path, history, **options)
     except BaseException as exc:  # noqa: BLE001 - reported to the loop, which stops
         conn.send(("error", str(exc)))
@@ -67,6 +73,7 @@ def _writer_main(conn: Any) -> None:
             if job == "flush":
                 core.write_rows(arg)
                 upto = arg
+                conn.send(("flushed", arg))
             elif job == "event":
                 core.write_event(arg)
             elif job in ("stop", "orphaned"):
@@ -89,50 +96,77 @@ class ProcessRecorder:
     """The loop's handle on a writer process (same calls as `Recorder`)."""
 
     def __init__(
-        self, path: Path, history: History, wait_ready: bool = False, **options: Any
+        self, path: Path, history: History, wait_ready: bool = True, **options: Any
     ) -> None:
-        """Start the writer; with `wait_ready`, return only once it has opened the log (a
-        wall-clock loop must not share its first ticks with the writer's start-up)."""
+        """Start the writer and wait until it has mapped the History and written the log's
+        header (`wait_ready` False: not waiting, for tests of a writer's start-up only)."""
         if history.shared_path is None:
             raise ValueError("ProcessRecorder needs a History made by History.shared")
         self.path = Path(path)
         self.history = history
-        # fail here, in the loop's process, on a path the writer could not create either
+        # fail here, in the loop's process, on a folder the writer could not write either
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self.path.open("wb").close()
         except OSError as exc:
             raise RecorderError(f"cannot write the log {self.path}: {exc}") from exc
+        if not os.access(self.path.parent, os.W_OK):
+            raise RecorderError(f"cannot write the log {self.path}: its folder is not writable")
         # A fresh interpreter running this module (not multiprocessing's spawn, which would
         # re-run the caller's __main__, and not fork, which would copy the loop's threads),
         # talking over a socket pair.
         ours, theirs = socket.socketpair()
+        fds = (theirs.fileno(),) + ((history.shared_fd,) if history.shared_fd >= 0 else ())
         self._proc = subprocess.Popen(
             [sys.executable, "-m", "coopgrasp.recording.process", str(theirs.fileno())],
-            pass_fds=(theirs.fileno(),),
+            pass_fds=fds,
             stdin=subprocess.DEVNULL,
         )
         theirs.close()
         self._conn = Connection(ours.detach())
         self._error: str | None = None
         self._closed = False
+        self._sent = 0  # rows of the last flush sent ...
+        self._written = 0  # ... and of the last the writer answered
         self._send(("open", (self.path, history.shape, str(history.shared_path), options)))
         if wait_ready:
             self._wait_ready()
 
     def _wait_ready(self) -> None:
-        if not self._conn.poll(CLOSE_TIMEOUT_S):
-            raise RecorderError(f"cannot write the log {self.path}: the writer did not start")
-        kind, arg = self._conn.recv()
+        try:
+            if not self._conn.poll(CLOSE_TIMEOUT_S):
+                raise RecorderError(f"cannot write the log {self.path}: the writer did not start")
+            kind, arg = self._conn.recv()
+        except (EOFError, OSError) as exc:
+            self._abort()
+            raise RecorderError(
+                f"cannot write the log {self.path}: the writer process ended at its start"
+            ) from exc
+        except BaseException:  # a signal while the writer starts: it must not outlive us
+            self._abort()
+            raise
+        # the writer has mapped the shared memory: drop our name/descriptor of it
+        self.history.release()
         if kind == "error":
             self._error = arg
+            self._abort()
             self._check()
+
+    def _abort(self) -> None:
+        """End a writer that could not start (or must not: the run stops before its loop)."""
+        self._closed = True
+        with contextlib.suppress(OSError):
+            self._conn.close()
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            self._proc.wait(timeout=CLOSE_TIMEOUT_S)
+        self.history.release()
 
     def _poll(self) -> None:
         while self._conn.poll():
             kind, arg = self._conn.recv()
             if kind == "error" and self._error is None:
                 self._error = arg
+            elif kind == "flushed":
+                self._written = arg
 
     def _check(self) -> None:
         try:
@@ -153,9 +187,19 @@ class ProcessRecorder:
     # --- called from the control loop --------------------------------------------------------
 
     def flush(self, upto: int) -> None:
-        """Tell the writer that rows [.., upto) are complete."""
+        """Tell the writer that rows [.., upto) are complete, once it has written the rows of
+        the flush before (back-pressure: the file trails by at most two flush periods)."""
+        self._check()
+        while self._written < self._sent and self._error is None:
+            try:
+                if not self._conn.poll(CLOSE_TIMEOUT_S):
+                    self._error = "the writer stopped answering"
+                self._poll()
+            except (EOFError, OSError):
+                break  # reported by _check
         self._check()
         self._send(("flush", upto))
+        self._sent = upto
 
     def event(self, record: EventRecord) -> None:
         """Send one event for /events."""

@@ -118,7 +118,49 @@ class LogCore:
         self.history = history
         self.rate_hz = rate_hz
         self.wall_clock = wall_clock
-        self.writer = LogWriter(path, chunk_size=chunk_size, compression=compression)
+        try:
+            self.writer = LogWriter(path, chunk_size=chunk_size, compression=compression)
+        except FileExistsError as exc:
+            raise RecorderError(
+                f"cannot write the log {path}: {exc.filename} exists (a run writing it now, or "
+                "one that died before its first flush: then no tick of it was written; "
+                "delete it)"
+            ) from exc
+        try:
+            self._start(
+                history,
+                experiment_name,
+                resolved_yaml,
+                seed,
+                backend,
+                grasp_width_m,
+                robots,
+                rate_hz,
+                tf_rate_hz,
+                attachments,
+                simulated,
+                wall_clock,
+            )
+        except BaseException:
+            self.writer.abandon()  # never flushed: the .partial goes too
+            raise
+
+    def _start(
+        self,
+        history: History,
+        experiment_name: str,
+        resolved_yaml: str,
+        seed: int,
+        backend: str,
+        grasp_width_m: float | None,
+        robots: list[RobotLog],
+        rate_hz: float,
+        tf_rate_hz: float,
+        attachments: dict[str, bytes] | None,
+        simulated: bool,
+        wall_clock: bool,
+    ) -> None:
+        """Channels, metadata, attachments and the static messages: the header, on disk."""
         self.path = self.writer.path
         self.done = 0
         self.width = grasp_width_m
@@ -210,6 +252,9 @@ class LogCore:
             static.extend(rtf.static())
         w.channel(TF_STATIC, TF)
         w.write(TF_STATIC, {"transforms": static}, 0)
+        # on disk before the loop starts: a disk that cannot take the header stops the run
+        # before its first tick, and from here the file has its final name
+        w.flush()
 
     # --- columns of each topic (rows: a slice of the history) ------------------------------
 

@@ -16,11 +16,16 @@ class Recorder:
     """The log written by a thread of this process: the loop calls flush, event and close."""
 
     def __init__(self, path: Path, history: History, **options: Any) -> None:
-        self.core = LogCore(path, history, **options)
+        try:
+            self.core = LogCore(path, history, **options)
+        except OSError as exc:  # the header could not be written: the run must not start
+            raise RecorderError(f"cannot write the log {path}: {exc}") from exc
         self.path = self.core.path
-        # bounded: a simulation faster than the disk waits for the writer instead of queueing
-        # an ever longer backlog (and a long wait at the end)
-        self._jobs: queue.Queue = queue.Queue(maxsize=64)
+        # back-pressure: a flush is queued only once the one before it is written, so the file
+        # trails the loop by at most two flush periods (a simulation faster than the disk
+        # waits for the writer instead of queueing a backlog a crash would lose)
+        self._jobs: queue.Queue = queue.Queue()
+        self._flush_slot = threading.Semaphore(1)
         self._error: BaseException | None = None
         self._thread = threading.Thread(target=self._work, name="coopgrasp-recorder", daemon=True)
         self._thread.start()
@@ -39,6 +44,8 @@ class Recorder:
             except BaseException as exc:  # kept and re-raised in the loop's thread
                 self._error = exc
             finally:
+                if job == "flush":
+                    self._flush_slot.release()
                 self._jobs.task_done()
 
     def _check(self) -> None:
@@ -49,7 +56,9 @@ class Recorder:
     # --- called from the control loop --------------------------------------------------------
 
     def flush(self, upto: int) -> None:
-        """Queue rows [done, upto) for encoding and writing."""
+        """Queue rows [done, upto) for encoding and writing, once the last flush is written."""
+        self._check()
+        self._flush_slot.acquire()
         self._check()
         self._jobs.put(("flush", upto))
 

@@ -1,7 +1,18 @@
-"""MCAP writer for ROS 2 (CDR) messages: schemas, channels, metadata and attachments."""
+"""MCAP writer for ROS 2 (CDR) messages: schemas, channels, metadata and attachments.
+
+A log is written to `<name>.partial`, created exclusively and locked while its writer lives,
+and renamed to its final name at the first flush (when it holds a readable header): a run
+killed before that leaves nothing under the final name, and the next run reports the leftover
+(`leftover_partials`); a run killed after it leaves a log `coopgrasp log recover` reads up to
+its last flush.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
+import os
+import stat
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -50,6 +61,42 @@ _COMPRESSION = {
 }
 
 
+PARTIAL_SUFFIX = ".partial"
+
+
+def partial_path(path: Path) -> Path:
+    """Where the log `path` is written until its first flush."""
+    return path.with_name(path.name + PARTIAL_SUFFIX)
+
+
+def leftover_partials(directory: Path) -> list[Path]:
+    """`.partial` logs in `directory` whose writer is gone (a run that died before its first
+    flush: no tick of it was written). A live writer holds a lock on its own."""
+    found = []
+    with contextlib.suppress(OSError):
+        for p in sorted(directory.glob("*" + PARTIAL_SUFFIX)):
+            try:
+                fd = os.open(p, os.O_RDONLY)
+            except OSError:
+                continue
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                found.append(p)
+            except OSError:  # locked: its run is still writing it
+                pass
+            finally:
+                os.close(fd)
+    return found
+
+
+def _special(path: Path) -> bool:
+    """The path exists and is not a regular file (nor a link to one)."""
+    try:
+        return not stat.S_ISREG(os.stat(path).st_mode)
+    except OSError:
+        return False
+
+
 class LogWriter:
     """Writes ROS 2 messages (given as dicts) to an MCAP file with profile `ros2`."""
 
@@ -57,8 +104,17 @@ class LogWriter:
         self, path: Path, *, chunk_size: int = 128 * 1024, compression: str = "zstd"
     ) -> None:
         self.path = Path(path)
+        self.partial = partial_path(self.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file: BinaryIO = open(self.path, "wb")  # noqa: SIM115 - closed in finish()
+        if _special(self.path):  # a device or a pipe: written in place, never renamed onto
+            self._file: BinaryIO = open(self.path, "wb")  # noqa: SIM115 - closed in finish()
+            self.published = True
+        else:
+            # exclusive: two runs never write one file; the lock tells a later run it is alive
+            fd = os.open(self.partial, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            self._file = os.fdopen(fd, "wb")
+            self.published = False  # renamed to its final name
         self._chunk_size = chunk_size
         self._mcap = McapWriter(
             self._file, chunk_size=chunk_size, compression=_COMPRESSION[compression]
@@ -212,8 +268,20 @@ class LogWriter:
         )
 
     def flush(self) -> None:
-        """Close the chunk in progress and push everything to the OS (survives a SIGKILL)."""
+        """Close the chunk in progress and push everything to the OS (survives a SIGKILL);
+        the first flush gives the file its final name."""
         self._mcap.flush()
+        if not self.published:
+            self._publish()
+
+    def _publish(self) -> None:
+        # atomic: the final name shows a readable log or nothing (an existing regular file
+        # there is replaced: refusing to overwrite a log is the caller's decision, before the
+        # run; a device or a folder there is never replaced)
+        if _special(self.path):
+            raise OSError(f"{self.path} is not a regular file: it is not replaced by a log")
+        os.replace(self.partial, self.path)
+        self.published = True
 
     def finish(self) -> None:
         """Write the summary and footer and close the file; safe to call twice."""
@@ -221,13 +289,20 @@ class LogWriter:
             self.finished = True
             try:
                 self._mcap.finish()
+                self._file.flush()
+                if not self.published:
+                    self._publish()
             finally:
                 self._file.close()
 
     def abandon(self) -> None:
-        """After a write error: try to finish, and close the file whatever happens."""
+        """After a write error: try to finish, and close the file whatever happens (never
+        flushed: nothing of it is worth keeping, it is removed)."""
         try:
             self.finish()
         except Exception:  # the file keeps every record flushed before the error
             if not self._file.closed:
                 self._file.close()
+            if not self.published:
+                with contextlib.suppress(OSError):
+                    self.partial.unlink()

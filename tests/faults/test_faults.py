@@ -92,7 +92,9 @@ def test_a_dropout_shorter_than_the_watchdog_holds_and_recovers(registries) -> N
     runtime, result = _run(registries, IDEAL, overrides)
     assert result.status == "completed"
     assert ("safety.hold", "sensor.stale") in _codes(result)
-    assert runtime.supervisor.counts["HOLD:sensor.stale"] == 30  # 12.000 .. 12.029 s: the fault acts from its own tick
+    assert (
+        runtime.supervisor.counts["HOLD:sensor.stale"] == 30
+    )  # 12.000 .. 12.029 s: the fault acts from its own tick
     assert abs(runtime.history.force[runtime.history.count - 1, 0] - 1.0) < 0.02  # grasp recovered
 
 
