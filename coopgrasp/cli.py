@@ -112,6 +112,15 @@ def _wall_progress(exp: Any) -> Any:
     return progress
 
 
+def _log_state(result: Any) -> str:
+    """What the run left on disk, said as it is."""
+    if result.log_path is None:
+        return "no log was written"
+    if result.log_finalized:
+        return "the log is finalised"
+    return f"the log {result.log_path} is not finalised (coopgrasp log recover reads it)"
+
+
 def _true_contact_note(runtime: Any, robots: list[str]) -> str:
     """In simulation: the true force of robots that measured no contact (a stuck sensor)."""
     import numpy as np
@@ -222,6 +231,15 @@ def run(
     if live_sinks:
         live = _start_live(runtime, log_path, live_sinks[0], connect, web_port, grpc_port)
 
+    if log_path is not None:
+        from coopgrasp.recording.writer import leftover_partials
+
+        for left in leftover_partials(log_path.parent):
+            _err(
+                f"warning: {left} was left by a run that died before its first flush (no tick "
+                "of it was written): delete it"
+            )
+
     from rich.console import Console
 
     from coopgrasp.api import progress_bar
@@ -290,11 +308,11 @@ def run(
         raise typer.Exit(EXIT_FAILED)
     if result.status == "interrupted":
         signum = result.signal or 2
-        _err(f"interrupted (signal {signum}) at t = {result.sim_s:.3f} s; the log is finalised")
+        _err(f"interrupted (signal {signum}) at t = {result.sim_s:.3f} s; {_log_state(result)}")
         raise typer.Exit(128 + signum)
     if result.status == "safe_stop":
         at = runtime.supervisor.stopped_at
-        _err(f"safe stop at t = {at:.3f} s: {result.error}; the log is finalised")
+        _err(f"safe stop at t = {at:.3f} s: {result.error}; {_log_state(result)}")
         raise typer.Exit(EXIT_FAILED)
     if result.status == "failed":
         _err(f"error: run failed at t = {result.sim_s:.3f} s: {result.error}")

@@ -46,8 +46,9 @@ class RunMetrics:
     width_m: float | None  # W
     slip_m: float  # drop of the object along gravity since the support went (or the start)
     object_displacement_m: float  # |object end - object start|
-    grasp_held: bool  # contact at the end and slip below 5 mm
+    grasp_held: bool  # contact at the end (before a safe stop) and slip below 5 mm
     perturbations_s: list[float] = field(default_factory=list)  # times of pushes etc.
+    stopped_s: float | None = None  # a safe stop: every number is of the run before it
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary (full precision; `rounded` makes it readable)."""
@@ -96,6 +97,12 @@ def settling_time(t_s: np.ndarray, error: np.ndarray, band: float) -> float | No
 def compute_metrics(data: Any, events: list[Any], width_m: float | None) -> RunMetrics:
     """All metrics of one run; `data` is a History or a LogData, `events` its EventRecords."""
     n = data.count
+    # a run that safe-stopped is judged by what happened before the stop: the release of
+    # the grip (and a stop inside the steady window) says nothing of how the grasp held
+    stops = [e.t_s for e in events if e.name == "safety.safe_stop"]
+    stopped_s = min(stops) if stops else None
+    if stopped_s is not None:
+        n = int(np.searchsorted(data.t_ns[:n] / 1e9, stopped_s - 1e-12, side="left"))
     t = data.t_ns[:n] / 1e9  # from the integer tick stamps: 1.817, not 1.8170000000000002
     force = data.force[:n]
     fref = data.force_ref[:n]
@@ -165,4 +172,5 @@ def compute_metrics(data: Any, events: list[Any], width_m: float | None) -> RunM
         object_displacement_m=float(np.linalg.norm(obj[-1] - obj[0])) if n else 0.0,
         grasp_held=bool(n and contact[-1] and not slip >= 0.005),
         perturbations_s=perturb,
+        stopped_s=stopped_s,
     )

@@ -79,6 +79,8 @@ def print_metrics(console: Any, metrics: RunMetrics) -> None:
                 f"W {_fmt(metrics.width_m, 'mm', 1e3, 1)}",
             ],
         )
+    if metrics.stopped_s is not None:
+        console.print(f"(judged by the run before its safe stop at t = {metrics.stopped_s:.3f} s)")
     held = "[green]held[/]" if metrics.grasp_held else "[red]NOT held[/]"
     if metrics.slip_m != metrics.slip_m:  # NaN: the object is not observed (hardware)
         console.print(f"grasp {held} (by contact: the object itself is not observed)")

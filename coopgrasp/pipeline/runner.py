@@ -37,6 +37,7 @@ class RunResult:
     wall_s: float  # wall-clock duration of the loop
     events: list[EventRecord] = field(default_factory=list)  # everything that happened
     log_path: Path | None = None  # the MCAP log, if recorded
+    log_finalized: bool = False  # the log was closed with its summary and footer
     error: str | None = None  # what failed, if anything
     exception: BaseException | None = None  # the failure itself, for --debug
     signal: int | None = None  # the signal that interrupted the run
@@ -277,6 +278,7 @@ def _close_log(runtime: Runtime, recorder: Recorder | ProcessRecorder, result: R
                 with contextlib.suppress(RecorderError):
                     recorder.event(EventRecord(t, "link.stats", 0, stats))
         recorder.close(h.count)
+        result.log_finalized = True
     except RecorderError as exc:
         if result.status == "completed":
             _fail(result, str(exc), exc, runtime, record=True)

@@ -82,3 +82,37 @@ def test_offset_limit_freezes_the_integral_no_windup() -> None:
     # contact comes back with a big force: X_r leaves the limit at once, no stored windup
     offset, _, clamped, state = admittance_step(p, state, 3.0, 0.001)
     assert not clamped and offset < 0.002
+
+
+@pytest.mark.parametrize(
+    ("params", "force"),
+    [
+        (AdmittanceParams(1.0, math.inf, 0.1, 0.02), 0.5),  # gamma = inf
+        (AdmittanceParams(1.0, math.inf, 0.1, 0.02), 1.0),  # inf * 0
+        (AdmittanceParams(math.inf, 0.2, 0.1, 0.02), 0.5),  # force_ref_n = inf
+        (AdmittanceParams(-math.inf, 0.2, 0.1, 0.02), 0.5),
+        (AdmittanceParams(1.0, 0.2, math.inf, 0.02), 0.5),  # alpha = inf
+        (AdmittanceParams(1.0, 0.2, 0.1, 0.02), math.nan),  # a NaN sample (never let through)
+        (AdmittanceParams(math.nan, 0.2, 0.1, 0.02), 0.5),
+    ],
+)
+def test_non_finite_anywhere_in_the_law_is_nan_never_a_clamped_push(params, force) -> None:
+    state = AdmittanceState()
+    for _ in range(3):
+        offset, _, clamped, state = admittance_step(params, state, force, 0.001)
+        assert math.isnan(offset) and not clamped
+
+
+def test_a_non_finite_offset_is_an_offset_not_finite_safe_stop() -> None:
+    from coopgrasp.config.schema import SafetyConfig
+    from coopgrasp.control.safety import SupervisedRobot, Supervisor
+
+    lim = SafetyConfig()
+    x0 = np.zeros(3)
+    sup = Supervisor([SupervisedRobot("r", lim, np.array([1.0, 0, 0]), 10.0, x0, x0.copy())])
+    params = AdmittanceParams(1.0, math.inf, 0.1, lim.max_offset_m)
+    offset, *_ = admittance_step(params, AdmittanceState(), 0.5, 0.001)
+    out = np.zeros(3)
+    sup.command(0, 0.0, offset, False, np.zeros(3), out)
+    assert sup.stopped and sup.events[-1].values["code"] == "offset.not_finite"
+    assert np.all(np.isfinite(out)) and abs(sup.offset_m(0)) <= lim.max_offset_m

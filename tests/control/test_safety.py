@@ -18,6 +18,7 @@ from coopgrasp.control.safety import (
     Supervisor,
     check_force,
     check_joints,
+    check_stuck,
     limit_command,
 )
 from coopgrasp.core.setup import ComponentContext
@@ -37,6 +38,10 @@ def test_check_force_actions() -> None:
     assert check_force(LIM, math.inf, 0.0, 100.0).code == "force.not_finite"
     assert check_force(LIM, 10.5, 0.0, 100.0).code == "force.over_limit"
     assert check_force(LIM, 9.6, 0.0, 10.0).code == "force.saturated"
+    # a force sensor reads no pull: below zero by more than its noise bound it is broken
+    assert check_force(LIM, -0.04, 0.0, 100.0).action == Action.OK
+    assert check_force(LIM, -0.06, 0.0, 100.0).code == "force.negative"
+    assert check_force(LIM, -50.0, 0.0, 100.0).action == Action.SAFE_STOP
     assert check_force(LIM, 1.0, 0.01, 100.0).action == Action.HOLD
     assert check_force(LIM, 1.0, 0.06, 100.0).action == Action.SAFE_STOP
 
@@ -116,7 +121,11 @@ def test_no_force_sequence_gives_a_non_finite_or_out_of_limit_command(seq, start
             assert np.all(x_c <= np.array(LIM.workspace_max_m) + 1e-12)
         previous = x_c.copy()
         position[:] = x_c
-    bad = [f for f, _ in seq if not (math.isfinite(f) and f <= LIM.max_force_n and f < 0.95 * 10.0)]
+    bad = [
+        f
+        for f, _ in seq
+        if not (math.isfinite(f) and -LIM.negative_force_n <= f <= LIM.max_force_n and f < 9.5)
+    ]
     if bad:
         assert sup.stopped
 
@@ -137,3 +146,48 @@ def test_overruns_stop_at_the_limit_and_a_link_fault_at_once() -> None:
     sup.link(0, 1.25, "link.disconnected", "/dev/ttyX: the device is gone")
     assert sup.stopped and sup.stop_reason == "b: /dev/ttyX: the device is gone"
     assert sup.events[-1].values["message"] == "b: /dev/ttyX: the device is gone"
+
+
+def test_check_stuck_needs_time_movement_and_a_reading_above_zero() -> None:
+    lim = SafetyConfig(stuck_offset_m=0.002, stuck_time_s=0.1)
+    assert check_stuck(lim, 1.0, 0.2, 0.003).code == "sensor.stuck"
+    assert check_stuck(lim, 1.0, 0.2, -0.003).code == "sensor.stuck"  # either direction
+    assert check_stuck(lim, 1.0, 0.05, 0.003).action == Action.OK  # not long enough
+    assert check_stuck(lim, 1.0, 0.2, 0.001).action == Action.OK  # X_r barely moved
+    # a reading at zero is what no contact reads: a stuck zero cannot be told from it
+    assert check_stuck(lim, 0.0, 10.0, 0.02).action == Action.OK
+
+
+def _stuck_run(sup: Supervisor, readings, dx_per_tick: float) -> None:
+    """Feed readings (N), the controller's offset moving dx_per_tick (m) a tick."""
+    x_d, out, offset = np.zeros(3), np.zeros(3), 0.0
+    for k, f in enumerate(readings):
+        t = k * 0.001
+        ok = sup.sense(0, t, f, 0.0)
+        offset += dx_per_tick
+        sup.command(0, t, offset if ok else None, False, x_d, out)
+        if sup.stopped:
+            return
+
+
+def test_a_reading_stuck_after_it_changed_while_the_offset_moves_safe_stops() -> None:
+    lim = SafetyConfig(max_step_m=1.0)
+    sup = Supervisor([_robot("r", lim, np.zeros(3))])
+    readings = [0.5 + 0.001 * k for k in range(100)] + [0.6] * 1000
+    _stuck_run(sup, readings, 2e-5)  # 20 mm/s: 2 mm in 0.1 s
+    assert sup.stopped
+    assert sup.events[-1].values["code"] == "sensor.stuck"
+    assert sup.stopped_at == pytest.approx(0.099 + 0.1, abs=0.002)
+    assert "check the sensor" in sup.stop_reason
+
+
+def test_a_reading_stuck_from_the_start_or_steady_with_a_still_offset_does_not_trip() -> None:
+    lim = SafetyConfig(max_step_m=1.0)
+    sup = Supervisor([_robot("r", lim, np.zeros(3))])
+    _stuck_run(sup, [0.6] * 2000, 2e-5)  # never changed: cannot be told from a steady reading
+    assert not sup.stopped
+    sup = Supervisor([_robot("r", lim, np.zeros(3))])
+    # a quantised steady state: one ADC level for long stretches, the offset creeping
+    readings = [1.0 + 0.0098 * ((k // 300) % 2) for k in range(3000)]
+    _stuck_run(sup, readings, 1e-7)
+    assert not sup.stopped
