@@ -57,11 +57,17 @@ def _writer_main(conn: Any) -> None:
     except BaseException as exc:  # noqa: BLE001 - reported to the loop, which stops
         conn.send(("error", str(exc)))
         return
-    conn.send(("ready", None))
     upto = 0
     failed = False
+    try:
+        conn.send(("ready", None))
+        gone = False
+    except OSError:  # the loop stopped (a signal) while we started: finish the empty log
+        gone = True
     while True:
         try:
+            if gone:
+                raise EOFError
             job, arg = conn.recv()
         except (EOFError, OSError):  # the loop's process is gone: keep what it flushed
             job, arg = "orphaned", upto
@@ -73,7 +79,8 @@ def _writer_main(conn: Any) -> None:
             if job == "flush":
                 core.write_rows(arg)
                 upto = arg
-                conn.send(("flushed", arg))
+                with contextlib.suppress(OSError):  # the loop is gone: the next recv says so
+                    conn.send(("flushed", arg))
             elif job == "event":
                 core.write_event(arg)
             elif job in ("stop", "orphaned"):
