@@ -18,6 +18,8 @@ from coopgrasp.core.errors import BuildError
 from coopgrasp.pipeline.build import robot_kinematics
 from tests.backends.hardware.conftest import HW, emulate
 
+pytestmark = pytest.mark.wallclock  # against emulator processes, on the wall clock
+
 
 def make_driver(robot: str, port: Path, n_joints: int | None = None, *overrides: str):
     """The experiment's driver of `robot`, pointed at `port` (not opened)."""
