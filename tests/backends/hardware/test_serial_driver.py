@@ -19,6 +19,9 @@ from coopgrasp.pipeline.build import robot_kinematics
 from tests.backends.hardware.conftest import HW, emulate
 
 pytestmark = pytest.mark.wallclock  # against emulator processes, on the wall clock
+#: the board's watchdog where it is not what a test checks: a busy machine may keep the host
+#: from its next command for longer than the experiment's 50 ms
+PATIENT_BOARD = ("--watchdog-ms", "1000")
 
 
 def make_driver(robot: str, port: Path, n_joints: int | None = None, *overrides: str):
@@ -96,7 +99,7 @@ def test_a_missing_port_is_a_located_error(tmp_path) -> None:
 
 
 def test_corrupted_frames_are_counted_and_never_used(tmp_path) -> None:
-    with emulate(tmp_path, ["serial"], "--fault", "crc@0+100%30") as emu:
+    with emulate(tmp_path, ["serial"], "--fault", "crc@0+100%30", *PATIENT_BOARD) as emu:
         driver, home = make_driver("serial", emu.ports["serial"])
         driver.open()
         try:
@@ -151,7 +154,7 @@ os._exit(0)  # dies: no DISABLE, no close
 
 
 def test_lost_frames_show_as_sequence_gaps(tmp_path) -> None:
-    with emulate(tmp_path, ["serial"], "--fault", "drop@0+100%25") as emu:
+    with emulate(tmp_path, ["serial"], "--fault", "drop@0+100%25", *PATIENT_BOARD) as emu:
         driver, _ = make_driver("serial", emu.ports["serial"])
         driver.open()
         try:
