@@ -346,11 +346,15 @@ def _supervised(exp: Any, backend: Backend, i: int, ch: Channel, s: RobotSetup) 
 
 
 def default_log_path(experiment_name: str, logs_dir: Path = Path("logs")) -> Path:
-    """logs/<experiment>-<UTC time to the millisecond>Z.mcap, created empty and exclusively
-    (O_EXCL), so two runs never share a log: a name already taken gets -2, -3, ..."""
+    """logs/<experiment>-<UTC time to the millisecond>Z.mcap, reserved exclusively (O_EXCL) by
+    creating its empty `.partial` (the log's writer takes it over; nothing appears under the
+    final name before the log's first flush), so two runs never share a log: a name already
+    taken, or whose `.partial` is, gets -2, -3, ..."""
     import itertools
     import os
     import time
+
+    from coopgrasp.recording.writer import partial_path
 
     now = time.time()
     stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime(now)) + f".{int(now % 1 * 1000):03d}Z"
@@ -358,8 +362,11 @@ def default_log_path(experiment_name: str, logs_dir: Path = Path("logs")) -> Pat
     for n in itertools.count(1):
         path = logs_dir / f"{experiment_name}-{stamp}{'' if n == 1 else f'-{n}'}.mcap"
         try:
-            os.close(os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644))
+            os.close(os.open(partial_path(path), os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644))
         except FileExistsError:
+            continue
+        if path.exists():  # published by a run that reserved this name before us
+            os.unlink(partial_path(path))
             continue
         return path
     raise AssertionError("unreachable")  # pragma: no cover

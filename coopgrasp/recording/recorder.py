@@ -118,6 +118,7 @@ class LogCore:
         self.history = history
         self.rate_hz = rate_hz
         self.wall_clock = wall_clock
+        self.control_path, self.native_build = control_path, native_build  # for the metadata
         try:
             self.writer = LogWriter(path, chunk_size=chunk_size, compression=compression)
         except FileExistsError as exc:
@@ -126,54 +127,37 @@ class LogCore:
                 "one that died before its first flush: then no tick of it was written; "
                 "delete it)"
             ) from exc
-        try:
+        try:  # the header, on disk (see _describe)
+            attachments = attachments or {}
             self._start(
-                history,
-                experiment_name,
-                resolved_yaml,
-                seed,
-                backend,
-                grasp_width_m,
-                robots,
-                rate_hz,
-                tf_rate_hz,
-                attachments,
-                simulated,
-                wall_clock,
+                robots, grasp_width_m, rate_hz, tf_rate_hz, simulated, wall_clock, attachments
             )
+            self._describe(experiment_name, seed, backend, robots, resolved_yaml, attachments)
         except BaseException:
             self.writer.abandon()  # never flushed: the .partial goes too
             raise
 
     def _start(
         self,
-        history: History,
-        experiment_name: str,
-        resolved_yaml: str,
-        seed: int,
-        backend: str,
-        grasp_width_m: float | None,
         robots: list[RobotLog],
+        grasp_width_m: float | None,
         rate_hz: float,
         tf_rate_hz: float,
-        attachments: dict[str, bytes] | None,
         simulated: bool,
         wall_clock: bool,
+        attachments: dict[str, bytes],
     ) -> None:
-        """Channels, metadata, attachments and the static messages: the header, on disk."""
+        """The channels of every per-tick topic."""
         self.path = self.writer.path
         self.done = 0
         self.width = grasp_width_m
         self.tf_every = max(1, int(round(rate_hz / tf_rate_hz)))
-        self.control_path, self.native_build = control_path, native_build  # for the metadata
-        attachments = attachments or {}
         # (channel id, layout, columns(rows) -> dict) per per-tick topic, in write order
         self.streams: list[tuple[int, FixedLayout, Any]] = []
         self.tfs: list[tuple[int, RobotTf]] = []
         for i, robot in enumerate(robots):
             self._robot_streams(i, robot, simulated, attachments.get(f"{robot.name}.urdf"))
         self._experiment_streams(grasp_width_m is not None, wall_clock)
-        self._describe(experiment_name, seed, backend, robots, resolved_yaml, attachments)
 
     def _stream(self, topic: str, msg_type: str, layout: FixedLayout, columns: Any) -> None:
         self.streams.append((self.writer.channel(topic, msg_type), layout, columns))

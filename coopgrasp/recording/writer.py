@@ -10,6 +10,7 @@ its last flush.
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
 import os
 import stat
@@ -69,9 +70,12 @@ def partial_path(path: Path) -> Path:
     return path.with_name(path.name + PARTIAL_SUFFIX)
 
 
-def leftover_partials(directory: Path) -> list[Path]:
+def leftover_partials(directory: Path, reserved_s: float = 60.0) -> list[Path]:
     """`.partial` logs in `directory` whose writer is gone (a run that died before its first
-    flush: no tick of it was written). A live writer holds a lock on its own."""
+    flush: no tick of it was written). A live writer holds a lock on its own; an empty one
+    younger than `reserved_s` is a name another run has just reserved."""
+    import time
+
     found = []
     with contextlib.suppress(OSError):
         for p in sorted(directory.glob("*" + PARTIAL_SUFFIX)):
@@ -81,12 +85,35 @@ def leftover_partials(directory: Path) -> list[Path]:
                 continue
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                found.append(p)
+                st = os.fstat(fd)
+                if st.st_size or time.time() - st.st_mtime > reserved_s:
+                    found.append(p)
             except OSError:  # locked: its run is still writing it
                 pass
             finally:
                 os.close(fd)
     return found
+
+
+def _claim(partial: Path) -> int:
+    """Open `partial` for this writer alone: created exclusively, or an empty one nobody holds
+    (the reservation of a default log name, or nothing a dead run wrote); locked while the
+    writer lives, which tells a later run it is alive. FileExistsError otherwise."""
+    try:
+        fd = os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+    except FileExistsError:
+        fd = os.open(partial, os.O_WRONLY)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            raise FileExistsError(errno.EEXIST, "a run is writing it", str(partial)) from None
+        if os.fstat(fd).st_size:
+            os.close(fd)
+            raise FileExistsError(errno.EEXIST, "left by a run that died", str(partial)) from None
+        return fd
+    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    return fd
 
 
 def _special(path: Path) -> bool:
@@ -110,10 +137,7 @@ class LogWriter:
             self._file: BinaryIO = open(self.path, "wb")  # noqa: SIM115 - closed in finish()
             self.published = True
         else:
-            # exclusive: two runs never write one file; the lock tells a later run it is alive
-            fd = os.open(self.partial, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            self._file = os.fdopen(fd, "wb")
+            self._file = os.fdopen(_claim(self.partial), "wb")
             self.published = False  # renamed to its final name
         self._chunk_size = chunk_size
         self._mcap = McapWriter(

@@ -1,11 +1,17 @@
-"""Run metrics: times from the integer tick stamps, and numbers rounded to what they resolve."""
+"""Run metrics: times from the integer tick stamps, numbers rounded to what they resolve, and a
+safe-stopped run judged by what happened before its stop."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from coopgrasp.analysis.metrics import compute_metrics, rounded, tick_decimals
+from coopgrasp.config.load import load_experiment
 from coopgrasp.core.records import EventRecord
+from coopgrasp.pipeline.build import build
+from coopgrasp.pipeline.runner import run
+from tests.conftest import ROOT
 
 
 class _Run:
@@ -57,3 +63,31 @@ def test_rounding_follows_the_unit_of_each_field() -> None:
     assert np.isnan(out["nan_s"])
     assert tick_decimals(0.001) == 3 and tick_decimals(0.002) == 3 and tick_decimals(1e-4) == 4
     assert tick_decimals(0.01) == 2 and tick_decimals(1 / 300) == 3
+
+
+def test_a_stop_inside_the_steady_window_is_judged_by_the_grasp_before_it(registries) -> None:
+    """The forces held 1 N until a NaN at 12 s stopped the run and released the grip: the
+    summary says the grasp held, with the steady window and the final force before the stop
+    (it used to say "NOT held", judging the release)."""
+    overrides = [
+        "duration_s=16",
+        "events=[{type: sensor_fault, robot: serial, fault: nan, t_s: 12}]",
+    ]
+    runtime = build(
+        load_experiment(ROOT / "experiments" / "ideal_grasp.yaml", registries, overrides),
+        registries,
+    )
+    result = run(runtime)
+    assert result.status == "safe_stop"
+    h = runtime.history
+    assert h.force_true[h.count - 1].max() < 0.05  # released at the end
+    m = compute_metrics(h, result.events, runtime.grasp_width_m)
+    assert m.stopped_s == pytest.approx(12.0)
+    assert m.grasp_held
+    assert m.steady_window_s == pytest.approx((10.0, 12.0), abs=0.002)
+    for f in m.forces:
+        assert f.final_force_n == pytest.approx(1.0, abs=0.05)  # settled: within 5 %
+        assert abs(f.steady_state_error_n) < 0.05
+    # without a stop, the same numbers come from the whole run
+    plain = compute_metrics(h, [e for e in result.events if e.name != "safety.safe_stop"], None)
+    assert plain.stopped_s is None and not plain.grasp_held

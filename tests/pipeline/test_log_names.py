@@ -13,6 +13,7 @@ import pytest
 
 from coopgrasp.pipeline.build import default_log_path
 from coopgrasp.recording.tools import log_info
+from coopgrasp.recording.writer import partial_path
 from tests.conftest import ROOT
 
 IDEAL = str(ROOT / "experiments" / "ideal_grasp.yaml")
@@ -27,7 +28,7 @@ def _popen(*args: str, cwd: Path) -> subprocess.Popen[str]:
 
 
 def test_default_names_never_collide_across_threads(tmp_path) -> None:
-    """64 claims in the same few milliseconds: 64 distinct files, each created exclusively."""
+    """64 claims in the same few milliseconds: 64 distinct names, each reserved exclusively."""
     paths: list[Path] = []
     lock = threading.Lock()
     start = threading.Barrier(8)
@@ -44,7 +45,9 @@ def test_default_names_never_collide_across_threads(tmp_path) -> None:
         t.start()
     for t in threads:
         t.join()
-    assert len(set(paths)) == 64 and all(p.is_file() for p in paths)
+    assert len(set(paths)) == 64
+    # each reserved by its .partial; nothing under the final name before the log's first flush
+    assert all(partial_path(p).is_file() and not p.exists() for p in paths)
     assert any("-2.mcap" in p.name for p in paths)  # same millisecond: the suffix took over
 
 
