@@ -181,32 +181,8 @@ def _loop(
     steps = _robot_steps(runtime, x_d, x_c)
     indices = range(n)
 
-    def emit(record: EventRecord) -> None:
-        result.events.append(record)
-        if recorder is not None:
-            recorder.event(record)
-
-    link = backend if isinstance(backend, LinkDiagnostics) else None
-    watch = unsensed_contacts(backend, h.robot_names)
     readings = [backend.read(i) for i in indices]  # live views
-    truth = None
-    if exp.truth.enabled and isinstance(backend, Simulated):
-        truth = TruthCheck(
-            exp.truth,
-            [ch.name for ch in runtime.channels],
-            readings,
-            [r.limits.max_force_n for r in sup.robots],
-        )
-        result.truth_failures = truth.failures
-    drain = EventDrain(
-        runtime.events,
-        runtime.world,
-        sup,
-        link,
-        emit,
-        watch,
-        truth.events if truth is not None else None,
-    )
+    drain, truth = _event_sources(runtime, recorder, result, readings)
     declared = drain.declared
     pair = runtime.grasp_pair
     approach = [ch.approach for ch in runtime.channels]
@@ -247,6 +223,32 @@ def _loop(
     if sup.stopped and result.status == "completed":  # latched, and the run ended first
         result.status = "safe_stop"
         result.error = sup.stop_reason
+
+
+def _event_sources(
+    runtime: Runtime,
+    recorder: Recorder | ProcessRecorder | None,
+    result: RunResult,
+    readings: list,
+) -> tuple[EventDrain, TruthCheck | None]:
+    """The event drain into the result and the log, and the truth check (simulation only)."""
+    backend, sup = runtime.backend, runtime.supervisor
+
+    def emit(record: EventRecord) -> None:
+        result.events.append(record)
+        if recorder is not None:
+            recorder.event(record)
+
+    truth = None
+    if runtime.experiment.truth.enabled and isinstance(backend, Simulated):
+        names = [ch.name for ch in runtime.channels]
+        limits = [r.limits.max_force_n for r in sup.robots]
+        truth = TruthCheck(runtime.experiment.truth, names, readings, limits)
+        result.truth_failures = truth.failures
+    link = backend if isinstance(backend, LinkDiagnostics) else None
+    watch = unsensed_contacts(backend, runtime.history.robot_names)
+    records = truth.events if truth is not None else None
+    return EventDrain(runtime.events, runtime.world, sup, link, emit, watch, records), truth
 
 
 def _robot_steps(runtime: Runtime, x_d: np.ndarray, x_c: np.ndarray) -> list:

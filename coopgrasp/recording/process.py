@@ -57,8 +57,7 @@ def _writer_main(conn: Any) -> None:
     except BaseException as exc:  # noqa: BLE001 - reported to the loop, which stops
         conn.send(("error", str(exc)))
         return
-    upto = 0
-    failed = False
+    upto, failed = 0, False
     try:
         conn.send(("ready", None))
         gone = False
