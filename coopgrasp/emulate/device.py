@@ -16,6 +16,10 @@ from coopgrasp.backends.hardware import convert
 from coopgrasp.backends.hardware import protocol as proto
 from coopgrasp.emulate.faults import EmulatorFault
 
+#: frames that wait for room on the pty at most (about a quarter of a second of states); older
+#: ones are lost whole, as a board drops what its host does not read
+MAX_WAITING = 256
+
 
 @dataclass
 class Device:
@@ -51,6 +55,7 @@ class Device:
     torque: np.ndarray = field(default_factory=lambda: np.zeros(0))
     adc_held: int | None = None  # the stuck ADC value
     outbox: list[tuple[int, bytes]] = field(default_factory=list)  # (due ns, frame)
+    rest: bytes = b""  # the unwritten end of a frame the pty took only part of
     frames_sent: int = 0
     commands: int = 0
     commands_enabled: int = 0  # COMMANDs taken since the first ENABLE: the host's ticks
@@ -93,27 +98,45 @@ class Device:
         self.outbox.append((ready_ns + self.wire_ns(len(frame)), frame))
 
     def flush(self, now_ns: int) -> None:
-        """Write the frames that are due; a full pty (nobody reading) drops them, as a UART."""
-        if not self.outbox or self.gone:
+        """Write the frames that are due, whole: a pty the host has not read for a while may
+        take part of a frame, and the rest goes first once there is room (a host busy elsewhere
+        sees late frames, never cut ones); a pty with no room at all drops whole frames."""
+        if self.gone or not (self.outbox or self.rest):
+            return
+        if len(self.outbox) > MAX_WAITING:  # nobody reads: the oldest are lost, whole
+            del self.outbox[: len(self.outbox) - MAX_WAITING]
+        if self.rest and not self._write_rest():
             return
         keep = []
-        for due, frame in self.outbox:
+        for k, (due, frame) in enumerate(self.outbox):
             if due > now_ns:
                 keep.append((due, frame))
                 continue
             try:
-                os.write(self.master, frame)
-                self.frames_sent += 1
-            except BlockingIOError:
-                pass
-            except OSError:
-                pass
+                n = os.write(self.master, frame)
+            except OSError:  # full (nobody reads): the frame is lost as a whole
+                continue
+            self.frames_sent += 1
+            if n < len(frame):  # the rest, and everything after it, waits for room
+                self.rest = frame[n:]
+                keep.extend(self.outbox[k + 1 :])
+                break
         self.outbox = keep
+
+    def _write_rest(self) -> bool:
+        """The rest of a half-written frame; True once it is all out."""
+        try:
+            n = os.write(self.master, self.rest)
+        except OSError:
+            return False
+        self.rest = self.rest[n:]
+        return not self.rest
 
     def close(self) -> None:
         """Pull the cable: close the pty and remove the link."""
         self.gone = True
         self.outbox.clear()
+        self.rest = b""
         for fd in (self.master, self.slave):
             if fd >= 0:
                 with contextlib.suppress(OSError):
