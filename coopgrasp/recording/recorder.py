@@ -118,20 +118,46 @@ class LogCore:
         self.history = history
         self.rate_hz = rate_hz
         self.wall_clock = wall_clock
-        self.writer = LogWriter(path, chunk_size=chunk_size, compression=compression)
+        self.control_path, self.native_build = control_path, native_build  # for the metadata
+        try:
+            self.writer = LogWriter(path, chunk_size=chunk_size, compression=compression)
+        except FileExistsError as exc:
+            raise RecorderError(
+                f"cannot write the log {path}: {exc.filename} exists (a run writing it now, or "
+                "one that died before its first flush: then no tick of it was written; "
+                "delete it)"
+            ) from exc
+        try:  # the header, on disk (see _describe)
+            attachments = attachments or {}
+            self._start(
+                robots, grasp_width_m, rate_hz, tf_rate_hz, simulated, wall_clock, attachments
+            )
+            self._describe(experiment_name, seed, backend, robots, resolved_yaml, attachments)
+        except BaseException:
+            self.writer.abandon()  # never flushed: the .partial goes too
+            raise
+
+    def _start(
+        self,
+        robots: list[RobotLog],
+        grasp_width_m: float | None,
+        rate_hz: float,
+        tf_rate_hz: float,
+        simulated: bool,
+        wall_clock: bool,
+        attachments: dict[str, bytes],
+    ) -> None:
+        """The channels of every per-tick topic."""
         self.path = self.writer.path
         self.done = 0
         self.width = grasp_width_m
         self.tf_every = max(1, int(round(rate_hz / tf_rate_hz)))
-        self.control_path, self.native_build = control_path, native_build  # for the metadata
-        attachments = attachments or {}
         # (channel id, layout, columns(rows) -> dict) per per-tick topic, in write order
         self.streams: list[tuple[int, FixedLayout, Any]] = []
         self.tfs: list[tuple[int, RobotTf]] = []
         for i, robot in enumerate(robots):
             self._robot_streams(i, robot, simulated, attachments.get(f"{robot.name}.urdf"))
         self._experiment_streams(grasp_width_m is not None, wall_clock)
-        self._describe(experiment_name, seed, backend, robots, resolved_yaml, attachments)
 
     def _stream(self, topic: str, msg_type: str, layout: FixedLayout, columns: Any) -> None:
         self.streams.append((self.writer.channel(topic, msg_type), layout, columns))
@@ -210,6 +236,9 @@ class LogCore:
             static.extend(rtf.static())
         w.channel(TF_STATIC, TF)
         w.write(TF_STATIC, {"transforms": static}, 0)
+        # on disk before the loop starts: a disk that cannot take the header stops the run
+        # before its first tick, and from here the file has its final name
+        w.flush()
 
     # --- columns of each topic (rows: a slice of the history) ------------------------------
 
