@@ -34,6 +34,8 @@ BACKEND_OPTION = typer.Option(
 
 log_app = typer.Typer(help="Look into and repair MCAP logs.", no_args_is_help=True)
 app.add_typer(log_app, name="log")
+robot_app = typer.Typer(help="Look at robot files: their joints and a picture, their reach.")
+app.add_typer(robot_app, name="robot")
 
 
 def _catch_signals() -> None:
@@ -108,6 +110,32 @@ def _wall_progress(exp: Any) -> Any:
         sys.stderr.flush()
 
     return progress
+
+
+def _log_state(result: Any) -> str:
+    """What the run left on disk, said as it is."""
+    if result.log_path is None:
+        return "no log was written"
+    if result.log_finalized:
+        return "the log is finalised"
+    return f"the log {result.log_path} is not finalised (coopgrasp log recover reads it)"
+
+
+def _true_contact_note(runtime: Any, robots: list[str]) -> str:
+    """In simulation: the true force of robots that measured no contact (a stuck sensor)."""
+    import numpy as np
+
+    h = runtime.history
+    names = [ch.name for ch in runtime.channels]
+    notes = []
+    for name in robots:
+        true = h.force_true[: h.count, names.index(name)]
+        peak = float(np.max(true)) if true.size and np.all(np.isfinite(true)) else 0.0
+        if peak > 0.1:
+            notes.append(f"{name}'s true contact force reached {peak:.3g} N")
+    if not notes:
+        return ""
+    return ": in this simulation " + ", ".join(notes) + ", so its sensor reads nothing"
 
 
 @app.command()
@@ -203,6 +231,15 @@ def run(
     if live_sinks:
         live = _start_live(runtime, log_path, live_sinks[0], connect, web_port, grpc_port)
 
+    if log_path is not None:
+        from coopgrasp.recording.writer import leftover_partials
+
+        for left in leftover_partials(log_path.parent):
+            _err(
+                f"warning: {left} was left by a run that died before its first flush (no tick "
+                "of it was written): delete it"
+            )
+
     from rich.console import Console
 
     from coopgrasp.api import progress_bar
@@ -247,12 +284,25 @@ def run(
     print_summary(console, runtime, result, metrics, claims)
     if live is not None:
         _finish_live(live, runtime, problem, web)
+    for failure in result.truth_failures:  # simulation truth: the supervisor let it through
+        _err(f"error: truth.force_limit at {failure}")
     if result.status == "completed" and metrics is not None:
         never = [m.robot for m in metrics.forces if m.first_contact_s is None]
         if never:
+            other = sorted(
+                {
+                    f"{e.values['robot']}'s {e.values['link']}"
+                    for e in result.events
+                    if e.name == "contact.unsensed" and e.values.get("robot") in never
+                }
+            )
+            also = f"; {', '.join(other)} did touch it, unsensed" if other else ""
             _err(
                 f"error: {', '.join(never)} never touched the object: the admittance law needs a "
-                "first contact (check the object's position and the trajectories' pinch)"
+                "first contact (check the object's position, the trajectories' pinch and the "
+                "tool; a force sensor stuck at zero from the start reads the same as no contact, "
+                f"and cannot be told from it by measurement){also}"
+                + _true_contact_note(runtime, never)
             )
             raise typer.Exit(EXIT_FAILED)
     unmet = [c for c in claims if c.passed is False]
@@ -262,13 +312,15 @@ def run(
             + "; ".join(f"{c.name} ({c.figure})" for c in unmet)
         )
         raise typer.Exit(EXIT_FAILED)
+    if result.truth_failures and result.status != "interrupted":
+        raise typer.Exit(EXIT_FAILED)
     if result.status == "interrupted":
         signum = result.signal or 2
-        _err(f"interrupted (signal {signum}) at t = {result.sim_s:.3f} s; the log is finalised")
+        _err(f"interrupted (signal {signum}) at t = {result.sim_s:.3f} s; {_log_state(result)}")
         raise typer.Exit(128 + signum)
     if result.status == "safe_stop":
         at = runtime.supervisor.stopped_at
-        _err(f"safe stop at t = {at:.3f} s: {result.error}; the log is finalised")
+        _err(f"safe stop at t = {at:.3f} s: {result.error}; {_log_state(result)}")
         raise typer.Exit(EXIT_FAILED)
     if result.status == "failed":
         _err(f"error: run failed at t = {result.sim_s:.3f} s: {result.error}")
@@ -419,6 +471,63 @@ def validate(
         typer.echo(f"{f}: ok")
     if failed:
         raise typer.Exit(EXIT_CONFIG)
+
+
+@robot_app.command("info")
+def robot_info(
+    file: Annotated[Path, typer.Argument(help="A robot.yaml.")],
+    image: Annotated[
+        Path | None, typer.Option("--image", help="Render the robot at home into this PNG.")
+    ] = None,
+) -> None:
+    """Joints, limits, the tool, links and masses of a robot file (and a picture)."""
+    from coopgrasp.config.errors import ConfigError
+    from coopgrasp.config.load import load_robot_spec
+    from coopgrasp.core.errors import BuildError
+    from coopgrasp.robots.model import load_robot_model
+
+    try:
+        loaded = load_robot_spec(file)
+        try:
+            model = load_robot_model(loaded.model)
+        except BuildError as exc:
+            raise ConfigError([loaded.problem(exc.path, exc.message)]) from None
+    except ConfigError as exc:
+        _err(str(exc))
+        raise typer.Exit(EXIT_CONFIG) from None
+    from coopgrasp.analysis.robot_report import render_robot, robot_info
+
+    typer.echo("\n".join(robot_info(model)))
+    if image is not None:
+        typer.echo(f"image: {render_robot(model, image)}")
+
+
+@robot_app.command("check")
+def robot_check(
+    file: Annotated[Path, typer.Argument(help="An experiment YAML.")],
+) -> None:
+    """Per robot: is every point of its path reachable within the joint limits, how close it
+    comes to a limit and to a singularity, and whether its start pose touches the object."""
+    from coopgrasp.config.errors import ConfigError
+    from coopgrasp.config.load import load_experiment
+    from coopgrasp.pipeline.build import build
+
+    registries = _registries()
+    try:
+        runtime = build(load_experiment(file, registries), registries, connect=False)
+    except ConfigError as exc:
+        _err(str(exc))
+        raise typer.Exit(EXIT_CONFIG) from None
+    from coopgrasp.analysis.robot_report import check_reach
+
+    try:
+        reports = check_reach(runtime)
+    finally:
+        runtime.backend.close()
+    for r in reports:
+        typer.echo("\n".join(r.lines()))
+    if not all(r.ok for r in reports):
+        raise typer.Exit(EXIT_FAILED)
 
 
 @app.command()

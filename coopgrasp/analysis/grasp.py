@@ -1,7 +1,9 @@
 """When was the grasp lost? The one judgement of the project, from a run's arrays alone.
 
 It works on the live `History` and on a log read back (`LogData`) alike, and uses a
-`grasp.lost` event when the run logged one (the supervisor's own judgement, if it makes it).
+`grasp.lost` event when the run logged one (pipeline/truth.py's verdict in the loop, from the
+true force; its `since_s` is when the loss began). A SAFE_STOP's release is not a loss: the
+run is judged up to the stop.
 Otherwise the grasp is lost at the first of:
 - a finger's true contact force (the measured one where the true force is unknown, on
   hardware) stays below `lost_force_fraction` x F_r for `lost_for_s`, after every finger
@@ -60,11 +62,18 @@ def grasp_loss(
     """The grasp's loss (None: held to the end); `data` is a History or a LogData."""
     claim = claim or GraspHeldClaim()
     for e in events:
-        if e.name == LOST_EVENT:
-            return GraspLoss(float(e.t_s), f"{LOST_EVENT} event: {e.values.get('message', '')}")
+        if e.name == LOST_EVENT:  # the loop's own verdict (pipeline/truth.py): since when
+            since = float(e.values.get("since_s", e.t_s))
+            return GraspLoss(since, f"{LOST_EVENT} event: {e.values.get('message', '')}")
     n = data.count
+    # a SAFE_STOP releases the grip on purpose: judge the run before it (as metrics do)
+    stops = [e.t_s for e in events if e.name == "safety.safe_stop"]
+    if stops and n:
+        n = int(np.searchsorted(data.t_ns[:n] / 1e9, min(stops) - 1e-12, side="left"))
     t = data.t_s[:n]
     k0 = grasp_start(data)
+    if k0 is not None and k0 >= n:  # first contact only after the stop
+        k0 = None
     if k0 is None:
         return GraspLoss(float(t[-1]) if n else 0.0, "the fingers never all touched the object")
     true = np.array(data.force_true[k0:n], dtype=float)

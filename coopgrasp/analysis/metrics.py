@@ -50,6 +50,7 @@ class RunMetrics:
     grasp_lost_s: float | None  # when it was lost (None: held)
     grasp_lost_reason: str  # ... and what showed it
     perturbations_s: list[float] = field(default_factory=list)  # times of pushes etc.
+    stopped_s: float | None = None  # a safe stop: every number is of the run before it
     max_tilt_deg: float | None = None  # the object's largest rotation from its start (deg)
 
     def as_dict(self) -> dict[str, Any]:
@@ -108,6 +109,12 @@ def settling_time(t_s: np.ndarray, error: np.ndarray, band: float) -> float | No
 def compute_metrics(data: Any, events: list[Any], width_m: float | None) -> RunMetrics:
     """All metrics of one run; `data` is a History or a LogData, `events` its EventRecords."""
     n = data.count
+    # a run that safe-stopped is judged by what happened before the stop: the release of
+    # the grip (and a stop inside the steady window) says nothing of how the grasp held
+    stops = [e.t_s for e in events if e.name == "safety.safe_stop"]
+    stopped_s = min(stops) if stops else None
+    if stopped_s is not None:
+        n = int(np.searchsorted(data.t_ns[:n] / 1e9, stopped_s - 1e-12, side="left"))
     t = data.t_ns[:n] / 1e9  # from the integer tick stamps: 1.817, not 1.8170000000000002
     force = data.force[:n]
     fref = data.force_ref[:n]
@@ -183,6 +190,7 @@ def compute_metrics(data: Any, events: list[Any], width_m: float | None) -> RunM
         grasp_lost_s=None if loss is None else loss.t_s,
         grasp_lost_reason="" if loss is None else loss.reason,
         perturbations_s=perturb,
+        stopped_s=stopped_s,
         max_tilt_deg=float(np.max(tilt_deg(data.object_quat[:n])))
         if n and data.object_quat is not None
         else None,

@@ -108,6 +108,8 @@ def print_metrics(console: Any, metrics: RunMetrics) -> None:
                 f"W {_fmt(metrics.width_m, 'mm', 1e3, 1)}",
             ],
         )
+    if metrics.stopped_s is not None:
+        console.print(f"(judged by the run before its safe stop at t = {metrics.stopped_s:.3f} s)")
     held = "[green]held[/]" if metrics.grasp_held else "[red]NOT held[/]"
     if not metrics.grasp_held:
         held += f" (lost at {metrics.grasp_lost_s:.3f} s: {metrics.grasp_lost_reason})"
@@ -162,6 +164,8 @@ def print_summary(
     for e in result.events:
         if e.level >= 2:
             console.print(f"[red]t = {e.t_s:.3f} s: {e.name}[/] {e.values.get('message', '')}")
+        elif e.name in ("contact.unsensed", "contact.robots", "contact.self"):  # unsensed
+            console.print(f"[yellow]t = {e.t_s:.3f} s: {e.name}[/] {e.values.get('message', '')}")
     counts = runtime.supervisor.counts
     if counts:
         items = [f"{k} x{v}" for k, v in sorted(counts.items())]

@@ -19,7 +19,7 @@ import math
 import os
 import sys
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -71,6 +71,10 @@ class _Robot:
     effort: np.ndarray  # torque limits of the actuated joints
     reading: RobotReading
     torque: np.ndarray  # last applied torques
+    # mimic followers: (follower joint, master joint, multiplier, offset), driven every tick
+    mimics: list[tuple[int, int, float, float]] = field(default_factory=list)
+    # link pairs that may collide: neither adjacent nor already touching at home
+    self_pairs: list[tuple[int, int]] = field(default_factory=list)
 
 
 class PybulletBackend:
@@ -184,14 +188,21 @@ class PybulletBackend:
         urdf = Path(self._tmp.name) / f"{r.name}.urdf"
         urdf.write_text(model.urdf_text)
         quat = c.getQuaternionFromEuler(list(r.entry.base.rpy_rad))
-        with _quiet_stdout():
-            body = c.loadURDF(
-                str(urdf),
-                list(r.entry.base.position_m),
-                quat,
-                useFixedBase=True,
-                flags=p.URDF_USE_INERTIA_FROM_FILE,
-            )
+        try:
+            with _quiet_stdout():
+                body = c.loadURDF(
+                    str(urdf),
+                    list(r.entry.base.position_m),
+                    quat,
+                    useFixedBase=True,
+                    flags=p.URDF_USE_INERTIA_FROM_FILE,
+                )
+        except p.error:
+            raise BuildError(
+                (*r.path, "spec", "urdf"),
+                f"pybullet cannot load {model.urdf_path} (its meshes resolved to files that "
+                "exist): check that every mesh is STL, OBJ or Collada",
+            ) from None
         by_joint = {}
         by_link = {}
         for j in range(c.getNumJoints(body)):
@@ -207,6 +218,17 @@ class PybulletBackend:
         q_home = kin.home_q
         for i, name in enumerate(names):
             c.resetJointState(body, by_joint[name], float(q_home[i]))
+        # locked joints are held at their value by a stiff position motor
+        for name, value in model.locked.items():
+            c.resetJointState(body, by_joint[name], float(value))
+            c.setJointMotorControl2(
+                body, by_joint[name], p.POSITION_CONTROL, targetPosition=float(value), force=1e4
+            )
+        mimics = []
+        for m in model.mimics:
+            master = float(q_home[m.master_q])
+            c.resetJointState(body, by_joint[m.follower], m.multiplier * master + m.offset)
+            mimics.append((by_joint[m.follower], by_joint[m.master], m.multiplier, m.offset))
         spec = model.spec
 
         def link(frame: str, where: tuple) -> int:
@@ -229,7 +251,14 @@ class PybulletBackend:
             )
             c.changeConstraint(cid, maxForce=1e4)
         tip = link(spec.ee_frame, (*r.path, "spec", "ee_frame"))
-        joints = [by_joint[n] for n in spec.actuated_joints]
+        if not c.getCollisionShapeData(body, tip):
+            raise BuildError(
+                (*r.path, "spec", "ee_frame"),
+                f"link '{c.getJointInfo(body, tip)[12].decode()}' (of frame '{spec.ee_frame}') "
+                "has no collision shape, so nothing it touches is sensed: declare a tool "
+                "(tool: {parent_link: ..., xyz_m: ..., radius_m: ...}) instead",
+            )
+        joints = [by_joint[n] for n in model.actuated_names]
         c.changeDynamics(
             body,
             tip,
@@ -246,7 +275,25 @@ class PybulletBackend:
             effort=model.effort[model.actuated].copy(),
             reading=RobotReading.empty(n),
             torque=np.zeros(n),
+            mimics=mimics,
+            self_pairs=self._self_pairs(body),
         )
+
+    def _self_pairs(self, body: int) -> list[tuple[int, int]]:
+        """Link pairs of one robot to watch for self-collision: both with a collision shape,
+        not parent and child, not touching at home (a URDF's neighbours often overlap)."""
+        c = self.client
+        links = [j for j in range(-1, c.getNumJoints(body)) if c.getCollisionShapeData(body, j)]
+        parent = {j: c.getJointInfo(body, j)[16] for j in range(c.getNumJoints(body))}
+        pairs = []
+        for k, a in enumerate(links):
+            for b in links[k + 1 :]:
+                if parent.get(b) == a or parent.get(a) == b:
+                    continue
+                if c.getClosestPoints(body, body, 0.0, a, b):
+                    continue  # overlapping at home: part of the design, not a collision
+                pairs.append((a, b))
+        return pairs
 
     # --- the Backend protocol ---------------------------------------------------------------
 
@@ -298,6 +345,8 @@ class PybulletBackend:
         torque_control = self.p.TORQUE_CONTROL
         for r in self.robots:
             self._motors(r.body, r.joints, torque_control, forces=r.torque.tolist())
+            if r.mimics:
+                self._drive_mimics(r)
         push = self._pushing
         for _ in range(self.steps_per_tick):
             if push:
@@ -311,6 +360,20 @@ class PybulletBackend:
             self._step_sim()
         self._ticks += 1
         self._refresh()
+
+    def _drive_mimics(self, r: _Robot) -> None:
+        """Each mimic follower to multiplier x master + offset, by a stiff position motor
+        (pybullet ignores <mimic>)."""
+        masters = self._joint_states(r.body, [m for _, m, _, _ in r.mimics])
+        for (follower, _, mult, off), (q, dq, *_) in zip(r.mimics, masters, strict=True):
+            self.client.setJointMotorControl2(
+                r.body,
+                follower,
+                self.p.POSITION_CONTROL,
+                targetPosition=mult * q + off,
+                targetVelocity=mult * dq,
+                force=1e4,
+            )
 
     def object_position(self) -> np.ndarray:
         """The object's true centre (world, m)."""
@@ -350,6 +413,31 @@ class PybulletBackend:
         return [
             LinkContact(self._link_name(r.body, link), f) for link, f in sorted(by_link.items())
         ]
+
+    def robot_contacts(self) -> list[tuple[int, str, int, str, float]]:
+        """Contacts between the robots now (from the last step): (robot a, link, robot b,
+        link, normal force N)."""
+        out = []
+        for a in range(len(self.robots)):
+            for b in range(a + 1, len(self.robots)):
+                ba, bb = self.robots[a].body, self.robots[b].body
+                for cp in self._contacts(ba, bb):
+                    out.append(
+                        (a, self._link_name(ba, cp[3]), b, self._link_name(bb, cp[4]), cp[9])
+                    )
+        return out
+
+    def self_contacts(self, index: int) -> list[tuple[str, str, float]]:
+        """Robot `index`'s link pairs (not touching at home) that touch now: (link, link,
+        penetration m)."""
+        r, c = self.robots[index], self.client
+        out = []
+        for a, b in r.self_pairs:
+            points = c.getClosestPoints(r.body, r.body, 0.0, a, b)
+            if points:
+                depth = -min(p[8] for p in points)
+                out.append((self._link_name(r.body, a), self._link_name(r.body, b), depth))
+        return out
 
     def _link_name(self, body: int, link: int) -> str:
         if link < 0:

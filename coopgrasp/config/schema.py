@@ -9,11 +9,20 @@ from __future__ import annotations
 
 import math
 from functools import cache
+from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, Literal, Union
 
-from pydantic import Discriminator, Field, Tag, create_model, field_validator, model_validator
+from pydantic import (
+    BeforeValidator,
+    Discriminator,
+    Field,
+    Tag,
+    create_model,
+    field_validator,
+    model_validator,
+)
 
-from coopgrasp.config.base import Config, Direction, FilePath, Vec3
+from coopgrasp.config.base import Config, Direction, FilePath, Vec3, _resolve_path
 from coopgrasp.config.claims import ExpectConfig
 
 if TYPE_CHECKING:
@@ -102,23 +111,65 @@ class RobotLimits(Config):
     joint_margin_rad: float = Field(0.0, ge=0)  # keep this far from URDF position limits
 
 
+class ToolSpec(Config):
+    """The contact tip as a sphere fixed to any link (arms without a fingertip link): the
+    framework adds its frame and collision sphere to the model, every backend and the log."""
+
+    name: str = Field("tool", pattern=NAME_PATTERN)  # link/frame name added to the URDF tree
+    parent_link: str  # the URDF link the tip is fixed to
+    xyz_m: Vec3 = (0.0, 0.0, 0.0)  # tip-sphere centre in the parent link's frame
+    rpy_rad: Vec3 = (0.0, 0.0, 0.0)  # tip frame orientation in the parent link's frame
+    radius_m: float = Field(0.01, gt=0)  # contact sphere radius (the force is sensed on it)
+    approach_axis: Direction = (0.0, 0.0, 1.0)  # tip-frame axis that points into the object
+    mass_kg: float = Field(0.01, gt=0)  # mass of the sphere (its inertia: a solid sphere)
+
+
 class RobotSpec(Config):
     """A robot as data: a URDF plus what the URDF cannot say (robot.yaml)."""
 
     name: str | None = None  # human-readable model name
-    urdf: FilePath  # URDF file (relative to this YAML file)
-    package_dirs: list[FilePath] = []  # roots searched for package:// mesh URIs
-    ee_frame: str  # frame at the centre of the fingertip (over the force sensor)
+    # URDF or xacro file (relative to this YAML file), or package://<package>/<path>
+    urdf: Annotated[Path | str, BeforeValidator(_resolve_path)]
+    xacro_args: dict[str, str] = {}  # arguments of a .xacro description (name: value)
+    package_dirs: list[FilePath] = []  # roots searched for package:// URIs (before the others)
+    ee_frame: str | None = None  # frame at the centre of the fingertip (None: the tool's)
     tip_radius_m: float = Field(0.0, ge=0)  # fingertip sphere radius (0 = a point contact)
     tool_axis: Direction = (1.0, 0.0, 0.0)  # ee-frame axis kept along the approach (orientation)
-    actuated_joints: list[str] = Field(min_length=1)  # joints with motors, in command order
+    tool: ToolSpec | None = None  # a contact tip on any link (sets ee_frame, radius and axis)
+    actuated_joints: list[str] = []  # joints with motors, in command order ([] = every joint
+    # that is neither locked nor a mimic follower, in URDF order)
+    locked_joints: dict[str, float] = {}  # joints held fixed at this value (rad or m)
     task_axes: list[Literal["x", "y", "z", "roll", "pitch", "yaw"]] = ["x", "y", "z"]
+    task_frame: Literal["base", "world"] = "base"  # the frame whose axes task_axes names
     loop_closures: list[LoopClosure] = []  # closed chains: frames that must coincide
     working_mode: dict[str, float] = {}  # joint angles (rad) near the assembly/working mode
     home: dict[str, float] = {}  # home joint angles in rad by joint name (missing = 0)
     ik_tolerance_m: float = Field(1e-9, gt=0)  # IK converged when the task residual is below
     ik_max_iterations: int = Field(50, ge=1)  # IK gives up (unreachable) after this many steps
     limits: RobotLimits = RobotLimits()  # extra motion limits
+
+    @model_validator(mode="before")
+    @classmethod
+    def _tool_sets_tip(cls, data: Any) -> Any:
+        # the tool is the fingertip: its frame, radius and approach axis fill the tip fields
+        if not isinstance(data, dict) or not isinstance(data.get("tool"), dict):
+            return data
+        for key in ("ee_frame", "tip_radius_m", "tool_axis"):
+            if key in data:
+                raise ValueError(f"give either 'tool' or '{key}', not both (the tool sets it)")
+        tool = data["tool"]
+        return {
+            **data,
+            "ee_frame": tool.get("name", "tool"),
+            "tip_radius_m": tool.get("radius_m", 0.01),
+            "tool_axis": tool.get("approach_axis", (0.0, 0.0, 1.0)),
+        }
+
+    @model_validator(mode="after")
+    def _tip(self) -> RobotSpec:
+        if self.ee_frame is None:
+            raise ValueError("say where the fingertip is: 'tool: {parent_link: ...}' or 'ee_frame'")
+        return self
 
 
 class BasePose(Config):
@@ -177,6 +228,11 @@ class SafetyConfig(Config):
     workspace_max_m: Vec3 | None = None  # ... (both or neither)
     joint_margin_rad: float = Field(0.01, ge=0)  # measured q this close to a URDF limit: stop
     max_joint_velocity_fraction: float = Field(1.0, gt=0)  # |dq| above this x URDF limit: stop
+    negative_force_n: float = Field(0.05, ge=0)  # a reading below -this (a force sensor reads
+    # no pull: beyond its noise bound, it is broken or miswired): SAFE_STOP
+    stuck_offset_m: float = Field(0.002, gt=0)  # once the reading has changed, a reading that
+    # stays the same while X_r moves more than this ...
+    stuck_time_s: float = Field(0.1, gt=0)  # ... for at least this long: the sensor is stuck
     sensor_timeout_s: float = Field(0.05, gt=0)  # no fresh force sample: HOLD, then SAFE_STOP
     unreachable_timeout_s: float = Field(0.2, gt=0)  # IK unreachable: HOLD, then SAFE_STOP
     max_consecutive_overruns: int = Field(10, ge=1)  # wall-clock loops: late ticks in a row
@@ -192,6 +248,16 @@ class SafetyConfig(Config):
         ):
             raise ValueError("workspace_min_m must be below workspace_max_m on every axis")
         return self
+
+
+class TruthConfig(Config):
+    """Checks on the true contact force, known only in simulation (never a substitute for the
+    supervisor, which acts on measured data alone)."""
+
+    enabled: bool = True  # check the truth at all (simulated backends only)
+    grasp_lost_force_n: float = Field(0.05, gt=0)  # after a contact above twice this, a true
+    # force below it ...
+    grasp_lost_s: float = Field(0.2, gt=0)  # ... for this long is a `grasp.lost` event
 
 
 class RobotEntryBase(Config):
@@ -214,6 +280,8 @@ class ExperimentBase(Config):
     seed: int = Field(0, ge=0, lt=2**63)  # seed of every random generator in the run
     object: ObjectConfig  # the grasped object
     safety: SafetyConfig = SafetyConfig()  # limits
+    truth: TruthConfig = TruthConfig()  # simulation only: true force above max_force_n fails
+    # the run (`truth.force_limit`), a lost grasp is an event (`grasp.lost`)
     recording: RecordingConfig = RecordingConfig()  # log options
     expect: ExpectConfig = ExpectConfig()  # what a run must show to count (config/claims.py)
 

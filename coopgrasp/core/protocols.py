@@ -224,6 +224,22 @@ class ReportsLinkContacts(Protocol):
 
 
 @runtime_checkable
+class ReportsRobotContacts(Protocol):
+    """Knows which links of two robots touch each other."""
+
+    def robot_contacts(self) -> list[tuple[int, str, int, str, float]]:
+        """Contacts between robots now: (robot a, link of a, robot b, link of b, normal N)."""
+
+
+@runtime_checkable
+class ReportsSelfContacts(Protocol):
+    """Knows which links of one robot touch each other (beyond those touching at home)."""
+
+    def self_contacts(self, index: int) -> list[tuple[str, str, float]]:
+        """Robot `index`'s colliding link pairs now: (link, link, penetration m)."""
+
+
+@runtime_checkable
 class OwnForceSensors(Protocol):
     """The robots measure their contact force themselves (hardware): the sensor models step
     aside and the reading's `force_n` is used."""
@@ -261,6 +277,8 @@ CAPABILITIES: dict[str, type] = {
     "object_pose": ReportsObjectPose,
     "true_contacts": ReportsTrueContacts,
     "link_contacts": ReportsLinkContacts,
+    "robot_contacts": ReportsRobotContacts,
+    "self_contacts": ReportsSelfContacts,
     "own_force_sensors": OwnForceSensors,
     "link_diagnostics": LinkDiagnostics,
     "attachments": ProvidesAttachments,

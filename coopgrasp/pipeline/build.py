@@ -34,6 +34,7 @@ from coopgrasp.pipeline.clock import SimClock, WallClock
 from coopgrasp.pipeline.events import World
 from coopgrasp.pipeline.faults import SensorFaults
 from coopgrasp.registry import Registries
+from coopgrasp.robots.meshes import mesh_attachments
 
 #: two approach directions this opposed (cosine) make an opposing pair: a pinch
 OPPOSED_COS = -0.99
@@ -89,7 +90,18 @@ def robot_kinematics(entry: Any, path: tuple[str | int, ...]) -> Any:
     from coopgrasp.robots.model import load_robot_model
 
     model = load_robot_model(entry.spec, (*path, "spec"))
-    return Kinematics(model, entry.base.position_m, entry.base.rpy_rad)
+    kin = Kinematics(model, entry.base.position_m, entry.base.rpy_rad)
+    if entry.start_position_m is not None:  # home: the tip at the start, by IK
+        approach = np.asarray(entry.approach_axis, float)
+        tip = np.asarray(entry.start_position_m, float) - entry.spec.tip_radius_m * approach
+        res = kin.solve_home(tip, approach)
+        if not res.ok:
+            raise BuildError(
+                (*path, "start_position_m"),
+                f"no home puts the tip here within the joint limits ({res.reason}): move the "
+                "start, the base, or give working_mode joint angles near the start pose",
+            )
+    return kin
 
 
 def resolved_yaml(experiment: Any) -> str:
@@ -187,6 +199,8 @@ def _build(exp: Any, registries: Registries, connect: bool = True, native: bool 
         kin = robot_kinematics(entry, path)
         if kin is not None:
             attachments[f"{name}.urdf"] = kin.robot.urdf_text.encode()
+            # the meshes travel with the log: replay on another machine still draws them
+            attachments.update(mesh_attachments(kin.robot.urdf_text, (*path, "spec", "urdf")))
         channel = _channel(exp, registries, name, entry, kin)
         if entry.start_position_m is not None:
             initial = np.asarray(entry.start_position_m, float)
@@ -314,10 +328,11 @@ def _supervised(exp: Any, backend: Backend, i: int, ch: Channel, s: RobotSetup) 
     if s.kinematics is not None:
         m = s.kinematics.robot
         joints = {
-            "lower_rad": m.lower[m.actuated],
-            "upper_rad": m.upper[m.actuated],
+            # the URDF's own limits: the supervisor's margin is measured from them
+            "lower_rad": m.urdf_lower[m.actuated],
+            "upper_rad": m.urdf_upper[m.actuated],
             "velocity_rad_s": m.velocity[m.actuated],
-            "joint_names": tuple(m.spec.actuated_joints),
+            "joint_names": tuple(m.actuated_names),
         }
     return SupervisedRobot(
         name=ch.name,
@@ -331,11 +346,15 @@ def _supervised(exp: Any, backend: Backend, i: int, ch: Channel, s: RobotSetup) 
 
 
 def default_log_path(experiment_name: str, logs_dir: Path = Path("logs")) -> Path:
-    """logs/<experiment>-<UTC time to the millisecond>Z.mcap, created empty and exclusively
-    (O_EXCL), so two runs never share a log: a name already taken gets -2, -3, ..."""
+    """logs/<experiment>-<UTC time to the millisecond>Z.mcap, reserved exclusively (O_EXCL) by
+    creating its empty `.partial` (the log's writer takes it over; nothing appears under the
+    final name before the log's first flush), so two runs never share a log: a name already
+    taken, or whose `.partial` is, gets -2, -3, ..."""
     import itertools
     import os
     import time
+
+    from coopgrasp.recording.writer import partial_path
 
     now = time.time()
     stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime(now)) + f".{int(now % 1 * 1000):03d}Z"
@@ -343,8 +362,11 @@ def default_log_path(experiment_name: str, logs_dir: Path = Path("logs")) -> Pat
     for n in itertools.count(1):
         path = logs_dir / f"{experiment_name}-{stamp}{'' if n == 1 else f'-{n}'}.mcap"
         try:
-            os.close(os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644))
+            os.close(os.open(partial_path(path), os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644))
         except FileExistsError:
+            continue
+        if path.exists():  # published by a run that reserved this name before us
+            os.unlink(partial_path(path))
             continue
         return path
     raise AssertionError("unreachable")  # pragma: no cover

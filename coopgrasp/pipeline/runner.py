@@ -12,11 +12,18 @@ import numpy as np
 
 from coopgrasp.core.errors import Signalled
 from coopgrasp.core.history import History
-from coopgrasp.core.protocols import LinkDiagnostics, ReportsObjectPose, ReportsTrueContacts
+from coopgrasp.core.protocols import (
+    LinkDiagnostics,
+    ReportsObjectPose,
+    ReportsTrueContacts,
+    Simulated,
+)
 from coopgrasp.core.records import EventRecord
 from coopgrasp.pipeline.build import Runtime
+from coopgrasp.pipeline.contacts import unsensed_contacts
 from coopgrasp.pipeline.drain import EventDrain
 from coopgrasp.pipeline.step import robot_step
+from coopgrasp.pipeline.truth import TruthCheck
 from coopgrasp.pipeline.tuning import wall_clock_tuning
 from coopgrasp.recording.process import ProcessRecorder
 from coopgrasp.recording.recorder import RecorderError, RobotLog
@@ -35,9 +42,12 @@ class RunResult:
     wall_s: float  # wall-clock duration of the loop
     events: list[EventRecord] = field(default_factory=list)  # everything that happened
     log_path: Path | None = None  # the MCAP log, if recorded
+    log_finalized: bool = False  # the log was closed with its summary and footer
     error: str | None = None  # what failed, if anything
     exception: BaseException | None = None  # the failure itself, for --debug
     signal: int | None = None  # the signal that interrupted the run
+    truth_failures: list[str] = field(default_factory=list)  # simulation truth: true force
+    # above max_force_n (`truth.force_limit`); the run fails whatever its status
     sim_s: float = 0.0  # simulated duration
 
     @property
@@ -54,12 +64,12 @@ def open_recorder(runtime: Runtime, path: Path) -> tuple[Recorder | ProcessRecor
     robots = [
         RobotLog(
             name=name,
-            joint_names=list(entry.spec.actuated_joints) if entry.spec is not None else [],
+            joint_names=list(kin.robot.actuated_names) if kin is not None else [],
             spec=entry.spec,
             base_position_m=entry.base.position_m,
             base_rpy_rad=entry.base.rpy_rad,
         )
-        for name, entry in exp.robots.items()
+        for (name, entry), kin in zip(exp.robots.items(), runtime.kinematics, strict=True)
     ]
     history = runtime.history
     options: dict = {}
@@ -68,7 +78,6 @@ def open_recorder(runtime: Runtime, path: Path) -> tuple[Recorder | ProcessRecor
         try:
             history = History.shared(history.shape)
             kind = ProcessRecorder
-            options["wait_ready"] = runtime.clock.wall
         except OSError:  # no room for the shared buffers (a file-size limit): use a thread
             pass
     recorder = kind(
@@ -104,13 +113,25 @@ def run(
 ) -> RunResult:
     """Run the experiment to its end (or until interrupted); the log is finalised in any case."""
     recorder = None
+    result = RunResult(status="completed", ticks=0, wall_s=0.0, log_path=log_path)
     if log_path is not None:
+        # the loop starts only with a log whose header is on disk (unless recording is off)
         try:
             recorder, runtime.history = open_recorder(runtime, log_path)
+        except RecorderError as exc:
+            runtime.backend.close()
+            result.log_path = log_path if log_path.exists() else None
+            _fail(result, str(exc), exc, runtime, record=True)
+            return result
+        except KeyboardInterrupt as exc:  # a signal while the writer starts: no tick ran
+            runtime.backend.close()
+            result.log_path = log_path if log_path.exists() else None
+            result.status = "interrupted"
+            result.signal = exc.signum if isinstance(exc, Signalled) else 2
+            return result
         except BaseException:
             runtime.backend.close()
             raise
-    result = RunResult(status="completed", ticks=0, wall_s=0.0, log_path=log_path)
     start = time.perf_counter()
     try:
         with wall_clock_tuning(runtime.clock.wall):
@@ -194,13 +215,9 @@ def _loop(
     steps = _robot_steps(runtime, x_d, x_c)
     indices = range(n)
 
-    def emit(record: EventRecord) -> None:
-        result.events.append(record)
-        if recorder is not None:
-            recorder.event(record)
-
-    link = backend if isinstance(backend, LinkDiagnostics) else None
-    drain = EventDrain(runtime.events, runtime.world, sup, link, emit)
+    readings = [backend.read(i) for i in indices]  # live views
+    drain, truth = _event_sources(runtime, recorder, result, readings)
+    declared = drain.declared
     pair = runtime.grasp_pair
     measure = _measurer(runtime)
     flush_ticks = max(1, int(round(exp.recording.flush_period_s * exp.rate_hz)))
@@ -213,11 +230,14 @@ def _loop(
         h.wall_ns[k] = tick_ns - start_ns
         t_ns = clock.now_ns
         t = t_ns * 1e-9
+        declared(t, forces)  # a fault declared for this tick acts on this tick's samples
         for i in indices:
             forces[i] = steps[i](k, t)
         obj = measure(k)
         h.record(k, t_ns, forces, x_d, x_c, obj, pair)
-        drain(t, forces)
+        if truth is not None:
+            truth.check(t, sup.stopped_at is not None)
+        drain(t)
         if sup.finished(t):
             result.status = "safe_stop"
             result.error = sup.stop_reason
@@ -235,6 +255,32 @@ def _loop(
     if sup.stopped and result.status == "completed":  # latched, and the run ended first
         result.status = "safe_stop"
         result.error = sup.stop_reason
+
+
+def _event_sources(
+    runtime: Runtime,
+    recorder: Recorder | ProcessRecorder | None,
+    result: RunResult,
+    readings: list,
+) -> tuple[EventDrain, TruthCheck | None]:
+    """The event drain into the result and the log, and the truth check (simulation only)."""
+    backend, sup = runtime.backend, runtime.supervisor
+
+    def emit(record: EventRecord) -> None:
+        result.events.append(record)
+        if recorder is not None:
+            recorder.event(record)
+
+    truth = None
+    if runtime.experiment.truth.enabled and isinstance(backend, Simulated):
+        names = [ch.name for ch in runtime.channels]
+        limits = [r.limits.max_force_n for r in sup.robots]
+        truth = TruthCheck(runtime.experiment.truth, names, readings, limits)
+        result.truth_failures = truth.failures
+    link = backend if isinstance(backend, LinkDiagnostics) else None
+    watch = unsensed_contacts(backend, runtime.history.robot_names)
+    records = truth.events if truth is not None else None
+    return EventDrain(runtime.events, runtime.world, sup, link, emit, watch, records), truth
 
 
 def _robot_steps(runtime: Runtime, x_d: np.ndarray, x_c: np.ndarray) -> list:
@@ -266,6 +312,7 @@ def _close_log(runtime: Runtime, recorder: Recorder | ProcessRecorder, result: R
                 with contextlib.suppress(RecorderError):
                     recorder.event(EventRecord(t, "link.stats", 0, stats))
         recorder.close(h.count)
+        result.log_finalized = True
     except RecorderError as exc:
         if result.status == "completed":
             _fail(result, str(exc), exc, runtime, record=True)

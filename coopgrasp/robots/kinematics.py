@@ -6,7 +6,8 @@ joint angles only and never says which kind of robot it has.
 
 Frames: positions and Jacobians are in the world frame (the robot's base pose applied); the
 task axes (x, y, z, roll, pitch, yaw) are the axes of the robot's *base* frame, so a planar
-robot's task plane is its own plane wherever its base is. Units: m, rad.
+robot's task plane is its own plane wherever its base is, or with `task_frame: world` the
+world's (a rotated base needs no translating of the axes by hand). Units: m, rad.
 """
 
 from __future__ import annotations
@@ -81,6 +82,10 @@ class Kinematics:
         self._pos_idx = np.array(self.pos_rows, dtype=int)
         self._rot_idx = np.array(self.rot_rows, dtype=int)
         self._jac_rows = np.array(self.pos_rows + [3 + r for r in self.rot_rows], dtype=int)
+        # task axes of the world frame: errors and Jacobian rows turned by the base rotation
+        # first (None: the base frame's, nothing to turn)
+        self._world_R = self.base_R if spec.task_frame == "world" else None
+        self._world_R6 = np.kron(np.eye(2), self.base_R) if self._world_R is not None else None
         self.closure_rows = sum(len(c.axes) for c in robot.closures)
         self._closure_axes = [
             (c.frame_a, c.frame_b, np.array(c.axes, dtype=int)) for c in robot.closures
@@ -188,6 +193,8 @@ class Kinematics:
     def _task_jacobian_full(self) -> np.ndarray:
         pin = self._pin
         j = pin.getFrameJacobian(self.model, self.data, self._ee, pin.LOCAL_WORLD_ALIGNED)
+        if self._world_R6 is not None:
+            return (self._world_R6 @ j)[self._jac_rows]
         return j[self._jac_rows]
 
     # --- public (actuated q, world frame) ---------------------------------------------------
@@ -247,11 +254,102 @@ class Kinematics:
         dpas = -np.linalg.pinv(jc[:, self.pas]) @ jc[:, self.act]
         return g[self.act] + dpas.T @ g[self.pas]
 
-    def orientation_for(self, approach_world: np.ndarray) -> np.ndarray:
-        """Base-frame rotation whose tool axis points along `approach_world` (from home)."""
-        _, R_home_w = self.frame_pose(self.home_q[self.act])
-        tool_w = R_home_w @ np.asarray(self.robot.spec.tool_axis)
-        return self.base_R.T @ _align(tool_w, np.asarray(approach_world, float)) @ R_home_w
+    def joint_inertia(self, q_act: np.ndarray) -> np.ndarray:
+        """Joint-space inertia of the actuated joints at q_act (Pinocchio's CRBA; kg*m^2, kg).
+
+        A closed chain's passive joints are eliminated through the closure: M_a = T^T M T with
+        T = [I; dq_p/dq_a]."""
+        q, _ = self.full_q(q_act)
+        mass = np.asarray(self._pin.crba(self.model, self.data, q))
+        mass = np.triu(mass) + np.triu(mass, 1).T  # crba fills the upper triangle
+        if not self.closure_rows:
+            return mass[np.ix_(self.act, self.act)]
+        self._jacobians(q)
+        jc = self._closure_jacobian()
+        t = np.zeros((self.model.nv, len(self.act)))
+        t[self.act, np.arange(len(self.act))] = 1.0
+        t[self.pas] = -np.linalg.pinv(jc[:, self.pas]) @ jc[:, self.act]
+        return t.T @ mass @ t
+
+    def _solve_far(
+        self,
+        q: np.ndarray,
+        target: np.ndarray,
+        R: np.ndarray | None,
+        tip_world_m: np.ndarray,
+        iterations: int,
+    ) -> IkResult:
+        """IK from far away: bounded, well-damped steps (the tracking IK's Gauss-Newton would
+        overshoot across the joint range), then the tracking IK polishes."""
+        lower, upper = self.robot.lower, self.robot.upper
+        lo, hi = np.maximum(lower, -np.pi), np.minimum(upper, np.pi)
+        middle, span = (lo + hi) / 2, np.maximum(hi - lo, 1e-6)
+        for _ in range(iterations):
+            self._jacobians(q)
+            residual = self._residual(target, R)
+            if residual < self.tol:
+                break
+            self._fill_jacobian()
+            jac, err = self._jac, self._err
+            step = jac.T @ np.linalg.solve(jac @ jac.T + 1e-3 * self._eye, err)
+            # a redundant robot's spare motion pulls towards the middle of the joint ranges
+            # (in the task's null space), so home keeps its distance to every limit
+            null = np.eye(len(q)) - np.linalg.pinv(jac) @ jac
+            step += null @ (0.1 * (middle - q) / span**2 * span.min() ** 2)
+            norm = float(np.linalg.norm(step))
+            if norm > 0.2:
+                step *= 0.2 / norm
+            q = np.minimum(np.maximum(q + step, lower), upper)
+        self.q = q
+        self._err_for = None
+        return self.ik(tip_world_m, R, q[self.act])
+
+    def solve_home(
+        self,
+        tip_world_m: np.ndarray,
+        approach_world: np.ndarray,
+        iterations: int = 300,
+        starts: int = 30,
+    ) -> IkResult:
+        """Make home the configuration whose tip centre is at `tip_world_m` (world, m) with the
+        tool axis along the approach (if the task has orientation axes), solved by IK from the
+        working mode; on success the robot model's home changes too (every solver made from
+        it afterwards starts there)."""
+        # the orientation nearest the working mode's with the tool axis along the approach
+        R = self.orientation_for(approach_world, self.robot.seed) if self.rot_rows else None
+        target = self._base_RT @ (np.asarray(tip_world_m, float) - self.base_p)
+        lower, upper = self.robot.lower, self.robot.upper
+        # starts: the working mode, then configurations drawn in the limits (a fixed stream:
+        # the same home every run); of those that reach, the farthest from the joint limits
+        rng = np.random.default_rng(0)
+        lo, hi = np.maximum(lower, -np.pi), np.minimum(upper, np.pi)
+        best: IkResult | None = None
+        for start in range(starts):
+            q = self.robot.seed.copy()
+            if start:
+                q[self.act] = rng.uniform(lo[self.act], hi[self.act])
+            res = self._solve_far(q, target, R, np.asarray(tip_world_m, float), iterations)
+            if best is None or _home_rank(res, lower, upper, self.act) > _home_rank(
+                best, lower, upper, self.act
+            ):
+                best = res
+        res = best
+        if res.ok:
+            q, _ = self.full_q(res.q)
+            self.robot.home[:] = q
+            self.home_q = q.copy()
+            self.q = q.copy()
+        return res
+
+    def orientation_for(
+        self, approach_world: np.ndarray, q_ref: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Base-frame rotation whose tool axis points along `approach_world`: the smallest turn
+        from the tool's orientation at `q_ref` (full q; default home)."""
+        q = self.home_q if q_ref is None else q_ref
+        _, R_ref_w = self.frame_pose(q[self.act])
+        tool_w = R_ref_w @ np.asarray(self.robot.spec.tool_axis)
+        return self.base_R.T @ _align(tool_w, np.asarray(approach_world, float)) @ R_ref_w
 
     def _residual(self, target: np.ndarray, target_R: np.ndarray | None) -> float:
         """Fill self._err with [task error; -closure error] at the stored joint placements (base
@@ -259,10 +357,14 @@ class Kinematics:
         err, n_pos, pin = self._err, len(self.pos_rows), self._pin
         m, d, place = self.model, self.data, pin.updateFramePlacement
         ee = place(m, d, self._ee)
-        err[:n_pos] = (target - ee.translation)[self._pos_idx]
+        e = target - ee.translation
+        err[:n_pos] = (e if self._world_R is None else self._world_R @ e)[self._pos_idx]
         if self.rot_rows:
             assert target_R is not None
-            err[n_pos : self.n_task] = pin.log3(target_R @ ee.rotation.T)[self._rot_idx]
+            w = pin.log3(target_R @ ee.rotation.T)
+            if self._world_R is not None:
+                w = self._world_R @ w
+            err[n_pos : self.n_task] = w[self._rot_idx]
         if self.closure_rows:
             np.negative(self._closure_error(), out=err[self.n_task :])
         return math.sqrt(err.dot(err))
@@ -301,7 +403,10 @@ class Kinematics:
         if last is not None and last[0] == key and last[2] is target_R_base:
             # starting where the last solve ended: its error, shifted by how far the target
             # moved (the task error is linear in the target position, the closure's is not in it)
-            err[: len(self.pos_rows)] += (target - last[1])[self._pos_idx]
+            moved = target - last[1]
+            if self._world_R is not None:
+                moved = self._world_R @ moved
+            err[: len(self.pos_rows)] += moved[self._pos_idx]
             residual = math.sqrt(err.dot(err))
         else:
             residual = self._residual(target, target_R_base)
@@ -327,6 +432,17 @@ class Kinematics:
             )
         )
         return IkResult(q[self.act], ok, residual, closure_m, iterations, reason)
+
+
+def _home_rank(
+    res: IkResult, lower: np.ndarray, upper: np.ndarray, act: np.ndarray
+) -> tuple[bool, float]:
+    """How good a home solution is: reached first, then the smallest margin to a limit (as a
+    fraction of the joint's range); an unreached one by its residual."""
+    if not res.ok:
+        return False, -res.residual
+    span = np.maximum(np.minimum(upper[act], np.pi) - np.maximum(lower[act], -np.pi), 1e-6)
+    return True, float(np.min(np.minimum(res.q - lower[act], upper[act] - res.q) / span))
 
 
 def _llt_solver():

@@ -50,4 +50,4 @@ def test_a_slippery_block_fails_stable_grasp_naming_grasp_held(cli) -> None:
     )
     assert out.returncode == 1
     unmet = out.stderr.split("does not meet its claims")[1]
-    assert "grasp_held (lost at" in unmet and "the object dropped" in unmet
+    assert "grasp_held (lost at" in unmet  # the loop's grasp.lost event or the drop
