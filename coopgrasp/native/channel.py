@@ -374,6 +374,8 @@ class NativeChannel:
                 reason = "fault" if faults.mode is not None else "stopped"
             self.handed_back[reason] = self.handed_back.get(reason, 0) + 1
             self.python_ticks += 1
+            if not self._dirty and self.native_ticks:  # the first Python tick after native ones
+                _resume_reading(supervisor, index, history, k)
             self.to_python()
             f = python_step(k, t)
             self.from_python()
@@ -387,3 +389,18 @@ class NativeChannel:
             self.to_python()
             self._core.unbind(self.s.buf)
             self._bound = False
+
+
+def _resume_reading(supervisor: Any, i: int, history: Any, k: int) -> None:
+    """Give the supervisor its memory of robot i's force reading (when it last changed, and X_r
+    then: what its stuck-sensor check needs) from the History rows the native ticks wrote, which
+    do not call its checks one by one."""
+    if k == 0:
+        return
+    force = history.force[:k, i]
+    differs = np.flatnonzero(force != force[-1])
+    j = int(differs[-1]) + 1 if differs.size else 0  # the tick the reading took its value
+    offset = float(history.x_r[j - 1, i]) if j > 0 else 0.0  # X_r in force at that tick
+    supervisor.resume_reading(
+        i, float(force[-1]), bool(differs.size), history.t_ns[j] / 1e9, offset
+    )

@@ -134,7 +134,9 @@ def test_non_finite_controller_parameters_are_an_offset_not_finite_stop(
 ) -> None:
     """gamma = inf or F_r = inf (built here, since the config refuses non-finite numbers):
     never a clamped full push, a safe stop on the first tick with the finite last offset."""
-    runtime = build(load_experiment(IDEAL, registries, ["duration_s=3"]), registries)
+    # the Python path: the native channel copies the (finite, validated) parameters at build,
+    # so a parameter changed afterwards only reaches the Python controller
+    runtime = build(load_experiment(IDEAL, registries, ["duration_s=3"]), registries, native=False)
     ctrl = runtime.channels[0].controller
     ctrl.params = ctrl.params._replace(**{field: value})
     result = run(runtime)
