@@ -224,6 +224,7 @@ class NativeChannel:
         s["approach"] = robot.approach
         s["sat_limit"] = lim.saturation_fraction * robot.range_n
         s["max_force"], s["max_step"] = lim.max_force_n, lim.max_step_m
+        s["neg_limit"] = -lim.negative_force_n  # below it: a broken sensor (force.negative)
         s["has_box"] = float(lim.workspace_min_m is not None)
         if lim.workspace_min_m is not None:
             s["box_lo"], s["box_hi"] = lim.workspace_min_m, lim.workspace_max_m

@@ -111,7 +111,9 @@ def test_the_supervisor_alone_stops_every_fault(faults, sensors) -> None:
         if value <= lim.negative_force_n:
             continue  # a stuck zero reads as no contact
         # detectable: unchanged for stuck_time_s while X_r moved more than stuck_offset_m
-        moved = np.abs(h.x_r[k0 - 1 : k1 - 1, i] - h.x_r[k0 - 2, i])
+        # (from X_r after the last fresh tick: the supervisor's reference is that or, in the
+        # Python path, the tick before, which only makes it catch the fault earlier)
+        moved = np.abs(h.x_r[k0 - 1 : k1 - 1, i] - h.x_r[k0 - 1, i])
         ticks = np.arange(k0, k1)
         long_enough = (ticks - (k0 - 1)) * dt >= lim.stuck_time_s + 1e-9
         caught = np.flatnonzero(long_enough & (moved > lim.stuck_offset_m * (1 + 1e-6)))

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from coopgrasp.config.load import load_experiment
-from coopgrasp.pipeline.build import build
+from coopgrasp.pipeline.build import build, native_dispatch
 from coopgrasp.pipeline.runner import run
 from tests.conftest import ROOT
 
@@ -129,16 +129,18 @@ def test_a_dropout_starts_on_its_tick(registries) -> None:
     ("field", "value"),
     [("gain_m_per_n_s", math.inf), ("force_ref_n", math.inf), ("alpha_s", math.inf)],
 )
+@pytest.mark.parametrize("native", [True, False])
 def test_non_finite_controller_parameters_are_an_offset_not_finite_stop(
-    registries, field, value
+    registries, field, value, native
 ) -> None:
     """gamma = inf or F_r = inf (built here, since the config refuses non-finite numbers):
     never a clamped full push, a safe stop on the first tick with the finite last offset."""
-    # the Python path: the native channel copies the (finite, validated) parameters at build,
-    # so a parameter changed afterwards only reaches the Python controller
+    # a native channel copies the controller's parameters when it is made: changed after the
+    # build, the law reaches the compiled path by dispatching again (both paths are tested)
     runtime = build(load_experiment(IDEAL, registries, ["duration_s=3"]), registries, native=False)
     ctrl = runtime.channels[0].controller
     ctrl.params = ctrl.params._replace(**{field: value})
+    native_dispatch(runtime, native)  # the compiled path, where chosen, copies the new law
     result = run(runtime)
     assert result.status == "safe_stop" and _stop_code(result) == "offset.not_finite"
     assert runtime.supervisor.stopped_at == 0.0

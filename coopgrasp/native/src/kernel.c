@@ -586,7 +586,7 @@ int cg_tick(cg_channel *c, long k, double t, double force_true) {
     cg_trajectory(p, t, xd);
     for (int i = 0; i < 3; i++) xd[i] += toff[i];
     /* supervisor.sense: check_force, fresh sample (the age is 0 on this path) */
-    if (!isfinite(f) || f >= p->sat_limit || f > p->max_force) {
+    if (!isfinite(f) || f >= p->sat_limit || f > p->max_force || f < p->neg_limit) {
         c->s.why = CG_WHY_FORCE;
         return 0;
     }

@@ -88,7 +88,7 @@ typedef struct {
         sin_phase[CG_MAXT], sin_start[CG_MAXT], sin_ramp[CG_MAXT];
     double approach[3];
     /* supervisor limits */
-    double sat_limit, max_force, max_step, has_box, box_lo[3], box_hi[3], joint_margin,
+    double sat_limit, max_force, neg_limit, max_step, has_box, box_lo[3], box_hi[3], joint_margin,
         vel_scale;
     double n_meas, sup_lower[CG_MAXA], sup_upper[CG_MAXA], sup_vel[CG_MAXA];
     /* motion: 0 ee_position (X_c to the backend), 1 joint_pid */

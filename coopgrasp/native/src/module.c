@@ -44,6 +44,7 @@ static const field_t channel_fields[] = {
     FIELD(cg_channel, p.sin_center), FIELD(cg_channel, p.sin_amp), FIELD(cg_channel, p.sin_freq),
     FIELD(cg_channel, p.sin_phase), FIELD(cg_channel, p.sin_start), FIELD(cg_channel, p.sin_ramp),
     FIELD(cg_channel, p.approach), FIELD(cg_channel, p.sat_limit), FIELD(cg_channel, p.max_force),
+    FIELD(cg_channel, p.neg_limit),
     FIELD(cg_channel, p.max_step), FIELD(cg_channel, p.has_box), FIELD(cg_channel, p.box_lo),
     FIELD(cg_channel, p.box_hi), FIELD(cg_channel, p.joint_margin), FIELD(cg_channel, p.vel_scale),
     FIELD(cg_channel, p.n_meas), FIELD(cg_channel, p.sup_lower), FIELD(cg_channel, p.sup_upper),
