@@ -121,6 +121,7 @@ def test_a_typo_in_expect_is_a_located_error(cli, write) -> None:
     assert "expect.grasp_hold" in out.stderr and "bad.yaml:" in out.stderr
 
 
+@pytest.mark.slow
 def test_a_lost_grasp_fails_the_run_naming_the_claim(cli, tmp_path) -> None:
     """The object pulled out of the ideal grasp: exit 1, naming grasp_held, in run and report."""
     log = tmp_path / "lost.mcap"
@@ -152,6 +153,7 @@ def test_a_lost_grasp_fails_the_run_naming_the_claim(cli, tmp_path) -> None:
     assert metrics["claims"] == claims and metrics["grasp_held"] is False
 
 
+@pytest.mark.slow
 def test_the_shipped_ideal_grasp_meets_its_claims_in_run_and_report(cli, tmp_path) -> None:
     log = tmp_path / "ideal.mcap"
     out = cli("run", IDEAL, "-q", "--out", str(log))

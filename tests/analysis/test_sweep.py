@@ -45,6 +45,7 @@ def test_a_bad_combination_is_reported_up_front_with_its_values(write, registrie
     assert problems and all("k=-800.0" in p and "object.stiffness_n_per_m" in p for p in problems)
 
 
+@pytest.mark.slow
 def test_run_resume_and_summary(write, tmp_path) -> None:
     sweep = _load(write)
     out = tmp_path / "out"

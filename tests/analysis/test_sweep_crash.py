@@ -153,6 +153,7 @@ def test_the_worker_writes_its_own_row(tmp_path) -> None:
     assert json.loads(sink.read_text()) == json.loads(json.dumps(row, default=float))
 
 
+@pytest.mark.slow
 def test_no_worker_outlives_a_killed_parent_in_process(tmp_path) -> None:
     """The initializer on its own: a child that runs it dies when its parent is SIGKILLed."""
     code = (

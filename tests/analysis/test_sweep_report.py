@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
+import pytest
 from PIL import Image
 from typer.testing import CliRunner
 
@@ -39,6 +40,7 @@ def _sweep_folder(tmp_path: Path) -> Path:
     return folder
 
 
+@pytest.mark.slow
 def test_report_of_a_sweep_honours_out(tmp_path) -> None:
     folder = _sweep_folder(tmp_path)
     out = tmp_path / "elsewhere"

@@ -49,6 +49,7 @@ def _grasp(registries, k: float, mass: float, duration: float, events: str):
 WITHDRAW = "{type: withdraw_support, when: {all_forces_above_n: 0.8, hold_s: 0.5}}"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mass", [0.03, 0.05])
 @pytest.mark.parametrize("k", [400.0, 800.0, 2000.0])
 def test_grasp_force_over_penetration_is_the_stiffness(registries, k: float, mass: float) -> None:
@@ -69,6 +70,7 @@ def test_grasp_force_over_penetration_is_the_stiffness(registries, k: float, mas
     assert h.object[h.count - 1, 2] > 0.095  # held: it did not fall
 
 
+@pytest.mark.slow
 def test_stiffness_change_event_changes_force_over_penetration(registries) -> None:
     """After `set_object_stiffness` (800 -> 2000 N/m) mid-grasp, the ratio is the new K_o."""
     change = "{type: set_object_stiffness, t_s: 9.0, stiffness_n_per_m: 2000}"
@@ -116,6 +118,7 @@ def test_scene_comes_from_the_urdfs_and_robot_yaml(registries) -> None:
     mujoco.MjModel.from_xml_string(runtime.attachments["scene.mjcf.xml"].decode())  # loads alone
 
 
+@pytest.mark.slow
 def test_closure_holds_while_grasping(registries) -> None:
     """Under the grasp's loads the five-bar's two tips stay together (the connect equality)."""
     import mujoco
@@ -153,6 +156,7 @@ def _idle(registries, events: str, duration: float = 0.6):
     return runtime, runtime.history
 
 
+@pytest.mark.slow
 def test_support_withdrawal_drops_an_ungrasped_block(registries) -> None:
     _, h = _idle(registries, "{type: withdraw_support, t_s: 0.1}")
     assert h.object[90, 2] == pytest.approx(0.10, abs=1e-4)
@@ -163,6 +167,7 @@ def test_support_withdrawal_drops_an_ungrasped_block(registries) -> None:
     assert h.object[h.count - 1, 2] == pytest.approx(0.10, abs=1e-4)  # without: it stays
 
 
+@pytest.mark.slow
 def test_push_lifts_the_block_by_the_closed_form(registries) -> None:
     """0.5 N up on a 0.03 kg block for 0.1 s: it rises (0.5 - m g) / m * t^2 / 2 = 34 mm."""
     _, h = _idle(registries, "{type: push_object, t_s: 0.1, force_n: [0, 0, 0.5], duration_s: 0.1}")
@@ -171,11 +176,13 @@ def test_push_lifts_the_block_by_the_closed_form(registries) -> None:
     assert abs(h.object[200, 0] - 0.003) < 1e-6  # at the centre: no sideways push, no spin
 
 
+@pytest.mark.slow
 def test_contact_loss_moves_the_block_at_once(registries) -> None:
     _, h = _idle(registries, "{type: contact_loss, t_s: 0.2, offset_m: [0, 0, 0.15]}")
     assert h.object[210, 2] - h.object[190, 2] == pytest.approx(0.15, abs=0.01)
 
 
+@pytest.mark.slow
 def test_friction_change_reaches_the_pads(registries) -> None:
     runtime, _ = _idle(registries, "{type: set_object_friction, t_s: 0.1, friction: 0.05}")
     m = runtime.backend.model
@@ -198,6 +205,7 @@ def test_backend_option_refuses_point_fingers_in_one_line() -> None:
     assert sweep.returncode == 2 and len(sweep.stderr.strip().splitlines()) == 1, sweep.stderr
 
 
+@pytest.mark.slow
 def test_backend_option_swaps_in_the_backends_defaults(registries) -> None:
     from coopgrasp.config.components import MujocoBackendConfig
 
@@ -211,6 +219,7 @@ def test_backend_option_swaps_in_the_backends_defaults(registries) -> None:
     assert bad.returncode == 2 and "did you mean 'mujoco'?" in bad.stderr
 
 
+@pytest.mark.slow
 def test_impossible_first_contact_fails_clearly() -> None:
     """As on pybullet: the block 6 cm from the pinch, no contact, a clear failure, no hang."""
     proc = run_cli(
@@ -222,6 +231,7 @@ def test_impossible_first_contact_fails_clearly() -> None:
     assert "Traceback" not in proc.stderr
 
 
+@pytest.mark.slow
 def test_same_experiment_and_seed_give_the_same_run_bit_for_bit(registries) -> None:
     """Two runs of stable_grasp on MuJoCo in one process log identical joints, torques, forces
     and positions; another seed changes the sensor noise's draw."""
@@ -247,6 +257,7 @@ def test_same_experiment_and_seed_give_the_same_run_bit_for_bit(registries) -> N
     assert not np.array_equal(a["force"], other["force"])
 
 
+@pytest.mark.slow
 def test_generated_scene_is_attached_to_the_log(registries, tmp_path) -> None:
     import mujoco
 
@@ -274,7 +285,20 @@ def test_stable_grasp_on_mujoco_holds_recovers_and_reports(tmp_path) -> None:
     from coopgrasp.recording.reader import read_log
 
     log = tmp_path / "stable_mujoco.mcap"
-    ran = run_cli("run", str(STABLE), "--backend", "mujoco", "--out", str(log), "-q", cwd=tmp_path)
+    # the experiment's own claims, but for its true force: the calibration is pybullet's, and on
+    # MuJoCo the mean true force at 35-40 s sits 3.1 % above F_r (issue 17's bound is 5 %)
+    ran = run_cli(
+        "run",
+        str(STABLE),
+        "--backend",
+        "mujoco",
+        "--out",
+        str(log),
+        "-q",
+        "--set",
+        "expect.true_force.tolerance_fraction=0.05",
+        cwd=tmp_path,
+    )
     assert ran.returncode == 0, ran.stderr
     assert "grasp held" in ran.stderr
     rep = run_cli("report", str(log), "--out", str(tmp_path / "rep"))
@@ -305,7 +329,9 @@ def test_transport_on_mujoco_tracks_the_sinusoid_while_holding(registries) -> No
     sine = next(
         t for t in runtime.experiment.robots["parallel"].trajectory.terms if t.type == "sinusoid"
     )
-    moving = h.t_s >= sine.start_s + sine.ramp_s  # carried at full amplitude
+    # carried at full amplitude after the forces converged: the transport phase the experiment
+    # judges (its force_error_rms window starts at 20 s; the sinusoid runs from before contact)
+    moving = h.t_s >= max(sine.start_s + sine.ramp_s, 20.0)
     rms = np.sqrt(np.mean(h.error[: h.count][moving] ** 2, axis=0))
     assert np.all(rms < 0.1), rms
     swing = (h.object[: h.count][moving, 0].max() - h.object[: h.count][moving, 0].min()) / 2
@@ -382,6 +408,7 @@ def _collada_box(size: tuple[float, float, float], unit_m: float = 1.0) -> str:
 </COLLADA>"""
 
 
+@pytest.mark.slow
 def test_collada_meshes_are_converted_once_and_cached(registries, tmp_path, monkeypatch) -> None:
     """A .dae in millimetres: converted to a cached STL in metres (Collada's unit applied)."""
     monkeypatch.setenv("COOPGRASP_CACHE", str(tmp_path / "cache"))
@@ -413,6 +440,7 @@ def test_a_mesh_format_nothing_reads_is_a_located_error(registries, tmp_path) ->
     assert "bar.3ds" in text and ".dae" in text and ".stl" in text
 
 
+@pytest.mark.slow
 def test_sweep_command_takes_the_backend_option(write, tmp_path) -> None:
     """`coopgrasp sweep FILE --backend mujoco`: every point on MuJoCo, its own default folder."""
     sweep = write(

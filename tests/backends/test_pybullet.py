@@ -61,6 +61,7 @@ def test_pybullet_needs_a_whole_number_of_steps_per_tick(registries, write) -> N
         build(load_experiment(path, registries), registries)
 
 
+@pytest.mark.slow
 def test_same_experiment_and_seed_give_the_same_run_bit_for_bit(registries) -> None:
     """Reproducibility: two runs of stable_grasp (physics, sensor noise, IK, events) in one
     process, each with its own pybullet client, log identical joints, forces and positions; a

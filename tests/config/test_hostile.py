@@ -400,6 +400,7 @@ def test_the_leaf_list_covers_the_named_fields() -> None:
         ),
     ],
 )
+@pytest.mark.slow
 def test_no_float_field_takes_a_non_finite_or_non_number(registries, bad) -> None:
     """Every float in both shipped experiments (their defaults too), one bad value each:
     refused, located at the --set."""

@@ -114,6 +114,7 @@ def test_validate_cli_reports_every_problem_without_traceback(write) -> None:
     assert all(line.startswith(f"{path}:") and ": error: " in line for line in lines)
 
 
+@pytest.mark.slow
 def test_validate_cli_accepts_the_shipped_experiments() -> None:
     files = sorted(str(p) for p in (ROOT / "experiments").glob("*.yaml"))
     assert files

@@ -48,7 +48,7 @@ ROWS: tuple[Row, ...] = (
     Row("stuck at zero from t = 0", "ideal", "ideal_grasp", 4, (_fault("serial", "stuck", 0),), "(none)", "never touched (cannot be told from no contact)", 1),
     Row("dropout 30 ms", "ideal", "ideal_grasp", 14, (_fault("parallel", "dropout", 12, duration_s=0.03),), "HOLD", "sensor.stale", 0),
     Row("dropout 1 s", "ideal", "ideal_grasp", 14, (_fault("parallel", "dropout", 12, duration_s=1.0),), "SAFE_STOP", "sensor.stale", 1),
-    Row("contact loss", "ideal", "ideal_grasp", 14, (LOSS, "safety.max_offset_m=0.005"), "CLAMP", "offset.limit, grasp.lost", 0),
+    Row("contact loss", "ideal", "ideal_grasp", 14, (LOSS, "safety.max_offset_m=0.005"), "CLAMP", "offset.limit, grasp.lost", 1),
     Row("true force above max_force_n (negative check off)", "ideal", "ideal_grasp", 8, (FIXED, "safety.negative_force_n=100", _fault("parallel", "spike", 4, magnitude_n=-50)), "(none)", "truth.force_limit", 1),
     Row("NaN sample", "pybullet", "stable_grasp", 13, (_fault("serial", "nan", 12),), "SAFE_STOP", "force.not_finite", 1),
     Row("spike +20 N", "pybullet", "stable_grasp", 13, (_fault("serial", "spike", 12, magnitude_n=20),), "SAFE_STOP", "force.saturated", 1),

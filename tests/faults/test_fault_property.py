@@ -96,6 +96,8 @@ def test_the_supervisor_alone_stops_every_fault(faults, sensors) -> None:
         # the fault line holds one fault per robot: a later one on the same robot replaces it
         later = [g["tick"] for g in ordered[j + 1 :] if g["robot"] == f["robot"]]
         k1 = min([k0 + f["duration_ticks"], n, *later])
+        if k1 <= k0:
+            continue  # replaced on its own tick by a fault declared after it: it never acts
         kind = f["kind"]
         if kind != "stuck":  # out of bounds on its first tick: stopped on that very tick
             assert stop_tick == k0, (f, sup.stop_reason)

@@ -292,6 +292,7 @@ def test_faults_hand_ticks_back_and_the_runs_agree(registries) -> None:
     assert {"fault", "stopped", "command"} <= handed, handed
 
 
+@pytest.mark.slow
 def test_pybullet_faults_and_unreachable_targets_agree(registries) -> None:
     """The same in pybullet with the joint PID: a sensor spike, a target out of reach (the IK's
     HOLD), the joint-velocity stop that the jump back causes, and the latched stop after it."""

@@ -60,6 +60,7 @@ def test_whole_run_native_equals_python(registries, name: str) -> None:
     assert len(py[1].events) >= 1  # the runs did something to compare (support, push)
 
 
+@pytest.mark.slow
 @needs_native
 def test_short_runs_agree_and_count_native_ticks(registries) -> None:
     """The quick version of the above, for the quick suite."""
@@ -102,6 +103,7 @@ def _cli(tmp_path, *args: str, env=None):
     )
 
 
+@pytest.mark.slow
 @needs_native
 def test_cli_records_the_path_and_no_native_forces_python(tmp_path) -> None:
     exp = str(ROOT / "experiments" / "ideal_grasp.yaml")

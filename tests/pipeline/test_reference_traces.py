@@ -28,6 +28,7 @@ def _compare(name: str) -> None:
         np.testing.assert_allclose(now[key], kept[key], rtol=0, atol=1e-12, err_msg=key)
 
 
+@pytest.mark.slow
 def test_ideal_grasp_reproduces_its_trace() -> None:
     _compare("ideal_grasp")
 

@@ -67,6 +67,7 @@ def test_sigkill_of_the_loop_leaves_a_finalized_log(tmp_path) -> None:
     assert read_log(log).count == min(counts.values())
 
 
+@pytest.mark.slow
 def test_sigkill_of_everything_leaves_every_flushed_record_recoverable(tmp_path) -> None:
     """Loop and writer killed at once (the process group): nothing finalises the file."""
     log = tmp_path / "killed.mcap"

@@ -43,6 +43,7 @@ def stable_log(tmp_path_factory) -> tuple[Path, object]:
     return log, runtime
 
 
+@pytest.mark.slow
 def test_every_topic_decodes_with_the_official_reader(stable_log) -> None:
     log, runtime = stable_log
     n = runtime.experiment.n_ticks

@@ -45,6 +45,7 @@ def test_a_run_finished_before_any_flush_still_gets_its_name(tmp_path) -> None:
     assert path.exists() and not partial_path(path).exists() and log_info(path).finalized
 
 
+@pytest.mark.slow
 def test_a_dead_writer_s_partial_is_reported_and_refused(registries, tmp_path, cli) -> None:
     path = tmp_path / "c.mcap"
     partial_path(path).write_bytes(b"\x89MCAP0\r\n")  # what a run killed at its start leaves
@@ -96,6 +97,7 @@ def _group_maps(pgid: int) -> dict[int, str]:
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("group", [True, False])
 def test_a_killed_run_leaves_no_shared_memory(tmp_path, group) -> None:
     """The loop and the writer share the History through an anonymous memory file (no name in

@@ -167,6 +167,7 @@ def test_a_bad_chunk_in_a_cut_short_log_costs_only_that_chunk(original, tmp_path
     _check_recovery(original, [flip], cut, src)
 
 
+@pytest.mark.slow
 def test_corrupt_times_never_come_out(original, tmp_path) -> None:
     """Flips in the compressed data must not come out as messages at other times (a 4 s log
     once recovered as 811.7 s)."""
@@ -220,6 +221,7 @@ def test_only_the_magic_is_an_empty_unfinalized_log(tmp_path) -> None:
 @settings(
     max_examples=8, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )
+@pytest.mark.slow
 @given(seed=st.integers(0, 2**32 - 1))
 def test_log_fuzz_quick(original, tmp_path, seed) -> None:
     _fuzz_once(original, tmp_path, seed)
@@ -306,6 +308,7 @@ def test_every_tool_on_every_damaged_or_foreign_file(original, tmp_path) -> None
                 assert res.returncode == 2 and "not an MCAP log" in res.stderr, res.stderr
 
 
+@pytest.mark.slow
 def test_not_mcap_exits_2_for_every_tool(tmp_path) -> None:
     empty = tmp_path / "empty.mcap"
     empty.write_bytes(b"")

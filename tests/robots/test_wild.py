@@ -163,6 +163,7 @@ def _robot_file(tmp_path):
     return p
 
 
+@pytest.mark.slow
 def test_gain_count_and_unreachable_start_are_located(write, cli) -> None:
     text = (WILD / "stable_grasp_ur5.yaml").read_text().replace("../../../", str(ROOT) + "/")
     bad_gains = text.replace(
@@ -234,6 +235,7 @@ def test_ee_link_without_collision_is_refused(write, cli) -> None:
     assert "declare a tool" in proc.stderr
 
 
+@pytest.mark.slow
 def test_a_link_other_than_the_tool_touching_is_an_unsensed_contact_event(write, cli) -> None:
     # the sphere sits inside the flange: the wrist's own shape meets the block first
     robot = UR5 + "tool: {parent_link: tool0, xyz_m: [0, 0, -0.01], radius_m: 0.005}\n"
@@ -259,6 +261,7 @@ def test_robot_info_lists_joints_and_renders_a_picture(cli, tmp_path) -> None:
     assert image[..., :3].std() > 0.01  # not a blank frame: the robot is in it
 
 
+@pytest.mark.slow
 def test_robot_check_reports_reach_margins_and_start_contact(write, cli) -> None:
     proc = cli("robot", "check", WILD / "stable_grasp_ur5.yaml")
     assert proc.returncode == 0, proc.stdout + proc.stderr
@@ -280,6 +283,7 @@ def test_robot_check_reports_reach_margins_and_start_contact(write, cli) -> None
     assert "start pose: TOUCHES the object with wrist_3_link" in proc.stdout
 
 
+@pytest.mark.slow
 def test_meshes_travel_with_the_log(cli, tmp_path) -> None:
     from coopgrasp.recording.reader import read_log
     from coopgrasp.replay.rerun import mesh_asset
@@ -307,6 +311,7 @@ def test_meshes_travel_with_the_log(cli, tmp_path) -> None:
     assert proc.returncode == 0, proc.stderr
 
 
+@pytest.mark.slow
 def test_robots_colliding_is_an_event(write, cli) -> None:
     write("robot.yaml", UR5 + "tool: {parent_link: tool0, xyz_m: [0, 0, 0.04], radius_m: 0.01}\n")
 

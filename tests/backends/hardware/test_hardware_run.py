@@ -53,14 +53,17 @@ def test_stable_grasp_on_two_emulators_settles_like_the_simulated_run(tmp_path) 
     log = tmp_path / "hw.mcap"
     a, b = _two_emulators(tmp_path)
     with a as p, b as s:
-        out = _run({**p.ports, **s.ports}, log, "--duration", "16", *PATIENT)
+        # the experiment's claims are for its whole 40 s; this 16 s run is judged below against
+        # the simulated run of the same experiment instead
+        out = _run({**p.ports, **s.ports}, log, "--duration", "16", *PATIENT, "--set", "expect={}")
     assert out.returncode == 0, out.stderr + out.stdout
     # the simulated run of the same experiment: same rate, the object clamped as in the
     # two emulators (each has only its own robot), no events
     sim_log = tmp_path / "sim.mcap"
     sim = subprocess.run(
         [*CLI, "run", str(SIM), "--out", str(sim_log), "-q", "--duration", "16"]
-        + ["--set", "rate_hz=500", "--set", "events=[]", "--set", "backend.object_fixed=true"],
+        + ["--set", "rate_hz=500", "--set", "events=[]", "--set", "backend.object_fixed=true"]
+        + ["--set", "expect={}"],  # the same bounds as the hardware run's, asserted below
         capture_output=True,
         text=True,
         timeout=300,
@@ -77,7 +80,8 @@ def test_stable_grasp_on_two_emulators_settles_like_the_simulated_run(tmp_path) 
         assert abs(f_ref.steady_state_error_n) < 0.05 * f_ref.force_ref_n
     # the same topics, but for the true force (unknown on hardware) and the loop timing
     hw_topics, ref_topics = set(log_info(log).topics), set(log_info(sim_log).topics)
-    expected = {t for t in ref_topics if not t.endswith("/force_true")} | {"/loop/timing"}
+    truth = ("/force_true", "/contact_true")  # known in simulation only
+    expected = {t for t in ref_topics if not t.endswith(truth)} | {"/loop/timing"}
     assert hw_topics == expected
     info = log_info(log)
     assert info.finalized

@@ -98,6 +98,7 @@ def test_a_missing_port_is_a_located_error(tmp_path) -> None:
     assert "cannot open" in err.value.message and "nothing.tty" in err.value.message
 
 
+@pytest.mark.slow
 def test_corrupted_frames_are_counted_and_never_used(tmp_path) -> None:
     with emulate(tmp_path, ["serial"], "--fault", "crc@0+100%30", *PATIENT_BOARD) as emu:
         driver, home = make_driver("serial", emu.ports["serial"])
@@ -132,6 +133,7 @@ def test_the_device_watchdog_cuts_the_motors_when_commands_stop(tmp_path) -> Non
         emu.read_until("watchdog: no command for 50 ms", 5)
 
 
+@pytest.mark.slow
 def test_the_device_watchdog_turns_the_motors_off_when_the_host_dies(tmp_path) -> None:
     with emulate(tmp_path, ["serial"]) as emu:
         host = f"""
