@@ -4,7 +4,8 @@ It works on the live `History` and on a log read back (`LogData`) alike, and use
 `grasp.lost` event when the run logged one (pipeline/truth.py's verdict in the loop, from the
 true force; its `since_s` is when the loss began). A SAFE_STOP's release is not a loss: the
 run is judged up to the stop.
-Otherwise the grasp is lost at the first of:
+Otherwise the grasp is lost at the first of (counted from the support's withdrawal where the
+run has one: until then the support carries the object):
 - a finger's true contact force (the measured one where the true force is unknown, on
   hardware) stays below `lost_force_fraction` x F_r for `lost_for_s`, after every finger
   first touched the object;
@@ -76,6 +77,13 @@ def grasp_loss(
         k0 = None
     if k0 is None:
         return GraspLoss(float(t[-1]) if n else 0.0, "the fingers never all touched the object")
+    # a support carries the object until it is withdrawn: a finger's loss of contact before
+    # that (a bounce off the supported block) is no loss of the grasp
+    withdrawn = [e.t_s for e in events if e.name == "withdraw_support"]
+    if withdrawn:
+        k0 = max(k0, int(np.searchsorted(t, min(withdrawn) - 1e-12, side="left")))
+        if k0 >= n:
+            return None  # stopped or ended before the grasp had to hold the object
     true = np.array(data.force_true[k0:n], dtype=float)
     unknown = ~np.isfinite(true)
     true[unknown] = data.force[k0:n][unknown]

@@ -266,17 +266,22 @@ def _event_sources(
     """The event drain into the result and the log, and the truth check (simulation only)."""
     backend, sup = runtime.backend, runtime.supervisor
 
-    def emit(record: EventRecord) -> None:
-        result.events.append(record)
-        if recorder is not None:
-            recorder.event(record)
-
     truth = None
     if runtime.experiment.truth.enabled and isinstance(backend, Simulated):
         names = [ch.name for ch in runtime.channels]
         limits = [r.limits.max_force_n for r in sup.robots]
         truth = TruthCheck(runtime.experiment.truth, names, readings, limits)
         result.truth_failures = truth.failures
+        # a support carries the object until it is withdrawn: only then can the grasp lose it
+        truth.hold(not any(e.type == "withdraw_support" for e in runtime.experiment.events))
+
+    def emit(record: EventRecord) -> None:
+        result.events.append(record)
+        if recorder is not None:
+            recorder.event(record)
+        if truth is not None and record.name == "withdraw_support":
+            truth.hold(True)
+
     link = backend if isinstance(backend, LinkDiagnostics) else None
     watch = unsensed_contacts(backend, runtime.history.robot_names)
     records = truth.events if truth is not None else None

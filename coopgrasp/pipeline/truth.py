@@ -5,9 +5,11 @@ it must on hardware; this is the verdict on whether it did its job:
 
 - `truth.force_limit` (level 2): a robot's true contact force went above its `max_force_n`.
   The run fails (`coopgrasp run` exits 1) whatever the supervisor did.
-- `grasp.lost` (level 1): after a contact (true force above twice `grasp_lost_force_n`), the
-  true force stayed below `grasp_lost_force_n` for `grasp_lost_s`; the experiment's claims
-  judge it. Not raised once a SAFE_STOP releases the grip on purpose.
+- `grasp.lost` (level 1): once the grasp exists (every finger's true force above twice
+  `grasp_lost_force_n` at once) and holds the object (from the support's withdrawal, where the
+  experiment has one), a finger's true force stayed below `grasp_lost_force_n` for
+  `grasp_lost_s`; the experiment's claims judge it. Not raised once a SAFE_STOP releases the
+  grip on purpose.
 """
 
 from __future__ import annotations
@@ -38,9 +40,24 @@ class TruthCheck:
         self.low_since: list[float | None] = [None] * n
         self.events: list[EventRecord] = []
         self.failures: list[str] = []  # one sentence per force-limit excursion
+        # the grasp can be lost only while it holds the object: from the start, or, where a
+        # support carries the object first, from its withdrawal (a bounce off a supported
+        # block is no loss); see `hold`
+        self.holding = True
+        # ... and once it exists: every finger touching at once (as analysis/grasp.py counts
+        # it); one finger pushing a free object to the other before that is acquisition
+        self.grasped = False
+
+    def hold(self, holding: bool) -> None:
+        """Whether the grasp alone holds the object now (False while a support carries it)."""
+        self.holding = holding
+        if not holding:
+            self.low_since = [None] * len(self.low_since)
 
     def check(self, t_s: float, stopped: bool) -> None:
         """Judge this tick's true forces (`stopped`: a SAFE_STOP is releasing the grip)."""
+        if not self.grasped:
+            self.grasped = all(r.force_true_n > self.contact_n for r in self.readings)
         for i, r in enumerate(self.readings):
             f = r.force_true_n
             limit = self.max_force_n[i]
@@ -53,7 +70,13 @@ class TruthCheck:
             if f > self.contact_n:
                 self.touched[i] = True
                 self.low_since[i] = None
-            elif f < self.lost_n and self.touched[i] and not stopped:
+            elif (
+                f < self.lost_n
+                and self.touched[i]
+                and self.grasped
+                and self.holding
+                and not stopped
+            ):
                 since = self.low_since[i]
                 if since is None:
                     self.low_since[i] = t_s

@@ -99,7 +99,10 @@ class LiveView:
             return
         self.attached = True
         with contextlib.suppress(OSError):
-            self._conn.send(("attach", (str(history.shared_path), history.shape)))
+            # an anonymous memfd is named /proc/self/fd/N in this process: the live-view
+            # process opens it through this process's pid
+            path = str(history.shared_path).replace("/proc/self/", f"/proc/{os.getpid()}/", 1)
+            self._conn.send(("attach", (path, history.shape)))
 
     def stop(self, ticks: int, events: list[Any], timeout_s: float = 30.0) -> str | None:
         """Send the rest of the run; returns a problem to report (None: all sent)."""
