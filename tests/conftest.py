@@ -72,3 +72,14 @@ def run_cli(
 def cli():
     """cli('run', path, '-q', ...) -> CompletedProcess of `coopgrasp ...` (see run_cli)."""
     return run_cli
+
+
+#: the one line the CLI adds where the native path is unavailable (CI's COOPGRASP_NO_NATIVE run)
+PYTHON_PATH_NOTICE = "coopgrasp: running the Python control path"
+
+
+def error_lines(stderr: str) -> list[str]:
+    """The non-empty lines of a CLI's stderr, without the Python-path notice."""
+    return [
+        ln for ln in stderr.splitlines() if ln.strip() and not ln.startswith(PYTHON_PATH_NOTICE)
+    ]

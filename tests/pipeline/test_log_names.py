@@ -14,7 +14,7 @@ import pytest
 from coopgrasp.pipeline.build import default_log_path
 from coopgrasp.recording.tools import log_info
 from coopgrasp.recording.writer import partial_path
-from tests.conftest import ROOT
+from tests.conftest import ROOT, error_lines
 
 IDEAL = str(ROOT / "experiments" / "ideal_grasp.yaml")
 CLI = [sys.executable, "-m", "coopgrasp.cli"]
@@ -91,4 +91,4 @@ def test_out_onto_an_existing_log_needs_force(tmp_path) -> None:
 def test_out_onto_a_folder_is_a_one_line_error(tmp_path) -> None:
     p = _popen("run", IDEAL, "--duration", "0.2", "-q", "-o", str(tmp_path), cwd=tmp_path)
     _, err = p.communicate(timeout=300)
-    assert p.returncode == 2 and err.strip().count("\n") == 0 and "is a folder" in err
+    assert p.returncode == 2 and len(error_lines(err)) == 1 and "is a folder" in err

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from coopgrasp.recording.space import estimated_log_bytes
-from tests.conftest import ROOT
+from tests.conftest import ROOT, error_lines
 
 IDEAL = str(ROOT / "experiments" / "ideal_grasp.yaml")
 CLI = [sys.executable, "-m", "coopgrasp.cli"]
@@ -62,7 +62,7 @@ def log(tmp_path_factory) -> Path:
 def _one_line_failure(res: subprocess.CompletedProcess[str], code: int = 1) -> None:
     assert res.returncode == code, res.stderr
     assert "Traceback" not in res.stderr
-    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    lines = error_lines(res.stderr)
     assert len(lines) == 1 and lines[0].startswith("error: "), res.stderr
 
 
