@@ -227,8 +227,8 @@ def _kill_viewer_on(port: int) -> None:
 
 @pytest.mark.slow
 @pytest.mark.xfail(
-    reason="since the History became an anonymous memfd (no /dev/shm name) the client receives "
-    "no rows in this test; the live-view process attaches and runs (issue 19 left open)",
+    reason="passes here since the live view opens the memfd History through the loop's pid; "
+    "non-strict until it has passed on CI (issue 19 left open)",
     strict=False,
 )
 def test_view_streams_the_run_to_a_native_viewer_on_a_display(x_display) -> None:
