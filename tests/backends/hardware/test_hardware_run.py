@@ -53,15 +53,16 @@ def test_stable_grasp_on_two_emulators_settles_like_the_simulated_run(tmp_path) 
     log = tmp_path / "hw.mcap"
     a, b = _two_emulators(tmp_path)
     with a as p, b as s:
-        # the experiment's claims are for its whole 40 s; this 16 s run is judged below against
+        # the experiment's claims are for its whole 40 s; this 24 s run (the calibrated sensor
+        # settles the clamped block in about 15 s at 500 Hz) is judged below against
         # the simulated run of the same experiment instead
-        out = _run({**p.ports, **s.ports}, log, "--duration", "16", *PATIENT, "--set", "expect={}")
+        out = _run({**p.ports, **s.ports}, log, "--duration", "24", *PATIENT, "--set", "expect={}")
     assert out.returncode == 0, out.stderr + out.stdout
     # the simulated run of the same experiment: same rate, the object clamped as in the
     # two emulators (each has only its own robot), no events
     sim_log = tmp_path / "sim.mcap"
     sim = subprocess.run(
-        [*CLI, "run", str(SIM), "--out", str(sim_log), "-q", "--duration", "16"]
+        [*CLI, "run", str(SIM), "--out", str(sim_log), "-q", "--duration", "24"]
         + ["--set", "rate_hz=500", "--set", "events=[]", "--set", "backend.object_fixed=true"]
         + ["--set", "expect={}"],  # the same bounds as the hardware run's, asserted below
         capture_output=True,
@@ -85,7 +86,7 @@ def test_stable_grasp_on_two_emulators_settles_like_the_simulated_run(tmp_path) 
     assert hw_topics == expected
     info = log_info(log)
     assert info.finalized
-    assert info.topics["/loop/timing"][1] == hw.count == 16 * 500
+    assert info.topics["/loop/timing"][1] == hw.count == 24 * 500
     timing = hw.metadata["coopgrasp.loop_timing"]
     # the timing is logged (rates are benchmarks' business: benchmarks/hardware_loop.py)
     assert float(timing["achieved_hz"]) > 0 and float(timing["period_p50_ms"]) > 0
