@@ -26,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from coopgrasp.backends.mjcf import Scene, scene_xml
+from coopgrasp.backends.steps import steps_per_tick
 from coopgrasp.config.components import MujocoBackendConfig
 from coopgrasp.core.commands import CommandKind
 from coopgrasp.core.errors import BuildError
@@ -76,14 +77,7 @@ class MujocoBackend:
         self._mj = mujoco
         self.config = config
         self.setup = setup
-        steps = setup.dt_s / config.time_step_s
-        if abs(steps - round(steps)) > 1e-6 or round(steps) < 1:
-            raise BuildError(
-                ("backend", "time_step_s"),
-                f"the control period {setup.dt_s:g} s must be a whole number of physics steps "
-                f"of {config.time_step_s:g} s",
-            )
-        self.steps_per_tick = int(round(steps))
+        self.steps_per_tick = steps_per_tick(setup.dt_s, config.time_step_s)
         for r in setup.robots:
             if r.kinematics is None:
                 raise BuildError(

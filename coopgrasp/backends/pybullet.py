@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from coopgrasp.backends.steps import steps_per_tick
 from coopgrasp.config.components import PybulletBackendConfig
 from coopgrasp.config.schema import CylinderShape
 from coopgrasp.core.commands import CommandKind
@@ -89,14 +90,7 @@ class PybulletBackend:
 
         self.p = pybullet
         self.config = config
-        steps = setup.dt_s / config.time_step_s
-        if abs(steps - round(steps)) > 1e-6 or round(steps) < 1:
-            raise BuildError(
-                ("backend", "time_step_s"),
-                f"the control period {setup.dt_s:g} s must be a whole number of physics steps "
-                f"of {config.time_step_s:g} s",
-            )
-        self.steps_per_tick = int(round(steps))
+        self.steps_per_tick = steps_per_tick(setup.dt_s, config.time_step_s)
         self.setup = setup
         with _quiet_stdout():
             self.client = BulletClient(connection_mode=pybullet.DIRECT)
