@@ -21,6 +21,10 @@ from coopgrasp.core.errors import BuildError
 from coopgrasp.core.records import ContactForces, RobotReading
 from coopgrasp.core.setup import BackendSetup
 
+#: the object's orientation, which never changes here (read-only, so it is shared safely)
+_IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
+_IDENTITY.flags.writeable = False
+
 
 def contact_force_n(
     depth_m: float, depth_rate_m_s: float, stiffness_n_per_m: float, damping_n_s_per_m: float
@@ -172,7 +176,7 @@ class IdealBackend:
 
     def object_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """The object's centre (world, m) and orientation (it never rotates: identity)."""
-        return self.obj.copy(), np.array([0.0, 0.0, 0.0, 1.0])
+        return self.obj.copy(), _IDENTITY
 
     def true_contact(self, index: int) -> ContactForces:
         """Robot `index`'s contact: the spring's force, no friction in this model (N)."""

@@ -50,6 +50,7 @@ def _fields(s: HistoryShape) -> list[tuple[str, tuple[int, ...], type]]:
         ("separation", (t,), f64),
         ("wall_ns", (t,), i64),
         ("busy_ns", (t,), i64),
+        ("derived", (1,), i64),
     ]
     for i, j in enumerate(s.joints):
         fields += [(f"q.{i}", (t, j), f64), (f"dq.{i}", (t, j), f64), (f"tau.{i}", (t, j), f64)]
@@ -123,6 +124,8 @@ class History:
         # long its work took
         self.wall_ns = arrays["wall_ns"]
         self.busy_ns = arrays["busy_ns"]
+        # rows whose gap and separation are filled in (`derive`), for readers in other processes
+        self._derived = arrays["derived"]
         # per robot (joint counts differ): measured q, dq, tau and the motion's target q_d
         self.q = [arrays[f"q.{i}"] for i in range(n)]  # rad
         self.dq = [arrays[f"dq.{i}"] for i in range(n)]  # rad/s
@@ -208,21 +211,41 @@ class History:
         x_d: np.ndarray,
         x_c: np.ndarray,
         object_m: np.ndarray,
-        pair: tuple[int, int] | None,
     ) -> None:
-        """Row k's experiment-wide signals (the robots' own rows are written by their steps and
-        `gap` before this); the row then counts as written."""
+        """Row k's experiment-wide signals (the robots' own rows are written by their steps
+        before this); the row then counts as written. Its gap and separation come later, in
+        bulk (`derive`)."""
         self.t_ns[k] = t_ns
         self.force[k] = forces_n
         self.x_d[k] = x_d
         self.x_c[k] = x_c
         self.object[k] = object_m
+        self.count = k + 1
+
+    @property
+    def derived(self) -> int:
+        """Rows [0, derived) have their gap and separation (`derive`)."""
+        return int(self._derived[0])
+
+    def derive(self, stop: int, approach: np.ndarray, pair: tuple[int, int] | None) -> None:
+        """Fill gap and separation of the written rows up to `stop` not yet derived: from each
+        row's end-effector positions X and object centre (world, m), vectorised over ticks
+        (per tick they cost the loop more than the rest of its bookkeeping together).
+
+        approach: each robot's unit approach axis (n, 3, world); pair: the opposing robots
+        whose gaps add up to the separation H (None: no pair, H is NaN)."""
+        a = self.derived
+        if stop <= a:
+            return
+        rel = self.object[a:stop, None, :] - self.x[a:stop]
+        gap = self.gap[a:stop]
+        np.einsum("kij,ij->ki", rel, approach, out=gap)
         if pair is None:
-            self.separation[k] = np.nan
+            self.separation[a:stop] = np.nan
         else:
             i, j = pair
-            self.separation[k] = self.gap[k, i] + self.gap[k, j]
-        self.count = k + 1
+            np.add(gap[:, i], gap[:, j], out=self.separation[a:stop])
+        self._derived[0] = stop
 
     @property
     def t_s(self) -> np.ndarray:

@@ -148,6 +148,7 @@ def run(
             if ch.native is not None:
                 ch.native.release()  # the Python components hold the final state
         h = runtime.history
+        _deriver(runtime)()  # the rows since the last flush
         result.ticks = h.count
         result.sim_s = h.count * runtime.experiment.dt_s
         result.wall_s = time.perf_counter() - start
@@ -174,20 +175,16 @@ def _fail(
 
 def _measurer(runtime: Runtime) -> Callable[[int], np.ndarray]:
     """measure(k) -> the object's centre (world, m) after this tick's steps, writing row k's
-    gaps and, from a backend that reports them, the object's orientation and each true contact
-    (the capabilities asked once here: other backends pay nothing for them per tick)."""
+    object orientation and each true contact from a backend that reports them (the
+    capabilities asked once here: other backends pay nothing for them per tick)."""
     backend, h = runtime.backend, runtime.history
     indices = range(len(runtime.channels))
-    readings = [backend.read(i) for i in indices]  # live views
-    approach = [ch.approach for ch in runtime.channels]
     pose = backend if isinstance(backend, ReportsObjectPose) else None
     contacts = backend if isinstance(backend, ReportsTrueContacts) else None
-    gap, quat, normal, tangential = h.gap, h.object_quat, h.contact_normal, h.contact_tangential
+    quat, normal, tangential = h.object_quat, h.contact_normal, h.contact_tangential
 
     def measure(k: int) -> np.ndarray:
         obj = backend.object_position()
-        for i in indices:  # each contact point's distance from the object's centre
-            gap[k, i] = (obj - readings[i].ee_position_m) @ approach[i]
         if pose is not None:  # the object's tilt
             quat[k] = pose.object_pose()[1]
         if contacts is not None:  # each contact's place in its friction cone
@@ -198,6 +195,16 @@ def _measurer(runtime: Runtime) -> Callable[[int], np.ndarray]:
         return obj
 
     return measure
+
+
+def _deriver(runtime: Runtime) -> Callable[[], None]:
+    """derive() fills the gap and separation of every row written so far (History.derive),
+    in bulk: before each flush, so the writer and the live view read finished rows, and at
+    the end."""
+    h = runtime.history
+    approach = np.array([ch.approach for ch in runtime.channels], float).reshape(-1, 3)
+    pair = runtime.grasp_pair
+    return lambda: h.derive(h.count, approach, pair)
 
 
 def _loop(
@@ -218,8 +225,8 @@ def _loop(
     readings = [backend.read(i) for i in indices]  # live views
     drain, truth = _event_sources(runtime, recorder, result, readings)
     declared = drain.declared
-    pair = runtime.grasp_pair
     measure = _measurer(runtime)
+    derive = _deriver(runtime)
     flush_ticks = max(1, int(round(exp.recording.flush_period_s * exp.rate_hz)))
     perf_ns = time.perf_counter_ns
     next_progress = time.perf_counter()
@@ -234,7 +241,7 @@ def _loop(
         for i in indices:
             forces[i] = steps[i](k, t)
         obj = measure(k)
-        h.record(k, t_ns, forces, x_d, x_c, obj, pair)
+        h.record(k, t_ns, forces, x_d, x_c, obj)
         if truth is not None:
             truth.check(t, sup.stopped_at is not None)
         drain(t)
@@ -243,8 +250,10 @@ def _loop(
             result.error = sup.stop_reason
             break
         backend.step()
-        if recorder is not None and (k + 1) % flush_ticks == 0:
-            recorder.flush(k + 1)
+        if (k + 1) % flush_ticks == 0:
+            derive()
+            if recorder is not None:
+                recorder.flush(k + 1)
         if progress is not None and time.perf_counter() >= next_progress:  # in this tick's slack
             progress(k + 1, h.capacity)
             next_progress = time.perf_counter() + progress_period_s

@@ -406,11 +406,13 @@ class _Feed:
         self.history = History.attach(shape, Path(path))
 
     def _written(self) -> int:
-        """Rows the loop has finished: the row being written may be half done, so not it."""
+        """Rows the loop has finished: the row being written may be half done, so not it; nor
+        the rows whose gap and separation the loop has yet to derive (once a flush period)."""
         t_ns = self.history.t_ns
         start = max(self.next_k, 1)
         zero = np.flatnonzero(t_ns[start:] == 0)
-        return (start + int(zero[0]) if zero.size else len(t_ns)) - 1
+        written = (start + int(zero[0]) if zero.size else len(t_ns)) - 1
+        return min(written, self.history.derived)
 
     def push(self, upto: int | None = None) -> None:
         """Send the decimated rows finished since the last call (all up to `upto` if given)."""

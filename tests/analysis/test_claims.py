@@ -27,7 +27,7 @@ def _held_history(n: int = 2000, dt: float = 0.001) -> History:
         f = np.array([1.0, 1.0]) if touching else np.zeros(2)
         h.force_true[k] = f
         h.force_ref[k] = 1.0
-        h.record(k, int(k * dt * 1e9), f, np.zeros((2, 3)), np.zeros((2, 3)), np.zeros(3), None)
+        h.record(k, int(k * dt * 1e9), f, np.zeros((2, 3)), np.zeros((2, 3)), np.zeros(3))
     return h
 
 

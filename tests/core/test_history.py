@@ -10,14 +10,32 @@ from coopgrasp.core.history import History
 def test_record_writes_the_row_and_counts_it() -> None:
     h = History(10, ["a", "b"], [2, 3], [2, 3])
     assert h.count == 0 and h.q[1].shape == (10, 3)
-    h.gap[0] = [0.02, 0.03]
     forces, x = np.array([1.0, 2.0]), np.arange(6.0).reshape(2, 3)
-    h.record(0, 1000, forces, x, x + 1, np.array([0.0, 0.25, 0.1]), (0, 1))
-    assert h.count == 1 and h.t_ns[0] == 1000
+    h.record(0, 1000, forces, x, x + 1, np.array([0.0, 0.25, 0.1]))
+    assert h.count == 1 and h.t_ns[0] == 1000 and h.derived == 0
     assert h.force[0].tolist() == [1.0, 2.0] and h.x_c[0, 1].tolist() == [4.0, 5.0, 6.0]
-    assert h.separation[0] == 0.05
-    h.record(1, 2000, forces, x, x, np.zeros(3), None)
-    assert np.isnan(h.separation[1]) and h.count == 2
+
+
+def test_derive_gives_each_rows_gaps_and_separation_in_bulk() -> None:
+    """gap_i = (object - X_i) . approach_i per row, H = gap_i + gap_j: the per-tick formula,
+    over rows derived in several pieces, and nothing past `stop`."""
+    rng = np.random.default_rng(3)
+    h = History(50, ["a", "b", "c"], [1, 1, 1], [1, 1, 1])
+    approach = rng.normal(size=(3, 3))
+    approach /= np.linalg.norm(approach, axis=1, keepdims=True)
+    h.x[:] = rng.normal(size=h.x.shape)
+    h.object[:] = rng.normal(size=h.object.shape)
+    for stop in (0, 7, 7, 31, 40):
+        h.derive(stop, approach, (2, 0))
+        assert h.derived == stop
+    expected = np.array(
+        [[(h.object[k] - h.x[k, i]) @ approach[i] for i in range(3)] for k in range(40)]
+    )
+    np.testing.assert_allclose(h.gap[:40], expected, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(h.separation[:40], expected[:, 2] + expected[:, 0], atol=1e-15)
+    assert not h.gap[40:].any() and not h.separation[40:].any()
+    h.derive(50, approach, None)
+    assert np.isnan(h.separation[40:]).all() and h.derived == 50
 
 
 def test_a_shared_history_is_seen_by_another_mapping_and_unlinks() -> None:
