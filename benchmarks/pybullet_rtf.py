@@ -91,7 +91,10 @@ def physics_floor(registries, duration: float) -> tuple[float, float, float]:
         method = getattr(backend, name)
 
         def record(*args, _name=name, _method=method):
-            calls.append((rt.history.count - 1, _name, args))
+            # the tick in progress is the number of steps the backend has taken (a declared
+            # event acts before its tick's row is recorded, a triggered one after it)
+            tick = round(backend.simulated_time_s() / rt.experiment.dt_s)
+            calls.append((tick, _name, args))
             return _method(*args)
 
         setattr(backend, name, record)
