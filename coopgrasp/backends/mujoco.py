@@ -23,6 +23,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from coopgrasp.backends.mjcf import Scene, scene_xml
@@ -120,6 +122,11 @@ class MujocoBackend:
         )
         self._core_geom = ident(mujoco.mjtObj.mjOBJ_GEOM, "object/core")
         self._pads = frozenset(self._pad_geoms.tolist())
+        # each fingertip geom's robot
+        self._tip_of = {g: i for i, r in enumerate(self.robots) for g in r.tip_geoms}
+        self._wrench = np.zeros(6)
+        self._contacts: list[ContactForces] = []
+        self._contacts_at = -1  # the tick `_contacts` belong to
         self._support = (
             ident(mujoco.mjtObj.mjOBJ_GEOM, self.scene.support_geom)
             if self.scene.support_geom
@@ -156,7 +163,7 @@ class MujocoBackend:
         self._dadr_all = np.concatenate([r.dadr for r in robots])
         self._ee_bodies = np.array([r.ee_body for r in robots], dtype=int)
         self._tip_offsets = np.array([r.tip_offset for r in robots])
-        self._approaches = np.array([r.approach for r in robots])
+        self._approach_rows = [tuple(r.approach.tolist()) for r in robots]
         self._force_idx = np.array([r.force_adr + k for r in robots for k in range(3)], dtype=int)
         self._motors_all = np.concatenate([r.motors for r in robots])
         n = int(cuts[-1])
@@ -185,6 +192,7 @@ class MujocoBackend:
         self._torque_all[:] = 0.0
         self.external = np.zeros(3)
         self._ticks = 0
+        self._contacts_at = -1
         d.xfrc_applied[:] = 0.0
         mj.mj_forward(m, d)
         self._refresh()
@@ -193,17 +201,18 @@ class MujocoBackend:
         """Readings from the state after the last step (kinematics current: see `step`)."""
         np.copyto(self._obj_pos, self._xpos[self.object_body])
         np.copyto(self._obj_quat, self._xquat[self.object_body])
-        np.take(self._qpos, self._qadr_all, out=self._q_all)
-        np.take(self._qvel, self._dadr_all, out=self._dq_all)
+        self._qpos.take(self._qadr_all, out=self._q_all)
+        self._qvel.take(self._dadr_all, out=self._dq_all)
         np.copyto(self._tau_all, self._torque_all)
-        np.take(self._xpos, self._ee_bodies, axis=0, out=self._ee_tmp)
+        self._xpos.take(self._ee_bodies, axis=0, out=self._ee_tmp)
         np.add(self._ee_tmp, self._tip_offsets, out=self._ee_all)
         # each sensor's net force is the fingertip's (body1) on the object, world frame:
         # compression pushes the object along the approach, so it is f . a
-        np.take(self._sensordata, self._force_idx, out=self._f_tmp)
-        forces = (self._f_tmp.reshape(-1, 3) * self._approaches).sum(axis=1).tolist()
-        for r, f in zip(self.robots, forces, strict=True):
-            r.reading.force_true_n = f if f > 0.0 else 0.0  # an FSR reads compression only
+        # (plain floats: three products per robot cost less than a numpy call)
+        f = self._sensordata.take(self._force_idx, out=self._f_tmp).tolist()
+        for i, (r, (a0, a1, a2)) in enumerate(zip(self.robots, self._approach_rows, strict=True)):
+            along = f[3 * i] * a0 + f[3 * i + 1] * a1 + f[3 * i + 2] * a2
+            r.reading.force_true_n = along if along > 0.0 else 0.0  # an FSR reads compression
 
     def read(self, index: int) -> RobotReading:
         """The reading of robot `index`."""
@@ -253,17 +262,39 @@ class MujocoBackend:
     def true_contact(self, index: int) -> ContactForces:
         """Robot `index`'s fingertip contact with the block: normal and friction force (N),
         summed over its contact points with the block's pads."""
+        if self._contacts_at != self._ticks:  # every robot's, once per tick
+            self._contacts = self._tip_contacts()
+            self._contacts_at = self._ticks
+        return self._contacts[index]
+
+    def _tip_contacts(self) -> list[ContactForces]:
+        """Each robot's contact forces of this tick: MuJoCo's force of every contact between
+        a fingertip geom and a pad, summed in contact order. Plain floats: with a handful of
+        contacts, numpy's per-call cost would be most of the tick."""
         mj, m, d = self._mj, self.model, self.data
-        tips, pads = self.robots[index].tip_geoms, self._pads
-        normal, tangential, wrench = 0.0, np.zeros(3), np.zeros(6)
-        for c in range(d.ncon):
-            g1, g2 = (int(g) for g in d.contact.geom[c])
-            if (g1 in tips and g2 in pads) or (g2 in tips and g1 in pads):
+        n_robots = len(self.robots)
+        normal = [0.0] * n_robots
+        tangential = [[0.0, 0.0, 0.0] for _ in range(n_robots)]
+        if d.ncon:
+            tip_of, pads, wrench = self._tip_of, self._pads, self._wrench
+            frames = None
+            for c, (g1, g2) in enumerate(d.contact.geom.tolist()):
+                i = tip_of.get(g1, -1) if g2 in pads else tip_of.get(g2, -1) if g1 in pads else -1
+                if i < 0:
+                    continue
+                if frames is None:
+                    frames = d.contact.frame.tolist()
                 mj.mj_contactForce(m, d, c, wrench)
-                frame = d.contact.frame[c].reshape(3, 3)  # rows: normal, two tangents
-                normal += wrench[0]
-                tangential += frame[1:].T @ wrench[1:3]
-        return ContactForces(float(normal), float(np.linalg.norm(tangential)))
+                f0, f1, f2 = wrench[0:3].tolist()
+                frame = frames[c]  # rows: normal, first tangent, second tangent
+                normal[i] += f0
+                t = tangential[i]
+                for k in range(3):
+                    t[k] += frame[3 + k] * f1 + frame[6 + k] * f2
+        return [
+            ContactForces(f, math.sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2]))
+            for f, t in zip(normal, tangential, strict=True)
+        ]
 
     def add_object_force(self, force_n: np.ndarray) -> None:
         """Add a force on the object's centre (world, N) until removed."""
@@ -295,6 +326,7 @@ class MujocoBackend:
         d.qpos[self._pad_qadr] = 0.0
         d.qvel[self._pad_dadr] = 0.0
         self._mj.mj_forward(self.model, d)
+        self._contacts_at = -1
         self._refresh()
 
     def close(self) -> None:
