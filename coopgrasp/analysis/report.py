@@ -133,6 +133,28 @@ def _has_separation(data: LogData) -> bool:
     return data.separation is not None and bool(np.isfinite(data.separation).any())
 
 
+def _object_motion(ax: Any, t: np.ndarray, data: LogData, notes: tuple[str, str]) -> bool:
+    """The object's slip along gravity (z) and motion along the grasp axis (x) from its start
+    (mm), labelled with `notes` (z's, x's); False if the object is not observed."""
+    if not (np.isfinite(data.object).all() and data.count):
+        return False
+    for k, name, color, ls, note in (
+        (2, "z - z0", "0.2", "-", notes[0]),
+        (0, "x - x0", "tab:purple", "-.", notes[1]),
+    ):
+        label = f"{name} ({note})" if note else name
+        ax.plot(
+            t,
+            (data.object[:, k] - data.object[0, k]) * 1e3,
+            color=color,
+            lw=1.0,
+            ls=ls,
+            label=label,
+        )
+    ax.legend(loc="best", frameon=False)
+    return True
+
+
 def _title(fig: Any, what: str, paper: str, data: LogData, note: str = "") -> None:
     name = data.metadata.get("coopgrasp", {}).get("experiment") or data.path.stem
     fig.suptitle(f"{what}: {name}  ({paper})", fontsize=10, fontweight="bold")
@@ -323,24 +345,7 @@ def build_figures(data: LogData, metrics: RunMetrics | None = None) -> dict[str,
 
         # the object: slip along gravity and motion along the grasp axis
         fig, ax = plt.subplots(figsize=(WIDTH_IN, 2.6), layout="constrained")
-        if np.isfinite(data.object).all() and data.count:
-            ax.plot(
-                t,
-                (data.object[:, 2] - data.object[0, 2]) * 1e3,
-                color="0.2",
-                lw=1.0,
-                label="z - z0 (slip along gravity)",
-            )
-            ax.plot(
-                t,
-                (data.object[:, 0] - data.object[0, 0]) * 1e3,
-                color="tab:purple",
-                lw=1.0,
-                ls="-.",
-                label="x - x0 (along the grasp axis)",
-            )
-            ax.legend(loc="best", frameon=False)
-        else:
+        if not _object_motion(ax, t, data, ("slip along gravity", "along the grasp axis")):
             ax.text(
                 0.5,
                 0.5,
@@ -441,23 +446,7 @@ def summary_figure(
     ax.set_ylabel("E = F_r - F (N)")
     ax.set_title("force tracking errors (Fig. 11)", loc="left")
     ax = axes[2, 1]
-    if np.isfinite(data.object).all() and data.count:
-        ax.plot(
-            t,
-            (data.object[:, 2] - data.object[0, 2]) * 1e3,
-            color="0.2",
-            lw=1.0,
-            label="z - z0 (slip)",
-        )
-        ax.plot(
-            t,
-            (data.object[:, 0] - data.object[0, 0]) * 1e3,
-            color="tab:purple",
-            lw=1.0,
-            ls="-.",
-            label="x - x0",
-        )
-        ax.legend(loc="best", frameon=False)
+    _object_motion(ax, t, data, ("slip", ""))
     ax.set_ylabel("object (mm)")
     ax.set_title("object motion", loc="left")
     for k, ax in enumerate(axes.ravel()):
