@@ -3,15 +3,23 @@
 For each backend: stable_grasp (settling, recovery after the push, steady error, true against
 measured force, slip, H) and transport (first contact, force-error RMS while carried, the
 block's swing, slip) from full 40 s runs; then speed: whole ticks and the backend's own step +
-readings (wrapped) in short stable_grasp runs alternated between the backends, medians.
+readings (wrapped, in runs of their own) in short stable_grasp runs, medians.
 
-    python benchmarks/mujoco_compare.py [timing_duration_s] [repeats]
+    python benchmarks/mujoco_compare.py [timing_duration_s] [repeats] [--speed-only]
+
+Speed: recorded (the writer process) and unrecorded runs on the native control path, both
+backends alternated; wall and CPU time per tick (the loop thread's CPU, which other processes
+on a shared machine do not inflate, and the writer's), real-time factors, the pybullet / MuJoCo
+ratios, and the load average around the measurement.
 """
 
 from __future__ import annotations
 
+import os
+import resource
 import statistics
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -27,9 +35,10 @@ ROOT = Path(__file__).resolve().parents[1]
 BACKENDS = ("pybullet", "mujoco")
 
 
-def runtime(registries, name: str, backend: str, *overrides: str):
+def runtime(registries, name: str, backend: str, *overrides: str, record: bool = False):
     path = ROOT / "experiments" / f"{name}.yaml"
-    loaded = load_experiment(path, registries, ["recording.enabled=false", *overrides], backend)
+    unrecorded = [] if record else ["recording.enabled=false"]
+    loaded = load_experiment(path, registries, [*unrecorded, *overrides], backend)
     return build(loaded, registries)
 
 
@@ -50,6 +59,12 @@ def stable_grasp(registries, backend: str) -> dict[str, float]:
         "max |F - 1 N| 28-38 s (N)": band[1],
         "measured F 15-23.5 s (N)": float(h.force[:n][hold].mean()),
         "true F 15-23.5 s (N)": float(h.force_true[:n][hold].mean()),
+        **{
+            f"true F {lo:g}-{hi:g} s (N, {name})": float(h.force_true[:n][w, i].mean())
+            for lo, hi in ((22.0, 24.0), (35.0, 40.0))
+            for w in [(t >= lo) & (t <= hi)]
+            for i, name in enumerate(h.robot_names)
+        },
         "H max in hold (mm)": m.max_separation_in_hold_m * 1e3,
         "slip (mm)": m.slip_m * 1e3,
         "grasp held": m.grasp_held,
@@ -74,8 +89,29 @@ def transport(registries, backend: str) -> dict[str, float]:
     }
 
 
-def speed(registries, backend: str, duration: float) -> tuple[float, float]:
-    """(us per whole tick, us per backend step + readings) of a stable_grasp run."""
+def speed(registries, backend: str, duration: float, log: Path | None) -> dict[str, float]:
+    """One stable_grasp run on the native control path (when built), unwrapped: wall and CPU
+    time per tick of the loop (its thread's CPU; a writer process's own CPU beside it)."""
+    rt = runtime(registries, "stable_grasp", backend, f"duration_s={duration}", record=bool(log))
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu0 = time.thread_time_ns()
+    result = run(rt, log_path=log)
+    cpu = time.thread_time_ns() - cpu0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    writer = (after.ru_utime + after.ru_stime) - (children.ru_utime + children.ru_stime)
+    assert result.status == "completed", result.error
+    ticks = result.ticks
+    return {
+        "us/tick": result.wall_s / ticks * 1e6,
+        "cpu us/tick": cpu / 1e3 / ticks,
+        "writer cpu us/tick": writer / ticks * 1e6,
+        "rtf": result.real_time_factor,
+        "path": rt.control_path,
+    }
+
+
+def physics(registries, backend: str, duration: float) -> float:
+    """us per tick of the backend's own step + readings (its step wrapped, a separate run)."""
     rt = runtime(registries, "stable_grasp", backend, f"duration_s={duration}")
     spent = [0]
     step = rt.backend.step
@@ -87,7 +123,7 @@ def speed(registries, backend: str, duration: float) -> tuple[float, float]:
 
     rt.backend.step = timed_step
     result = run(rt)
-    return result.wall_s / result.ticks * 1e6, spent[0] / 1e3 / result.ticks
+    return spent[0] / 1e3 / result.ticks
 
 
 def table(title: str, rows: dict[str, dict[str, float]]) -> None:
@@ -103,29 +139,69 @@ def table(title: str, rows: dict[str, dict[str, float]]) -> None:
 
 
 def main() -> None:
-    duration = float(sys.argv[1]) if len(sys.argv) > 1 else 10.0
-    repeats = int(sys.argv[2]) if len(sys.argv) > 2 else 3
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    duration = float(args[0]) if args else 10.0
+    repeats = int(args[1]) if len(args) > 1 else 3
     registries = default_registries(plugins=False)
-    table("stable_grasp (40 s)", {b: stable_grasp(registries, b) for b in BACKENDS})
-    table("transport (40 s)", {b: transport(registries, b) for b in BACKENDS})
-    samples: dict[str, list[tuple[float, float]]] = {b: [] for b in BACKENDS}
-    for _ in range(repeats):  # alternated: both backends see the same machine load
-        for b in BACKENDS:
-            samples[b].append(speed(registries, b, duration))
-    tick = {b: statistics.median(s[0] for s in samples[b]) for b in BACKENDS}
-    physics = {b: statistics.median(s[1] for s in samples[b]) for b in BACKENDS}
-    print(f"\nspeed: stable_grasp, 1 kHz, {duration:g} s, no log, median of {repeats} alternated")
-    print(f"  {'':<34} {'pybullet':>10} {'mujoco':>10} {'ratio':>7}")
+    if "--speed-only" not in sys.argv:
+        table("stable_grasp (40 s)", {b: stable_grasp(registries, b) for b in BACKENDS})
+        table("transport (40 s)", {b: transport(registries, b) for b in BACKENDS})
+    speed_table(registries, duration, repeats)
+
+
+def speed_table(registries, duration: float, repeats: int) -> None:
+    """Recorded and unrecorded runs of both backends alternated `repeats` times (the same
+    machine load for all four), then the backends' step + readings; medians."""
+    kinds = ("no log", "log")
+    samples: dict[tuple[str, str], list[dict[str, float]]] = {
+        (b, k): [] for b in BACKENDS for k in kinds
+    }
+    load0 = os.getloadavg()
+    with tempfile.TemporaryDirectory() as tmp:
+        for r in range(repeats):
+            for b in BACKENDS:
+                for k in kinds:
+                    log = Path(tmp) / f"{b}-{r}.mcap" if k == "log" else None
+                    samples[b, k].append(speed(registries, b, duration, log))
+                    if log is not None:
+                        log.unlink()
+    step = {
+        b: statistics.median(physics(registries, b, duration) for _ in range(repeats))
+        for b in BACKENDS
+    }
+    load1 = os.getloadavg()
+
+    def med(b: str, k: str, key: str) -> float:
+        return statistics.median(s[key] for s in samples[b, k])
+
+    paths = {b: samples[b, "no log"][0]["path"] for b in BACKENDS}
     print(
-        f"  {'us per tick (whole loop)':<34} {tick['pybullet']:>10.1f} {tick['mujoco']:>10.1f} "
-        f"{tick['pybullet'] / tick['mujoco']:>6.2f}x"
+        f"\nspeed: stable_grasp, 1 kHz, {duration:g} s runs, medians of {repeats} alternated; "
+        f"control path {paths['pybullet']} / {paths['mujoco']}; load average (1 min) "
+        f"{load0[0]:.2f} before, {load1[0]:.2f} after, on {os.cpu_count()} cores"
     )
+    print(f"  {'':<40} {'pybullet':>10} {'mujoco':>10} {'ratio':>7}")
+    rows = [
+        ("real time factor, no log", "no log", "rtf", "{:>9.1f}x"),
+        ("real time factor, log written", "log", "rtf", "{:>9.1f}x"),
+        ("us per tick, wall, no log", "no log", "us/tick", "{:>10.1f}"),
+        ("us per tick, wall, log written", "log", "us/tick", "{:>10.1f}"),
+        ("loop CPU us per tick, no log", "no log", "cpu us/tick", "{:>10.1f}"),
+        ("loop CPU us per tick, log written", "log", "cpu us/tick", "{:>10.1f}"),
+        ("writer process CPU us per tick", "log", "writer cpu us/tick", "{:>10.1f}"),
+    ]
+    for label, k, key, fmt in rows:
+        a, b = med("pybullet", k, key), med("mujoco", k, key)
+        ratio = b / a if key == "rtf" else (a / b if b else float("nan"))
+        print(f"  {label:<40} {fmt.format(a)} {fmt.format(b)} {ratio:>6.2f}x")
+    a, b = step["pybullet"], step["mujoco"]
+    print(f"  {'us per tick, backend step + readings':<40} {a:>10.1f} {b:>10.1f} {a / b:>6.2f}x")
     print(
-        f"  {'us per tick (step + readings)':<34} {physics['pybullet']:>10.1f} "
-        f"{physics['mujoco']:>10.1f} {physics['pybullet'] / physics['mujoco']:>6.2f}x"
-    )
-    print(
-        f"  {'real time factor':<34} {1e3 / tick['pybullet']:>9.1f}x {1e3 / tick['mujoco']:>9.1f}x"
+        "  (ratio: pybullet / MuJoCo time per tick, or MuJoCo / pybullet real time factor; "
+        "CPU: the loop thread's own time, which other processes do not inflate; real time "
+        "by loop CPU: "
+        f"{1e3 / med('mujoco', 'no log', 'cpu us/tick'):.0f}x MuJoCo, "
+        f"{1e3 / med('pybullet', 'no log', 'cpu us/tick'):.0f}x pybullet)"
     )
 
 

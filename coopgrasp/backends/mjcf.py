@@ -5,17 +5,23 @@ and robot.yaml (end-effector frame, actuated joints, loop closures, home pose) r
 MuJoCo's own URDF import, which knows nothing of robot.yaml:
 
 - each URDF link is a body, each revolute / prismatic joint a hinge / slide with the URDF's
-  limits, damping and friction; fixed joints weld a child body to its parent;
+  limits, damping and friction (a continuous one an unbounded hinge); fixed joints weld a
+  child body to its parent, and so do robot.yaml's locked joints, at their value (as
+  Pinocchio's reduced model has them);
+- robot.yaml's tool is in the URDF text already (coopgrasp/robots/model.py adds its link and
+  collision sphere, fixed to its parent): a welded body with a sphere, the fingertip;
+- a URDF <mimic> joint is a hinge / slide held to multiplier x master + offset by a `joint`
+  equality (pybullet, which ignores <mimic>, drives it by a position motor instead);
 - every actuated joint gets a torque motor whose control range is the URDF effort limit; the
   passive joints of a closed chain stay free;
 - each loop closure is a `connect` equality between two sites: one at frame_a, one on frame_b's
   body where frame_a sits at home (the closure solved by Pinocchio), the pivot pybullet uses;
 - collision classes keep the contact picture of the pybullet scene: only the fingertips touch
-  the object (its compliant pads); fingertips and bars touch the floor and the support.
+  the object (each its own compliant pad); fingertips and bars touch the floor and the support.
 
-The object is a free box whose compliance is explicit (see `ObjectPads`): every face a robot
-approaches carries a thin pad on a slide joint along the face normal, with a joint spring of
-the experiment's stiffness K_o (N/m) and damping (N*s/m), and a near-rigid contact against the
+The object is a free box or upright cylinder whose compliance is explicit (see `_pad`): where
+each robot presses it, a pad on a slide joint along the approach, with a joint spring of the
+experiment's stiffness K_o (N/m) and damping (N*s/m), and a near-rigid contact against the
 fingertip. Force over the pad's travel is then K_o by construction, whatever the effective
 masses of the bodies around the contact, which a MuJoCo contact's own `solref` is not.
 """
@@ -34,15 +40,27 @@ import numpy as np
 from coopgrasp.core.errors import BuildError
 
 # Collision classes: a pair collides iff (type_a & affinity_b) or (type_b & affinity_a).
-WORLD, CORE, PAD, TIP, LINK = 1, 2, 4, 8, 16
+WORLD, CORE, PAD, LINK = 1, 2, 4, 16
 CLASSES = {  # name -> (contype, conaffinity)
     "world": (WORLD, CORE),  # floor and support: the object's core rests on them
     "core": (CORE, WORLD),  # the object's rigid core: floor and support
-    "pad": (PAD, TIP),  # the object's compliant faces: fingertips only
-    "tip": (TIP, WORLD),  # fingertips: pads, floor, support (never the core)
     "link": (LINK, WORLD),  # robot bars: floor and support; never the object, which only
     # fingertips touch (as in the pybullet scene, whose bars stop short of their tips)
 }
+#: robot i's fingertip has collision bit 1 << (FIRST_TIP_BIT + i): it touches its own pad of the
+#: object (a pad collides with that bit only), the floor and the support, never the core
+FIRST_TIP_BIT = 5
+MAX_ROBOTS = 31 - FIRST_TIP_BIT  # contype is a signed 32-bit int
+#: contacts of one fingertip with the object that are reported one by one (the largest first);
+#: a sphere on a pad makes one
+TIP_CONTACT_SLOTS = 4
+
+
+def tip_classes(index: int) -> tuple[tuple[int, int], tuple[int, int]]:
+    """(contype, conaffinity) of robot `index`'s fingertip and of its pad on the object."""
+    bit = 1 << (FIRST_TIP_BIT + index)
+    return (bit, WORLD), (PAD, bit)
+
 
 MeshResolver = Callable[[Path, tuple[str | int, ...]], Path]
 
@@ -106,6 +124,46 @@ def _placed(el: ET.Element, xyz: np.ndarray, rpy: np.ndarray) -> None:
         el.set("quat", _f(rpy_to_quat(rpy)))
 
 
+_MOVING = ("revolute", "continuous", "prismatic")
+
+
+def _positive_definite(full: list[float]) -> bool:
+    """Whether URDF inertia (ixx, iyy, izz, ixy, ixz, iyz) has positive eigenvalues."""
+    xx, yy, zz, xy, xz, yz = full
+    return bool(np.linalg.eigvalsh(np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])).min() > 0)
+
+
+def _axis_quat(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rotation by `angle` (rad) about `axis` as a unit quaternion (w, x, y, z)."""
+    u = np.asarray(axis, float) / np.linalg.norm(axis)
+    return np.array([math.cos(angle / 2), *(math.sin(angle / 2) * u)])
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product a * b of quaternions (w, x, y, z): rotation b, then a."""
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ]
+    )
+
+
+def _moved(
+    xyz: np.ndarray, rpy: np.ndarray, kind: str, axis: np.ndarray, value: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The child frame of a URDF joint at `value` (rad or m), in its parent's frame: position
+    and quaternion (w, x, y, z) of origin * motion(axis, value)."""
+    if kind == "prismatic":
+        u = np.asarray(axis, float) / np.linalg.norm(axis)
+        return np.asarray(xyz) + rpy_to_matrix(rpy) @ (value * u), rpy_to_quat(rpy)
+    return np.asarray(xyz, float), _quat_mul(rpy_to_quat(rpy), _axis_quat(axis, value))
+
+
 @dataclass
 class RobotNames:
     """Where one robot lives in the generated model (MJCF names, all prefixed `<robot>/`)."""
@@ -119,6 +177,11 @@ class RobotNames:
     tip_mass_kg: float  # mass of the fingertip's link (URDF)
     effort: np.ndarray  # torque limits of the actuated joints (N*m or N)
     force_sensor: str = ""  # contact sensor: net force of the object on the fingertip (world)
+    contact_sensor: str = ""  # contact sensor: the fingertip's contacts with the object, each
+    # as force (normal, tangent 1, tangent 2), normal and tangent 1 (world): TIP_CONTACT_SLOTS x 9
+    # mimic followers: (follower joint, master joint, multiplier, offset), q_f = m q_m + offset
+    mimics: list[tuple[str, str, float, float]] = field(default_factory=list)
+    tip_bit: int = 0  # the fingertip's collision bit: only its own pad collides with it
 
 
 @dataclass
@@ -153,8 +216,10 @@ class _RobotBuilder:
         setup: Any,
         assets: ET.Element,
         resolve_mesh: MeshResolver,
+        index: int = 0,
     ) -> None:
         self.setup = setup
+        self.tip_class = tip_classes(index)[0]
         self.kin = setup.kinematics
         self.model = self.kin.robot
         self.spec = self.model.spec
@@ -197,7 +262,7 @@ class _RobotBuilder:
         _placed(base, np.asarray(entry.base.position_m), np.asarray(entry.base.rpy_rad))
         self._link(base, links[roots[0]])
         self._tree(base, roots[0], links, children)
-        for name in self.spec.actuated_joints:
+        for name in self.model.actuated_names:
             jid = self.model.model.getJointId(name)
             effort = float(self.model.effort[self.model.model.joints[jid].idx_q])
             ET.SubElement(
@@ -209,6 +274,14 @@ class _RobotBuilder:
                 ctrllimited="true",
             )
         self._closures(equality)
+        mimics = []
+        for m in self.model.mimics:  # URDF <mimic>: MuJoCo's joint equality, q_f = a0 + a1 q_m
+            follower, master = self.n(m.follower), self.n(m.master)
+            ET.SubElement(
+                equality, "joint", name=self.n(f"mimic/{m.follower}"), joint1=follower,
+                joint2=master, polycoef=_f([m.offset, m.multiplier, 0.0, 0.0, 0.0]),
+            )  # fmt: skip
+            mimics.append((follower, master, m.multiplier, m.offset))
         ee_body = self.tip_link
         tip_geoms = [g for g, link in self.collision_geoms if link == ee_body]
         if not tip_geoms:
@@ -221,12 +294,13 @@ class _RobotBuilder:
         return RobotNames(
             prefix=self.prefix,
             joints=[self.n(j) for j in self.model.joint_names],
-            actuated=[self.n(j) for j in self.spec.actuated_joints],
-            motors=[self.n(j + "/motor") for j in self.spec.actuated_joints],
+            actuated=[self.n(j) for j in self.model.actuated_names],
+            motors=[self.n(j + "/motor") for j in self.model.actuated_names],
             ee_body=self.n(ee_body),
             tip_geoms=tip_geoms,
             tip_mass_kg=self.tip_mass_kg,
             effort=self.model.effort[q_idx].copy(),
+            mimics=mimics,
         )
 
     def _tree(self, body: ET.Element, link_name: str, links: dict, children: dict) -> None:
@@ -235,48 +309,71 @@ class _RobotBuilder:
             xyz, rpy = _origin(j.find("origin"))
             child = ET.SubElement(body, "body", name=self.n(child_name))
             self.bodies[child_name] = child
-            _placed(child, xyz, rpy)
-            kind = j.get("type")
-            if kind in ("revolute", "prismatic"):
-                axis = j.find("axis")
-                joint = ET.SubElement(
-                    child,
-                    "joint",
-                    name=self.n(j.get("name")),
-                    type="hinge" if kind == "revolute" else "slide",
-                    axis=axis.get("xyz", "1 0 0") if axis is not None else "1 0 0",
-                )
-                limit = j.find("limit")
-                if limit is not None and (limit.get("lower") or limit.get("upper")):
-                    lo, hi = float(limit.get("lower", 0)), float(limit.get("upper", 0))
-                    joint.set("range", _f([lo, hi]))
-                    joint.set("limited", "true")
-                dyn = j.find("dynamics")
-                if dyn is not None:
-                    if float(dyn.get("damping", 0)):
-                        joint.set("damping", _f(float(dyn.get("damping"))))
-                    if float(dyn.get("friction", 0)):
-                        joint.set("frictionloss", _f(float(dyn.get("friction"))))
-            elif kind != "fixed":
+            kind, name = j.get("type"), j.get("name")
+            axis_el = j.find("axis")
+            xyz_axis = axis_el.get("xyz", "1 0 0") if axis_el is not None else "1 0 0"
+            axis = np.array([float(v) for v in xyz_axis.split()])
+            if kind in _MOVING and name in self.model.locked:
+                # a locked joint is gone (as in Pinocchio's reduced model): its child is welded
+                # to the parent where the joint's value puts it
+                pos, quat = _moved(xyz, rpy, kind, axis, self.model.locked[name])
+                child.set("pos", _f(pos))
+                child.set("quat", _f(quat))
+            elif kind in _MOVING:
+                _placed(child, xyz, rpy)
+                self._joint(child, j, kind, axis)
+            elif kind == "fixed":
+                _placed(child, xyz, rpy)
+            else:
                 raise BuildError(
                     (*self.setup.path, "spec", "urdf"),
-                    f"joint '{j.get('name')}' is {kind}; the MuJoCo backend takes revolute, "
+                    f"joint '{name}' is {kind}; the MuJoCo backend takes revolute, continuous, "
                     "prismatic and fixed joints",
                 )
             self._link(child, links[child_name])
             self._tree(child, child_name, links, children)
 
+    def _joint(self, child: ET.Element, j: ET.Element, kind: str, axis: np.ndarray) -> None:
+        """A URDF joint that moves as a hinge or slide with its limits, damping and friction
+        (a continuous joint unbounded, as Pinocchio reads it: coopgrasp/robots/model.py)."""
+        joint = ET.SubElement(
+            child,
+            "joint",
+            name=self.n(j.get("name")),
+            type="slide" if kind == "prismatic" else "hinge",
+            axis=_f(axis),
+        )
+        limit = j.find("limit")
+        bounded = kind != "continuous" and limit is not None
+        if bounded and (limit.get("lower") or limit.get("upper")):
+            lo, hi = float(limit.get("lower", 0)), float(limit.get("upper", 0))
+            joint.set("range", _f([lo, hi]))
+            joint.set("limited", "true")
+        dyn = j.find("dynamics")
+        if dyn is not None:
+            if float(dyn.get("damping", 0)):
+                joint.set("damping", _f(float(dyn.get("damping"))))
+            if float(dyn.get("friction", 0)):
+                joint.set("frictionloss", _f(float(dyn.get("friction"))))
+
     def _link(self, body: ET.Element, link: ET.Element) -> None:
         name = link.get("name")
         inertial = link.find("inertial")
+        mass = 0.0
         if inertial is not None and inertial.find("mass") is not None:
-            xyz, rpy = _origin(inertial.find("origin"))
             mass = float(inertial.find("mass").get("value"))
+        if mass > 0.0:
+            xyz, rpy = _origin(inertial.find("origin"))
             if name == self.tip_link:
                 self.tip_mass_kg = mass
             i = inertial.find("inertia")
-            full = [float(i.get(k, 0)) for k in ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")]
-            el = ET.SubElement(body, "inertial", pos=_f(xyz), mass=_f(mass), fullinertia=_f(full))
+            keys = ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")
+            full = [float(i.get(k, 0)) if i is not None else 0.0 for k in keys]
+            el = ET.SubElement(body, "inertial", pos=_f(xyz), mass=_f(mass))
+            if _positive_definite(full):
+                el.set("fullinertia", _f(full))
+            else:  # a point mass (Pinocchio takes it; MuJoCo needs an inertia > 0)
+                el.set("diaginertia", "1e-12 1e-12 1e-12")
             if np.any(rpy):
                 el.set("quat", _f(rpy_to_quat(rpy)))
         else:  # MuJoCo needs mass on moving bodies; a massless URDF link is a frame
@@ -288,7 +385,7 @@ class _RobotBuilder:
             geom = self._geom(body, col, f"{name}/collision{k}")
             if geom is None:
                 continue
-            contype, affinity = CLASSES["tip" if is_tip else "link"]
+            contype, affinity = self.tip_class if is_tip else CLASSES["link"]
             geom.set("contype", str(contype))
             geom.set("conaffinity", str(affinity))
             geom.set("group", "3")
@@ -423,7 +520,7 @@ def scene_xml(
             world, "geom", name="floor", type="plane", size="2 2 0.01",
             contype=str(w[0]), conaffinity=str(w[1]), rgba="0.8 0.8 0.8 1",
         )  # fmt: skip
-    half = np.asarray(obj.shape.size_m) / 2
+    half = np.asarray(obj.shape.half_extents_m(), float)
     start = np.asarray(obj.position_m, float)
     if config.support:
         top = start[2] - half[2]
@@ -446,12 +543,14 @@ def scene_xml(
         ET.SubElement(body, "freejoint", name=scene.object_joint)
     n_pads = len(setup.robots)
     stiffest = max_stiffness_n_per_m(exp)
-    for r in setup.robots:
+    if len(setup.robots) > MAX_ROBOTS:
+        raise BuildError(("robots",), f"the mujoco backend takes at most {MAX_ROBOTS} robots")
+    for i, r in enumerate(setup.robots):
         if r.kinematics is None:
             raise BuildError(
                 (*r.path, "spec"), "the mujoco backend needs a robot spec (spec: robot.yaml)"
             )
-        builder = _RobotBuilder(r, assets, resolve_mesh)
+        builder = _RobotBuilder(r, assets, resolve_mesh, i)
         scene.robots.append(builder.build(world, actuators, equality))
     tip_mass = min(r.tip_mass_kg for r in scene.robots)
     pad_mass = pad_mass_kg(stiffest, tip_mass, config)
@@ -464,12 +563,12 @@ def scene_xml(
         )
     c = CLASSES["core"]
     ET.SubElement(
-        body, "geom", name="object/core", type="box", size=_f(half), mass=_f(core_mass),
+        body, "geom", name="object/core", **_shape(obj.shape), mass=_f(core_mass),
         friction=_f([obj.friction, 0.0, 0.0]), contype=str(c[0]), conaffinity=str(c[1]),
         rgba="0.9 0.9 0.85 1",
     )  # fmt: skip
-    for r in setup.robots:
-        scene.pads.append(_pad(body, r, obj, half, pad_mass, config))
+    for i, r in enumerate(setup.robots):
+        scene.pads.append(_pad(body, r, i, obj, half, pad_mass, config))
 
     for names in scene.robots:  # the net force of the object on each fingertip, world frame
         ET.SubElement(
@@ -477,6 +576,13 @@ def scene_xml(
             subtree2=scene.object_body, data="force", reduce="netforce",
         )  # fmt: skip
         names.force_sensor = names.prefix + "tip_force"
+    for names in scene.robots:  # and its contacts one by one: force in the contact frame, frame
+        ET.SubElement(
+            sensors, "contact", name=names.prefix + "tip_contacts", body1=names.ee_body,
+            subtree2=scene.object_body, data="force normal tangent", reduce="maxforce",
+            num=str(TIP_CONTACT_SLOTS),
+        )  # fmt: skip
+        names.contact_sensor = names.prefix + "tip_contacts"
     for parent in (assets, actuators, equality, sensors):
         if len(parent) == 0:
             root.remove(parent)
@@ -505,41 +611,68 @@ def pad_mass_kg(stiffness_n_per_m: float, fingertip_mass_kg: float, config: Any)
     return max(config.pad_fingertip_mass_ratio * fingertip_mass_kg, stable)
 
 
-def _pad(
-    body: ET.Element, robot: Any, obj: Any, half: np.ndarray, mass: float, config: Any
-) -> tuple[str, str]:
-    """A compliant pad on the face robot `robot` approaches (its approach axis hits it).
+def _shape(shape: Any) -> dict[str, str]:
+    """MJCF geom attributes of the object's shape: a box, or an upright cylinder (MuJoCo's
+    cylinder axis is its z, as the experiment's)."""
+    from coopgrasp.config.schema import CylinderShape
 
-    The pad is a thin slab flush with the face, on a slide joint along the inward normal: its
-    spring is K_o (N/m) with the object's damping, its travel limited to stop at the face.
-    """
+    if isinstance(shape, CylinderShape):
+        return {"type": "cylinder", "size": _f([shape.radius_m, shape.height_m / 2])}
+    return {"type": "box", "size": _f(np.asarray(shape.half_extents_m(), float))}
+
+
+def _pad(
+    body: ET.Element,
+    robot: Any,
+    index: int,
+    obj: Any,
+    half: np.ndarray,
+    mass: float,
+    config: Any,
+) -> tuple[str, str]:
+    """A compliant pad where robot `robot` (the `index`-th) presses the object, on a slide joint
+    along the approach: its spring is K_o (N/m) with the object's damping, its travel limited
+    at the object's surface. Only that robot's fingertip touches it (`tip_classes`).
+
+    On a box the pad is a thin slab flush with the face the approach axis hits (an approach
+    along a world axis); on a cylinder, whose surface a finger may press from any direction,
+    it is the whole cylinder, sliding along the approach inside the rigid core, so the
+    fingertip meets the true curved surface wherever it touches."""
+    from coopgrasp.config.schema import CylinderShape
+
     a = np.asarray(robot.entry.approach_axis, float)
-    k = int(np.argmax(np.abs(a)))
-    if abs(a[k]) < 0.999:  # the pads sit on the faces of an axis-aligned box
-        raise BuildError(
-            (*robot.path, "approach_axis"),
-            "the mujoco backend's object pads need an approach along a world axis "
-            f"(x, y or z), got {list(a)}",
-        )
-    normal = np.zeros(3)
-    normal[k] = -np.sign(a[k])  # outward normal of the face the finger pushes
-    thick = min(config.pad_thickness_m, half[k])
-    centre = normal * (half[k] - thick / 2)
-    size = half.copy()
-    size[k] = thick / 2
+    a = a / np.linalg.norm(a)
     name = f"object/pad_{robot.name}"
-    pad = ET.SubElement(body, "body", name=name, pos=_f(centre))
-    travel = half[k] * 2 - thick  # the pad may sink through the block, no further
+    own = tip_classes(index)[1]
+    if isinstance(obj.shape, CylinderShape):
+        normal = -a  # the pad moves along -normal: with the finger
+        pad = ET.SubElement(body, "body", name=name)
+        travel = obj.shape.half_extent_along(tuple(a))
+        geom = {**_shape(obj.shape), "rgba": "0.95 0.95 0.9 0"}  # drawn by the core
+    else:
+        k = int(np.argmax(np.abs(a)))
+        if abs(a[k]) < 0.999:  # the pads sit on the faces of an axis-aligned box
+            raise BuildError(
+                (*robot.path, "approach_axis"),
+                "the mujoco backend's box pads need an approach along a world axis "
+                f"(x, y or z), got {list(a)} (a cylinder takes any)",
+            )
+        normal = np.zeros(3)
+        normal[k] = -np.sign(a[k])  # outward normal of the face the finger pushes
+        thick = min(config.pad_thickness_m, half[k])
+        size = half.copy()
+        size[k] = thick / 2
+        pad = ET.SubElement(body, "body", name=name, pos=_f(normal * (half[k] - thick / 2)))
+        travel = half[k] * 2 - thick  # the pad may sink through the block, no further
+        geom = {"type": "box", "size": _f(size), "rgba": "0.95 0.95 0.9 1"}
     ET.SubElement(
         pad, "joint", name=name + "/slide", type="slide", axis=_f(normal),
         range=_f([-travel, 0.0]), limited="true", stiffness=_f(obj.stiffness_n_per_m),
         damping=_f(obj.damping_n_s_per_m), springref="0",
     )  # fmt: skip
-    p = CLASSES["pad"]
     ET.SubElement(
-        pad, "geom", name=name + "/geom", type="box", size=_f(size), mass=_f(mass),
+        pad, "geom", name=name + "/geom", **geom, mass=_f(mass),
         friction=_f([obj.friction, config.torsional_friction_m, config.rolling_friction_m]),
-        condim=str(config.condim), priority="1", contype=str(p[0]), conaffinity=str(p[1]),
-        rgba="0.95 0.95 0.9 1",
+        condim=str(config.condim), priority="1", contype=str(own[0]), conaffinity=str(own[1]),
     )  # fmt: skip
     return name + "/slide", name + "/geom"

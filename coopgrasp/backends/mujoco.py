@@ -17,7 +17,11 @@
   own friction (geom priority) is the object's `friction`: the experiment's coefficient.
 - The true force of a robot is the net contact force between its fingertip and the block (a
   MuJoCo contact sensor, computed in C), projected on the sensor axis (the approach direction,
-  compressive positive).
+  compressive positive); its true contact (normal and friction force) comes from a second
+  contact sensor that lists the fingertip's contacts one by one, in their own frames.
+- The torques are held for the whole control period (every physics step of a tick), as a
+  motor drive holds its last command: `mj_step2`, then `mj_step` for the further steps, then
+  `mj_step1`, so a tick is at most three calls into MuJoCo.
 - Readings are views into arrays of all robots, refreshed by a few numpy calls a tick.
 """
 
@@ -27,7 +31,7 @@ import math
 
 import numpy as np
 
-from coopgrasp.backends.mjcf import Scene, scene_xml
+from coopgrasp.backends.mjcf import TIP_CONTACT_SLOTS, Scene, scene_xml
 from coopgrasp.backends.steps import steps_per_tick
 from coopgrasp.config.components import MujocoBackendConfig
 from coopgrasp.core.commands import CommandKind
@@ -37,6 +41,7 @@ from coopgrasp.core.setup import BackendSetup
 
 #: name of the generated scene among the log's attachments
 MJCF_ATTACHMENT = "scene.mjcf.xml"
+_XYZW = np.array([1, 2, 3, 0])  # MuJoCo's quaternion (w, x, y, z) -> (x, y, z, w)
 
 
 class _Robot:
@@ -55,12 +60,24 @@ class _Robot:
         every = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names.joints]
         self.home_adr = np.array([m.jnt_qposadr[j] for j in every], dtype=int)
         self.home_q = np.asarray(home_q, float).copy()  # Pinocchio q order = names.joints order
+        # mimic followers: (follower qpos address, master qpos address, multiplier, offset)
+        self.mimics = [
+            (
+                int(m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f)]),
+                int(m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, master)]),
+                mult,
+                offset,
+            )
+            for f, master, mult, offset in names.mimics
+        ]
         self.ee_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, names.ee_body)
         self.tip_geoms = frozenset(
             mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in names.tip_geoms
         )
         sensor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, names.force_sensor)
         self.force_adr = int(m.sensor_adr[sensor])
+        sensor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, names.contact_sensor)
+        self.contacts_adr = int(m.sensor_adr[sensor])
         self.approach = np.asarray(setup.entry.approach_axis, float)
         self.tip_offset = setup.entry.spec.tip_radius_m * self.approach
         self.effort = names.effort.copy()
@@ -121,12 +138,6 @@ class MujocoBackend:
             [ident(mujoco.mjtObj.mjOBJ_GEOM, g) for _, g in self.scene.pads], dtype=int
         )
         self._core_geom = ident(mujoco.mjtObj.mjOBJ_GEOM, "object/core")
-        self._pads = frozenset(self._pad_geoms.tolist())
-        # each fingertip geom's robot
-        self._tip_of = {g: i for i, r in enumerate(self.robots) for g in r.tip_geoms}
-        self._wrench = np.zeros(6)
-        self._contacts: list[ContactForces] = []
-        self._contacts_at = -1  # the tick `_contacts` belong to
         self._support = (
             ident(mujoco.mjtObj.mjOBJ_GEOM, self.scene.support_geom)
             if self.scene.support_geom
@@ -146,6 +157,9 @@ class MujocoBackend:
         # views into MjData (its buffers never move): no binding lookups on the hot path
         d = self.data
         self._qpos, self._qvel, self._xpos, self._xquat = d.qpos, d.qvel, d.xpos, d.xquat
+        if not np.array_equal(self._motors_all, np.arange(m.nu)):  # built robot by robot
+            raise RuntimeError("the scene's motors are not in the robots' command order")
+        self._ctrl = d.ctrl  # so the torques are copied in, not scattered
         self._sensordata = d.sensordata
         self._obj_pos = np.zeros(3)
         self._obj_quat = np.zeros(4)
@@ -163,8 +177,14 @@ class MujocoBackend:
         self._dadr_all = np.concatenate([r.dadr for r in robots])
         self._ee_bodies = np.array([r.ee_body for r in robots], dtype=int)
         self._tip_offsets = np.array([r.tip_offset for r in robots])
-        self._approach_rows = [tuple(r.approach.tolist()) for r in robots]
+        self._approaches = np.array([r.approach for r in robots])
         self._force_idx = np.array([r.force_adr + k for r in robots for k in range(3)], dtype=int)
+        width = TIP_CONTACT_SLOTS * 9
+        self._contacts_idx = np.array(
+            [r.contacts_adr + k for r in robots for k in range(width)], dtype=int
+        )
+        self._contacts_buf = np.zeros(len(robots) * width)
+        self._contacts: list[ContactForces] | None = None  # this tick's, once asked
         self._motors_all = np.concatenate([r.motors for r in robots])
         n = int(cuts[-1])
         self._q_all, self._dq_all = np.zeros(n), np.zeros(n)
@@ -189,30 +209,31 @@ class MujocoBackend:
         mj.mj_resetData(m, d)
         for r in self.robots:
             d.qpos[r.home_adr] = r.home_q
+            for follower, master, mult, offset in r.mimics:  # where the equality holds them
+                d.qpos[follower] = mult * d.qpos[master] + offset
         self._torque_all[:] = 0.0
         self.external = np.zeros(3)
         self._ticks = 0
-        self._contacts_at = -1
         d.xfrc_applied[:] = 0.0
         mj.mj_forward(m, d)
         self._refresh()
 
     def _refresh(self) -> None:
         """Readings from the state after the last step (kinematics current: see `step`)."""
+        self._contacts = None
         np.copyto(self._obj_pos, self._xpos[self.object_body])
-        np.copyto(self._obj_quat, self._xquat[self.object_body])
-        self._qpos.take(self._qadr_all, out=self._q_all)
-        self._qvel.take(self._dadr_all, out=self._dq_all)
+        np.take(self._xquat[self.object_body], _XYZW, out=self._obj_quat)  # MuJoCo's is w first
+        np.take(self._qpos, self._qadr_all, out=self._q_all)
+        np.take(self._qvel, self._dadr_all, out=self._dq_all)
         np.copyto(self._tau_all, self._torque_all)
-        self._xpos.take(self._ee_bodies, axis=0, out=self._ee_tmp)
+        np.take(self._xpos, self._ee_bodies, axis=0, out=self._ee_tmp)
         np.add(self._ee_tmp, self._tip_offsets, out=self._ee_all)
         # each sensor's net force is the fingertip's (body1) on the object, world frame:
         # compression pushes the object along the approach, so it is f . a
-        # (plain floats: three products per robot cost less than a numpy call)
-        f = self._sensordata.take(self._force_idx, out=self._f_tmp).tolist()
-        for i, (r, (a0, a1, a2)) in enumerate(zip(self.robots, self._approach_rows, strict=True)):
-            along = f[3 * i] * a0 + f[3 * i + 1] * a1 + f[3 * i + 2] * a2
-            r.reading.force_true_n = along if along > 0.0 else 0.0  # an FSR reads compression
+        np.take(self._sensordata, self._force_idx, out=self._f_tmp)
+        forces = (self._f_tmp.reshape(-1, 3) * self._approaches).sum(axis=1).tolist()
+        for r, f in zip(self.robots, forces, strict=True):
+            r.reading.force_true_n = f if f > 0.0 else 0.0  # an FSR reads compression only
 
     def read(self, index: int) -> RobotReading:
         """The reading of robot `index`."""
@@ -230,12 +251,12 @@ class MujocoBackend:
         mj_step1 (kinematics, contacts and velocities of the new state), which together are
         one mj_step; the readings are then all of the state after the step, and the contact
         forces those that acted during it."""
-        d = self.data
-        d.ctrl[self._motors_all] = self._torque_all
-        mj, m = self._mj, self.model
-        for _ in range(self.steps_per_tick):
-            mj.mj_step2(m, d)
-            mj.mj_step1(m, d)
+        mj, m, d = self._mj, self.model, self.data
+        np.copyto(self._ctrl, self._torque_all)  # held for the whole control period
+        mj.mj_step2(m, d)
+        if self.steps_per_tick > 1:  # step2 + (step1 + step2) x (n - 1) + step1, in one call
+            mj.mj_step(m, d, self.steps_per_tick - 1)
+        mj.mj_step1(m, d)
         self._ticks += 1
         if self._bad_qacc.number:  # MuJoCo reset the state after a divergence: stop, say so
             raise RuntimeError(
@@ -255,46 +276,18 @@ class MujocoBackend:
         return self._ticks * self.setup.dt_s
 
     def object_pose(self) -> tuple[np.ndarray, np.ndarray]:
-        """The block's centre (world, m) and orientation (quaternion x, y, z, w)."""
-        w, x, y, z = self._obj_quat  # MuJoCo's order is w, x, y, z
-        return self._obj_pos.copy(), np.array([x, y, z, w])
+        """The block's centre (world, m) and orientation (quaternion x, y, z, w): the backend's
+        own arrays, current until the next step (the loop copies them into its History)."""
+        return self._obj_pos, self._obj_quat
 
     def true_contact(self, index: int) -> ContactForces:
         """Robot `index`'s fingertip contact with the block: normal and friction force (N),
-        summed over its contact points with the block's pads."""
-        if self._contacts_at != self._ticks:  # every robot's, once per tick
-            self._contacts = self._tip_contacts()
-            self._contacts_at = self._ticks
+        summed over its contact points with the block's pads (the contact sensor's slots:
+        the largest TIP_CONTACT_SLOTS; a sphere on a pad makes one)."""
+        if self._contacts is None:  # every robot's at once, from one gather of sensordata
+            np.take(self._sensordata, self._contacts_idx, out=self._contacts_buf)
+            self._contacts = tip_contacts(self._contacts_buf.tolist(), len(self.robots))
         return self._contacts[index]
-
-    def _tip_contacts(self) -> list[ContactForces]:
-        """Each robot's contact forces of this tick: MuJoCo's force of every contact between
-        a fingertip geom and a pad, summed in contact order. Plain floats: with a handful of
-        contacts, numpy's per-call cost would be most of the tick."""
-        mj, m, d = self._mj, self.model, self.data
-        n_robots = len(self.robots)
-        normal = [0.0] * n_robots
-        tangential = [[0.0, 0.0, 0.0] for _ in range(n_robots)]
-        if d.ncon:
-            tip_of, pads, wrench = self._tip_of, self._pads, self._wrench
-            frames = None
-            for c, (g1, g2) in enumerate(d.contact.geom.tolist()):
-                i = tip_of.get(g1, -1) if g2 in pads else tip_of.get(g2, -1) if g1 in pads else -1
-                if i < 0:
-                    continue
-                if frames is None:
-                    frames = d.contact.frame.tolist()
-                mj.mj_contactForce(m, d, c, wrench)
-                f0, f1, f2 = wrench[0:3].tolist()
-                frame = frames[c]  # rows: normal, first tangent, second tangent
-                normal[i] += f0
-                t = tangential[i]
-                for k in range(3):
-                    t[k] += frame[3 + k] * f1 + frame[6 + k] * f2
-        return [
-            ContactForces(f, math.sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2]))
-            for f, t in zip(normal, tangential, strict=True)
-        ]
 
     def add_object_force(self, force_n: np.ndarray) -> None:
         """Add a force on the object's centre (world, N) until removed."""
@@ -326,12 +319,41 @@ class MujocoBackend:
         d.qpos[self._pad_qadr] = 0.0
         d.qvel[self._pad_dadr] = 0.0
         self._mj.mj_forward(self.model, d)
-        self._contacts_at = -1
         self._refresh()
 
     def close(self) -> None:
         """Nothing to release but memory; safe to call twice."""
         self._closed = True
+
+
+def tip_contacts(values: list[float], n_robots: int) -> list[ContactForces]:
+    """Each robot's contact with the object from its contact sensor's slots (`values`: robot
+    by robot, TIP_CONTACT_SLOTS slots of force in the contact frame (normal, tangent 1, tangent
+    2; N), normal and tangent 1 (world)): the normal forces summed, the friction forces summed
+    as world vectors. An empty slot is all zeros. Plain floats: the loop asks every tick."""
+    out = []
+    width = 9 * TIP_CONTACT_SLOTS
+    for i in range(n_robots):
+        normal, slots = 0.0, []
+        for base in range(i * width, (i + 1) * width, 9):
+            fn = values[base]
+            if fn != 0.0:
+                normal += abs(fn)
+                slots.append(base)
+        if len(slots) <= 1:  # one contact: its friction's size in its own frame
+            tangential = math.hypot(values[slots[0] + 1], values[slots[0] + 2]) if slots else 0.0
+        else:
+            sx = sy = sz = 0.0
+            for b in slots:
+                f1, f2 = values[b + 1], values[b + 2]
+                nx, ny, nz, ax, ay, az = values[b + 3 : b + 9]
+                bx, by, bz = ny * az - nz * ay, nz * ax - nx * az, nx * ay - ny * ax  # n x t1
+                sx += f1 * ax + f2 * bx
+                sy += f1 * ay + f2 * by
+                sz += f1 * az + f2 * bz
+            tangential = math.sqrt(sx * sx + sy * sy + sz * sz)
+        out.append(ContactForces(normal, tangential))
+    return out
 
 
 def _dof_name(model, dof: int) -> str:

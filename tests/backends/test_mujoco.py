@@ -136,10 +136,32 @@ def test_closure_holds_while_grasping(registries) -> None:
         contact = runtime.backend.true_contact(i)
         assert contact.normal_n == pytest.approx(runtime.history.force_true[-1, i], rel=0.01)
         assert 0.0 < contact.cone_ratio < 0.5
+        # the contact sensor's slots say what MuJoCo's contact list says
+        normal, tangential = _contact_from_list(runtime.backend, i)
+        assert contact.normal_n == pytest.approx(normal, rel=1e-9)
+        assert contact.tangential_n == pytest.approx(tangential, rel=1e-6, abs=1e-12)
     position, quat = runtime.backend.object_pose()  # one tick after the history's last row
     assert np.allclose(position, runtime.history.object[-1], atol=1e-5)
     assert np.linalg.norm(quat) == pytest.approx(1.0)
     assert abs(quat[3]) > 0.999  # x, y, z, w: nearly unturned
+
+
+def _contact_from_list(backend, index: int) -> tuple[float, float]:
+    """Robot `index`'s fingertip-pad contacts from MuJoCo's contact list (mj_contactForce):
+    normal force summed, friction summed as world vectors, its size."""
+    import mujoco
+
+    m, d = backend.model, backend.data
+    tips, pads = backend.robots[index].tip_geoms, set(backend._pad_geoms.tolist())
+    normal, tangential, wrench = 0.0, np.zeros(3), np.zeros(6)
+    for c in range(d.ncon):
+        g1, g2 = (int(g) for g in d.contact.geom[c])
+        if (g1 in tips and g2 in pads) or (g2 in tips and g1 in pads):
+            mujoco.mj_contactForce(m, d, c, wrench)
+            frame = d.contact.frame[c].reshape(3, 3)  # rows: normal, two tangents
+            normal += wrench[0]
+            tangential += frame[1:].T @ wrench[1:3]
+    return normal, float(np.linalg.norm(tangential))
 
 
 def _idle(registries, events: str, duration: float = 0.6):
