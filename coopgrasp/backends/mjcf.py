@@ -504,7 +504,9 @@ def scene_xml(
     stiff = f"{2 * config.time_step_s!r} 1"  # the fastest stable time constant: two steps
     rigid = "0.99 0.999 0.0001 0.5 2"  # impedance near 1: a near-rigid contact, a tiny width
     default = ET.SubElement(root, "default")
-    ET.SubElement(default, "geom", solref=stiff, solimp=rigid)
+    # contacts overdamped (the stiffness goes as 1 / ratio^2; the heavier pad makes up for it)
+    contact = f"{2 * config.time_step_s!r} {config.contact_damping_ratio!r}"
+    ET.SubElement(default, "geom", solref=contact, solimp=rigid)
     ET.SubElement(default, "equality", solref=stiff, solimp=rigid)
     ET.SubElement(default, "joint", solreflimit=stiff, solimplimit=rigid)
     assets = ET.SubElement(root, "asset")

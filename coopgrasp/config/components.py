@@ -248,9 +248,12 @@ class MujocoBackendConfig(RobotModelBackendConfig):
     condim: Literal[3, 4, 6] = 4  # fingertip-pad contact: 3 sliding, 4 + torsion, 6 + rolling
     torsional_friction_m: float = Field(0.0005, ge=0)  # silicone resists spinning on the face
     rolling_friction_m: float = Field(0.0005, ge=0)  # ... and rolling (condim 6 only)
-    pad_fingertip_mass_ratio: float = Field(0.1, gt=0, le=1)  # a compliant pad weighs this x
-    # the lightest fingertip link: light against the finger that presses it (heavier pads
-    # bounce between finger and spring), heavy enough for a well-conditioned contact solve
+    pad_fingertip_mass_ratio: float = Field(0.3, gt=0, le=1)  # a compliant pad weighs this x
+    # the lightest fingertip link: light against the finger that presses it, heavy enough that
+    # the near-rigid fingertip contact gives little (~15 um at 1 N) and holds under a push
+    contact_damping_ratio: float = Field(1.5, ge=1)  # of the fingertip-pad contact (solref):
+    # overdamped, so a sudden push cannot bounce the pad off the fingertip for a step (with 1
+    # it did, and one step of zero force resets the FlexiForce model's drift)
     pad_min_period_steps: float = Field(6.0, ge=4)  # ... and at least what keeps the period
     # of its mass on its spring (at the run's stiffest K_o) this many physics steps: stable
     pad_thickness_m: float = Field(0.002, gt=0)  # thickness of a pad (flush with its face)

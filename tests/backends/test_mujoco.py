@@ -307,20 +307,8 @@ def test_stable_grasp_on_mujoco_holds_recovers_and_reports(tmp_path) -> None:
     from coopgrasp.recording.reader import read_log
 
     log = tmp_path / "stable_mujoco.mcap"
-    # the experiment's own claims, but for its true force: the calibration is pybullet's, and on
-    # MuJoCo the mean true force at 35-40 s sits 3.1 % above F_r (issue 17's bound is 5 %)
-    ran = run_cli(
-        "run",
-        str(STABLE),
-        "--backend",
-        "mujoco",
-        "--out",
-        str(log),
-        "-q",
-        "--set",
-        "expect.true_force.tolerance_fraction=0.05",
-        cwd=tmp_path,
-    )
+    # the experiment's own claims, all of them (its true force within 3 % included)
+    ran = run_cli("run", str(STABLE), "--backend", "mujoco", "--out", str(log), "-q", cwd=tmp_path)
     assert ran.returncode == 0, ran.stderr
     assert "grasp held" in ran.stderr
     rep = run_cli("report", str(log), "--out", str(tmp_path / "rep"))
@@ -483,13 +471,14 @@ def test_sweep_command_takes_the_backend_option(write, tmp_path) -> None:
 @pytest.mark.slow
 def test_without_the_friction_defaults_the_block_creeps_out(registries) -> None:
     """Why impratio 10 and no-slip are the defaults: with MuJoCo's own (impratio 1, no no-slip)
-    the soft friction lets the held block creep down more than 5 mm in 22 s."""
+    the soft friction lets the held block creep down more than 5 mm in 30 s (6.5 mm measured,
+    0.23 mm/s; 0.01 mm with the defaults over 40 s)."""
     loaded = load_experiment(
         STABLE,
         registries,
         [
             "recording.enabled=false",
-            "duration_s=22",
+            "duration_s=30",
             "backend={type: mujoco, impratio: 1, noslip_iterations: 0}",
         ],
     )
