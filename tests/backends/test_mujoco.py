@@ -326,6 +326,10 @@ def test_stable_grasp_on_mujoco_holds_recovers_and_reports(tmp_path) -> None:
         window = (t >= lo) & (t <= hi)
         force = data.force[: data.count][window]
         assert np.all(np.abs(force - 1.0) <= 0.05), (lo, hi, force.min(0), force.max(0))
+    # through the push every fingertip stays on its pad: no step of zero force (a pad that
+    # bounced off for one step reset the sensor model's drift; pybullet's least is 0.55 N)
+    pushed = (t >= 23.9) & (t <= 30.0)
+    assert data.force_true[: data.count][pushed].min() > 0.3
 
 
 @pytest.mark.slow
@@ -347,6 +351,31 @@ def test_transport_on_mujoco_tracks_the_sinusoid_while_holding(registries) -> No
     swing = (h.object[: h.count][moving, 0].max() - h.object[: h.count][moving, 0].min()) / 2
     assert swing == pytest.approx(sine.amplitude_m, rel=0.15)
     assert m.slip_m < 0.005 and m.grasp_held
+
+
+@pytest.mark.slow
+def test_three_fingers_hold_the_cylinder_on_mujoco(registries) -> None:
+    """experiments/three_finger.yaml (three arms 120 degrees apart around a cylinder) with
+    `--backend mujoco`: every one of its own claims met, the cylinder held against gravity,
+    and each finger's true force over its penetration into the curved surface (from the poses:
+    the radius less the leading point's distance from the axis) is K_o within 5 %."""
+    from coopgrasp.analysis.summary import run_claims
+
+    loaded = load_experiment(
+        ROOT / "experiments/three_finger.yaml", registries, ["recording.enabled=false"], "mujoco"
+    )
+    runtime = build(loaded, registries)
+    result = run(runtime)
+    assert result.status == "completed", result.error
+    claims = run_claims(runtime, result)
+    assert len(claims) == 5 and all(c.passed for c in claims), claims
+    h = runtime.history
+    last = slice(h.count - 1000, h.count)
+    depth = 0.025 - h.gap[last]  # gap: (axis - leading point) . approach
+    ratio = h.force_true[last].mean(axis=0) / depth.mean(axis=0)
+    assert ratio == pytest.approx([800.0] * 3, rel=0.05), ratio
+    m = compute_metrics(h, result.events, runtime.grasp_width_m)
+    assert m.grasp_held and m.slip_m < 0.001
 
 
 ROBOT_SWEEP = f"""
