@@ -118,6 +118,29 @@ def test_scene_comes_from_the_urdfs_and_robot_yaml(registries) -> None:
     mujoco.MjModel.from_xml_string(runtime.attachments["scene.mjcf.xml"].decode())  # loads alone
 
 
+@pytest.mark.parametrize("rate_hz", [1000, 500])
+def test_torques_are_held_for_the_whole_control_period(registries, rate_hz: int) -> None:
+    """A torque commanded once acts on every physics step of the tick (a motor drive holds its
+    last command): from rest, the serial arm's joint velocities after one tick are those of
+    the torque over 1 or 2 steps of 1 ms, from Pinocchio's joint inertia and the URDF's joint
+    damping, integrated as MuJoCo's implicitfast does ((M + h D) dv = h (tau - D v))."""
+    runtime = _runtime(registries, "duration_s=1", f"rate_hz={rate_hz}", "events=[]")
+    backend, kin = runtime.backend, runtime.kinematics[1]
+    assert backend.steps_per_tick == 1000 // rate_hz
+    tau = np.array([0.0, 0.0, 1e-3])  # N*m on the last joint
+    backend.command(0, np.zeros(2))
+    backend.command(1, tau)
+    mass = kin.joint_inertia(backend.read(1).q_rad)
+    h, damping = 0.001, 0.002 * np.eye(3)  # the planar arm's URDF: damping 0.002 N*m*s/rad
+    v = np.zeros(3)
+    for _ in range(backend.steps_per_tick):
+        v = v + np.linalg.solve(mass + h * damping, h * (tau - damping @ v))
+    backend.step()
+    assert np.allclose(backend.read(1).dq_rad_s, v, rtol=1e-3, atol=1e-9), (
+        backend.read(1).dq_rad_s / v
+    )
+
+
 @pytest.mark.slow
 def test_closure_holds_while_grasping(registries) -> None:
     """Under the grasp's loads the five-bar's two tips stay together (the connect equality)."""
