@@ -81,6 +81,7 @@ class _Robot:
         self.approach = np.asarray(setup.entry.approach_axis, float)
         self.tip_offset = setup.entry.spec.tip_radius_m * self.approach
         self.effort = names.effort.copy()
+        self.neg_effort = -self.effort  # the clip's lower bound, made once
         self.reading = RobotReading.empty(len(jid))  # replaced by views (_shared_readings)
         self.torque = np.zeros(len(jid))  # the last applied torques (N*m), likewise
 
@@ -124,7 +125,6 @@ class MujocoBackend:
             _Robot(m, names, s, s.kinematics.home_q)
             for names, s in zip(self.scene.robots, setup.robots, strict=True)
         ]
-        self._shared_readings()
         self.object_body = ident(mujoco.mjtObj.mjOBJ_BODY, self.scene.object_body)
         self.object_start = np.asarray(setup.experiment.object.position_m, float)
         j = ident(mujoco.mjtObj.mjOBJ_JOINT, self.scene.object_joint)
@@ -154,44 +154,69 @@ class MujocoBackend:
                 m.geom_rgba,
             )
         ]
-        # views into MjData (its buffers never move): no binding lookups on the hot path
         d = self.data
-        self._qpos, self._qvel, self._xpos, self._xquat = d.qpos, d.qvel, d.xpos, d.xquat
+        self._shared_readings()
         if not np.array_equal(self._motors_all, np.arange(m.nu)):  # built robot by robot
             raise RuntimeError("the scene's motors are not in the robots' command order")
         self._ctrl = d.ctrl  # so the torques are copied in, not scattered
         self._sensordata = d.sensordata
-        self._obj_pos = np.zeros(3)
-        self._obj_quat = np.zeros(4)
         self.external = np.zeros(3)
         self._ticks = 0
         self._closed = False
 
     def _shared_readings(self) -> None:
-        """Every robot's reading and torque as views into arrays of all robots, so a refresh
-        is a handful of numpy calls whatever the number of robots (each costs ~1 us)."""
-        robots = self.robots
+        """Every reading as a view into one buffer that a single gather from MjData refills:
+        joint positions and velocities, fingertip bodies, the object's pose, the force sensors
+        and the fingertips' contact forces, of all robots. A numpy call costs about 1 us
+        whatever its size, so the refresh is a few calls however many robots there are."""
+        d, robots = self.data, self.robots
+        nr = len(robots)
         sizes = [len(r.qadr) for r in robots]
         cuts = np.cumsum([0, *sizes])
-        self._qadr_all = np.concatenate([r.qadr for r in robots])
-        self._dadr_all = np.concatenate([r.dadr for r in robots])
-        self._ee_bodies = np.array([r.ee_body for r in robots], dtype=int)
-        self._tip_offsets = np.array([r.tip_offset for r in robots])
-        self._approaches = np.array([r.approach for r in robots])
-        self._force_idx = np.array([r.force_adr + k for r in robots for k in range(3)], dtype=int)
-        width = TIP_CONTACT_SLOTS * 9
-        self._contacts_idx = np.array(
-            [r.contacts_adr + k for r in robots for k in range(width)], dtype=int
+        n = int(cuts[-1])
+        arena, where = _arena(
+            {"qpos": d.qpos, "qvel": d.qvel, "xpos": d.xpos, "xquat": d.xquat, "sd": d.sensordata}
         )
-        self._contacts_buf = np.zeros(len(robots) * width)
+        xyz = np.arange(3)
+        ee = [3 * r.ee_body + c for r in robots for c in xyz]
+        force = [r.force_adr + c for r in robots for c in xyz]
+        slots = [
+            r.contacts_adr + 9 * k + c
+            for r in robots
+            for k in range(TIP_CONTACT_SLOTS)
+            for c in xyz
+        ]  # the force (normal, tangent 1, tangent 2) of each slot
+        parts = [  # (name, indices into arena): the gather's layout, in order
+            ("q", where["qpos"] + np.concatenate([r.qadr for r in robots])),
+            ("dq", where["qvel"] + np.concatenate([r.dadr for r in robots])),
+            ("ee", where["xpos"] + np.array(ee, dtype=int)),
+            ("pos", where["xpos"] + 3 * self.object_body + xyz),
+            ("quat", where["xquat"] + 4 * self.object_body + _XYZW),  # MuJoCo's is w first
+            ("force", where["sd"] + np.array(force, dtype=int)),
+            ("slots", where["sd"] + np.array(slots, dtype=int)),
+        ]
+        self._arena = arena
+        self._gather_idx = np.concatenate([idx for _, idx in parts]).astype(np.intp)
+        self._gathered = np.zeros(self._gather_idx.size)
+        view, at = {}, 0
+        for name, idx in parts:
+            view[name] = self._gathered[at : at + idx.size]
+            at += idx.size
+        self._q_all, self._dq_all = view["q"], view["dq"]
+        self._ee_raw = view["ee"].reshape(nr, 3)
+        self._obj_pos, self._obj_quat = view["pos"], view["quat"]
+        self._slots = view["slots"]
+        self._f_all = view["force"]
+        # each robot's force along its sensor axis: one product with a block matrix
+        self._axes = np.zeros((3 * nr, nr))
+        for i, r in enumerate(robots):
+            self._axes[3 * i : 3 * i + 3, i] = r.approach
+        self._f_axis = np.zeros(nr)
+        self._tip_offsets = np.array([r.tip_offset for r in robots])
         self._contacts: list[ContactForces] | None = None  # this tick's, once asked
         self._motors_all = np.concatenate([r.motors for r in robots])
-        n = int(cuts[-1])
-        self._q_all, self._dq_all = np.zeros(n), np.zeros(n)
         self._tau_all, self._torque_all = np.zeros(n), np.zeros(n)
-        self._ee_all = np.zeros((len(robots), 3))
-        self._ee_tmp = np.zeros((len(robots), 3))
-        self._f_tmp = np.zeros(3 * len(robots))
+        self._ee_all = np.zeros((nr, 3))
         for i, r in enumerate(robots):
             part = slice(cuts[i], cuts[i + 1])
             r.torque = self._torque_all[part]
@@ -221,17 +246,12 @@ class MujocoBackend:
     def _refresh(self) -> None:
         """Readings from the state after the last step (kinematics current: see `step`)."""
         self._contacts = None
-        np.copyto(self._obj_pos, self._xpos[self.object_body])
-        np.take(self._xquat[self.object_body], _XYZW, out=self._obj_quat)  # MuJoCo's is w first
-        np.take(self._qpos, self._qadr_all, out=self._q_all)
-        np.take(self._qvel, self._dadr_all, out=self._dq_all)
+        self._arena.take(self._gather_idx, out=self._gathered)  # the method: no numpy wrapper
         np.copyto(self._tau_all, self._torque_all)
-        np.take(self._xpos, self._ee_bodies, axis=0, out=self._ee_tmp)
-        np.add(self._ee_tmp, self._tip_offsets, out=self._ee_all)
+        np.add(self._ee_raw, self._tip_offsets, out=self._ee_all)
         # each sensor's net force is the fingertip's (body1) on the object, world frame:
         # compression pushes the object along the approach, so it is f . a
-        np.take(self._sensordata, self._force_idx, out=self._f_tmp)
-        forces = (self._f_tmp.reshape(-1, 3) * self._approaches).sum(axis=1).tolist()
+        forces = np.dot(self._f_all, self._axes, out=self._f_axis).tolist()
         for r, f in zip(self.robots, forces, strict=True):
             r.reading.force_true_n = f if f > 0.0 else 0.0  # an FSR reads compression only
 
@@ -242,7 +262,7 @@ class MujocoBackend:
     def command(self, index: int, cmd: np.ndarray) -> None:
         """Actuated joint torques (N*m), clipped to the URDF effort limits."""
         r = self.robots[index]
-        np.minimum(np.maximum(cmd, -r.effort, out=r.torque), r.effort, out=r.torque)
+        np.minimum(np.maximum(cmd, r.neg_effort, out=r.torque), r.effort, out=r.torque)
 
     def step(self) -> None:
         """Apply torques and external forces, advance one control period, refresh readings.
@@ -284,9 +304,10 @@ class MujocoBackend:
         """Robot `index`'s fingertip contact with the block: normal and friction force (N),
         summed over its contact points with the block's pads (the contact sensor's slots:
         the largest TIP_CONTACT_SLOTS; a sphere on a pad makes one)."""
-        if self._contacts is None:  # every robot's at once, from one gather of sensordata
-            np.take(self._sensordata, self._contacts_idx, out=self._contacts_buf)
-            self._contacts = tip_contacts(self._contacts_buf.tolist(), len(self.robots))
+        if self._contacts is None:  # every robot's at once, from the refresh's gather
+            self._contacts = tip_contacts(
+                self._slots.tolist(), self._sensordata, [r.contacts_adr for r in self.robots]
+            )
         return self._contacts[index]
 
     def add_object_force(self, force_n: np.ndarray) -> None:
@@ -326,34 +347,57 @@ class MujocoBackend:
         self._closed = True
 
 
-def tip_contacts(values: list[float], n_robots: int) -> list[ContactForces]:
-    """Each robot's contact with the object from its contact sensor's slots (`values`: robot
-    by robot, TIP_CONTACT_SLOTS slots of force in the contact frame (normal, tangent 1, tangent
-    2; N), normal and tangent 1 (world)): the normal forces summed, the friction forces summed
-    as world vectors. An empty slot is all zeros. Plain floats: the loop asks every tick."""
+def tip_contacts(
+    forces: list[float], sensordata: np.ndarray, addresses: list[int]
+) -> list[ContactForces]:
+    """Each robot's contact with the object from its contact sensor's slots: `forces` holds,
+    robot by robot, TIP_CONTACT_SLOTS slots of force in the contact frame (normal, tangent 1,
+    tangent 2; N), an empty slot all zeros; `sensordata` at `addresses` the whole slots (force,
+    normal, tangent 1: world), read only when a fingertip has several contacts. The normal
+    forces are summed, the friction forces summed as world vectors. Plain floats: the loop
+    asks every tick, and a sphere on a pad makes one contact."""
     out = []
-    width = 9 * TIP_CONTACT_SLOTS
-    for i in range(n_robots):
-        normal, slots = 0.0, []
-        for base in range(i * width, (i + 1) * width, 9):
-            fn = values[base]
-            if fn != 0.0:
-                normal += abs(fn)
-                slots.append(base)
-        if len(slots) <= 1:  # one contact: its friction's size in its own frame
-            tangential = math.hypot(values[slots[0] + 1], values[slots[0] + 2]) if slots else 0.0
-        else:
-            sx = sy = sz = 0.0
-            for b in slots:
-                f1, f2 = values[b + 1], values[b + 2]
-                nx, ny, nz, ax, ay, az = values[b + 3 : b + 9]
-                bx, by, bz = ny * az - nz * ay, nz * ax - nx * az, nx * ay - ny * ax  # n x t1
-                sx += f1 * ax + f2 * bx
-                sy += f1 * ay + f2 * by
-                sz += f1 * az + f2 * bz
-            tangential = math.sqrt(sx * sx + sy * sy + sz * sz)
-        out.append(ContactForces(normal, tangential))
+    width = 3 * TIP_CONTACT_SLOTS
+    for i, adr in enumerate(addresses):
+        base = i * width
+        if not any(forces[base + 3 : base + width : 3]):  # at most one contact (the largest
+            # comes first): its friction's size in its own frame
+            fn, f1, f2 = forces[base : base + 3]
+            out.append(ContactForces(abs(fn), math.hypot(f1, f2)))
+            continue
+        found = [k for k in range(TIP_CONTACT_SLOTS) if forces[base + 3 * k] != 0.0]
+        normal = sx = sy = sz = 0.0
+        for k in found:
+            fn, f1, f2, nx, ny, nz, ax, ay, az = sensordata[adr + 9 * k : adr + 9 * k + 9].tolist()
+            bx, by, bz = ny * az - nz * ay, nz * ax - nx * az, nx * ay - ny * ax  # n x t1
+            normal += abs(fn)
+            sx += f1 * ax + f2 * bx
+            sy += f1 * ay + f2 * by
+            sz += f1 * az + f2 * bz
+        out.append(ContactForces(normal, math.sqrt(sx * sx + sy * sy + sz * sz)))
     return out
+
+
+def _arena(arrays: dict[str, np.ndarray]) -> tuple[np.ndarray, dict[str, int]]:
+    """One float64 view over the part of MjData's buffer that holds `arrays` (MjData's own),
+    and where each starts in it (elements). MjData allocates its arrays once, in one buffer,
+    each 8-byte aligned, so a single np.take over this view gathers from all of them; checked
+    here. The view lives as long as the MjData, which the backend keeps."""
+    import ctypes
+
+    start = {name: a.__array_interface__["data"][0] for name, a in arrays.items()}
+    base = min(start.values())
+    end = max(start[name] + a.nbytes for name, a in arrays.items())
+    arena = np.ctypeslib.as_array((ctypes.c_double * ((end - base) // 8)).from_address(base))
+    where = {}
+    for name, a in arrays.items():
+        offset, rest = divmod(start[name] - base, 8)
+        if rest or a.dtype != np.float64 or not a.flags["C_CONTIGUOUS"]:
+            raise RuntimeError(f"MjData.{name} is not where the gather expects it")
+        if a.size and not np.shares_memory(arena[offset : offset + a.size], a):
+            raise RuntimeError(f"MjData.{name} is outside the gathered buffer")
+        where[name] = offset
+    return arena, where
 
 
 def _dof_name(model, dof: int) -> str:
