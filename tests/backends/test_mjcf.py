@@ -120,6 +120,37 @@ def test_mimic_joint_is_an_equality_and_the_finger_moves_as_in_pinocchio(registr
         runtime.backend.close()
 
 
+@pytest.mark.slow
+def test_panda_holds_the_block_with_its_mimic_finger(registries, wild) -> None:
+    """stable_grasp with the Panda, whose tool sits on the mimic finger: on MuJoCo the grasp
+    forms and holds the free block at F_r once its support is gone, the finger pair still
+    bound by the equality under the load (the master carries the motor, the follower the
+    contact)."""
+    import mujoco
+
+    from coopgrasp.analysis.metrics import compute_metrics
+    from coopgrasp.pipeline.runner import run
+
+    runtime = _mujoco(
+        registries,
+        wild / "stable_grasp_panda.yaml",
+        "duration_s=14",
+        "events=[{type: withdraw_support, when: {all_forces_above_n: 0.8, hold_s: 0.5}}]",
+    )
+    result = run(runtime)
+    assert result.status == "completed", result.error
+    h = runtime.history
+    m = compute_metrics(h, result.events, runtime.grasp_width_m)
+    assert m.grasp_held and m.slip_m < 0.005
+    assert np.all(np.abs(h.force[h.count - 500 : h.count] - 1.0) < 0.05)
+    assert h.force_true[h.count - 1, 1] > 0.5  # the tool on the follower finger presses
+    model, data = runtime.backend.model, runtime.backend.data
+    joint = mujoco.mjtObj.mjOBJ_JOINT
+    qf = model.jnt_qposadr[mujoco.mj_name2id(model, joint, "serial/panda_finger_joint2")]
+    qm = model.jnt_qposadr[mujoco.mj_name2id(model, joint, "serial/panda_finger_joint1")]
+    assert abs(data.qpos[qf] - data.qpos[qm]) < 1e-4
+
+
 # --- locked joints -----------------------------------------------------------------------------
 
 
