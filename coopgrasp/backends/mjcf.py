@@ -181,7 +181,6 @@ class RobotNames:
     # as force (normal, tangent 1, tangent 2), normal and tangent 1 (world): TIP_CONTACT_SLOTS x 9
     # mimic followers: (follower joint, master joint, multiplier, offset), q_f = m q_m + offset
     mimics: list[tuple[str, str, float, float]] = field(default_factory=list)
-    tip_bit: int = 0  # the fingertip's collision bit: only its own pad collides with it
 
 
 @dataclass

@@ -379,10 +379,11 @@ def tip_contacts(
 
 
 def _arena(arrays: dict[str, np.ndarray]) -> tuple[np.ndarray, dict[str, int]]:
-    """One float64 view over the part of MjData's buffer that holds `arrays` (MjData's own),
-    and where each starts in it (elements). MjData allocates its arrays once, in one buffer,
-    each 8-byte aligned, so a single np.take over this view gathers from all of them; checked
-    here. The view lives as long as the MjData, which the backend keeps."""
+    """One float64 view over the span of memory from the first to the end of the last of
+    `arrays` (MjData's own), and where each starts in it (elements). MjData allocates its
+    arrays once, in one buffer, each 8-byte aligned (checked), so a single np.take over this
+    view gathers from all of them; the gather's indices only ever address the arrays' own
+    elements. The view lives as long as the MjData, which the backend keeps."""
     import ctypes
 
     start = {name: a.__array_interface__["data"][0] for name, a in arrays.items()}

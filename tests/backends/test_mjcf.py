@@ -235,3 +235,28 @@ def test_cylinder_object_has_a_cylinder_core_and_one_pad_per_finger(registries) 
         assert len(set(bits)) == 3
     finally:
         runtime.backend.close()
+
+
+def test_a_locked_joints_child_frame_is_origin_then_the_joint_motion() -> None:
+    """The welded child of a locked joint: URDF origin (xyz, rpy), then the motion by the value
+    about / along the axis (revolute: a rotation, prismatic: a translation in the origin's
+    frame), as Pinocchio's joint placement composes them."""
+    import mujoco
+    import pinocchio as pin
+
+    from coopgrasp.backends.mjcf import _moved, rpy_to_matrix
+
+    xyz, rpy = np.array([0.1, -0.2, 0.3]), np.array([0.3, -0.5, 1.1])
+    axis = np.array([1.0, 2.0, -0.5])
+    u = axis / np.linalg.norm(axis)
+    origin = pin.SE3(rpy_to_matrix(rpy), xyz)
+    for kind, value, motion in (
+        ("revolute", 0.7, pin.SE3(pin.AngleAxis(0.7, u).matrix(), np.zeros(3))),
+        ("prismatic", 0.04, pin.SE3(np.eye(3), 0.04 * u)),
+    ):
+        pos, quat = _moved(xyz, rpy, kind, axis, value)
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, quat)
+        expect = origin * motion
+        assert np.allclose(pos, expect.translation, atol=1e-12), kind
+        assert np.allclose(rot.reshape(3, 3), expect.rotation, atol=1e-12), kind
