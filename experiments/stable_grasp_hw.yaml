@@ -14,6 +14,9 @@
 # (there are no events). The loop runs at 500 Hz on the wall clock: one wire round trip plus
 # the host's IK of both robots (~0.5 ms here) does not fit in 1 ms on a 2-core machine; a
 # faster host makes rate_hz: 1000 possible (see docs/hardware.md).
+# The joint PID gains are half of stable_grasp.yaml's (tuned at 1 kHz): a torque held for 2 ms
+# twice as long as at 1 kHz puts the 3-DOF arm's last joint past discrete stability
+# (kd * dt / I_eff); at 1000 Hz use stable_grasp.yaml's gains.
 name: stable_grasp_hw
 description: Stable grasp on the hardware backend (paper section 6.2)
 duration_s: 40.0
@@ -48,7 +51,7 @@ robots:
       counts_per_rev: 4000                # 1000 ppr optical encoders, quadrature
       gear_ratio: [19, 19]
       force_calibration: {adc_counts: [0, 1023], force_n: [0.0, 10.0]}
-    motion: {type: joint_pid, kp: [100.0, 100.0], kd: [0.3, 0.3], ki: [100.0, 100.0]}
+    motion: {type: joint_pid, kp: [50.0, 50.0], kd: [0.15, 0.15], ki: [50.0, 50.0]}  # half of 1 kHz's
     trajectory:
       type: waypoints
       points:
@@ -67,7 +70,7 @@ robots:
       counts_per_rev: 4000
       gear_ratio: [19, 19, 19]
       force_calibration: {adc_counts: [0, 1023], force_n: [0.0, 10.0]}
-    motion: {type: joint_pid, kp: [100.0, 60.0, 4.0], kd: [1.2, 0.4, 0.03], ki: [100.0, 60.0, 4.0]}
+    motion: {type: joint_pid, kp: [50.0, 30.0, 2.0], kd: [0.6, 0.2, 0.015], ki: [50.0, 30.0, 2.0]}
     trajectory:
       type: waypoints
       points:

@@ -335,14 +335,19 @@ class PybulletBackend:
         np.minimum(np.maximum(cmd, -r.effort, out=r.torque), r.effort, out=r.torque)
 
     def step(self) -> None:
-        """Apply torques and external forces, advance one control period, refresh readings."""
+        """Apply torques and external forces, advance one control period, refresh readings.
+
+        The tick's torques act over the whole period, as a motor drive holds them: pybullet's
+        TORQUE_CONTROL (like an external force) acts for one stepSimulation only, so both are
+        set again before every physics step (with one step per tick, as by default, once)."""
         torque_control = self.p.TORQUE_CONTROL
-        for r in self.robots:
-            self._motors(r.body, r.joints, torque_control, forces=r.torque.tolist())
-            if r.mimics:
-                self._drive_mimics(r)
+        torques = [r.torque.tolist() for r in self.robots]
         push = self._pushing
         for _ in range(self.steps_per_tick):
+            for r, tau in zip(self.robots, torques, strict=True):
+                self._motors(r.body, r.joints, torque_control, forces=tau)
+                if r.mimics:
+                    self._drive_mimics(r)
             if push:
                 self._push(
                     self.object,

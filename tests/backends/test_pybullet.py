@@ -61,6 +61,35 @@ def test_pybullet_needs_a_whole_number_of_steps_per_tick(registries, write) -> N
         build(load_experiment(path, registries), registries)
 
 
+def test_torques_are_held_for_the_whole_control_period(registries, write) -> None:
+    """A torque commanded once acts on every physics step of the tick, as a motor drive holds
+    it (pybullet's TORQUE_CONTROL lasts one stepSimulation): one 2 ms tick of two 1 ms steps
+    is two 1 ms ticks with the same command, to the last bit; and twice one tick's motion."""
+
+    def backend(rate_hz: int):
+        text = ONE_FINGER.format(k=800, f=1.0, root=ROOT).replace(
+            "duration_s: 6.0", f"duration_s: 1.0\nrate_hz: {rate_hz}"
+        )
+        runtime = build(load_experiment(write(f"hold{rate_hz}.yaml", text), registries), registries)
+        assert runtime.backend.steps_per_tick == 1000 // rate_hz
+        return runtime.backend
+
+    tau = np.array([0.0, 0.0, 1e-3])  # N*m on the last joint, from rest
+    slow, fast = backend(500), backend(1000)
+    slow.command(0, tau)
+    slow.step()
+    fast.command(0, tau)
+    fast.step()
+    once = fast.read(0).dq_rad_s.copy()
+    fast.command(0, tau)
+    fast.step()
+    assert slow.read(0).dq_rad_s.tolist() == fast.read(0).dq_rad_s.tolist()
+    assert slow.read(0).q_rad.tolist() == fast.read(0).q_rad.tolist()
+    assert slow.read(0).dq_rad_s[2] == pytest.approx(2 * once[2], rel=0.05)
+    slow.close()
+    fast.close()
+
+
 @pytest.mark.slow
 def test_same_experiment_and_seed_give_the_same_run_bit_for_bit(registries) -> None:
     """Reproducibility: two runs of stable_grasp (physics, sensor noise, IK, events) in one

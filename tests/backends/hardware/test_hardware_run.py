@@ -6,6 +6,7 @@ import re
 import subprocess
 
 import pytest
+import yaml
 
 from coopgrasp.analysis.metrics import compute_metrics
 from coopgrasp.recording.reader import read_log
@@ -15,6 +16,20 @@ from tests.conftest import ROOT
 
 pytestmark = [pytest.mark.slow, pytest.mark.wallclock]
 SIM = ROOT / "experiments" / "stable_grasp.yaml"
+
+
+def _hw_gains() -> list[str]:
+    """--set overrides giving each simulated robot the hardware file's joint PID (tuned for its
+    500 Hz: a torque held 2 ms needs half the 1 kHz gains)."""
+    robots = yaml.safe_load(HW.read_text())["robots"]
+    out = []
+    for name, robot in robots.items():
+        motion = robot["motion"]
+        for key in ("kp", "kd", "ki"):
+            out += ["--set", f"robots.{name}.motion.{key}={motion[key]}"]
+    return out
+
+
 DT = 1 / 500
 
 
@@ -58,13 +73,13 @@ def test_stable_grasp_on_two_emulators_settles_like_the_simulated_run(tmp_path) 
         # the simulated run of the same experiment instead
         out = _run({**p.ports, **s.ports}, log, "--duration", "24", *PATIENT, "--set", "expect={}")
     assert out.returncode == 0, out.stderr + out.stdout
-    # the simulated run of the same experiment: same rate, the object clamped as in the
-    # two emulators (each has only its own robot), no events
+    # the simulated run of the same experiment: same rate and gains, the object clamped as in
+    # the two emulators (each has only its own robot), no events
     sim_log = tmp_path / "sim.mcap"
     sim = subprocess.run(
         [*CLI, "run", str(SIM), "--out", str(sim_log), "-q", "--duration", "24"]
         + ["--set", "rate_hz=500", "--set", "events=[]", "--set", "backend.object_fixed=true"]
-        + ["--set", "expect={}"],  # the same bounds as the hardware run's, asserted below
+        + ["--set", "expect={}", *_hw_gains()],  # the hardware run's bounds, asserted below
         capture_output=True,
         text=True,
         timeout=300,
