@@ -1,9 +1,10 @@
-"""Recorder throughput (messages/s), its overhead on the loop, and seconds to replay a 60 s log.
+"""Recorder throughput (messages/s) and its overhead on the loop (the replay's own speed:
+benchmarks/replay.py).
 
 Overhead: recorded (writer process, writer thread) and unrecorded runs alternated in one
 process, on pybullet stable_grasp and on the ideal backend (the cheapest loop, so the
 recorder's share is the largest); the loop's work per tick comes from its own timing columns.
-Replay: a 60 s pybullet stable_grasp log. Medians of several runs.
+Medians of several runs.
 
     python benchmarks/recording.py [repeats] [--writer]   (--writer: the throughput only)
 """
@@ -21,7 +22,6 @@ from coopgrasp.config.load import load_experiment
 from coopgrasp.pipeline.build import build
 from coopgrasp.pipeline.runner import run
 from coopgrasp.recording.tools import log_info
-from coopgrasp.replay.rerun import replay
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -119,20 +119,6 @@ def main() -> None:
             return
         overhead(registries, tmp, "stable_grasp.yaml", 10.0, repeats)
         overhead(registries, tmp, "ideal_grasp.yaml", 20.0, repeats)
-        loaded = load_experiment(
-            ROOT / "experiments/stable_grasp.yaml", registries, ["duration_s=60"]
-        )
-        log = tmp / "stable60.mcap"
-        run(build(loaded, registries), log_path=log)
-        times = []
-        for i in range(repeats):
-            t0 = time.perf_counter()
-            replay(log, tmp / f"r{i}.rrd", spawn=False)
-            times.append(time.perf_counter() - t0)
-        print(
-            f"replay of a 60 s stable_grasp log ({log_info(log).messages:,} messages) to .rrd: "
-            f"median {statistics.median(times):.2f} s (min {min(times):.2f}, n={repeats})"
-        )
 
 
 if __name__ == "__main__":

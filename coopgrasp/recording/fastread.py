@@ -1,22 +1,27 @@
 """A fast linear MCAP message reader for our own analysis paths (report, replay).
 
 mcap's Python reader parses each record through a byte stream object, about 20 us a message;
-a 60 s log has ~700 000. This reader takes whole chunks from `recording/scan.py` (decompressed in C,
-CRC-checked, damaged ones skipped) and walks the message records with `struct.unpack_from`,
-keeping only the topics asked for. It reads cut-short and damaged files: every intact chunk.
-Raises NotMcapError for a file that is not MCAP.
+a 60 s log has ~850 000. This reader takes whole chunks from `recording/scan.py` (decompressed
+in C, CRC-checked, damaged ones skipped), locates their message records from the message
+indices that follow each chunk (vectorised with numpy, checked against the chunk: a chunk
+whose index is missing or disagrees is walked record by record instead), and keeps, for the
+topics asked for, where each payload lies. Fixed-size payloads then come out as one numpy
+array per topic (`Messages.fixed`), with no Python object per message. It reads cut-short and
+damaged files: every intact chunk. Raises NotMcapError for a file that is not MCAP.
 """
 
 from __future__ import annotations
 
-import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from coopgrasp.recording.scan import (
     Attachment,
     Channel,
+    IndexedChunk,
     Message,
     Metadata,
     NotMcapError,
@@ -27,11 +32,17 @@ from coopgrasp.recording.scan import (
 
 __all__ = ["Messages", "NotMcapError", "decoder_for", "read_messages"]
 
-_RECORD = struct.Struct("<BQ")  # opcode, content length
-_MESSAGE = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
-_U16 = struct.Struct("<H")
-_U32 = struct.Struct("<I")
-OP_SCHEMA, OP_CHANNEL, OP_MESSAGE = 0x03, 0x04, 0x05
+
+@dataclass
+class _Payloads:
+    """Where the kept messages' payloads are: one buffer, per message its start, length,
+    channel id and log time, in file order."""
+
+    buffer: np.ndarray  # uint8
+    starts: np.ndarray  # int64
+    lengths: np.ndarray  # int64
+    channels: np.ndarray  # uint16
+    log_times: np.ndarray  # uint64, ns
 
 
 @dataclass
@@ -40,12 +51,15 @@ class Messages:
 
     schemas: dict[int, tuple[str, bytes]] = field(default_factory=dict)  # id -> (name, text)
     channels: dict[int, tuple[str, int]] = field(default_factory=dict)  # id -> (topic, schema)
-    times: dict[str, list[int]] = field(default_factory=dict)  # topic -> log times (ns)
-    data: dict[str, list[bytes]] = field(default_factory=dict)  # topic -> CDR payloads
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     attachments: dict[str, bytes] = field(default_factory=dict)
     complete: bool = True  # False: the file ended in a damaged or truncated record
     stopped: str = ""  # why reading stopped early
+    topics: list[str] = field(default_factory=list)  # the topics read, as their channels came
+    # (chunk bytes, payload starts in them, lengths, channel ids, log times) per chunk read
+    _pieces: list[tuple[Any, Any, Any, Any, Any]] = field(default_factory=list, repr=False)
+    _payloads: _Payloads | None = field(default=None, repr=False)
+    _by_channel: dict[int, np.ndarray] | None = field(default=None, repr=False)
 
     def schema_of(self, topic: str) -> tuple[str, bytes] | None:
         """(schema name, schema text) of a topic."""
@@ -54,61 +68,129 @@ class Messages:
                 return self.schemas.get(sid)
         return None
 
+    def _all(self) -> _Payloads:
+        """The kept payloads in one buffer (built once, after reading)."""
+        if self._payloads is None:
+            pieces, self._pieces = self._pieces, []
+            bases = np.cumsum([0] + [len(piece[0]) for piece in pieces], dtype=np.int64)[:-1]
 
-def _string(buf: bytes, pos: int) -> tuple[str, int]:
-    (n,) = _U32.unpack_from(buf, pos)
-    return buf[pos + 4 : pos + 4 + n].decode(), pos + 4 + n
+            def cat(k: int, dtype: Any) -> np.ndarray:
+                return np.concatenate([np.zeros(0, dtype)] + [piece[k] for piece in pieces])
+
+            starts = [piece[1] + base for piece, base in zip(pieces, bases.tolist(), strict=True)]
+            self._payloads = _Payloads(
+                np.frombuffer(b"".join(piece[0] for piece in pieces), np.uint8),
+                np.concatenate([np.zeros(0, np.int64), *starts]),
+                cat(2, np.int64),
+                cat(3, np.uint16),
+                cat(4, np.uint64),
+            )
+        return self._payloads
+
+    def _rows(self, topic: str) -> tuple[_Payloads, np.ndarray]:
+        """The kept payloads and the row numbers of `topic`'s messages in them, file order."""
+        p = self._all()
+        if self._by_channel is None:  # every channel's rows at once: one stable sort
+            order = np.argsort(p.channels, kind="stable")
+            cids, first = np.unique(p.channels[order], return_index=True)
+            bounds = [*first.tolist(), len(order)]
+            self._by_channel = {
+                int(c): order[bounds[k] : bounds[k + 1]] for k, c in enumerate(cids.tolist())
+            }
+        parts = [
+            self._by_channel[cid]
+            for cid, (t, _) in self.channels.items()
+            if t == topic and cid in self._by_channel
+        ]
+        if len(parts) == 1:
+            return p, parts[0]
+        return p, np.sort(np.concatenate([np.zeros(0, np.int64), *parts]))
+
+    def count(self, topic: str) -> int:
+        """How many messages of `topic` were read."""
+        return len(self._rows(topic)[1]) if topic in self.topics else 0
+
+    def log_times(self, topic: str) -> np.ndarray:
+        """The log times (ns) of a topic's messages, in file order."""
+        p, rows = self._rows(topic)
+        return p.log_times[rows]
+
+    def payloads(self, topic: str, limit: int | None = None) -> list[bytes]:
+        """A topic's CDR payloads (the first `limit` if given), one bytes object each, in file
+        order (for variable-layout messages; `fixed` is the fast path)."""
+        p, rows = self._rows(topic)
+        raw = p.buffer.data
+        starts, lengths = p.starts[rows][:limit].tolist(), p.lengths[rows][:limit].tolist()
+        return [bytes(raw[a : a + n]) for a, n in zip(starts, lengths, strict=True)]
+
+    def fixed(self, topic: str, size: int) -> np.ndarray:
+        """The payloads of `topic` that are exactly `size` bytes, as an (n, size) uint8 array
+        in file order (a message of another size, not of this layout, is left out)."""
+        p, rows = self._rows(topic)
+        rows = rows[p.lengths[rows] == size]
+        if not rows.size or len(p.buffer) < size:
+            return np.zeros((0, size), np.uint8)
+        # every `size`-byte window of the buffer as one item (a view), then the payloads' ones
+        windows = np.ndarray(
+            (len(p.buffer) - size + 1,), np.dtype((np.void, size)), p.buffer, strides=(1,)
+        )
+        return windows[p.starts[rows]].view(np.uint8).reshape(-1, size)
+
+    @property
+    def data(self) -> dict[str, list[bytes]]:
+        """topic -> its CDR payloads (a bytes object per message: slow for big logs)."""
+        return {t: self.payloads(t) for t in self.topics}
 
 
 def read_messages(path: str | Path, topics: set[str] | None = None) -> Messages:
     """Every message of `topics` (all if None), in file order, with its log time."""
     out = Messages()
-    wanted: dict[int, str] = {}
+    wanted: set[int] = set()
 
     def channel(cid: int, topic: str, schema_id: int) -> None:
         out.channels[cid] = (topic, schema_id)
         if topics is None or topic in topics:
-            wanted[cid] = topic
-            out.times.setdefault(topic, [])
-            out.data.setdefault(topic, [])
+            wanted.add(cid)
+            if topic not in out.topics:
+                out.topics.append(topic)
 
-    def walk(buf: bytes) -> None:
-        pos, end = 0, len(buf)
-        unpack_record, unpack_message = _RECORD.unpack_from, _MESSAGE.unpack_from
-        while pos + 9 <= end:
-            op, length = unpack_record(buf, pos)
-            body = pos + 9
-            pos = body + length
-            if op == OP_MESSAGE:
-                cid = buf[body] | (buf[body + 1] << 8)
-                topic = wanted.get(cid)
-                if topic is not None:
-                    log_time = unpack_message(buf, body)[2]
-                    out.times[topic].append(log_time)
-                    out.data[topic].append(buf[body + 22 : pos])
-            elif op == OP_CHANNEL:
-                cid, sid = _U16.unpack_from(buf, body)[0], _U16.unpack_from(buf, body + 2)[0]
-                topic, _ = _string(buf, body + 4)
-                channel(cid, topic, sid)
-            elif op == OP_SCHEMA:
-                sid = _U16.unpack_from(buf, body)[0]
-                name, p = _string(buf, body + 2)
-                _, p = _string(buf, p)
-                (n,) = _U32.unpack_from(buf, p)
-                out.schemas[sid] = (name, buf[p + 4 : p + 4 + n])
+    def take(chunk: IndexedChunk) -> None:
+        for rec in chunk.definitions():  # CRC-checked with the chunk, before its messages
+            if isinstance(rec, Channel):
+                channel(rec.id, rec.topic, rec.schema_id)
+            else:
+                out.schemas[rec.id] = (rec.name, rec.data)
+        keep = np.isin(chunk.channels, np.fromiter(wanted, np.uint16, len(wanted)))
+        if keep.any():
+            out._pieces.append(
+                (
+                    chunk.data,
+                    chunk.starts[keep],
+                    chunk.lengths[keep],
+                    chunk.channels[keep],
+                    chunk.log_times[keep],
+                )
+            )
 
     report = ScanReport()
-    for rec in scan(path, report):  # CRC-checked; damaged chunks are skipped, not read
-        if isinstance(rec, bytes):
-            walk(rec)
+    for rec in scan(path, report, indexed=True):  # CRC-checked; damaged chunks are skipped
+        if isinstance(rec, IndexedChunk):
+            take(rec)
         elif isinstance(rec, Schema):
             out.schemas[rec.id] = (rec.name, rec.data)
         elif isinstance(rec, Channel):
             channel(rec.id, rec.topic, rec.schema_id)
         elif isinstance(rec, Message) and rec.channel_id in wanted:
-            topic = wanted[rec.channel_id]
-            out.times[topic].append(rec.log_time)
-            out.data[topic].append(rec.data)
+            n = len(rec.data)
+            out._pieces.append(
+                (
+                    rec.data,
+                    np.zeros(1, np.int64),
+                    np.full(1, n, np.int64),
+                    np.full(1, rec.channel_id, np.uint16),
+                    np.full(1, rec.log_time, np.uint64),
+                )
+            )
         elif isinstance(rec, Metadata):
             out.metadata[rec.name] = dict(rec.metadata)
         elif isinstance(rec, Attachment):

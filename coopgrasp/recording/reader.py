@@ -18,7 +18,7 @@ import numpy as np
 
 from coopgrasp.core.records import EventRecord
 from coopgrasp.recording.cdr import FixedLayout
-from coopgrasp.recording.fastread import decoder_for, read_messages
+from coopgrasp.recording.fastread import Messages, decoder_for, read_messages
 from coopgrasp.recording.topics import (
     CONTACT_LEAF,
     CONTROLLER_STATE,
@@ -91,24 +91,30 @@ class LogData:
         """The resolved experiment (from the attachment)."""
         import yaml
 
-        return yaml.safe_load(self.attachments.get("experiment.yaml", b"{}"))
+        # libyaml's parser when PyYAML has it (the same safe loader, ~10x faster)
+        loader = yaml.CSafeLoader if yaml.__with_libyaml__ else yaml.SafeLoader
+        return yaml.load(self.attachments.get("experiment.yaml", b"{}"), Loader=loader)
 
 
 def read_log(path: str | Path) -> LogData:
     """Read a coopgrasp MCAP log into arrays (warns and reads what is there if cut short)."""
     path = Path(path)
-    msgs = read_messages(path)
+    return log_data(path, read_messages(path))
+
+
+def log_data(path: Path, msgs: Messages) -> LogData:
+    """The arrays of a log already read with `read_messages` (warns if it was cut short)."""
     if not msgs.complete:
         warnings.warn(
             f"{path} is unfinalized or damaged ({msgs.stopped}): read every intact chunk; "
             "`coopgrasp log recover` writes a finalized copy",
             UnfinalizedLogWarning,
-            stacklevel=2,
+            stacklevel=3,
         )
     events: list[EventRecord] = []
-    if msgs.data.get(EVENTS):
+    if msgs.count(EVENTS):
         decode = decoder_for(msgs, EVENTS)
-        for raw in msgs.data[EVENTS]:
+        for raw in msgs.payloads(EVENTS):
             decoded = decode(raw)
             t = (decoded.header.stamp.sec * 1_000_000_000 + decoded.header.stamp.nanosec) / 1e9
             for st in decoded.status:
@@ -117,17 +123,15 @@ def read_log(path: str | Path) -> LogData:
     names = json.loads(msgs.metadata.get("coopgrasp", {}).get("robots", "[]"))
     if not names:
         names = [
-            robot_of(t) for t in msgs.data if t == robot_topic(robot_of(t), "controller_state")
+            robot_of(t) for t in msgs.topics if t == robot_topic(robot_of(t), "controller_state")
         ]
-    return _assemble(path, names, msgs.data, events, msgs.metadata, msgs.attachments, msgs.complete)
+    return _assemble(path, names, msgs, events)
 
 
-def _decode(layout: FixedLayout, chunks: list[bytes]) -> np.ndarray:
+def _decode(layout: FixedLayout, msgs: Messages, topic: str) -> np.ndarray:
     """The messages of one fixed-layout topic; a message of another size (not written by
     this layout) is left out rather than shifting every one after it."""
-    size = layout.dtype.itemsize
-    whole = [c for c in chunks if len(c) == size]
-    return np.frombuffer(b"".join(whole), dtype=layout.dtype)
+    return msgs.fixed(topic, layout.dtype.itemsize).view(layout.dtype).reshape(-1)
 
 
 def _stamps(rows: np.ndarray) -> np.ndarray:
@@ -136,9 +140,25 @@ def _stamps(rows: np.ndarray) -> np.ndarray:
     ].astype(np.int64)
 
 
+def _unique(stamps: np.ndarray) -> np.ndarray:
+    """Sorted unique stamps (an intact log's are already: then no sort)."""
+    if stamps.size < 2 or bool((stamps[1:] > stamps[:-1]).all()):
+        return stamps
+    return np.unique(stamps)
+
+
+def _intersect(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The stamps in both sorted unique arrays (an intact log's topics share them all)."""
+    if a.shape == b.shape and bool((a == b).all()):
+        return a
+    return np.intersect1d(a, b)
+
+
 def _on(rows: np.ndarray, ticks: np.ndarray) -> np.ndarray:
     """The rows of a per-tick topic at the given tick stamps (first row of each stamp)."""
     stamps = _stamps(rows)
+    if stamps.shape == ticks.shape and bool((stamps == ticks).all()):
+        return rows  # one row per tick, every tick: an intact log
     _, first = np.unique(stamps, return_index=True)
     rows, stamps = rows[first], stamps[first]
     return rows[np.isin(stamps, ticks)]
@@ -152,15 +172,15 @@ def _object(pose: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray | None]:
     return obj, np.stack([pose[f"pose.orientation.{a}"] for a in "xyzw"], axis=1)
 
 
-def _contacts(raw, names, ticks) -> tuple[np.ndarray | None, np.ndarray | None]:
+def _contacts(msgs: Messages, names, ticks) -> tuple[np.ndarray | None, np.ndarray | None]:
     """Each robot's true contact, normal and friction force (N), at the kept ticks, if the
     log has them (a damaged log missing some of them: not read)."""
     topics = [robot_topic(name, CONTACT_LEAF) for name in names]
-    if not names or not all(raw.get(tp) for tp in topics):
+    if not names or not all(msgs.count(tp) for tp in topics):
         return None, None
     decoded = [
         _on(
-            _decode(FixedLayout(WRENCH, {"header": {"frame_id": f"{name}/contact"}}), raw[tp]),
+            _decode(FixedLayout(WRENCH, {"header": {"frame_id": f"{name}/contact"}}), msgs, tp),
             ticks,
         )
         for name, tp in zip(names, topics, strict=True)
@@ -171,17 +191,17 @@ def _contacts(raw, names, ticks) -> tuple[np.ndarray | None, np.ndarray | None]:
     return normal, np.stack([d["wrench.force.x"] for d in decoded], axis=1)
 
 
-def _assemble(path, names, raw, events, metadata, attachments, finalized) -> LogData:
+def _assemble(path: Path, names: list[str], msgs: Messages, events: list[EventRecord]) -> LogData:
     state = FixedLayout(CONTROLLER_STATE, WORLD)
-    cols = [_decode(state, raw.get(robot_topic(n, "controller_state"), [])) for n in names]
+    cols = [_decode(state, msgs, robot_topic(n, "controller_state")) for n in names]
     # a damaged log may lack a span of one topic and not another: keep the ticks every robot's
     # state has (and the object pose, if logged), each once, in time order
-    ticks = np.unique(_stamps(cols[0])) if cols else np.zeros(0, np.int64)
+    ticks = _unique(_stamps(cols[0])) if cols else np.zeros(0, np.int64)
     for c in cols[1:]:
-        ticks = np.intersect1d(ticks, _stamps(c))
-    pose = _decode(FixedLayout(POSE, WORLD), raw.get(OBJECT_POSE, []))
+        ticks = _intersect(ticks, _unique(_stamps(c)))
+    pose = _decode(FixedLayout(POSE, WORLD), msgs, OBJECT_POSE)
     if pose.size:
-        ticks = np.intersect1d(ticks, _stamps(pose))
+        ticks = _intersect(ticks, _unique(_stamps(pose)))
     cols = [_on(c, ticks) for c in cols]
     n = ticks.size
 
@@ -194,11 +214,10 @@ def _assemble(path, names, raw, events, metadata, attachments, finalized) -> Log
     t_ns = ticks.astype(np.int64)
     pose = _on(pose, ticks) if pose.size else pose
     obj, quat = _object(pose, n)
-    normal, tangential = _contacts(raw, names, ticks)
-    grasp_raw = raw.get(GRASP_TOPIC)
+    normal, tangential = _contacts(msgs, names, ticks)
     separation = width = None
-    if grasp_raw:
-        g = _decode(FixedLayout(GRASP, WORLD), grasp_raw)
+    if msgs.count(GRASP_TOPIC):
+        g = _decode(FixedLayout(GRASP, WORLD), msgs, GRASP_TOPIC)
         width = float(g["width_m"][0]) if g.size else None
         g = _on(g, ticks)
         if g.size == n:
@@ -209,8 +228,8 @@ def _assemble(path, names, raw, events, metadata, attachments, finalized) -> Log
     return LogData(
         path=path,
         robot_names=list(names),
-        metadata=metadata,
-        attachments=attachments,
+        metadata=msgs.metadata,
+        attachments=msgs.attachments,
         t_ns=np.asarray(t_ns, np.int64),
         x=point("actual"),
         x_d=point("desired"),
@@ -224,7 +243,7 @@ def _assemble(path, names, raw, events, metadata, attachments, finalized) -> Log
         separation=separation,
         width_m=width,
         events=events,
-        finalized=finalized,
+        finalized=msgs.complete,
         object_quat=quat,
         contact_normal=normal,
         contact_tangential=tangential,

@@ -18,6 +18,7 @@ import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = (
@@ -213,7 +214,7 @@ def _attachment(buf: memoryview, pos: int, end: int) -> Attachment:
     return Attachment(log_time, create_time, name, media, data)
 
 
-def chunk_records(buf: memoryview, pos: int, end: int) -> bytes:
+def _decompressed(buf: memoryview, pos: int, end: int) -> bytes:
     """The decompressed, CRC-checked records of the chunk whose content is buf[pos:end]."""
     if pos + _CHUNK_HEAD.size + 4 > end:
         raise _Bad("short chunk")
@@ -245,16 +246,172 @@ def chunk_records(buf: memoryview, pos: int, end: int) -> bytes:
         raise _Bad("chunk decompresses to the wrong size")
     if crc and zlib.crc32(data) != crc:
         raise _Bad("chunk CRC mismatch")
-    # the records inside must tile the chunk exactly
+    return data
+
+
+def _tiling(data: bytes) -> tuple[list[int], list[tuple[int, int]]]:
+    """Walk a decompressed chunk's records, which must tile it exactly: (offset of each
+    message record, (start, end) of each schema or channel record); raise _Bad otherwise."""
     q, stop = 0, len(data)
+    messages: list[int] = []
+    others: list[tuple[int, int]] = []
+    unpack = _RECORD.unpack_from
     while q < stop:
         if q + 9 > stop:
             raise _Bad("chunk records overrun")
-        op, length = _RECORD.unpack_from(data, q)
+        op, length = unpack(data, q)
         if op not in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE) or q + 9 + length > stop:
             raise _Bad("chunk records overrun")
+        if op == OP_MESSAGE:
+            messages.append(q)
+        else:
+            others.append((q, q + 9 + length))
         q += 9 + length
+    return messages, others
+
+
+def chunk_records(buf: memoryview, pos: int, end: int) -> bytes:
+    """The decompressed, CRC-checked records of the chunk whose content is buf[pos:end]."""
+    data = _decompressed(buf, pos, end)
+    _tiling(data)  # the records inside must tile the chunk exactly
     return data
+
+
+@dataclass(frozen=True)
+class IndexedChunk:
+    """A decompressed, CRC-checked chunk and where its message records are, as arrays in
+    offset (file) order: each message's payload start and length in `data`, channel id and
+    log time; `others` the (start, end) of its schema and channel records."""
+
+    data: bytes
+    starts: Any  # int64 payload offsets in `data` (past the 31-byte record and message header)
+    lengths: Any  # int64 payload lengths, bytes
+    channels: Any  # uint16 channel ids
+    log_times: Any  # uint64 ns
+    others: list[tuple[int, int]]
+
+    def definitions(self) -> Iterator[Schema | Channel]:
+        """The chunk's schema and channel records (a malformed one skipped, as in iter_chunk)."""
+        for a, b in self.others:
+            try:
+                if self.data[a] == OP_CHANNEL:
+                    yield parse_channel(self.data, a + 9, b)
+                elif self.data[a] == OP_SCHEMA:
+                    yield parse_schema(self.data, a + 9, b)
+            except _Bad:
+                continue
+
+
+# a Message record's opcode, length and header: 31 bytes, packed
+_MESSAGE_HEAD = [("op", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4")]
+_MESSAGE_HEAD += [("log_time", "<u8"), ("publish_time", "<u8")]
+
+
+def _heads(data: bytes, offsets: Any) -> Any:
+    """The 31-byte headers of the message records at `offsets` (int64, each <= len - 31)."""
+    import numpy as np
+
+    head = np.dtype(_MESSAGE_HEAD)
+    if len(data) < head.itemsize:
+        return np.zeros(0, head)
+    # every 31-byte window of the chunk as one item (a view: no copy), then the records' ones
+    # (gathered as plain bytes, which numpy copies item by item much faster than fields)
+    raw = np.dtype((np.void, head.itemsize))
+    windows = np.ndarray((len(data) - head.itemsize + 1,), raw, data, strides=(1,))
+    return windows[offsets].view(head)
+
+
+def _following_indices(buf: memoryview, pos: int, stop: int) -> Any:
+    """The Message Index records that follow a chunk ending at `pos` (the writer puts one per
+    channel right after its chunk), as (record offsets, log times, channel ids) arrays; None
+    when there are none, or a channel repeats. Stops at the first other or malformed record."""
+    import numpy as np
+
+    cids: list[int] = []
+    counts: list[int] = []
+    spans: list[bytes] = []
+    while pos + 15 <= stop:
+        op, length = _RECORD.unpack_from(buf, pos)
+        body, end = pos + 9, pos + 9 + length
+        if op != OP_MESSAGE_INDEX or end > stop:
+            break
+        (cid,), (n,) = _U16.unpack_from(buf, body), _U32.unpack_from(buf, body + 2)
+        if n % 16 or body + 6 + n != end:
+            break
+        cids.append(cid)
+        counts.append(n // 16)
+        spans.append(buf[body + 6 : end])
+        pos = end
+    if not cids or len(set(cids)) != len(cids):
+        return None
+    pairs = np.frombuffer(b"".join(spans), "<u8").reshape(-1, 2)
+    return pairs[:, 1], pairs[:, 0], np.repeat(np.asarray(cids, np.uint16), counts)
+
+
+def _by_index(data: bytes, indices: Any) -> IndexedChunk | None:
+    """The chunk's message records located from its message indices (record offsets, log
+    times, channel ids), vectorised: every indexed offset must hold a message record of that
+    channel and log time, the records must not overlap, and what lies between them must be
+    schema and channel records only (so no message was left out of the index). None when any
+    of that fails: walk the chunk instead."""
+    import numpy as np
+
+    size = len(data)
+    if indices is None or not len(indices[0]) or size < 31:
+        return None
+    offsets, times, cids = indices
+    if int(offsets.max()) > size - 31:
+        return None
+    order = np.argsort(offsets, kind="stable")
+    offsets, times, cids = offsets[order].astype(np.int64), times[order], cids[order]
+    head = _heads(data, offsets)
+    length = head["length"]
+    if (
+        not (head["op"] == OP_MESSAGE).all()
+        or not (head["channel"] == cids).all()
+        or not (head["log_time"] == times).all()
+        or not ((length >= 22) & (length <= size)).all()
+    ):
+        return None
+    ends = offsets + 9 + length.astype(np.int64)
+    before = np.concatenate(([0], ends))
+    gaps = np.append(offsets, size) - before  # the bytes before each record, and after the last
+    if (gaps < 0).any():
+        return None
+    others: list[tuple[int, int]] = []
+    for k in np.flatnonzero(gaps).tolist():
+        a = int(before[k])
+        try:
+            found, between = _tiling(data[a : a + int(gaps[k])])
+        except _Bad:
+            return None
+        if found:
+            return None  # a message the index does not name
+        others += [(a + s, a + e) for s, e in between]
+    return IndexedChunk(data, offsets + 31, length.astype(np.int64) - 22, cids, times, others)
+
+
+def indexed_chunk(data: bytes, indices: Any = None) -> IndexedChunk:
+    """A decompressed chunk with its message records located: from its message indices when
+    they agree with it (vectorised), else by walking its records (_Bad if they do not tile)."""
+    import numpy as np
+
+    found = _by_index(data, indices)
+    if found is not None:
+        return found
+    messages, others = _tiling(data)
+    offsets = np.asarray(messages, np.int64)
+    offsets = offsets[offsets <= len(data) - 31]
+    head = _heads(data, offsets)
+    keep = head["length"] >= 22  # a malformed short message is skipped, as iter_chunk does
+    return IndexedChunk(
+        data,
+        offsets[keep] + 31,
+        head["length"][keep].astype(np.int64) - 22,
+        head["channel"][keep],
+        head["log_time"][keep],
+        others,
+    )
 
 
 def iter_chunk(data: bytes) -> Iterator[Schema | Channel | Message]:
@@ -398,12 +555,15 @@ def _open(path: Path) -> tuple[memoryview, object]:
     return memoryview(mm), mm
 
 
-def scan(path: str | Path, report: ScanReport | None = None) -> Iterator[object]:
+def scan(
+    path: str | Path, report: ScanReport | None = None, *, indexed: bool = False
+) -> Iterator[object]:
     """Every intact record of an MCAP file in file order, then nothing more; damage goes to
     `report`. Yields Schema/Channel/Message/Metadata/Attachment objects and, for each intact
-    chunk, its decompressed records as `bytes` (walk them with `iter_chunk`). Schemas and
-    channels of an intact summary come first (they name channels whose chunk was lost).
-    Raises NotMcapError for a file that is not MCAP at all."""
+    chunk, its decompressed records as `bytes` (walk them with `iter_chunk`), or, if
+    `indexed`, as an `IndexedChunk` (its message records located with the chunk's message
+    indices, vectorised). Schemas and channels of an intact summary come first (they name
+    channels whose chunk was lost). Raises NotMcapError for a file that is not MCAP at all."""
     report = report if report is not None else ScanReport()
     buf, mm = _open(Path(path))
     try:
@@ -422,11 +582,7 @@ def scan(path: str | Path, report: ScanReport | None = None) -> Iterator[object]
             else:
                 op, end = -1, data_end + 1
             try:
-                if op not in _KNOWN:
-                    raise _Bad("unknown record")
-                if end > data_end:
-                    raise _Bad("record runs past the end of the file")
-                item = _structure(op, buf, pos + 9, end)
+                item = _item(op, buf, pos, end, data_end, indexed)
             except (_Bad, struct.error) as exc:
                 if damaged_from is None:
                     damaged_from, why = pos, str(exc)
@@ -450,6 +606,18 @@ def scan(path: str | Path, report: ScanReport | None = None) -> Iterator[object]
             mm.close()  # type: ignore[attr-defined]
         except BufferError:  # a slice still alive: the mapping goes with the last reference
             pass
+
+
+def _item(op: int, buf: memoryview, pos: int, end: int, data_end: int, indexed: bool) -> object:
+    """The checked record at buf[pos:end] (an IndexedChunk for a chunk of an indexed scan)."""
+    if op not in _KNOWN:
+        raise _Bad("unknown record")
+    if end > data_end:
+        raise _Bad("record runs past the end of the file")
+    if indexed and op == OP_CHUNK:
+        indices = _following_indices(buf, end, data_end)
+        return indexed_chunk(_decompressed(buf, pos + 9, end), indices)
+    return _structure(op, buf, pos + 9, end)
 
 
 def _header(buf: memoryview, stop: int, report: ScanReport) -> None:

@@ -15,27 +15,45 @@ from __future__ import annotations
 import math
 import xml.etree.ElementTree as ET
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from coopgrasp.recording.cdr import FixedLayout
-from coopgrasp.recording.fastread import decoder_for, read_messages
-from coopgrasp.recording.reader import LogData, read_log
+from coopgrasp.recording.fastread import Messages, decoder_for, read_messages
+from coopgrasp.recording.reader import LogData, log_data
 from coopgrasp.recording.topics import TF, TF_STATIC, TF_TOPIC
 
 COLORS = [(70, 130, 230), (230, 120, 50), (60, 170, 90), (180, 80, 180)]
 GREY = (170, 170, 170)
 
 
-def _read_tf(path: Path) -> tuple[list[dict], list[str], list[str], np.ndarray, np.ndarray]:
-    """(static transforms, /tf parents, /tf children, times ns, rows) from a log."""
-    msgs = read_messages(path, {TF_TOPIC, TF_STATIC})
+@dataclass
+class TfColumns:
+    """A log's transforms: the static ones, and /tf as columns (one row per /tf message)."""
+
+    static: list[dict]  # {"parent", "child", "t": (x, y, z) m, "q": (x, y, z, w)}
+    parents: list[str]  # /tf parent frame of each transform of a message
+    children: list[str]
+    t_ns: np.ndarray  # /tf stamps, ns since the start of the run
+    rows: np.ndarray | None  # the /tf messages decoded (FixedLayout fields), None without /tf
+
+
+@dataclass
+class ReplayLog(LogData):
+    """A log read for the replay: its arrays and its transforms, from one read of the file."""
+
+    tf: TfColumns | None = None
+
+
+def _tf_columns(msgs: Messages) -> TfColumns:
+    """The static transforms and the /tf columns of a log already read."""
     static: list[dict] = []
-    if msgs.data.get(TF_STATIC):
+    if msgs.count(TF_STATIC):
         decode = decoder_for(msgs, TF_STATIC)
-        for raw in msgs.data[TF_STATIC]:
+        for raw in msgs.payloads(TF_STATIC):
             for tr in decode(raw).transforms:
                 t, q = tr.transform.translation, tr.transform.rotation
                 static.append(
@@ -46,10 +64,9 @@ def _read_tf(path: Path) -> tuple[list[dict], list[str], list[str], np.ndarray, 
                         "q": (q.x, q.y, q.z, q.w),
                     }
                 )
-    raw = msgs.data.get(TF_TOPIC, [])
-    if not raw:
-        return static, [], [], np.zeros(0, np.int64), np.zeros(0)
-    first = decoder_for(msgs, TF_TOPIC)(raw[0])
+    if not msgs.count(TF_TOPIC):
+        return TfColumns(static, [], [], np.zeros(0, np.int64), None)
+    first = decoder_for(msgs, TF_TOPIC)(msgs.payloads(TF_TOPIC, limit=1)[0])
     parents = [tr.header.frame_id for tr in first.transforms]
     children = [tr.child_frame_id for tr in first.transforms]
     proto = {
@@ -58,12 +75,13 @@ def _read_tf(path: Path) -> tuple[list[dict], list[str], list[str], np.ndarray, 
             for p, c in zip(parents, children, strict=True)
         ]
     }
-    rows = FixedLayout(TF, proto).decode(b"".join(raw))
+    layout = FixedLayout(TF, proto)
+    rows = msgs.fixed(TF_TOPIC, layout.size).view(layout.dtype).reshape(-1)
     t_ns = (
         rows["transforms.0.header.stamp.sec"].astype(np.int64) * 1_000_000_000
         + rows["transforms.0.header.stamp.nanosec"]
     )
-    return static, parents, children, t_ns, rows
+    return TfColumns(static, parents, children, t_ns, rows)
 
 
 def _entity_paths(edges: list[tuple[str, str]]) -> dict[str, str]:
@@ -194,11 +212,18 @@ def _blueprint(names: list[str]) -> Any:
     )
 
 
+def read_replay(log: Path) -> ReplayLog:
+    """A log as arrays and transform columns, the file read once."""
+    msgs = read_messages(log)
+    data = log_data(log, msgs)
+    return ReplayLog(**vars(data), tf=_tf_columns(msgs))
+
+
 def open_stream(log: Path) -> tuple[Any, LogData]:
     """A recording stream for `log` (no sink yet) and the log read back as arrays."""
     import rerun as rr
 
-    data: LogData = read_log(log)
+    data = read_replay(log)
     rec = rr.RecordingStream(
         "coopgrasp",
         recording_id=f"{data.metadata.get('coopgrasp', {}).get('experiment', 'run')}-{log.stem}",
@@ -226,14 +251,17 @@ def send(rec: Any, data: LogData, log: Path) -> None:
     times = rr.TimeColumn("time", duration=data.t_ns * 1e-9)
 
     # 3-D: the robot trees from the transforms, geometry from the logged URDFs
-    static, parents, children, tf_ns, tf_rows = _read_tf(log)
+    tf = data.tf if isinstance(data, ReplayLog) else None
+    if tf is None:  # a LogData read elsewhere: read its transforms now
+        tf = _tf_columns(read_messages(log, {TF_TOPIC, TF_STATIC}))
+    static, parents, children, tf_rows = tf.static, tf.parents, tf.children, tf.rows
     edges = [(s["parent"], s["child"]) for s in static] + list(zip(parents, children, strict=True))
     paths = _entity_paths(edges)
     for s in static:
         rec.log(
             paths[s["child"]], rr.Transform3D(translation=s["t"], quaternion=s["q"]), static=True
         )
-    tf_times = rr.TimeColumn("time", duration=tf_ns * 1e-9)
+    tf_times = rr.TimeColumn("time", duration=tf.t_ns * 1e-9)
     for j, child in enumerate(children):
         if child == "object":
             continue
