@@ -146,11 +146,13 @@ def read_messages(path: str | Path, topics: set[str] | None = None) -> Messages:
     """Every message of `topics` (all if None), in file order, with its log time."""
     out = Messages()
     wanted: set[int] = set()
+    keeps = np.zeros(1 << 16, bool)  # channel id -> wanted, for a chunk's ids at once
 
     def channel(cid: int, topic: str, schema_id: int) -> None:
         out.channels[cid] = (topic, schema_id)
         if topics is None or topic in topics:
             wanted.add(cid)
+            keeps[cid] = True
             if topic not in out.topics:
                 out.topics.append(topic)
 
@@ -160,17 +162,12 @@ def read_messages(path: str | Path, topics: set[str] | None = None) -> Messages:
                 channel(rec.id, rec.topic, rec.schema_id)
             else:
                 out.schemas[rec.id] = (rec.name, rec.data)
-        keep = np.isin(chunk.channels, np.fromiter(wanted, np.uint16, len(wanted)))
-        if keep.any():
-            out._pieces.append(
-                (
-                    chunk.data,
-                    chunk.starts[keep],
-                    chunk.lengths[keep],
-                    chunk.channels[keep],
-                    chunk.log_times[keep],
-                )
-            )
+        keep = keeps[chunk.channels]
+        columns = (chunk.starts, chunk.lengths, chunk.channels, chunk.log_times)
+        if keep.all():  # every topic read (no copies)
+            out._pieces.append((chunk.data, *columns))
+        elif keep.any():
+            out._pieces.append((chunk.data, *(c[keep] for c in columns)))
 
     report = ScanReport()
     for rec in scan(path, report, indexed=True):  # CRC-checked; damaged chunks are skipped
