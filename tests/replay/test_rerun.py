@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections import defaultdict
 
 import numpy as np
+import pytest
 
 from coopgrasp.replay.rerun import _entity_paths, replay
 from tests.conftest import ROOT
@@ -34,6 +35,7 @@ def test_a_short_log_replays_to_an_rrd(cli, tmp_path) -> None:
     assert out is not None and out.stat().st_size > 1000
 
 
+@pytest.mark.slow
 def test_the_rrd_holds_every_tick_of_every_series(cli, tmp_path) -> None:
     """Nothing decimated: every plotted series, the object, the force arrows and every moving
     link hold one row per logged tick (per /tf message for the links), at the log's times, and
