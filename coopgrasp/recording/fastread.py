@@ -33,16 +33,49 @@ from coopgrasp.recording.scan import (
 __all__ = ["Messages", "NotMcapError", "decoder_for", "read_messages"]
 
 
+BLOCK_BYTES = 16 << 20  # the chunks read are joined into buffers of about this size
+
+
 @dataclass
-class _Payloads:
-    """Where the kept messages' payloads are: one buffer, per message its start, length,
-    channel id and log time, in file order."""
+class _Block:
+    """The kept messages of consecutive chunks, their bytes joined into one buffer: per message
+    its payload's start and length in it, channel id and log time, in file order."""
 
     buffer: np.ndarray  # uint8
     starts: np.ndarray  # int64
     lengths: np.ndarray  # int64
     channels: np.ndarray  # uint16
     log_times: np.ndarray  # uint64, ns
+    by_channel: dict[int, np.ndarray]  # channel id -> its rows, in file order
+
+    @classmethod
+    def join(cls, pieces: list[tuple[Any, Any, Any, Any, Any]]) -> _Block:
+        """One block of (chunk bytes, payload starts, lengths, channel ids, log times) pieces."""
+        bases = np.cumsum([0] + [len(piece[0]) for piece in pieces], dtype=np.int64)[:-1]
+
+        def cat(k: int, dtype: Any) -> np.ndarray:
+            return np.concatenate([np.zeros(0, dtype)] + [piece[k] for piece in pieces])
+
+        starts = [piece[1] + base for piece, base in zip(pieces, bases.tolist(), strict=True)]
+        channels = cat(3, np.uint16)
+        order = np.argsort(channels, kind="stable")  # every channel's rows: one stable sort
+        cids, first = np.unique(channels[order], return_index=True)
+        bounds = [*first.tolist(), len(order)]
+        return cls(
+            np.frombuffer(b"".join(piece[0] for piece in pieces), np.uint8),
+            np.concatenate([np.zeros(0, np.int64), *starts]),
+            cat(2, np.int64),
+            channels,
+            cat(4, np.uint64),
+            {int(c): order[bounds[k] : bounds[k + 1]] for k, c in enumerate(cids.tolist())},
+        )
+
+    def rows(self, cids: list[int]) -> np.ndarray:
+        """The rows of these channels' messages, in file order."""
+        parts = [self.by_channel[c] for c in cids if c in self.by_channel]
+        if len(parts) == 1:
+            return parts[0]
+        return np.sort(np.concatenate([np.zeros(0, np.int64), *parts]))
 
 
 @dataclass
@@ -56,10 +89,10 @@ class Messages:
     complete: bool = True  # False: the file ended in a damaged or truncated record
     stopped: str = ""  # why reading stopped early
     topics: list[str] = field(default_factory=list)  # the topics read, as their channels came
-    # (chunk bytes, payload starts in them, lengths, channel ids, log times) per chunk read
-    _pieces: list[tuple[Any, Any, Any, Any, Any]] = field(default_factory=list, repr=False)
-    _payloads: _Payloads | None = field(default=None, repr=False)
-    _by_channel: dict[int, np.ndarray] | None = field(default=None, repr=False)
+    # (chunk bytes, payload starts in them, lengths, channel ids, log times) not yet joined
+    _pending: list[tuple[Any, Any, Any, Any, Any]] = field(default_factory=list, repr=False)
+    _pending_bytes: int = field(default=0, repr=False)
+    _blocks: list[_Block] = field(default_factory=list, repr=False)
 
     def schema_of(self, topic: str) -> tuple[str, bytes] | None:
         """(schema name, schema text) of a topic."""
@@ -68,73 +101,59 @@ class Messages:
                 return self.schemas.get(sid)
         return None
 
-    def _all(self) -> _Payloads:
-        """The kept payloads in one buffer (built once, after reading)."""
-        if self._payloads is None:
-            pieces, self._pieces = self._pieces, []
-            bases = np.cumsum([0] + [len(piece[0]) for piece in pieces], dtype=np.int64)[:-1]
+    def _keep(self, piece: tuple[Any, Any, Any, Any, Any]) -> None:
+        """Keep a chunk's wanted messages; join the kept chunks once they fill a block (so
+        the chunks' bytes are held twice for one block at most)."""
+        self._pending.append(piece)
+        self._pending_bytes += len(piece[0])
+        if self._pending_bytes >= BLOCK_BYTES:
+            self._seal()
 
-            def cat(k: int, dtype: Any) -> np.ndarray:
-                return np.concatenate([np.zeros(0, dtype)] + [piece[k] for piece in pieces])
+    def _seal(self) -> None:
+        if self._pending:
+            self._blocks.append(_Block.join(self._pending))
+            self._pending, self._pending_bytes = [], 0
 
-            starts = [piece[1] + base for piece, base in zip(pieces, bases.tolist(), strict=True)]
-            self._payloads = _Payloads(
-                np.frombuffer(b"".join(piece[0] for piece in pieces), np.uint8),
-                np.concatenate([np.zeros(0, np.int64), *starts]),
-                cat(2, np.int64),
-                cat(3, np.uint16),
-                cat(4, np.uint64),
-            )
-        return self._payloads
-
-    def _rows(self, topic: str) -> tuple[_Payloads, np.ndarray]:
-        """The kept payloads and the row numbers of `topic`'s messages in them, file order."""
-        p = self._all()
-        if self._by_channel is None:  # every channel's rows at once: one stable sort
-            order = np.argsort(p.channels, kind="stable")
-            cids, first = np.unique(p.channels[order], return_index=True)
-            bounds = [*first.tolist(), len(order)]
-            self._by_channel = {
-                int(c): order[bounds[k] : bounds[k + 1]] for k, c in enumerate(cids.tolist())
-            }
-        parts = [
-            self._by_channel[cid]
-            for cid, (t, _) in self.channels.items()
-            if t == topic and cid in self._by_channel
-        ]
-        if len(parts) == 1:
-            return p, parts[0]
-        return p, np.sort(np.concatenate([np.zeros(0, np.int64), *parts]))
+    def _parts(self, topic: str) -> list[tuple[_Block, np.ndarray]]:
+        """Each block and the rows of `topic`'s messages in it, in file order."""
+        self._seal()
+        cids = [cid for cid, (t, _) in self.channels.items() if t == topic]
+        return [(block, block.rows(cids)) for block in self._blocks]
 
     def count(self, topic: str) -> int:
         """How many messages of `topic` were read."""
-        return len(self._rows(topic)[1]) if topic in self.topics else 0
+        return sum(len(rows) for _, rows in self._parts(topic)) if topic in self.topics else 0
 
     def log_times(self, topic: str) -> np.ndarray:
         """The log times (ns) of a topic's messages, in file order."""
-        p, rows = self._rows(topic)
-        return p.log_times[rows]
+        parts = [block.log_times[rows] for block, rows in self._parts(topic)]
+        return np.concatenate([np.zeros(0, np.uint64), *parts])
 
     def payloads(self, topic: str, limit: int | None = None) -> list[bytes]:
         """A topic's CDR payloads (the first `limit` if given), one bytes object each, in file
         order (for variable-layout messages; `fixed` is the fast path)."""
-        p, rows = self._rows(topic)
-        raw = p.buffer.data
-        starts, lengths = p.starts[rows][:limit].tolist(), p.lengths[rows][:limit].tolist()
-        return [bytes(raw[a : a + n]) for a, n in zip(starts, lengths, strict=True)]
+        out: list[bytes] = []
+        for block, rows in self._parts(topic):
+            raw, rows = block.buffer.data, rows[: None if limit is None else limit - len(out)]
+            starts, lengths = block.starts[rows].tolist(), block.lengths[rows].tolist()
+            out += [bytes(raw[a : a + n]) for a, n in zip(starts, lengths, strict=True)]
+        return out
 
     def fixed(self, topic: str, size: int) -> np.ndarray:
         """The payloads of `topic` that are exactly `size` bytes, as an (n, size) uint8 array
         in file order (a message of another size, not of this layout, is left out)."""
-        p, rows = self._rows(topic)
-        rows = rows[p.lengths[rows] == size]
-        if not rows.size or len(p.buffer) < size:
-            return np.zeros((0, size), np.uint8)
-        # every `size`-byte window of the buffer as one item (a view), then the payloads' ones
-        windows = np.ndarray(
-            (len(p.buffer) - size + 1,), np.dtype((np.void, size)), p.buffer, strides=(1,)
-        )
-        return windows[p.starts[rows]].view(np.uint8).reshape(-1, size)
+        out = [np.zeros((0, size), np.uint8)]
+        for block, rows in self._parts(topic):
+            rows = rows[block.lengths[rows] == size]
+            if not rows.size:
+                continue
+            # every `size`-byte window of the buffer as one item (a view), then the payloads'
+            buf = block.buffer
+            windows = np.ndarray(
+                (len(buf) - size + 1,), np.dtype((np.void, size)), buf, strides=(1,)
+            )
+            out.append(windows[block.starts[rows]].view(np.uint8).reshape(-1, size))
+        return out[-1] if len(out) == 2 else np.concatenate(out)
 
     @property
     def data(self) -> dict[str, list[bytes]]:
@@ -165,9 +184,9 @@ def read_messages(path: str | Path, topics: set[str] | None = None) -> Messages:
         keep = keeps[chunk.channels]
         columns = (chunk.starts, chunk.lengths, chunk.channels, chunk.log_times)
         if keep.all():  # every topic read (no copies)
-            out._pieces.append((chunk.data, *columns))
+            out._keep((chunk.data, *columns))
         elif keep.any():
-            out._pieces.append((chunk.data, *(c[keep] for c in columns)))
+            out._keep((chunk.data, *(c[keep] for c in columns)))
 
     report = ScanReport()
     for rec in scan(path, report, indexed=True):  # CRC-checked; damaged chunks are skipped
@@ -179,7 +198,7 @@ def read_messages(path: str | Path, topics: set[str] | None = None) -> Messages:
             channel(rec.id, rec.topic, rec.schema_id)
         elif isinstance(rec, Message) and rec.channel_id in wanted:
             n = len(rec.data)
-            out._pieces.append(
+            out._keep(
                 (
                     rec.data,
                     np.zeros(1, np.int64),

@@ -201,3 +201,23 @@ def test_a_log_with_no_message_reads_empty(log, tmp_path) -> None:
     assert not msgs.complete and msgs.topics == []
     assert msgs.count("/events") == 0 and msgs.payloads("/events") == []
     assert msgs.fixed("/events", 8).shape == (0, 8) and msgs.data == {}
+
+
+def test_many_blocks_read_as_one(log, monkeypatch) -> None:
+    """The chunks are joined block by block as they are read (memory: one block held twice at
+    most); topics spread over many blocks read the same as from one."""
+    from coopgrasp.recording import fastread
+
+    one = read_messages(log)
+    monkeypatch.setattr(fastread, "BLOCK_BYTES", 20_000)  # about one chunk a block
+    many = read_messages(log)
+    for topic in one.topics:
+        assert many.count(topic) == one.count(topic), topic
+        assert many.payloads(topic) == one.payloads(topic), topic
+        assert many.payloads(topic, limit=3) == one.payloads(topic)[:3], topic
+        assert np.array_equal(many.log_times(topic), one.log_times(topic)), topic
+        if not one.count(topic):
+            continue
+        size = len(one.payloads(topic, limit=1)[0])
+        assert np.array_equal(many.fixed(topic, size), one.fixed(topic, size)), topic
+    assert len(many._blocks) > 10 and len(one._blocks) == 1
