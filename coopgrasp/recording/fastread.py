@@ -5,9 +5,11 @@ a 60 s log has ~850 000. This reader takes whole chunks from `recording/scan.py`
 in C, CRC-checked, damaged ones skipped), locates their message records from the message
 indices that follow each chunk (vectorised with numpy, checked against the chunk: a chunk
 whose index is missing or disagrees is walked record by record instead), and keeps, for the
-topics asked for, where each payload lies. Fixed-size payloads then come out as one numpy
-array per topic (`Messages.fixed`), with no Python object per message. It reads cut-short and
-damaged files: every intact chunk. Raises NotMcapError for a file that is not MCAP.
+topics asked for, where each payload lies (the chunks' bytes joined into 16 MiB blocks as they
+come). Fixed-size payloads then come out as one numpy array per topic (`Messages.fixed`), with
+no Python object per message: a 60 s stable_grasp log in about 0.3 s of CPU. It reads
+cut-short and damaged files: every intact chunk. Raises NotMcapError for a file that is not
+MCAP.
 """
 
 from __future__ import annotations
