@@ -273,7 +273,15 @@ def _tiling(data: bytes) -> tuple[list[int], list[tuple[int, int]]]:
 def chunk_records(buf: memoryview, pos: int, end: int) -> bytes:
     """The decompressed, CRC-checked records of the chunk whose content is buf[pos:end]."""
     data = _decompressed(buf, pos, end)
-    _tiling(data)  # the records inside must tile the chunk exactly
+    # the records inside must tile the chunk exactly (as _tiling, without collecting them)
+    q, stop = 0, len(data)
+    while q < stop:
+        if q + 9 > stop:
+            raise _Bad("chunk records overrun")
+        op, length = _RECORD.unpack_from(data, q)
+        if op not in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE) or q + 9 + length > stop:
+            raise _Bad("chunk records overrun")
+        q += 9 + length
     return data
 
 
