@@ -215,6 +215,8 @@ class RecordingConfig(Config):
     compression: Literal["zstd", "lz4", "none"] = "zstd"  # chunk compression
     writer: Literal["process", "thread"] = "process"  # where encoding and I/O run: a separate
     # process (the loop never waits for it) or a thread of the loop's (no start-up cost)
+    history_s: float = Field(4.0, gt=0)  # `coopgrasp run` keeps this much of the run in memory
+    # (a ring the writer drains; the log holds the run), so memory does not grow with its length
 
 
 class SafetyConfig(Config):

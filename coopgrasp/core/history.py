@@ -1,8 +1,19 @@
 """Preallocated per-tick sample buffers: the loop writes rows, nothing else happens per tick.
 
-The arrays live in one block of memory, laid out by `History.layout`: by default a private
-one, or a shared file mapping (`History.shared`) that the recorder's writer process maps too,
-so the loop hands samples to the writer without copying or pickling anything.
+The arrays live in one block of memory, laid out by `_offsets`: by default a private one, or a
+shared file mapping (`History.shared`) that the recorder's writer process and the live view map
+too, so the loop hands samples over without copying or pickling anything.
+
+A History holds every tick of the run (`rows == n_ticks`, the default: what the Python API and
+the tests read after a run), or is a ring of its last `rows` ticks (`ring`): tick k lives in row
+`k % rows`, so memory does not grow with the run's length. A ring is for runs whose log keeps
+the data (the writer drains it, at most two flush periods behind: recording/process.py) and
+whose end-of-run numbers are computed as the rows go by (analysis/digest.py).
+
+Reading it (in any process that maps it): `count` is the number of ticks written so far (kept
+in the shared block, so another process sees the loop's); ticks [first, count) are held, at
+rows `slot(k)`; `segments(a, b)` gives ticks [a, b) as contiguous row slices, `take(array, a,
+b)` them in tick order. In a History that holds the whole run, row k is tick k.
 """
 
 from __future__ import annotations
@@ -23,16 +34,27 @@ _ALIGN = 64  # every array starts on a cache line
 class HistoryShape:
     """Everything that fixes the layout of a History (what a writer process needs to map it)."""
 
-    n_ticks: int
+    n_ticks: int  # ticks of the run
     robot_names: tuple[str, ...]
     joints: tuple[int, ...]  # measured joints per robot
     targets: tuple[int, ...]  # motion-target joints per robot
+    rows: int = 0  # rows held: a ring of the last `rows` ticks (0: every tick of the run)
+
+    @property
+    def held(self) -> int:
+        """Rows allocated per signal."""
+        return self.rows if 0 < self.rows < self.n_ticks else self.n_ticks
+
+
+#: the shared header's slots (int64): ticks written so far
+_COUNT = 0
 
 
 def _fields(s: HistoryShape) -> list[tuple[str, tuple[int, ...], type]]:
-    t, n = s.n_ticks, len(s.robot_names)
+    t, n = s.held, len(s.robot_names)
     f64, i64 = np.float64, np.int64
     fields: list[tuple[str, tuple[int, ...], type]] = [
+        ("head", (8,), i64),  # the header another process reads: count
         ("t_ns", (t,), i64),
         ("x", (t, n, 3), f64),
         ("x_d", (t, n, 3), f64),
@@ -69,7 +91,8 @@ def _offsets(s: HistoryShape) -> tuple[list[tuple[str, tuple[int, ...], type, in
 
 
 class History:
-    """Every logged signal of a run, one row per tick, allocated once before the loop."""
+    """Every logged signal of a run, one row per tick, allocated once before the loop (all
+    the run's ticks, or a ring of the last `rows`)."""
 
     def __init__(
         self,
@@ -78,14 +101,21 @@ class History:
         joints: list[int] | None = None,
         targets: list[int] | None = None,
         buffer: memoryview | mmap.mmap | None = None,
+        rows: int = 0,
     ) -> None:
         n = len(robot_names)
         self.shape = HistoryShape(
-            n_ticks, tuple(robot_names), tuple(joints or [0] * n), tuple(targets or [0] * n)
+            n_ticks,
+            tuple(robot_names),
+            tuple(joints or [0] * n),
+            tuple(targets or [0] * n),
+            rows if 0 < rows < n_ticks else 0,
         )
         self.robot_names = robot_names
-        self.capacity = n_ticks
-        self.count = 0  # rows written so far
+        self.capacity = n_ticks  # ticks of the run (the loop's length)
+        self.n_ticks = n_ticks
+        self.rows = self.shape.held  # rows held per signal
+        self.ring = self.rows < n_ticks  # only the last `rows` ticks are kept
         layout, size = _offsets(self.shape)
         self.nbytes = size
         self._buffer = buffer if buffer is not None else bytearray(size)  # zeros
@@ -95,6 +125,7 @@ class History:
             name: np.ndarray(shape, dtype, buffer=self._buffer, offset=offset)
             for name, shape, dtype, offset in layout
         }
+        self._head = arrays["head"]  # shared: count (another process reads it)
         self.t_ns = arrays["t_ns"]  # tick time stamps (ns)
         self.x = arrays["x"]  # end-effector position X (world, m)
         self.x_d = arrays["x_d"]  # desired X_d
@@ -132,6 +163,47 @@ class History:
         self.tau = [arrays[f"tau.{i}"] for i in range(n)]  # N*m
         self.q_d = [arrays[f"q_d.{i}"] for i in range(n)]  # rad
 
+    @property
+    def count(self) -> int:
+        """Ticks written so far (in the shared block: the loop's, seen from any process)."""
+        return int(self._head[_COUNT])
+
+    @count.setter
+    def count(self, n: int) -> None:
+        self._head[_COUNT] = n
+
+    @property
+    def first(self) -> int:
+        """The oldest tick still held (0 unless a ring has wrapped)."""
+        return max(0, self.count - self.rows)
+
+    def slot(self, k: int) -> int:
+        """The row of tick k."""
+        return k % self.rows
+
+    def segments(self, start: int, stop: int) -> list[tuple[int, slice]]:
+        """Ticks [start, stop) as (first tick, rows) pieces in tick order: one, or two where a
+        ring wraps. Ticks no longer held (or not yet written) are the caller's business."""
+        if stop - start > self.rows:
+            raise ValueError(f"ticks {start}..{stop} exceed the {self.rows} rows held")
+        out, k, rows = [], start, self.rows
+        while k < stop:
+            r = k % rows
+            m = min(stop - k, rows - r)
+            out.append((k, slice(r, r + m)))
+            k += m
+        return out
+
+    def take(self, array: np.ndarray, start: int, stop: int) -> np.ndarray:
+        """Ticks [start, stop) of one of this History's arrays, in tick order (a view when
+        they are contiguous rows, else a copy)."""
+        parts = [array[rows] for _, rows in self.segments(start, stop)]
+        if len(parts) == 1:
+            return parts[0]
+        if not parts:
+            return array[:0]
+        return np.concatenate(parts)
+
     def clear_unreported(self) -> None:
         """Defaults of the signals only some backends write: identity orientation, no contact
         forces (NaN)."""
@@ -141,11 +213,12 @@ class History:
 
     @property
     def cone_ratio(self) -> np.ndarray:
-        """|f_t| / f_n of each robot's true contact per written row (NaN without contact)."""
-        n = self.count
+        """|f_t| / f_n of each robot's true contact per held tick (NaN without contact)."""
+        a, b = self.first, self.count
+        normal = self.take(self.contact_normal, a, b)
         with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = self.contact_tangential[:n] / self.contact_normal[:n]
-        ratio[~(self.contact_normal[:n] > 0)] = np.nan
+            ratio = self.take(self.contact_tangential, a, b) / normal
+        ratio[~(normal > 0)] = np.nan
         return ratio
 
     @classmethod
@@ -173,7 +246,12 @@ class History:
                 os.unlink(name)
             raise
         h = cls(
-            shape.n_ticks, list(shape.robot_names), list(shape.joints), list(shape.targets), buf
+            shape.n_ticks,
+            list(shape.robot_names),
+            list(shape.joints),
+            list(shape.targets),
+            buf,
+            shape.rows,
         )
         h.shared_path = Path(name)
         h.shared_fd = fd
@@ -187,7 +265,12 @@ class History:
         with open(path, "r+b") as f:
             buf = mmap.mmap(f.fileno(), size)
         return cls(
-            shape.n_ticks, list(shape.robot_names), list(shape.joints), list(shape.targets), buf
+            shape.n_ticks,
+            list(shape.robot_names),
+            list(shape.joints),
+            list(shape.targets),
+            buf,
+            shape.rows,
         )
 
     def release(self) -> None:
@@ -212,24 +295,25 @@ class History:
         x_c: np.ndarray,
         object_m: np.ndarray,
     ) -> None:
-        """Row k's experiment-wide signals (the robots' own rows are written by their steps
-        before this); the row then counts as written. Its gap and separation come later, in
-        bulk (`derive`)."""
-        self.t_ns[k] = t_ns
-        self.force[k] = forces_n
-        self.x_d[k] = x_d
-        self.x_c[k] = x_c
-        self.object[k] = object_m
-        self.count = k + 1
+        """Tick k's experiment-wide signals, in row `slot(k)` (the robots' own columns are
+        written there by their steps before this); the tick then counts as written. Its gap
+        and separation come later, in bulk (`derive`)."""
+        r = k % self.rows
+        self.t_ns[r] = t_ns
+        self.force[r] = forces_n
+        self.x_d[r] = x_d
+        self.x_c[r] = x_c
+        self.object[r] = object_m
+        self._head[_COUNT] = k + 1
 
     @property
     def derived(self) -> int:
-        """Rows [0, derived) have their gap and separation (`derive`)."""
+        """Ticks [0, derived) have their gap and separation (`derive`)."""
         return int(self._derived[0])
 
     def derive(self, stop: int, approach: np.ndarray, pair: tuple[int, int] | None) -> None:
-        """Fill gap and separation of the written rows up to `stop` not yet derived: from each
-        row's end-effector positions X and object centre (world, m), vectorised over ticks
+        """Fill gap and separation of the written ticks up to `stop` not yet derived: from
+        each row's end-effector positions X and object centre (world, m), vectorised over ticks
         (per tick they cost the loop more than the rest of its bookkeeping together).
 
         approach: each robot's unit approach axis (n, 3, world); pair: the opposing robots
@@ -237,17 +321,18 @@ class History:
         a = self.derived
         if stop <= a:
             return
-        rel = self.object[a:stop, None, :] - self.x[a:stop]
-        gap = self.gap[a:stop]
-        np.einsum("kij,ij->ki", rel, approach, out=gap)
-        if pair is None:
-            self.separation[a:stop] = np.nan
-        else:
-            i, j = pair
-            np.add(gap[:, i], gap[:, j], out=self.separation[a:stop])
+        for _, rows in self.segments(a, stop):  # two pieces where a ring wraps
+            rel = self.object[rows, None, :] - self.x[rows]
+            gap = self.gap[rows]
+            np.einsum("kij,ij->ki", rel, approach, out=gap)
+            if pair is None:
+                self.separation[rows] = np.nan
+            else:
+                i, j = pair
+                np.add(gap[:, i], gap[:, j], out=self.separation[rows])
         self._derived[0] = stop
 
     @property
     def t_s(self) -> np.ndarray:
-        """Time stamps of the written rows in seconds."""
-        return self.t_ns[: self.count] * 1e-9
+        """Time stamps of the held ticks in seconds (every written tick unless a ring)."""
+        return self.take(self.t_ns, self.first, self.count) * 1e-9

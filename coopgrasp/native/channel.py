@@ -358,8 +358,12 @@ class NativeChannel:
         command, reading_of = backend.command, reading
         passed = supervisor.passed
         cmd = self.command
+        memory = ReadingMemory(index)
+        ring = history.ring
 
-        def step(k: int, t: float) -> float:
+        def step(k: int, t: float) -> float:  # k: the History row of this tick
+            if k == 0 and ring:  # a ring comes round: follow the rows before they go
+                memory.advance(history, history.count)
             if faults.mode is None and supervisor.stopped_at is None:
                 f = tick(buf, k, t, reading_of.force_true_n)
                 if f == f:  # not NaN: the tick completed
@@ -381,7 +385,7 @@ class NativeChannel:
             self.handed_back[reason] = self.handed_back.get(reason, 0) + 1
             self.python_ticks += 1
             if not self._dirty and self.native_ticks:  # the first Python tick after native ones
-                _resume_reading(supervisor, index, history, k)
+                memory.resume(supervisor, history, history.count)
             self.to_python()
             f = python_step(k, t)
             self.from_python()
@@ -395,6 +399,52 @@ class NativeChannel:
             self.to_python()
             self._core.unbind(self.s.buf)
             self._bound = False
+
+
+class ReadingMemory:
+    """When robot i's force reading took its present value, and X_r then: what the Python
+    supervisor's stuck-sensor check remembers, which the native ticks do not keep one by one.
+    Followed from the History's rows as they go by (a ring holds only its last ones), and
+    given to the supervisor by `resume` at the first Python tick after native ones."""
+
+    def __init__(self, i: int) -> None:
+        self.i = i
+        self.upto = 0  # ticks followed
+        self.last = math.nan  # the reading at tick upto - 1 (N)
+        self.last_offset = 0.0  # X_r at tick upto - 1 (m)
+        self.start = 0  # the first tick of the run of readings equal to `last`
+        self.start_offset = 0.0  # X_r at the tick before it (m)
+        self.start_t_ns = 0  # its time (ns)
+
+    def advance(self, history: Any, upto: int) -> None:
+        """Follow ticks [upto so far, upto) (still held by the History)."""
+        i = self.i
+        for k0, rows in history.segments(self.upto, upto):
+            f, xr = history.force[rows, i], history.x_r[rows, i]
+            if k0 == 0:  # the first tick starts the first run
+                self.start, self.start_t_ns = 0, int(history.t_ns[rows.start])
+            # != as the supervisor compares: NaN differs from everything, itself too
+            new = np.flatnonzero(f != np.concatenate(([self.last], f[:-1])))
+            if k0 == 0:
+                new = new[new > 0]
+            if new.size:
+                m = int(new[-1])
+                self.start = k0 + m
+                self.start_offset = float(xr[m - 1]) if m > 0 else self.last_offset
+                self.start_t_ns = int(history.t_ns[rows.start + m])
+            self.last, self.last_offset = float(f[-1]), float(xr[-1])
+        self.upto = max(self.upto, upto)
+
+    def resume(self, supervisor: Any, history: Any, k: int) -> None:
+        """Tell the supervisor robot i's reading as of tick k (ticks before k are written)."""
+        if k == 0:
+            return
+        self.advance(history, k)
+        if self.last != self.last:  # NaN: every earlier reading differs from it
+            j, offset, t_s = k, self.last_offset, 0.0  # (tick k itself is not yet written)
+        else:
+            j, offset, t_s = self.start, self.start_offset, self.start_t_ns / 1e9
+        supervisor.resume_reading(self.i, self.last, j > 0, t_s, offset if j > 0 else 0.0)
 
 
 def _resume_reading(supervisor: Any, i: int, history: Any, k: int) -> None:

@@ -119,15 +119,41 @@ def grasp_pair(approaches: list[np.ndarray]) -> tuple[int, int] | None:
     return None
 
 
+#: a ring History holds at least this many flush periods: the writer reads the rows of the flush
+#: before while the loop writes the next (recording/process.py's back-pressure: two periods),
+#: and keeps the timing columns of the period before that once they are complete
+RING_FLUSHES = 4
+
+
+def flush_period_ticks(exp: Any) -> int:
+    """Ticks between two flushes of the log (and calls of the runner's `rows`)."""
+    return max(1, int(round(exp.recording.flush_period_s * exp.rate_hz)))
+
+
+def ring_rows(exp: Any) -> int:
+    """Rows of a ring History for an experiment: `recording.history_s` of its ticks, at least
+    RING_FLUSHES flush periods."""
+    return max(
+        int(np.ceil(exp.recording.history_s * exp.rate_hz)), RING_FLUSHES * flush_period_ticks(exp)
+    )
+
+
 def build(
-    loaded: Loaded, registries: Registries, connect: bool = True, native: bool = True
+    loaded: Loaded,
+    registries: Registries,
+    connect: bool = True,
+    native: bool = True,
+    ring: bool = False,
 ) -> Runtime:
     """Build and reset every component of a validated experiment; raise located ConfigError.
 
     With connect=False (`coopgrasp validate`) hardware backends do not open their ports; with
-    native=False (`coopgrasp run --no-native`) everything runs the Python path."""
+    native=False (`coopgrasp run --no-native`) everything runs the Python path. ring=True
+    (`coopgrasp run`): the History is a ring of `recording.history_s` (memory that does not grow
+    with the run; its end-of-run numbers then come from analysis.digest), else it holds every
+    tick (what the Python API and the tests read after a run)."""
     try:
-        runtime = _build(loaded.model, registries, connect, native)
+        runtime = _build(loaded.model, registries, connect, native, ring)
     except BuildError as exc:
         raise ConfigError([loaded.problem(exc.path, exc.message)]) from None
     native_dispatch(runtime, native)
@@ -190,7 +216,9 @@ def _channel(
     )
 
 
-def _build(exp: Any, registries: Registries, connect: bool = True, native: bool = True) -> Runtime:
+def _build(
+    exp: Any, registries: Registries, connect: bool = True, native: bool = True, ring: bool = False
+) -> Runtime:
     channels: list[Channel] = []
     setups: list[RobotSetup] = []
     attachments: dict[str, bytes] = {}
@@ -215,7 +243,7 @@ def _build(exp: Any, registries: Registries, connect: bool = True, native: bool 
     setup = BackendSetup(exp, setups, exp.dt_s, registries, connect, native)
     backend = registries.backend.create(exp.backend, setup, at=("backend",))
     try:
-        return _assemble(exp, registries, backend, channels, setups, attachments)
+        return _assemble(exp, registries, backend, channels, setups, attachments, ring)
     except BaseException:
         backend.close()  # ports and physics clients are released even when assembly fails
         raise
@@ -252,6 +280,7 @@ def _assemble(
     channels: list[Channel],
     setups: list[RobotSetup],
     attachments: dict[str, bytes],
+    ring: bool = False,
 ) -> Runtime:
     if isinstance(backend, ProvidesAttachments):  # e.g. the MJCF a simulator generated
         attachments = {**attachments, **backend.attachments}
@@ -292,6 +321,7 @@ def _assemble(
             names,
             [backend.read(i).q_rad.size for i in range(len(channels))],
             [ch.motion.q_target.size for ch in channels],
+            rows=ring_rows(exp) if ring else 0,
         ),
         resolved_yaml=resolved_yaml(exp),
         kinematics=[s.kinematics for s in setups],

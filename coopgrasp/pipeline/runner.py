@@ -19,7 +19,7 @@ from coopgrasp.core.protocols import (
     Simulated,
 )
 from coopgrasp.core.records import EventRecord
-from coopgrasp.pipeline.build import Runtime
+from coopgrasp.pipeline.build import RING_FLUSHES, Runtime, flush_period_ticks
 from coopgrasp.pipeline.contacts import unsensed_contacts
 from coopgrasp.pipeline.drain import EventDrain
 from coopgrasp.pipeline.step import robot_step
@@ -31,6 +31,9 @@ from coopgrasp.recording.thread import Recorder
 
 #: progress(ticks_done, ticks_total) is called about every `progress_period_s` of wall time.
 ProgressFn = Callable[[int, int], None]
+#: rows(history, upto, events): ticks [.., upto) are written (called every flush period and at
+#: the end, in tick order, before a ring History overwrites them), with the run's events so far
+RowsFn = Callable[[History, int, list[EventRecord]], None]
 
 
 @dataclass
@@ -110,8 +113,12 @@ def run(
     log_path: Path | None = None,
     progress: ProgressFn | None = None,
     progress_period_s: float = 0.1,
+    rows: RowsFn | None = None,
 ) -> RunResult:
-    """Run the experiment to its end (or until interrupted); the log is finalised in any case."""
+    """Run the experiment to its end (or until interrupted); the log is finalised in any case.
+
+    `rows` is told as the ticks are written (a ring History's end-of-run numbers are computed
+    that way: analysis/digest.py)."""
     recorder = None
     result = RunResult(status="completed", ticks=0, wall_s=0.0, log_path=log_path)
     if log_path is not None:
@@ -135,7 +142,7 @@ def run(
     start = time.perf_counter()
     try:
         with wall_clock_tuning(runtime.clock.wall):
-            _loop(runtime, recorder, result, progress, progress_period_s)
+            _loop(runtime, recorder, result, progress, progress_period_s, rows)
     except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM turned into one by the CLI
         result.status = "interrupted"
         result.signal = exc.signum if isinstance(exc, Signalled) else 2
@@ -157,6 +164,8 @@ def run(
                 _close_log(runtime, recorder, result)
         finally:
             runtime.backend.close()
+            if rows is not None:  # the last ticks (the loop ended between two flushes)
+                rows(h, h.count, result.events)
         if progress is not None:
             progress(h.count, h.capacity)
     return result
@@ -183,15 +192,15 @@ def _measurer(runtime: Runtime) -> Callable[[int], np.ndarray]:
     contacts = backend if isinstance(backend, ReportsTrueContacts) else None
     quat, normal, tangential = h.object_quat, h.contact_normal, h.contact_tangential
 
-    def measure(k: int) -> np.ndarray:
+    def measure(r: int) -> np.ndarray:  # r: this tick's History row
         obj = backend.object_position()
         if pose is not None:  # the object's tilt
-            quat[k] = pose.object_pose()[1]
+            quat[r] = pose.object_pose()[1]
         if contacts is not None:  # each contact's place in its friction cone
             for i in indices:
                 c = contacts.true_contact(i)
-                normal[k, i] = c.normal_n
-                tangential[k, i] = c.tangential_n
+                normal[r, i] = c.normal_n
+                tangential[r, i] = c.tangential_n
         return obj
 
     return measure
@@ -213,6 +222,7 @@ def _loop(
     result: RunResult,
     progress: ProgressFn | None,
     progress_period_s: float,
+    on_rows: RowsFn | None = None,
 ) -> None:
     exp, backend, clock = runtime.experiment, runtime.backend, runtime.clock
     sup = runtime.supervisor
@@ -227,25 +237,31 @@ def _loop(
     declared = drain.declared
     measure = _measurer(runtime)
     derive = _deriver(runtime)
-    flush_ticks = max(1, int(round(exp.recording.flush_period_s * exp.rate_hz)))
+    flush_ticks = flush_period_ticks(exp)
+    if h.ring and h.rows < RING_FLUSHES * flush_ticks:
+        raise ValueError(f"a ring History needs >= {RING_FLUSHES} flush periods of rows")
     perf_ns = time.perf_counter_ns
     next_progress = time.perf_counter()
+    events = result.events
+    rows = h.rows  # tick k is History row k % rows (k itself unless the History is a ring)
     clock.start()
     start_ns = perf_ns()
-    for k in range(h.capacity):
+    for k in range(h.n_ticks):
         tick_ns = perf_ns()
-        h.wall_ns[k] = tick_ns - start_ns
+        r = k % rows
+        h.wall_ns[r] = tick_ns - start_ns
         t_ns = clock.now_ns
         t = t_ns * 1e-9
         declared(t, forces)  # a fault declared for this tick acts on this tick's samples
         for i in indices:
-            forces[i] = steps[i](k, t)
-        obj = measure(k)
+            forces[i] = steps[i](r, t)
+        obj = measure(r)
         h.record(k, t_ns, forces, x_d, x_c, obj)
         if truth is not None:
             truth.check(t, sup.stopped_at is not None)
         drain(t)
         if sup.finished(t):
+            h.busy_ns[r] = perf_ns() - tick_ns  # a ring's row holds an older tick's otherwise
             result.status = "safe_stop"
             result.error = sup.stop_reason
             break
@@ -254,10 +270,12 @@ def _loop(
             derive()
             if recorder is not None:
                 recorder.flush(k + 1)
+            if on_rows is not None:
+                on_rows(h, k + 1, events)
         if progress is not None and time.perf_counter() >= next_progress:  # in this tick's slack
             progress(k + 1, h.capacity)
             next_progress = time.perf_counter() + progress_period_s
-        h.busy_ns[k] = perf_ns() - tick_ns
+        h.busy_ns[r] = perf_ns() - tick_ns
         clock.wait_next()
         if clock.consecutive_overruns:
             sup.overruns(t, clock.consecutive_overruns)

@@ -15,7 +15,7 @@ from coopgrasp.core.history import History
 from coopgrasp.core.protocols import Backend
 from coopgrasp.pipeline.faults import SensorFaults
 
-#: step(k, t_s) -> the measured force used this tick (N)
+#: step(row, t_s) -> the measured force used this tick (N); row: this tick's History row
 RobotStep = Callable[[int, float], float]
 
 
@@ -42,7 +42,7 @@ def robot_step(
     x, force_true, x_r = history.x, history.force_true, history.x_r
     force_ref, error = history.force_ref, history.error
 
-    def step(k: int, t: float) -> float:
+    def step(k: int, t: float) -> float:  # k: the History row (History.slot of the tick)
         r = read(i)
         if r.fault:  # a hardware link failed: stop, naming the port
             supervisor.link(i, t, r.fault_code, r.fault)

@@ -152,7 +152,11 @@ class LogCore:
     ) -> None:
         """The channels of every per-tick topic."""
         self.path = self.writer.path
-        self.done = 0
+        self.done = 0  # ticks written
+        self._tick0 = 0  # the first tick of the segment being encoded
+        self._timing_kept = 0  # ticks whose loop timing is kept (wall-clock runs)
+        self._wall: list[np.ndarray] = []
+        self._busy: list[np.ndarray] = []
         self.width = grasp_width_m
         self.tf_every = max(1, int(round(rate_hz / tf_rate_hz)))
         # (channel id, layout, columns(rows) -> dict) per per-tick topic, in write order
@@ -305,10 +309,10 @@ class LogCore:
     def _timing(self, rows: slice) -> dict[str, Any]:
         h = self.history
         wall = h.wall_ns[rows].astype(np.float64)
-        start = rows.start
-        previous = h.wall_ns[start - 1] if start > 0 else wall[0] - 1e9 / self.rate_hz
+        start = self._tick0  # the tick of rows.start
+        previous = h.wall_ns[h.slot(start - 1)] if start > 0 else wall[0] - 1e9 / self.rate_hz
         period = np.diff(wall, prepend=previous)
-        deadline = np.arange(start, rows.stop) * (1e9 / self.rate_hz)
+        deadline = np.arange(start, start + len(wall)) * (1e9 / self.rate_hz)
         return {
             "period_s": period * 1e-9,
             "lateness_s": (wall - deadline) * 1e-9,
@@ -321,11 +325,20 @@ class LogCore:
     # --- writing ------------------------------------------------------------------------------
 
     def write_rows(self, upto: int) -> None:
-        """Encode and write rows [done, upto) of the History, then flush the file."""
-        n = upto - self.done
-        if n <= 0:
+        """Encode and write ticks [done, upto) of the History, then flush the file."""
+        if upto <= self.done:
             return
-        rows = slice(self.done, upto)
+        if self.wall_clock:  # the timing of the ticks before: complete now (busy_ns comes last)
+            self._keep_timing(self.done)
+        for k0, rows in self.history.segments(self.done, upto):  # two where a ring wraps
+            self._write_segment(k0, rows)
+        self.done = upto
+        self.writer.flush()
+
+    def _write_segment(self, k0: int, rows: slice) -> None:
+        """Ticks k0.. at the contiguous History rows `rows`."""
+        n = rows.stop - rows.start
+        self._tick0 = k0
         t_ns = self.history.t_ns[rows]
         stamps = _stamps("header.", t_ns)
         batches = []
@@ -333,16 +346,24 @@ class LogCore:
             data = layout.encode({**stamps, **columns(rows)}, n)
             batches.append((cid, layout.size, data))
         self.writer.write_ticks(batches, t_ns)
-        tf_rows = [k for k in range(self.done, upto) if k % self.tf_every == 0]
+        first_tf = -(-k0 // self.tf_every) * self.tf_every  # the first tick with a /tf
+        tf_rows = list(range(rows.start + first_tf - k0, rows.stop, self.tf_every))
         if tf_rows:
             self.writer.write_ticks(
                 [(self.tf_channel, self.tf_layout.size, self._tf_batch(tf_rows))],
                 self.history.t_ns[tf_rows],
             )
-        self.done = upto
-        self.writer.flush()
 
-    def _tf_batch(self, ticks: list[int]) -> bytes:
+    def _keep_timing(self, upto: int) -> None:
+        """Copy the loop timing of ticks [kept so far, upto) for the end-of-run statistics
+        (a ring History overwrites them; wall-clock runs only: 16 bytes a tick)."""
+        h = self.history
+        for _, rows in h.segments(self._timing_kept, upto):
+            self._wall.append(h.wall_ns[rows].copy())
+            self._busy.append(h.busy_ns[rows].copy())
+        self._timing_kept = max(self._timing_kept, upto)
+
+    def _tf_batch(self, ticks: list[int]) -> bytes:  # ticks: History rows
         if not ticks:
             return b""
         h = self.history
@@ -389,8 +410,10 @@ class LogCore:
         if self.wall_clock:
             from coopgrasp.core.timing import loop_timing
 
-            h = self.history
-            stats = loop_timing(h.wall_ns[: self.done], h.busy_ns[: self.done], self.rate_hz)
+            self._keep_timing(self.done)
+            wall = np.concatenate(self._wall) if self._wall else np.zeros(0, np.int64)
+            busy = np.concatenate(self._busy) if self._busy else np.zeros(0, np.int64)
+            stats = loop_timing(wall, busy, self.rate_hz)
             if stats is not None:
                 data = {k: f"{v:.6g}" for k, v in stats.as_dict().items()}
                 self.writer.metadata("coopgrasp.loop_timing", data)

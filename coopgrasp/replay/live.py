@@ -406,28 +406,31 @@ class _Feed:
         self.history = History.attach(shape, Path(path))
 
     def _written(self) -> int:
-        """Rows the loop has finished: the row being written may be half done, so not it; nor
-        the rows whose gap and separation the loop has yet to derive (once a flush period)."""
-        t_ns = self.history.t_ns
-        start = max(self.next_k, 1)
-        zero = np.flatnonzero(t_ns[start:] == 0)
-        written = (start + int(zero[0]) if zero.size else len(t_ns)) - 1
-        return min(written, self.history.derived)
+        """Ticks the loop has finished (the History's count, kept in the shared block), whose
+        gap and separation it has derived too (once a flush period)."""
+        return min(self.history.count, self.history.derived)
 
     def push(self, upto: int | None = None) -> None:
-        """Send the decimated rows finished since the last call (all up to `upto` if given)."""
+        """Send the decimated ticks finished since the last call (all up to `upto` if given)."""
         h, rr, rec = self.history, self.rr, self.rec
         if h is None:
             return
         end = self._written() if upto is None else upto
+        # a ring History holds its last rows only: ticks it has overwritten are skipped (kept
+        # a flush period clear of the loop, which goes on writing while this reads)
+        oldest = end - h.rows + (h.rows // 4 if h.ring else 0)
+        if self.next_k < oldest:
+            self.next_k = oldest + (self.next_k - oldest) % self.every
         ks = np.arange(self.next_k, end, self.every)
         if upto is not None and end > 0 and (ks.size == 0 or ks[-1] != end - 1):
             ks = np.append(ks, end - 1)  # the last row, so the view ends where the run did
         if ks.size == 0:
             return
         self.next_k = int(ks[-1]) + self.every
+        t_ns = h.t_ns[ks % h.rows]
+        ks = ks % h.rows  # History rows from here on
         rows = _Rows(h, ks, self.setup.width_m)
-        times = rr.TimeColumn("time", duration=h.t_ns[ks] / 1e9)
+        times = rr.TimeColumn("time", duration=t_ns / 1e9)
         for entity, _, _, _, values in self.series:
             rec.send_columns(
                 entity, indexes=[times], columns=rr.Scalars.columns(scalars=values(rows))
@@ -472,8 +475,10 @@ class _Feed:
             return
         self.sent_events += len(new)
         h = self.history
+        first, last = h.first, max(h.count - 1, 0)  # the ticks held
         force = [
-            float(h.force[min(int(e.t_s * self.setup.rate_hz), len(h.t_ns) - 1), 0]) for e in new
+            float(h.force[h.slot(min(max(int(e.t_s * self.setup.rate_hz), first), last)), 0])
+            for e in new
         ]
         send_events(self.rec, new, force)
 
