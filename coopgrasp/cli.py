@@ -121,7 +121,7 @@ def _log_state(result: Any) -> str:
     return f"the log {result.log_path} is not finalised (coopgrasp log recover reads it)"
 
 
-def _true_contact_note(runtime: Any, robots: list[str]) -> str:
+def _true_contact_note(runtime: Any, robots: list[str], digest: Any) -> str:
     """In simulation: the true force of robots that measured no contact (a stuck sensor)."""
     import numpy as np
 
@@ -129,8 +129,12 @@ def _true_contact_note(runtime: Any, robots: list[str]) -> str:
     names = [ch.name for ch in runtime.channels]
     notes = []
     for name in robots:
-        true = h.force_true[: h.count, names.index(name)]
-        peak = float(np.max(true)) if true.size and np.all(np.isfinite(true)) else 0.0
+        i = names.index(name)
+        if digest is not None:  # a ring History: the digest followed the whole run
+            peak = digest.true_peak(i)
+        else:
+            true = h.force_true[: h.count, i]
+            peak = float(np.max(true)) if true.size and np.all(np.isfinite(true)) else 0.0
         if peak > 0.1:
             notes.append(f"{name}'s true contact force reached {peak:.3g} N")
     if not notes:
@@ -182,7 +186,7 @@ def run(
     """Run an experiment and write its MCAP log (--view, --web, --connect: watch it live)."""
     import math
 
-    from coopgrasp.analysis.summary import print_summary, run_claims, run_metrics
+    from coopgrasp.analysis.summary import digest_for, print_summary, run_claims, run_metrics
     from coopgrasp.config.errors import ConfigError
     from coopgrasp.config.load import load_experiment
     from coopgrasp.pipeline.build import build, default_log_path
@@ -215,7 +219,9 @@ def run(
         overrides.append(("<--duration>", f"duration_s={value}"))
     try:
         loaded = load_experiment(experiment, registries, overrides, backend)
-        runtime = build(loaded, registries, native=not no_native)
+        # a ring History: memory does not grow with the run (the log holds it, the digest
+        # computes the summary's numbers as the ticks go by)
+        runtime = build(loaded, registries, native=not no_native, ring=True)
     except ConfigError as exc:
         _err(str(exc))
         raise typer.Exit(EXIT_CONFIG) from None
@@ -262,26 +268,31 @@ def run(
 
     _catch_signals()
     result = None
+    digest = digest_for(runtime)
+    rows = digest.rows if digest is not None else None
     try:
         if quiet:
-            result = run_loop(runtime, log_path=log_path, progress=with_live(None))
+            result = run_loop(runtime, log_path=log_path, progress=with_live(None), rows=rows)
         elif wall:
             result = run_loop(
                 runtime,
                 log_path=log_path,
                 progress=with_live(_wall_progress(exp)),
                 progress_period_s=1.0,
+                rows=rows,
             )
         else:
             with progress_bar(exp, console) as progress:
-                result = run_loop(runtime, log_path=log_path, progress=with_live(progress))
+                result = run_loop(
+                    runtime, log_path=log_path, progress=with_live(progress), rows=rows
+                )
     finally:
         problem = None
         if live is not None:  # the rest of the run to the live view, even if the run raised
             problem = live.stop(runtime.history.count, result.events if result else [])
-    metrics = run_metrics(runtime, result)
-    claims = run_claims(runtime, result) if metrics is not None else []
-    print_summary(console, runtime, result, metrics, claims)
+    metrics = run_metrics(runtime, result, digest)
+    claims = run_claims(runtime, result, digest) if metrics is not None else []
+    print_summary(console, runtime, result, metrics, claims, digest)
     if live is not None:
         _finish_live(live, runtime, problem, web)
     for failure in result.truth_failures:  # simulation truth: the supervisor let it through
@@ -302,7 +313,7 @@ def run(
                 "first contact (check the object's position, the trajectories' pinch and the "
                 "tool; a force sensor stuck at zero from the start reads the same as no contact, "
                 f"and cannot be told from it by measurement){also}"
-                + _true_contact_note(runtime, never)
+                + _true_contact_note(runtime, never, digest)
             )
             raise typer.Exit(EXIT_FAILED)
     unmet = [c for c in claims if c.passed is False]

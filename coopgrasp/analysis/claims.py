@@ -59,21 +59,108 @@ def _per_robot(names: list[str], values: list[float | None], unit: str, digits: 
     )
 
 
-def _true_force(c: Any, data: Any, t: np.ndarray, fr: np.ndarray, names: list[str], end_s: float):
+class ArrayFigures:
+    """The figures the claims are judged on, from a run's arrays (a History that holds the
+    whole run, or a LogData); analysis/digest.py gives the same ones from a ring History."""
+
+    def __init__(self, data: Any, events: list[Any], friction: float | None) -> None:
+        self.data, self.events, self.friction = data, events, friction
+        n = self.n = data.count
+        self.t = data.t_s[:n]
+        self.force, self.fref = data.force[:n], data.force_ref[:n]
+        self.names = list(data.robot_names)
+        self.fr = np.abs(self.fref[-1]) if n else np.ones(len(self.names))
+        self.perturb = sorted(e.t_s for e in events if e.name in PERTURBATIONS)
+        self.until = self.perturb[0] if self.perturb else np.inf
+        t = self.t
+        # the run's end: its last tick's time plus one period (a 40 s run's last tick is 39.999 s)
+        self.end_s = float(t[-1]) + (float(t[1] - t[0]) if n > 1 else 0.0) if n else 0.0
+
+    def grasp_loss(self, claim: Any) -> Any:
+        return grasp_loss(self.data, self.events, claim)
+
+    def _error(self, mask: np.ndarray, i: int) -> np.ndarray:
+        return self.force[mask, i] - self.fref[mask, i]
+
+    def settling(self, band_fraction: float) -> list[float | None]:
+        """Each robot's settling time into +-band_fraction F_r before the first perturbation."""
+        pre = self.t < self.until
+        return [
+            settling_time(self.t[pre], self._error(pre, i), band_fraction * self.fr[i])
+            for i in range(len(self.names))
+        ]
+
+    def recovery(self, after_event: str, band_fraction: float) -> list[tuple[float, list]]:
+        """(time of each `after_event`, each robot's settling time after it minus that time)."""
+        t = self.t
+        starts = sorted(e.t_s for e in self.events if e.name == after_event)
+        bounds = sorted({*self.perturb, *starts})
+        out = []
+        for tp in starts:
+            later = [b for b in bounds if b > tp]
+            seg = (t >= tp) & (t < (later[0] if later else np.inf))
+            rec = []
+            for i in range(len(self.names)):
+                s = settling_time(t[seg], self._error(seg, i), band_fraction * self.fr[i])
+                rec.append(None if s is None else s - tp)
+            out.append((tp, rec))
+        return out
+
+    def separation(self, width_m: float | None) -> tuple[str, float | None]:
+        """('undefined' | 'never' | 'held', max H while holding)."""
+        data, t, n = self.data, self.t, self.n
+        sep = data.separation[:n] if data.separation is not None else None
+        withdrawn = [e.t_s for e in self.events if e.name == "withdraw_support"]
+        touching = np.all(self.force > CONTACT * np.maximum(self.fref, 1e-3), axis=1)
+        hold = touching & (t >= (withdrawn[0] if withdrawn else 0.0))
+        if sep is None or width_m is None or not np.isfinite(sep).any():
+            return "undefined", None
+        if not hold.any():
+            return "never", None
+        return "held", float(np.max(sep[hold]))
+
+    def peaks(self) -> list[float]:
+        f, n = self.force, self.n
+        return [float(np.max(f[:, i])) if n else 0.0 for i in range(len(self.names))]
+
+    def _window(self, window: tuple[float, float], signal: str) -> tuple[np.ndarray, ...]:
+        win = (self.t >= window[0]) & (self.t <= window[1])
+        f = self.force if signal == "measured" else self.data.force_true[: self.n]
+        return f[win], self.fref[win]
+
+    def error_rms(self, window: tuple[float, float], signal: str) -> list[float] | None:
+        """Each robot's RMS of F - F_r over the window (None: the force is not known there)."""
+        f, fref = self._window(window, signal)
+        err = f - fref
+        if not np.isfinite(err).all():
+            return None
+        return np.sqrt(np.mean(err**2, axis=0)).tolist()
+
+    def true_means(self, window: tuple[float, float]) -> np.ndarray | None:
+        """Each robot's mean true force over the window (None: not known there)."""
+        ft, _ = self._window(window, "true")
+        if not len(ft) or not np.isfinite(ft).all():
+            return None
+        return np.mean(ft, axis=0)
+
+    def cone_usage(self) -> Any:
+        return cone_usage(self.data, self.events, self.friction)
+
+
+def _true_force(c: Any, fig: Any) -> ClaimResult:
     """The true_force claim: each window's mean true force against F_r."""
+    names, fr, end_s = fig.names, fig.fr, fig.end_s
     if end_s < max(b for _, b in c.windows_s) - 1e-9:
         return ClaimResult(
             "true_force", None, f"not judged: the run ends at {end_s:.2f} s, before its windows"
         )
-    ft = data.force_true[: t.size]
     parts, worst_rel, ok = [], 0.0, True
     for a, b in c.windows_s:
-        win = (t >= a) & (t <= b)
-        if not win.any() or not np.isfinite(ft[win]).all():
+        means = fig.true_means((a, b))
+        if means is None:
             ok = False
             parts.append(f"{a:g}-{b:g} s: no true force")
             continue
-        means = np.mean(ft[win], axis=0)
         rel = (means - fr) / np.maximum(fr, 1e-9)
         worst_rel = max(worst_rel, float(np.max(np.abs(rel))))
         parts.append(
@@ -101,20 +188,19 @@ def check_claims(
 ) -> list[ClaimResult]:
     """Every declared claim of `expect`, judged on one run (`data`: History or LogData);
     `friction` is the object's coefficient mu (for the friction-cone margin)."""
-    n = data.count
-    t = data.t_s[:n]
-    force = data.force[:n]
-    fref = data.force_ref[:n]
-    names = list(data.robot_names)
-    fr = np.abs(fref[-1]) if n else np.ones(len(names))
-    perturb = sorted(e.t_s for e in events if e.name in PERTURBATIONS)
-    until = perturb[0] if perturb else np.inf
-    # the run's end: its last tick's time plus one period (a 40 s run's last tick is 39.999 s)
-    end_s = float(t[-1]) + (float(t[1] - t[0]) if n > 1 else 0.0) if n else 0.0
+    return judge_claims(expect, ArrayFigures(data, events, friction), width_m, friction)
+
+
+def judge_claims(
+    expect: ExpectConfig, fig: Any, width_m: float | None, friction: float | None = None
+) -> list[ClaimResult]:
+    """Every declared claim of `expect`, judged on a run's figures (`ArrayFigures`, or a
+    ring History's analysis.digest.Digest)."""
+    names, end_s, until = fig.names, fig.end_s, fig.until
     out: list[ClaimResult] = []
 
     if expect.grasp_held is not None:
-        loss = grasp_loss(data, events, expect.grasp_held)
+        loss = fig.grasp_loss(expect.grasp_held)
         if loss is None:
             out.append(ClaimResult("grasp_held", True, "held to the end of the run"))
         else:
@@ -122,11 +208,7 @@ def check_claims(
 
     if expect.settling is not None:
         c = expect.settling
-        pre = t < until
-        times = [
-            settling_time(t[pre], force[pre, i] - fref[pre, i], c.band_fraction * fr[i])
-            for i in range(len(names))
-        ]
+        times = fig.settling(c.band_fraction)
         worst = _worst(times)
         short = end_s < min(c.within_s, until)  # cut short: "stays" cannot be told
         out.append(
@@ -141,26 +223,16 @@ def check_claims(
 
     if expect.recovery is not None:
         c = expect.recovery
-        starts = sorted(e.t_s for e in events if e.name == c.after_event)
-        if not starts:
+        recovered = fig.recovery(c.after_event, c.band_fraction)
+        if not recovered:
             out.append(
                 ClaimResult("recovery", None, f"not judged: no {c.after_event} event in the run")
             )
         else:
-            bounds = sorted({*perturb, *starts})
-            worst_all: list[float | None] = []
-            parts = []
-            for tp in starts:
-                later = [b for b in bounds if b > tp]
-                seg = (t >= tp) & (t < (later[0] if later else np.inf))
-                rec = []
-                for i in range(len(names)):
-                    s = settling_time(t[seg], force[seg, i] - fref[seg, i], c.band_fraction * fr[i])
-                    rec.append(None if s is None else s - tp)
-                worst_all.append(_worst(rec))
-                parts.append(f"after {tp:.2f} s: {_per_robot(names, rec, 's', 2)}")
+            worst_all = [_worst(rec) for _, rec in recovered]
+            parts = [f"after {tp:.2f} s: {_per_robot(names, rec, 's', 2)}" for tp, rec in recovered]
             worst = _worst(worst_all)
-            short = end_s < starts[-1] + c.within_s  # the last one too close to the end
+            short = end_s < recovered[-1][0] + c.within_s  # the last one too close to the end
             out.append(
                 ClaimResult(
                     "recovery",
@@ -173,18 +245,14 @@ def check_claims(
 
     if expect.separation_below_width is not None:
         c = expect.separation_below_width
-        sep = data.separation[:n] if data.separation is not None else None
-        withdrawn = [e.t_s for e in events if e.name == "withdraw_support"]
-        touching = np.all(force > CONTACT * np.maximum(fref, 1e-3), axis=1)
-        hold = touching & (t >= (withdrawn[0] if withdrawn else 0.0))
-        if sep is None or width_m is None or not np.isfinite(sep).any():
+        state, h_max = fig.separation(width_m)
+        if state == "undefined":
             out.append(
                 ClaimResult("separation_below_width", False, "no opposing pair: H is not defined")
             )
-        elif not hold.any():
+        elif state == "never" or h_max is None or width_m is None:
             out.append(ClaimResult("separation_below_width", False, "the fingers never held"))
         else:
-            h_max = float(np.max(sep[hold]))
             out.append(
                 ClaimResult(
                     "separation_below_width",
@@ -196,7 +264,7 @@ def check_claims(
 
     if expect.peak_force is not None:
         c = expect.peak_force
-        peaks = [float(np.max(force[:, i])) if n else 0.0 for i in range(len(names))]
+        peaks = fig.peaks()
         out.append(
             ClaimResult(
                 "peak_force",
@@ -208,8 +276,6 @@ def check_claims(
 
     for k, c in enumerate(expect.force_error_rms):
         name = f"force_error_rms[{k}]"
-        win = (t >= c.window_s[0]) & (t <= c.window_s[1])
-        f = force if c.signal == "measured" else data.force_true[:n]
         if end_s < c.window_s[1] - 1e-9:
             out.append(
                 ClaimResult(
@@ -220,11 +286,10 @@ def check_claims(
                 )
             )
             continue
-        err = f[win] - fref[win]
-        if not np.isfinite(err).all():
+        rms = fig.error_rms(tuple(c.window_s), c.signal)
+        if rms is None:
             out.append(ClaimResult(name, False, f"the {c.signal} force is not known here"))
             continue
-        rms = np.sqrt(np.mean(err**2, axis=0)).tolist()
         out.append(
             ClaimResult(
                 name,
@@ -236,11 +301,11 @@ def check_claims(
         )
 
     if expect.true_force is not None:
-        out.append(_true_force(expect.true_force, data, t, fr, names, end_s))
+        out.append(_true_force(expect.true_force, fig))
 
     if expect.friction_margin is not None:
         c = expect.friction_margin
-        usage = cone_usage(data, events, friction)
+        usage = fig.cone_usage()
         if friction is None or friction <= 0:
             out.append(ClaimResult("friction_margin", False, "the object's friction is unknown"))
         elif usage is None:

@@ -7,22 +7,50 @@ from typing import Any
 
 from coopgrasp.analysis.claims import ClaimResult, check_claims
 from coopgrasp.analysis.contacts import ConeUsage, cone_usage
+from coopgrasp.analysis.digest import Digest
 from coopgrasp.analysis.metrics import RunMetrics, compute_metrics
 from coopgrasp.core.protocols import LinkDiagnostics
 
 
-def run_metrics(runtime: Any, result: Any) -> RunMetrics | None:
-    """Metrics of a finished (or cut-short) run."""
+def digest_for(runtime: Any) -> Digest | None:
+    """The digest a run with a ring History needs (None: its History keeps every tick); pass
+    its `rows` to pipeline.runner.run and it to the functions below."""
+    if not runtime.history.ring:
+        return None
+    exp = runtime.experiment
+    return Digest(
+        list(runtime.history.robot_names),
+        runtime.grasp_width_m,
+        exp.expect,
+        exp.object.friction,
+        exp.rate_hz,
+        runtime.clock.wall,
+    )
+
+
+def _whole(runtime: Any, digest: Digest | None) -> None:
+    if digest is None and runtime.history.ring:
+        raise ValueError("a ring History keeps its last ticks only: give the run's Digest")
+
+
+def run_metrics(runtime: Any, result: Any, digest: Digest | None = None) -> RunMetrics | None:
+    """Metrics of a finished (or cut-short) run (from `digest` where the History is a ring)."""
     if runtime.history.count == 0:
         return None
+    _whole(runtime, digest)
+    if digest is not None:
+        return digest.metrics()
     return compute_metrics(runtime.history, result.events, runtime.grasp_width_m)
 
 
-def run_claims(runtime: Any, result: Any) -> list[ClaimResult]:
+def run_claims(runtime: Any, result: Any, digest: Digest | None = None) -> list[ClaimResult]:
     """The experiment's declared claims judged on a finished (or cut-short) run."""
     exp = runtime.experiment
     if not exp.expect.any:
         return []
+    _whole(runtime, digest)
+    if digest is not None:
+        return digest.claims()
     return check_claims(
         exp.expect,
         runtime.history,
@@ -146,8 +174,10 @@ def print_summary(
     result: Any,
     metrics: RunMetrics | None,
     claims: list[ClaimResult] | None = None,
+    digest: Digest | None = None,
 ) -> None:
-    """Status, speed, metrics, the claims and the log path of a run."""
+    """Status, speed, metrics, the claims and the log path of a run (`digest`: a ring
+    History's, see run_metrics)."""
     exp = runtime.experiment
     print_phrases(
         console,
@@ -159,7 +189,12 @@ def print_summary(
     )
     if metrics is not None:
         print_metrics(console, metrics)
-        print_cone_usage(console, cone_usage(runtime.history, result.events, exp.object.friction))
+        usage = (
+            digest.cone_usage()
+            if digest is not None
+            else cone_usage(runtime.history, result.events, exp.object.friction)
+        )
+        print_cone_usage(console, usage)
     print_claims(console, claims or [])
     for e in result.events:
         if e.level >= 2:
@@ -174,7 +209,10 @@ def print_summary(
         from coopgrasp.core.timing import loop_timing
 
         h = runtime.history
-        timing = loop_timing(h.wall_ns[: h.count], h.busy_ns[: h.count], exp.rate_hz)
+        if digest is not None:
+            timing = digest.loop_timing()
+        else:
+            timing = loop_timing(h.wall_ns[: h.count], h.busy_ns[: h.count], exp.rate_hz)
         if timing is not None:
             console.print(timing.line())
     links = runtime.backend.link_stats() if isinstance(runtime.backend, LinkDiagnostics) else []
