@@ -2,9 +2,10 @@
 
 Each case is `coopgrasp run EXPERIMENT --set duration_s=D -q` (the CLI's own command, with
 its end-of-run metrics, claims and summary) in a fresh interpreter, which then reports its
-own peak resident set (VmHWM in /proc/self/status: the loop's process) and that of its
-children (getrusage(RUSAGE_CHILDREN).ru_maxrss: the writer process, the only child). The
-ratios compare a long run with a short one of the same experiment, in the same invocation.
+own peak resident set (VmHWM in /proc/self/status: the loop's process) and that of the writer
+process (its child: VmHWM read every 20 ms while it lives; getrusage's ru_maxrss would count
+the loop's pages the child shared before its exec). The ratios compare a long run with a
+short one of the same experiment, in the same invocation.
 
     python benchmarks/memory.py [--quick]
         (--quick: ideal_grasp 40 s and 200 s only; default: ideal_grasp 40 s against 600 s,
@@ -16,21 +17,34 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import resource
 import subprocess
 import sys
 import tempfile
+import threading
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _hwm_kib() -> int:
-    """This process's peak resident set (KiB)."""
-    for line in Path("/proc/self/status").read_text().splitlines():
+def _hwm_kib(pid: str = "self") -> int:
+    """A process's peak resident set (KiB; 0 if it is gone)."""
+    try:
+        text = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return 0
+    for line in text.splitlines():
         if line.startswith("VmHWM:"):
             return int(line.split()[1])
-    raise RuntimeError("no VmHWM in /proc/self/status")
+    return 0
+
+
+def _watch_children(peaks: dict[str, int], stop: threading.Event) -> None:
+    """Keep the largest VmHWM seen of each child process of this one."""
+    while not stop.wait(0.02):
+        for task in Path("/proc/self/task").iterdir():
+            with contextlib.suppress(OSError):
+                for pid in (task / "children").read_text().split():
+                    peaks[pid] = max(peaks.get(pid, 0), _hwm_kib(pid))
 
 
 def one(experiment: str, duration_s: float, out: str) -> None:
@@ -39,6 +53,10 @@ def one(experiment: str, duration_s: float, out: str) -> None:
 
     from coopgrasp.cli import app
 
+    peaks: dict[str, int] = {}
+    stop = threading.Event()
+    watcher = threading.Thread(target=_watch_children, args=(peaks, stop), daemon=True)
+    watcher.start()
     t0 = time.perf_counter()
     with contextlib.suppress(SystemExit):  # the CLI's exit code
         app(
@@ -54,8 +72,10 @@ def one(experiment: str, duration_s: float, out: str) -> None:
             standalone_mode=False,
         )
     wall = time.perf_counter() - t0
-    children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss  # KiB on Linux
-    print(json.dumps({"loop_kib": _hwm_kib(), "writer_kib": children, "wall_s": wall}))
+    stop.set()
+    watcher.join()
+    writer = max(peaks.values(), default=0)
+    print(json.dumps({"loop_kib": _hwm_kib(), "writer_kib": writer, "wall_s": wall}))
 
 
 def case(experiment: str, duration_s: float) -> dict:
@@ -78,7 +98,7 @@ def case(experiment: str, duration_s: float) -> dict:
 
 def main(quick: bool) -> None:
     pairs = (
-        [("ideal_grasp", 40.0, 200.0)]
+        [("ideal_grasp", 40.0, 600.0)]
         if quick
         else [
             ("ideal_grasp", 40.0, 600.0),

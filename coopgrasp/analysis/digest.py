@@ -67,6 +67,12 @@ class Settling:
         self.t_next = np.concatenate([self.t_next[:alive], np.append(t[1:], np.nan)[keep]])
         self.size += m
 
+    def prune(self, floor: float) -> None:
+        """Forget the candidates no band at or above `floor` can see (|error| <= floor)."""
+        alive = np.count_nonzero(self.v > floor)  # a prefix
+        if alive < self.v.size:
+            self.v, self.t_next = self.v[:alive], self.t_next[:alive]
+
     def time(self, band: float) -> float | None:
         """metrics.settling_time of the segment: the first time after which |error| stays
         within `band` to the segment's end (None: never)."""
@@ -83,24 +89,38 @@ class _Segments:
     """Ticks split where some events happen (a tick at or after an event's time starts the
     next segment), with each robot's `Settling` per segment."""
 
-    def __init__(self, names: set[str], n: int, distinct: bool) -> None:
-        self.names, self.n, self.distinct = names, n, distinct
+    def __init__(self, names: set[str], n: int, distinct: bool, band: Any = None) -> None:
+        """names: the events that start a segment (`distinct`: one per time); band(F_r) -> the
+        band a settling time is judged against, of the robots' F_r (N) at the run's end, if
+        only one is asked (candidates below it are forgotten while F_r stays the same)."""
+        self.names, self.n, self.distinct, self.band = names, n, distinct, band
+        self.wanted: set[int] | None = None  # the segments asked for (None: all)
         self.starts: list[float] = [-np.inf]
         self.parts: list[list[Settling]] = [[Settling() for _ in range(n)]]
         self.peak = np.full(n, -np.inf)  # max force over the first segment
         self.any_first = False
 
-    def event(self, e: Any) -> None:
+    def event(self, e: Any, wanted: bool = True) -> None:
+        """An event: a segment starts at its time if it is one of `names` (`wanted`: its
+        settling times will be asked for)."""
         if e.name in self.names and not (self.distinct and e.t_s in self.starts):
             self.starts.append(e.t_s)
             self.parts.append([Settling() for _ in range(self.n)])
+            if wanted and self.wanted is not None:
+                self.wanted.add(len(self.parts) - 1)
 
-    def add(self, t: np.ndarray, f: np.ndarray, err: np.ndarray) -> None:
+    def add(self, t: np.ndarray, f: np.ndarray, err: np.ndarray, fr: np.ndarray | None) -> None:
+        """The next ticks: times (s), forces, errors F - F_r (N); fr: each robot's F_r if it
+        has not changed in the run so far (None: it has)."""
         seg = np.searchsorted(np.asarray(self.starts), t, side="right") - 1
-        for s in np.unique(seg):
+        floors = None if fr is None or self.band is None else self.band(np.abs(fr))
+        for s in np.unique(seg).tolist():
             mask = seg == s
-            for i, part in enumerate(self.parts[s]):
-                part.add(t[mask], err[mask, i])
+            if self.wanted is None or s in self.wanted:
+                for i, part in enumerate(self.parts[s]):
+                    part.add(t[mask], err[mask, i])
+                    if floors is not None:
+                        part.prune(float(floors[i]))
             if s == 0:
                 self.peak = np.maximum(self.peak, np.max(f[mask], axis=0))
                 self.any_first = True
@@ -287,7 +307,13 @@ class Digest:
         """What compute_metrics needs: the ticks before the first safe stop (`cut`)."""
         self.cut_s = np.inf  # ticks at or after this (metrics' time) are after the stop
         self.n_cut = 0
-        self.m_seg = _Segments(set(_metrics.PERTURBATIONS), n, distinct=False)
+        band = _metrics.BAND
+        self.m_seg = _Segments(
+            set(_metrics.PERTURBATIONS),
+            n,
+            distinct=False,
+            band=lambda fr: band * np.maximum(fr, 1e-9),
+        )
         self.first_contact: list[float | None] = [None] * n
         self.peak = _Extrema(n)
         self.last: dict[str, Any] = {}  # the last cut tick's force, true force, F_r, sep, obj
@@ -310,9 +336,20 @@ class Digest:
     def _claims_init(self, n: int) -> None:
         """What check_claims needs: every tick."""
         e = self.expect
-        self.c_seg = _Segments(set(_metrics.PERTURBATIONS), n, distinct=False)
-        after = {e.recovery.after_event} if e.recovery is not None else set()
-        self.r_seg = _Segments(set(_metrics.PERTURBATIONS) | after, n, distinct=True)
+        settle, recover = e.settling, e.recovery
+        s_band = settle.band_fraction if settle is not None else 0.0
+        self.c_seg = _Segments(
+            set(_metrics.PERTURBATIONS), n, distinct=False, band=lambda fr: s_band * fr
+        )
+        self.c_seg.wanted = {0}  # the claim: before the first perturbation
+        after = {recover.after_event} if recover is not None else set()
+        r_band = recover.band_fraction if recover is not None else 0.0
+        self.r_seg = _Segments(
+            set(_metrics.PERTURBATIONS) | after, n, distinct=True, band=lambda fr: r_band * fr
+        )
+        self.r_seg.wanted = set()  # the segments after each `after_event`
+        self.fr_first: np.ndarray | None = None  # each robot's F_r at the first tick
+        self.fr_constant = True  # ... and at every tick since
         self.recovery_starts: list[float] = []
         self.perturb: list[float] = []
         self.n_all = 0
@@ -388,8 +425,10 @@ class Digest:
             self.withdraw_min = min(self.withdraw_min, e.t_s)
         if self.expect.recovery is not None and e.name == self.expect.recovery.after_event:
             self.recovery_starts.append(e.t_s)
-        for seg in (self.m_seg, self.c_seg, self.r_seg):
-            seg.event(e)
+        self.m_seg.event(e)
+        self.c_seg.event(e, wanted=False)
+        after = self.expect.recovery.after_event if self.expect.recovery is not None else None
+        self.r_seg.event(e, e.name == after)
 
     def _block(self, k0: int, t_ns: np.ndarray, a: dict[str, np.ndarray]) -> None:
         """Ticks k0.. (contiguous History rows): the claims' view of every tick, the metrics'
@@ -408,7 +447,7 @@ class Digest:
         f, fr, ft, obj = a["f"], a["fr"], a["ft"], a["obj"]
         self.n_cut += len(tm)
         self._t01_cut += [float(t) for t in tc[: max(0, 2 - len(self._t01_cut))]]
-        self.m_seg.add(tm, f, f - fr)
+        self.m_seg.add(tm, f, f - fr, self._fr_if_constant(fr))
         touching = f > _metrics.CONTACT * np.maximum(fr, 1e-3)
         for i in range(self.n):
             if self.first_contact[i] is None:
@@ -489,16 +528,25 @@ class Digest:
             near = np.any(true[j:] < loss.claim.lost_force_fraction * fref[j:], axis=1)
             loss.add(k0 + j, tc[j:], near, true[j:] / fref[j:], obj[j:, 2])
 
+    def _fr_if_constant(self, fr: np.ndarray) -> np.ndarray | None:
+        """Each robot's F_r while it has stayed the same since the first tick (None since it
+        changed): a settling band is then known before the run's end."""
+        return self.fr_first if self.fr_constant else None
+
     def _claims_block(self, k0: int, tc: np.ndarray, a: dict[str, np.ndarray]) -> None:
         f, fr, ft, sep = a["f"], a["fr"], a["ft"], a["sep"]
         self.n_all += len(tc)
         self.fref_last = np.abs(fr[-1])
         self.tc_last = float(tc[-1])
         err = f - fr
+        if self.fr_first is None:
+            self.fr_first = fr[0].copy()
+        if self.fr_constant and not (fr == self.fr_first).all():
+            self.fr_constant = False  # candidates below a band are kept from now on
         if self.expect.settling is not None:
-            self.c_seg.add(tc, f, err)
+            self.c_seg.add(tc, f, err, self._fr_if_constant(fr))
         if self.expect.recovery is not None:
-            self.r_seg.add(tc, f, err)
+            self.r_seg.add(tc, f, err, self._fr_if_constant(fr))
         self.peak_all.add(f)
         self.true_all.add(ft)
         self.true_finite &= np.isfinite(ft).all(axis=0)

@@ -26,7 +26,7 @@ from mcap.writer import Writer as McapWriter
 from mcap_ros2._dynamic import serialize_dynamic
 
 from coopgrasp import __version__
-from coopgrasp.recording.mcap_chunk import ChunkAccess
+from coopgrasp.recording.mcap_chunk import ChunkAccess, compact_chunk_indexes
 from coopgrasp.recording.ros2msg import schema_name, schema_text
 
 
@@ -145,6 +145,7 @@ class LogWriter:
         )
         self._mcap.start(profile="ros2", library=f"coopgrasp {__version__}")
         self._chunk_access = ChunkAccess.of(self._mcap)
+        compact_chunk_indexes(self._mcap)  # the summary's indexes encoded: a long log's are many
         self._schemas: dict[str, tuple[int, Any]] = {}
         self._channels: dict[str, tuple[int, Any]] = {}
         self._seq: dict[int, int] = {}

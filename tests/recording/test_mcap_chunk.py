@@ -51,3 +51,27 @@ def test_write_ticks_equals_one_add_message_per_message(tmp_path) -> None:
         w.finish()
     assert _read(fast) == _read(slow)
     assert len(_read(fast)) == 2 * n
+
+
+def test_compact_chunk_indexes_give_the_summary_mcap_writes(tmp_path) -> None:
+    """The chunk indexes kept encoded (recording/mcap_chunk.CompactChunkIndexes) read back
+    as the ones mcap's own list writes."""
+    from coopgrasp.recording.mcap_chunk import CompactChunkIndexes, compact_chunk_indexes
+
+    summaries = []
+    for compact in (False, True):
+        path = tmp_path / f"{compact}.mcap"
+        with open(path, "wb") as f:
+            w = Writer(f, chunk_size=1024)
+            w.start()
+            if compact:
+                assert compact_chunk_indexes(w)
+                assert isinstance(w._Writer__chunk_indices, CompactChunkIndexes)
+            sid = w.register_schema("s", "jsonschema", b"{}")
+            cid = w.register_channel("/a", "json", sid)
+            for k in range(400):
+                w.add_message(cid, k, b"x" * 40, k, k)
+            w.finish()
+        with open(path, "rb") as f:
+            summaries.append(make_reader(f).get_summary().chunk_indexes)
+    assert len(summaries[0]) > 5 and summaries[0] == summaries[1]
