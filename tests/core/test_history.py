@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from coopgrasp.core.history import History
 
@@ -50,3 +51,34 @@ def test_a_shared_history_is_seen_by_another_mapping_and_unlinks() -> None:
     assert not path.exists() and h.shared_path is None
     h.force[4, 0] = 1.0  # the mappings stay valid after the name is gone
     assert other.force[4, 0] == 1.0
+
+
+def test_a_ring_keeps_the_last_rows_and_says_which() -> None:
+    h = History(10, ["a"], [1], [1], rows=4)
+    assert h.ring and h.rows == 4 and h.capacity == h.n_ticks == 10 and h.force.shape == (4, 1)
+    for k in range(7):
+        h.record(
+            k, k * 1_000_000, np.array([float(k)]), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(3)
+        )
+    assert h.count == 7 and h.first == 3 and h.slot(6) == 2
+    assert h.segments(3, 7) == [(3, slice(3, 4)), (4, slice(0, 3))]
+    assert h.take(h.force, 3, 7)[:, 0].tolist() == [3.0, 4.0, 5.0, 6.0]
+    assert h.t_s.tolist() == [k * 1_000_000 * 1e-9 for k in range(3, 7)]
+    with pytest.raises(ValueError):
+        h.segments(2, 7)  # more ticks than the ring holds
+
+
+def test_the_count_is_shared_with_another_mapping() -> None:
+    """A writer process or the live view reads the loop's count from the shared block."""
+    h = History.shared(History(8, ["a"], [1], [1], rows=4).shape)
+    other = History.attach(h.shape, h.shared_path)
+    assert other.ring and other.rows == 4
+    h.record(0, 0, np.ones(1), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(3))
+    h.record(1, 1000, np.ones(1), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(3))
+    assert other.count == 2
+    h.release()
+
+
+def test_a_whole_history_is_not_a_ring() -> None:
+    h = History(5, ["a"], rows=5)
+    assert not h.ring and h.rows == 5 and h.slot(4) == 4

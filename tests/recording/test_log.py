@@ -72,3 +72,45 @@ def test_log_holds_every_tick_the_events_and_the_resolved_yaml(registries, tmp_p
         meta = {m.name: m.metadata for m in reader.iter_metadata()}
         assert meta["coopgrasp"]["experiment"] == "ideal_grasp"
         assert meta["coopgrasp"]["backend"] == "ideal"
+
+
+def _log_arrays(path) -> dict:
+    import numpy as np
+
+    from coopgrasp.recording.reader import read_log
+
+    d = read_log(path)
+    columns = (d.t_ns, d.force, d.force_true, d.x_r, d.x, d.x_c, d.object, d.separation)
+    names = ("t_ns", "force", "force_true", "x_r", "x", "x_c", "object", "separation")
+    return {"count": d.count, **{n: np.asarray(c) for n, c in zip(names, columns, strict=True)}}
+
+
+def test_a_ring_history_writes_the_log_a_whole_one_writes(registries, tmp_path) -> None:
+    """A History that keeps 0.3 s (`coopgrasp run`'s ring: it wraps ten times here, and the
+    writer process reads its rows while the loop writes the next) gives the same log."""
+    import numpy as np
+
+    from coopgrasp.recording.tools import log_info
+
+    loaded = load_experiment(
+        ROOT / "experiments" / "ideal_grasp.yaml",
+        registries,
+        [
+            "duration_s=3",
+            "events[0].t_s=2.0",
+            "recording.history_s=0.3",
+            "recording.flush_period_s=0.05",
+        ],
+    )
+    logs = {}
+    for ring in (False, True):
+        runtime = build(loaded, registries, ring=ring)
+        assert runtime.history.ring == ring and runtime.history.rows == (300 if ring else 3000)
+        logs[ring] = tmp_path / f"{ring}.mcap"
+        assert run(runtime, log_path=logs[ring]).status == "completed"
+    whole, ringed = _log_arrays(logs[False]), _log_arrays(logs[True])
+    assert whole["count"] == ringed["count"] == 3000
+    for name, values in whole.items():
+        assert np.array_equal(values, ringed[name], equal_nan=True), name
+    a, b = log_info(logs[False]), log_info(logs[True])
+    assert a.topics == b.topics and a.finalized and b.finalized
