@@ -10,10 +10,11 @@ the tests read after a run), or is a ring of its last `rows` ticks (`ring`): tic
 the data (the writer drains it, at most two flush periods behind: recording/process.py) and
 whose end-of-run numbers are computed as the rows go by (analysis/digest.py).
 
-Reading it (in any process that maps it): `count` is the number of ticks written so far (kept
-in the shared block, so another process sees the loop's); ticks [first, count) are held, at
-rows `slot(k)`; `segments(a, b)` gives ticks [a, b) as contiguous row slices, `take(array, a,
-b)` them in tick order. In a History that holds the whole run, row k is tick k.
+Reading it: `count` is the number of ticks written so far, and ticks [first, count) are held,
+at rows `slot(k)`; `segments(a, b)` gives ticks [a, b) as contiguous row slices, `take(array,
+a, b)` them in tick order. In a History that holds the whole run, row k is tick k. Another
+process that maps it (the live view) reads `derived` instead of `count`: the ticks finished,
+gap and separation included, kept in the shared block (updated once a flush period).
 """
 
 from __future__ import annotations
@@ -46,15 +47,10 @@ class HistoryShape:
         return self.rows if 0 < self.rows < self.n_ticks else self.n_ticks
 
 
-#: the shared header's slots (int64): ticks written so far
-_COUNT = 0
-
-
 def _fields(s: HistoryShape) -> list[tuple[str, tuple[int, ...], type]]:
     t, n = s.held, len(s.robot_names)
     f64, i64 = np.float64, np.int64
     fields: list[tuple[str, tuple[int, ...], type]] = [
-        ("head", (8,), i64),  # the header another process reads: count
         ("t_ns", (t,), i64),
         ("x", (t, n, 3), f64),
         ("x_d", (t, n, 3), f64),
@@ -116,6 +112,7 @@ class History:
         self.n_ticks = n_ticks
         self.rows = self.shape.held  # rows held per signal
         self.ring = self.rows < n_ticks  # only the last `rows` ticks are kept
+        self.count = 0  # ticks written so far
         layout, size = _offsets(self.shape)
         self.nbytes = size
         self._buffer = buffer if buffer is not None else bytearray(size)  # zeros
@@ -125,7 +122,6 @@ class History:
             name: np.ndarray(shape, dtype, buffer=self._buffer, offset=offset)
             for name, shape, dtype, offset in layout
         }
-        self._head = arrays["head"]  # shared: count (another process reads it)
         self.t_ns = arrays["t_ns"]  # tick time stamps (ns)
         self.x = arrays["x"]  # end-effector position X (world, m)
         self.x_d = arrays["x_d"]  # desired X_d
@@ -162,15 +158,6 @@ class History:
         self.dq = [arrays[f"dq.{i}"] for i in range(n)]  # rad/s
         self.tau = [arrays[f"tau.{i}"] for i in range(n)]  # N*m
         self.q_d = [arrays[f"q_d.{i}"] for i in range(n)]  # rad
-
-    @property
-    def count(self) -> int:
-        """Ticks written so far (in the shared block: the loop's, seen from any process)."""
-        return int(self._head[_COUNT])
-
-    @count.setter
-    def count(self, n: int) -> None:
-        self._head[_COUNT] = n
 
     @property
     def first(self) -> int:
@@ -304,7 +291,7 @@ class History:
         self.x_d[r] = x_d
         self.x_c[r] = x_c
         self.object[r] = object_m
-        self._head[_COUNT] = k + 1
+        self.count = k + 1
 
     @property
     def derived(self) -> int:
@@ -318,7 +305,7 @@ class History:
 
         approach: each robot's unit approach axis (n, 3, world); pair: the opposing robots
         whose gaps add up to the separation H (None: no pair, H is NaN)."""
-        a = self.derived
+        a = max(self.derived, stop - self.rows)  # (a ring no longer holds older ticks)
         if stop <= a:
             return
         for _, rows in self.segments(a, stop):  # two pieces where a ring wraps

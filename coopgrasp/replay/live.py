@@ -406,9 +406,9 @@ class _Feed:
         self.history = History.attach(shape, Path(path))
 
     def _written(self) -> int:
-        """Ticks the loop has finished (the History's count, kept in the shared block), whose
-        gap and separation it has derived too (once a flush period)."""
-        return min(self.history.count, self.history.derived)
+        """Ticks the loop has finished, gap and separation included (History.derived, kept in
+        the shared block; the loop derives them once a flush period)."""
+        return self.history.derived
 
     def push(self, upto: int | None = None) -> None:
         """Send the decimated ticks finished since the last call (all up to `upto` if given)."""
@@ -475,7 +475,8 @@ class _Feed:
             return
         self.sent_events += len(new)
         h = self.history
-        first, last = h.first, max(h.count - 1, 0)  # the ticks held
+        done = h.derived
+        first, last = max(0, done - h.rows), max(done - 1, 0)  # the ticks held
         force = [
             float(h.force[h.slot(min(max(int(e.t_s * self.setup.rate_hz), first), last)), 0])
             for e in new

@@ -68,14 +68,15 @@ def test_a_ring_keeps_the_last_rows_and_says_which() -> None:
         h.segments(2, 7)  # more ticks than the ring holds
 
 
-def test_the_count_is_shared_with_another_mapping() -> None:
-    """A writer process or the live view reads the loop's count from the shared block."""
+def test_a_ring_is_shared_with_another_mapping() -> None:
+    """The live view maps the ring and reads how far the loop has derived."""
     h = History.shared(History(8, ["a"], [1], [1], rows=4).shape)
     other = History.attach(h.shape, h.shared_path)
     assert other.ring and other.rows == 4
-    h.record(0, 0, np.ones(1), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(3))
-    h.record(1, 1000, np.ones(1), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(3))
-    assert other.count == 2
+    for k in range(6):
+        h.record(k, k * 1000, np.ones(1), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(3))
+    h.derive(h.count, np.array([[1.0, 0.0, 0.0]]), None)
+    assert other.derived == 6 and other.t_ns[h.slot(5)] == 5000
     h.release()
 
 
