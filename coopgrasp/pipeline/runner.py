@@ -116,9 +116,7 @@ def run(
     rows: RowsFn | None = None,
 ) -> RunResult:
     """Run the experiment to its end (or until interrupted); the log is finalised in any case.
-
-    `rows` is told as the ticks are written (a ring History's end-of-run numbers are computed
-    that way: analysis/digest.py)."""
+    `rows` is told of the ticks as they are written (a ring History's numbers: analysis/digest)."""
     recorder = None
     result = RunResult(status="completed", ticks=0, wall_s=0.0, log_path=log_path)
     if log_path is not None:
@@ -155,7 +153,7 @@ def run(
             if ch.native is not None:
                 ch.native.release()  # the Python components hold the final state
         h = runtime.history
-        _deriver(runtime)()  # the rows since the last flush
+        _flusher(runtime, None, rows, result.events)[0](h.count)  # the ticks since the last flush
         result.ticks = h.count
         result.sim_s = h.count * runtime.experiment.dt_s
         result.wall_s = time.perf_counter() - start
@@ -164,8 +162,6 @@ def run(
                 _close_log(runtime, recorder, result)
         finally:
             runtime.backend.close()
-            if rows is not None:  # the last ticks (the loop ended between two flushes)
-                rows(h, h.count, result.events)
         if progress is not None:
             progress(h.count, h.capacity)
     return result
@@ -216,6 +212,29 @@ def _deriver(runtime: Runtime) -> Callable[[], None]:
     return lambda: h.derive(h.count, approach, pair)
 
 
+def _flusher(
+    runtime: Runtime,
+    recorder: Recorder | ProcessRecorder | None,
+    on_rows: RowsFn | None,
+    events: list[EventRecord],
+) -> tuple[Callable[[int], None], int]:
+    """flush(upto), called every flush period and at the end: the gap and separation of the
+    ticks written since (History.derive), then the writer and `rows` told of them (before a
+    ring History overwrites them); and the period in ticks."""
+    h = runtime.history
+    derive = _deriver(runtime)
+    flush_ticks = flush_period_ticks(runtime.experiment)
+
+    def flush(upto: int) -> None:
+        derive()
+        if recorder is not None:
+            recorder.flush(upto)
+        if on_rows is not None:
+            on_rows(h, upto, events)
+
+    return flush, flush_ticks
+
+
 def _loop(
     runtime: Runtime,
     recorder: Recorder | ProcessRecorder | None,
@@ -224,7 +243,7 @@ def _loop(
     progress_period_s: float,
     on_rows: RowsFn | None = None,
 ) -> None:
-    exp, backend, clock = runtime.experiment, runtime.backend, runtime.clock
+    backend, clock = runtime.backend, runtime.clock
     sup = runtime.supervisor
     h = runtime.history
     n = len(runtime.channels)
@@ -236,13 +255,11 @@ def _loop(
     drain, truth = _event_sources(runtime, recorder, result, readings)
     declared = drain.declared
     measure = _measurer(runtime)
-    derive = _deriver(runtime)
-    flush_ticks = flush_period_ticks(exp)
-    if h.ring and h.rows < RING_FLUSHES * flush_ticks:
+    flush, flush_ticks = _flusher(runtime, recorder, on_rows, result.events)
+    if h.ring and h.rows < RING_FLUSHES * flush_ticks:  # the writer would read overwritten rows
         raise ValueError(f"a ring History needs >= {RING_FLUSHES} flush periods of rows")
     perf_ns = time.perf_counter_ns
     next_progress = time.perf_counter()
-    events = result.events
     rows = h.rows  # tick k is History row k % rows (k itself unless the History is a ring)
     clock.start()
     start_ns = perf_ns()
@@ -267,11 +284,7 @@ def _loop(
             break
         backend.step()
         if (k + 1) % flush_ticks == 0:
-            derive()
-            if recorder is not None:
-                recorder.flush(k + 1)
-            if on_rows is not None:
-                on_rows(h, k + 1, events)
+            flush(k + 1)
         if progress is not None and time.perf_counter() >= next_progress:  # in this tick's slack
             progress(k + 1, h.capacity)
             next_progress = time.perf_counter() + progress_period_s
