@@ -9,7 +9,7 @@ short one of the same experiment, in the same invocation.
 
     python benchmarks/memory.py [--quick]
         (--quick: ideal_grasp 40 s and 200 s only; default: ideal_grasp 40 s against 600 s,
-        pybullet stable_grasp 20 s against 120 s)
+        pybullet stable_grasp 40 s against 240 s)
 """
 
 from __future__ import annotations
@@ -102,7 +102,7 @@ def main(quick: bool) -> None:
         if quick
         else [
             ("ideal_grasp", 40.0, 600.0),
-            ("stable_grasp", 20.0, 120.0),
+            ("stable_grasp", 40.0, 240.0),
         ]
     )
     print(f"{'experiment':14} {'s':>6} {'loop MB':>8} {'writer MB':>10} {'wall s':>7}")

@@ -5,9 +5,14 @@ friction-cone use and loop timing cannot be computed from its arrays at the end.
 told every block of ticks as the loop writes them (`pipeline.runner.run`'s `rows`), with the
 events so far, and keeps only what those numbers need: first times, running extrema and sums,
 each robot's candidates for a settling time, the 2.5 s before the steady window's end and the
-ticks of the claims' declared windows. Its memory does not grow with the run (the settling
-candidates are the ticks whose |F - F_r| exceeds every later one's: a handful), except the loop
-timing columns of a wall-clock run (16 bytes a tick: exact percentiles need them all).
+ticks of the claims' declared windows (bounded by the experiment's `expect:`, not by the run).
+Its memory does not grow with the run, except the loop timing columns of a wall-clock run (16
+bytes a tick: exact percentiles need them all). The settling candidates are the ticks whose
+|F - F_r| exceeds every later tick's; while a robot's F_r stays what it was at the first tick
+(every built-in controller's), the band is known and candidates below it are dropped: a
+handful. A controller whose F_r changes during the run keeps every candidate from then on (a
+smoothly converging force: one per tick), and a band below the one known before the change
+(a smaller final F_r) can miss candidates dropped before it.
 
 The arrays' functions (analysis/metrics.py, claims.py, contacts.py, grasp.py; core/timing.py)
 stay the readable reference, used by `coopgrasp report` on the log and for runs that keep

@@ -171,3 +171,24 @@ def test_blocks_of_any_size_give_the_same_numbers() -> None:
         k += m
     d.rows(h, n, events)
     _same(compute_metrics(h, events, None), d.metrics())
+
+
+def test_loop_timing_of_a_wall_clock_ring() -> None:
+    """A wall-clock run's timing statistics from a ring that has wrapped many times."""
+    from coopgrasp.core.timing import loop_timing
+
+    rng = np.random.default_rng(2)
+    n, rows = 5000, 400
+    wall = np.cumsum(rng.integers(900_000, 1_200_000, n))
+    busy = rng.integers(100_000, 1_300_000, n)
+    h = History(n, ["a"], rows=rows)
+    d = Digest(["a"], None, rate_hz=1000.0, wall_clock=True)
+    for k in range(n):
+        r = h.slot(k)
+        h.wall_ns[r] = wall[k]
+        h.record(k, k * 1_000_000, np.ones(1), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(3))
+        if (k + 1) % 100 == 0:
+            d.rows(h, k + 1, [])  # as the loop: this tick's busy time comes after
+        h.busy_ns[r] = busy[k]
+    d.rows(h, n, [])
+    assert d.loop_timing() == loop_timing(wall, busy, 1000.0)
