@@ -108,11 +108,16 @@ class _Segments:
     def event(self, e: Any, wanted: bool = True) -> None:
         """An event: a segment starts at its time if it is one of `names` (`wanted`: its
         settling times will be asked for)."""
-        if e.name in self.names and not (self.distinct and e.t_s in self.starts):
+        if e.name not in self.names:
+            return
+        if self.distinct and e.t_s in self.starts:  # (another event began it: the same tick)
+            s = self.starts.index(e.t_s)
+        else:
             self.starts.append(e.t_s)
             self.parts.append([Settling() for _ in range(self.n)])
-            if wanted and self.wanted is not None:
-                self.wanted.add(len(self.parts) - 1)
+            s = len(self.parts) - 1
+        if wanted and self.wanted is not None:
+            self.wanted.add(s)
 
     def add(self, t: np.ndarray, f: np.ndarray, err: np.ndarray, fr: np.ndarray | None) -> None:
         """The next ticks: times (s), forces, errors F - F_r (N); fr: each robot's F_r if it
@@ -176,7 +181,7 @@ class _Loss:
             self.z0 = float(z[0])
         if len(z):
             drop = self.z0 - z
-            self.max_drop = max(self.max_drop, float(np.max(drop))) if drop.size else 0.0
+            self.max_drop = max(self.max_drop, float(np.max(drop)))
             if not np.isfinite(z).all():
                 self.z_finite = False
             if self.k_drop is None:

@@ -82,16 +82,20 @@ def test_ideal_grasp_digest_equals_the_arrays(registries) -> None:
     _compare(runtime, result, digest)
 
 
-def test_a_safe_stop_and_a_withdrawal_are_followed(registries) -> None:
-    """A withdrawal of the support and a safe stop mid-run: every cut the arrays make."""
+@pytest.mark.parametrize("after", ["push_object.start", "withdraw_support"])
+def test_a_safe_stop_and_a_withdrawal_are_followed(registries, after: str) -> None:
+    """A withdrawal of the support, pushes (one at the withdrawal's time) and a safe stop
+    mid-run: every cut the arrays make; recovery after a perturbation or after another event."""
     runtime, result, digest = _run(
         registries,
         "ideal_grasp.yaml",
         [
             "duration_s=8",
             "events=[{type: withdraw_support, t_s: 3.0}, "
+            "{type: push_object, t_s: 3.0, force_n: [-0.3, 0, 0], duration_s: 0.2}, "
             "{type: push_object, t_s: 4.0, force_n: [-0.6, 0, 0], duration_s: 0.4}, "
             "{type: sensor_fault, robot: serial, fault: spike, t_s: 6.0, magnitude_n: 40}]",
+            f"expect.recovery.after_event={after}",
         ],
     )
     assert result.status == "safe_stop"
