@@ -122,10 +122,13 @@ class _Segments:
     def add(self, t: np.ndarray, f: np.ndarray, err: np.ndarray, fr: np.ndarray | None) -> None:
         """The next ticks: times (s), forces, errors F - F_r (N); fr: each robot's F_r if it
         has not changed in the run so far (None: it has)."""
-        seg = np.searchsorted(np.asarray(self.starts), t, side="right") - 1
+        seg = np.searchsorted(np.asarray(self.starts), t, side="right") - 1  # nondecreasing
         floors = None if fr is None or self.band is None else self.band(np.abs(fr))
-        for s in np.unique(seg).tolist():
-            mask = seg == s
+        cuts = np.searchsorted(seg, np.arange(seg[0], seg[-1] + 2))
+        for s, a, b in zip(range(int(seg[0]), int(seg[-1]) + 1), cuts[:-1], cuts[1:], strict=True):
+            if a == b:
+                continue
+            mask = slice(int(a), int(b))
             if self.wanted is None or s in self.wanted:
                 for i, part in enumerate(self.parts[s]):
                     part.add(t[mask], err[mask, i])
@@ -303,7 +306,8 @@ class Digest:
         self.expect = expect or ExpectConfig()
         self.friction, self.rate_hz, self.wall_clock = friction, rate_hz, wall_clock
         self.done = 0  # ticks taken
-        self._events: list[Any] = []
+        self._events: list[Any] = []  # the events taken
+        self._latest: list[Any] = []  # the events as last told
         self._history: Any = None
         self._t01: list[float] = []  # the first two ticks' times (claims' and grasp's dt)
         self._t01_cut: list[float] = []
@@ -386,8 +390,15 @@ class Digest:
     # --- the loop's side ---------------------------------------------------------------------
 
     def rows(self, history: Any, upto: int, events: list[Any]) -> None:
-        """Ticks [.., upto) of `history` are written; `events`: the run's events so far."""
-        self._history = history
+        """Ticks [.., upto) of `history` are written; `events`: the run's events so far. They
+        are taken half a History at a time (the rest when a number is asked for): a block's
+        numpy calls cost about the same for 250 ticks as for 2000."""
+        self._history, self._latest = history, events
+        if upto - self.done < history.rows // 2:
+            return
+        self._take(history, upto, events)
+
+    def _take(self, history: Any, upto: int, events: list[Any]) -> None:
         for e in events[len(self._events) :]:
             self._event(e)
         self._events = list(events)
@@ -602,7 +613,7 @@ class Digest:
         events since, and the loop timing's last tick."""
         h = self._history
         if h is not None:
-            self.rows(h, h.count, self._events)
+            self._take(h, h.count, self._latest)
             if self.wall_clock:
                 self._keep_timing(h.count)
 
