@@ -38,13 +38,16 @@ def _hwm_kib(pid: str = "self") -> int:
     return 0
 
 
-def _watch_children(peaks: dict[str, int], stop: threading.Event) -> None:
-    """Keep the largest VmHWM seen of each child process of this one."""
+def _watch_writer(peaks: dict[str, int], stop: threading.Event) -> None:
+    """Keep the largest VmHWM seen of each writer process, a child of this one (once it runs
+    the writer: between its fork and its exec a child shows this process's pages)."""
     while not stop.wait(0.02):
         for task in Path("/proc/self/task").iterdir():
             with contextlib.suppress(OSError):
                 for pid in (task / "children").read_text().split():
-                    peaks[pid] = max(peaks.get(pid, 0), _hwm_kib(pid))
+                    cmd = Path(f"/proc/{pid}/cmdline").read_bytes()
+                    if b"coopgrasp.recording.process" in cmd:
+                        peaks[pid] = max(peaks.get(pid, 0), _hwm_kib(pid))
 
 
 def one(experiment: str, duration_s: float, out: str) -> None:
@@ -55,7 +58,7 @@ def one(experiment: str, duration_s: float, out: str) -> None:
 
     peaks: dict[str, int] = {}
     stop = threading.Event()
-    watcher = threading.Thread(target=_watch_children, args=(peaks, stop), daemon=True)
+    watcher = threading.Thread(target=_watch_writer, args=(peaks, stop), daemon=True)
     watcher.start()
     t0 = time.perf_counter()
     with contextlib.suppress(SystemExit):  # the CLI's exit code
