@@ -19,7 +19,7 @@ from coopgrasp.core.protocols import (
     Simulated,
 )
 from coopgrasp.core.records import EventRecord
-from coopgrasp.pipeline.build import Runtime
+from coopgrasp.pipeline.build import RING_FLUSHES, Runtime, flush_period_ticks
 from coopgrasp.pipeline.contacts import unsensed_contacts
 from coopgrasp.pipeline.drain import EventDrain
 from coopgrasp.pipeline.step import robot_step
@@ -31,6 +31,9 @@ from coopgrasp.recording.thread import Recorder
 
 #: progress(ticks_done, ticks_total) is called about every `progress_period_s` of wall time.
 ProgressFn = Callable[[int, int], None]
+#: rows(history, upto, events): ticks [.., upto) are written (called every flush period and at
+#: the end, in tick order, before a ring History overwrites them), with the run's events so far
+RowsFn = Callable[[History, int, list[EventRecord]], None]
 
 
 @dataclass
@@ -110,8 +113,10 @@ def run(
     log_path: Path | None = None,
     progress: ProgressFn | None = None,
     progress_period_s: float = 0.1,
+    rows: RowsFn | None = None,
 ) -> RunResult:
-    """Run the experiment to its end (or until interrupted); the log is finalised in any case."""
+    """Run the experiment to its end (or until interrupted); the log is finalised in any case.
+    `rows` is told of the ticks as they are written (a ring History's numbers: analysis/digest)."""
     recorder = None
     result = RunResult(status="completed", ticks=0, wall_s=0.0, log_path=log_path)
     if log_path is not None:
@@ -135,7 +140,7 @@ def run(
     start = time.perf_counter()
     try:
         with wall_clock_tuning(runtime.clock.wall):
-            _loop(runtime, recorder, result, progress, progress_period_s)
+            _loop(runtime, recorder, result, progress, progress_period_s, rows)
     except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM turned into one by the CLI
         result.status = "interrupted"
         result.signal = exc.signum if isinstance(exc, Signalled) else 2
@@ -148,7 +153,7 @@ def run(
             if ch.native is not None:
                 ch.native.release()  # the Python components hold the final state
         h = runtime.history
-        _deriver(runtime)()  # the rows since the last flush
+        _flusher(runtime, None, rows, result.events)[0](h.count)  # the ticks since the last flush
         result.ticks = h.count
         result.sim_s = h.count * runtime.experiment.dt_s
         result.wall_s = time.perf_counter() - start
@@ -183,15 +188,15 @@ def _measurer(runtime: Runtime) -> Callable[[int], np.ndarray]:
     contacts = backend if isinstance(backend, ReportsTrueContacts) else None
     quat, normal, tangential = h.object_quat, h.contact_normal, h.contact_tangential
 
-    def measure(k: int) -> np.ndarray:
+    def measure(r: int) -> np.ndarray:  # r: this tick's History row
         obj = backend.object_position()
         if pose is not None:  # the object's tilt
-            quat[k] = pose.object_pose()[1]
+            quat[r] = pose.object_pose()[1]
         if contacts is not None:  # each contact's place in its friction cone
             for i in indices:
                 c = contacts.true_contact(i)
-                normal[k, i] = c.normal_n
-                tangential[k, i] = c.tangential_n
+                normal[r, i] = c.normal_n
+                tangential[r, i] = c.tangential_n
         return obj
 
     return measure
@@ -207,14 +212,38 @@ def _deriver(runtime: Runtime) -> Callable[[], None]:
     return lambda: h.derive(h.count, approach, pair)
 
 
+def _flusher(
+    runtime: Runtime,
+    recorder: Recorder | ProcessRecorder | None,
+    on_rows: RowsFn | None,
+    events: list[EventRecord],
+) -> tuple[Callable[[int], None], int]:
+    """flush(upto), called every flush period and at the end: the gap and separation of the
+    ticks written since (History.derive), then the writer and `rows` told of them (before a
+    ring History overwrites them); and the period in ticks."""
+    h = runtime.history
+    derive = _deriver(runtime)
+    flush_ticks = flush_period_ticks(runtime.experiment)
+
+    def flush(upto: int) -> None:
+        derive()
+        if recorder is not None:
+            recorder.flush(upto)
+        if on_rows is not None:
+            on_rows(h, upto, events)
+
+    return flush, flush_ticks
+
+
 def _loop(
     runtime: Runtime,
     recorder: Recorder | ProcessRecorder | None,
     result: RunResult,
     progress: ProgressFn | None,
     progress_period_s: float,
+    on_rows: RowsFn | None = None,
 ) -> None:
-    exp, backend, clock = runtime.experiment, runtime.backend, runtime.clock
+    backend, clock = runtime.backend, runtime.clock
     sup = runtime.supervisor
     h = runtime.history
     n = len(runtime.channels)
@@ -226,38 +255,40 @@ def _loop(
     drain, truth = _event_sources(runtime, recorder, result, readings)
     declared = drain.declared
     measure = _measurer(runtime)
-    derive = _deriver(runtime)
-    flush_ticks = max(1, int(round(exp.recording.flush_period_s * exp.rate_hz)))
+    flush, flush_ticks = _flusher(runtime, recorder, on_rows, result.events)
+    if h.ring and h.rows < RING_FLUSHES * flush_ticks:  # the writer would read overwritten rows
+        raise ValueError(f"a ring History needs >= {RING_FLUSHES} flush periods of rows")
     perf_ns = time.perf_counter_ns
     next_progress = time.perf_counter()
+    rows = h.rows  # tick k is History row k % rows (k itself unless the History is a ring)
     clock.start()
     start_ns = perf_ns()
-    for k in range(h.capacity):
+    for k in range(h.n_ticks):
         tick_ns = perf_ns()
-        h.wall_ns[k] = tick_ns - start_ns
+        r = k % rows
+        h.wall_ns[r] = tick_ns - start_ns
         t_ns = clock.now_ns
         t = t_ns * 1e-9
         declared(t, forces)  # a fault declared for this tick acts on this tick's samples
         for i in indices:
-            forces[i] = steps[i](k, t)
-        obj = measure(k)
+            forces[i] = steps[i](r, t)
+        obj = measure(r)
         h.record(k, t_ns, forces, x_d, x_c, obj)
         if truth is not None:
             truth.check(t, sup.stopped_at is not None)
         drain(t)
         if sup.finished(t):
+            h.busy_ns[r] = perf_ns() - tick_ns  # a ring's row holds an older tick's otherwise
             result.status = "safe_stop"
             result.error = sup.stop_reason
             break
         backend.step()
         if (k + 1) % flush_ticks == 0:
-            derive()
-            if recorder is not None:
-                recorder.flush(k + 1)
+            flush(k + 1)
         if progress is not None and time.perf_counter() >= next_progress:  # in this tick's slack
             progress(k + 1, h.capacity)
             next_progress = time.perf_counter() + progress_period_s
-        h.busy_ns[k] = perf_ns() - tick_ns
+        h.busy_ns[r] = perf_ns() - tick_ns
         clock.wait_next()
         if clock.consecutive_overruns:
             sup.overruns(t, clock.consecutive_overruns)
