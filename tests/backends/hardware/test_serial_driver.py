@@ -125,7 +125,11 @@ def test_the_device_watchdog_cuts_the_motors_when_commands_stop(tmp_path) -> Non
             _exchange(driver, 50)
             assert not driver.fault
             time.sleep(0.2)  # the host stalls past the device's 50 ms
-            driver.wait_state(0.2)
+            # the states the device sent before its watchdog tripped come first; on a busy
+            # machine the emulator may notice the silence late (5 s: a hang guard only)
+            deadline = time.monotonic() + 5.0
+            while not driver.fault and time.monotonic() < deadline:
+                driver.wait_state(0.2)
             assert driver.fault_code == "link.device_watchdog"
             assert str(emu.ports["serial"]) in driver.fault
         finally:
