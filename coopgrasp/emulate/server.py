@@ -130,6 +130,7 @@ class Emulator:
             d.sensor.reset()
         self.sim_t = 0.0
         self.steps = 0
+        self.wakeups = 0  # passes of the serve loop (each after a select or a sleep)
         self._next_free_ns = 0
 
     # --- lifecycle -------------------------------------------------------------------------
@@ -305,6 +306,7 @@ class Emulator:
         )
         self._next_free_ns = time.perf_counter_ns() + self.period_ns
         while self.alive:
+            self.wakeups += 1
             now = time.perf_counter_ns()
             if now >= end_ns or (should_stop is not None and should_stop()):
                 return
@@ -336,7 +338,10 @@ class Emulator:
             if d.outbox:
                 wake = min(wake, min(due for due, _ in d.outbox))
             if d.pending:
-                wake = now_ns  # a command to apply
+                # a command waiting for the other boards' (the shared world steps on all of
+                # them): until theirs arrive (their ptys wake the select) or the late-link
+                # horizon of `_due`, not at once, which would spin a core the loop needs
+                wake = min(wake, d.pending[0][1] + self.period_ns + 1)
         timeout = max(0.0, (wake - now_ns) * 1e-9)
         fds = [d.master for d in self.devices if not d.gone and d.master >= 0]
         if fds:

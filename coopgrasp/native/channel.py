@@ -28,8 +28,9 @@ from coopgrasp.native import core
 from coopgrasp.native.tree import Struct, Unsupported, fill_tree
 from coopgrasp.sensors.flexiforce import FlexiforceA201, FlexiState
 from coopgrasp.sensors.ideal import IdealSensor
+from coopgrasp.sensors.measured import MeasuredForce
 
-_SENSOR_IDEAL, _SENSOR_FLEXI = 0, 1
+_SENSOR_IDEAL, _SENSOR_FLEXI, _SENSOR_MEASURED = 0, 1, 2
 _MOTION_EE, _MOTION_PID = 0, 1
 _WHY = ["none", "unbound", "noise", "force", "offset", "command", "ik", "joints"]
 
@@ -44,7 +45,7 @@ def check_builtin(sensor: Any, controller: Any, motion: Any, trajectory: Any) ->
     """'' if every component is a built-in the native path implements, else what is not.
 
     Exact types: a subclass or a plugin registered for a built-in config runs in Python."""
-    if type(sensor) not in (FlexiforceA201, IdealSensor):
+    if type(sensor) not in (FlexiforceA201, IdealSensor, MeasuredForce):
         return f"sensor {type(sensor).__name__}"
     if type(controller) is not OptimalAdmittance:
         return f"controller {type(controller).__name__}"
@@ -155,6 +156,8 @@ class NativeChannel:
                 s["cal_c"][: len(cal.coefficients)] = cal.coefficients
                 s["cal_offset"] = cal.offset_n
             s["dt"] = sensor.dt_s
+        elif type(sensor) is MeasuredForce:  # hardware: the board's calibrated reading
+            s["sensor_kind"] = _SENSOR_MEASURED
         else:
             s["sensor_kind"] = _SENSOR_IDEAL
         a = self.controller.params
@@ -355,17 +358,28 @@ class NativeChannel:
             bind(buf, sl[slot], array, offset, stride)
         self._bound = True
         tick, why = self._core.tick, self.s.doubles[self.s.fields["why"][0] :]
-        command, reading_of = backend.command, reading
+        command, read, reading_of = backend.command, backend.read, reading
         passed = supervisor.passed
         cmd = self.command
         memory = ReadingMemory(index)
         ring = history.ring
 
+        # hardware: the force is the board's own reading, and a reading that is not the answer
+        # to the last command (age_s > 0) or a failed link is the supervisor's to judge
+        measured = type(self.sensor) is MeasuredForce
+
         def step(k: int, t: float) -> float:  # k: the History row of this tick
             if k == 0 and ring:  # a ring comes round: follow the rows before they go
                 memory.advance(history, history.count)
-            if faults.mode is None and supervisor.stopped_at is None:
-                f = tick(buf, k, t, reading_of.force_true_n)
+            read(index)  # the live reading, as the Python step reads it (on hardware the tick's
+            # first read takes in what the devices sent)
+            if (
+                faults.mode is None
+                and supervisor.stopped_at is None
+                and reading_of.age_s <= 0.0
+                and not reading_of.fault
+            ):
+                f = tick(buf, k, t, reading_of.force_n if measured else reading_of.force_true_n)
                 if f == f:  # not NaN: the tick completed
                     command(index, cmd)
                     faults.last = f  # the sensor line's memory, as SensorFaults.apply keeps it
@@ -380,8 +394,12 @@ class NativeChannel:
                     self.noise[:] = self.sensor.rng.standard_normal(self.noise.size)
                     self.s["noise_pos"], self.s["need_noise"] = 0.0, 0.0
                     return step(k, t)
+            elif faults.mode is not None:
+                reason = "fault"
+            elif supervisor.stopped_at is not None:
+                reason = "stopped"
             else:
-                reason = "fault" if faults.mode is not None else "stopped"
+                reason = "link" if reading_of.fault else "stale"
             self.handed_back[reason] = self.handed_back.get(reason, 0) + 1
             self.python_ticks += 1
             if not self._dirty and self.native_ticks:  # the first Python tick after native ones

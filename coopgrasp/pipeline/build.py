@@ -168,7 +168,7 @@ def native_dispatch(runtime: Runtime, native: bool = True) -> None:
     dt = runtime.experiment.dt_s
     for ch in runtime.channels:
         ch.native = None
-    if native and runtime.simulated:  # on hardware the robots' own sensors replace the models
+    if native:  # on hardware too: the robots' own sensors (MeasuredForce) are built-ins
         from coopgrasp import native as native_mod
 
         if native_mod.available():

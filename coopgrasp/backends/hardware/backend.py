@@ -12,6 +12,8 @@ from __future__ import annotations
 import math
 import select
 import time
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -22,6 +24,44 @@ from coopgrasp.core.errors import BuildError
 from coopgrasp.core.protocols import Driver
 from coopgrasp.core.records import EventRecord, RobotReading
 from coopgrasp.core.setup import BackendSetup
+
+#: the object's position on hardware: nobody measures it
+_UNKNOWN_POSITION = np.full(3, math.nan)
+_UNKNOWN_POSITION.flags.writeable = False
+
+
+def _ee_position(kin: Any, native: bool) -> Callable[[np.ndarray, np.ndarray], None]:
+    """fk(q_act, out): the end-effector frame's world position (m) at the measured actuated
+    joints, written into `out`: in one compiled call (closure solve and forward kinematics,
+    coopgrasp/native/tf.py) where the native path runs, else Pinocchio through `kin.fk`."""
+    if native:
+        from coopgrasp import native as native_mod
+
+        if native_mod.available():
+            from coopgrasp.native.tf import NativeTf
+            from coopgrasp.native.tree import Unsupported
+
+            try:  # the end effector relative to the model's root frame (0, the identity)
+                tf = NativeTf(kin, [(0, kin.robot.ee_frame)])
+            except Unsupported:
+                tf = None
+            if tf is not None:
+                batch, buf, q0, pairs = native_mod.core().tf_batch, tf.struct.buf, tf.q0, tf.pairs
+                pose = np.zeros(7)
+                base_p, base_R = kin.base_p, kin.base_R
+                local = pose[:3]
+
+                def fk_native(q_act: np.ndarray, out: np.ndarray) -> None:
+                    batch(buf, q0, q_act, pairs, pose)
+                    np.matmul(base_R, local, out=out)
+                    out += base_p
+
+                return fk_native
+
+    def fk_python(q_act: np.ndarray, out: np.ndarray) -> None:
+        out[:] = kin.fk(q_act)
+
+    return fk_python
 
 
 class HardwareBackend:
@@ -37,7 +77,8 @@ class HardwareBackend:
         self.drivers: list[Driver] = []
         self.readings: list[RobotReading] = []
         self.kinematics = []
-        self.tips: list[tuple[float, np.ndarray]] = []
+        self.fk: list[Callable[[np.ndarray, np.ndarray], None]] = []  # per robot: q -> ee
+        self.tips: list[np.ndarray] = []  # fingertip centre -> its leading point (world, m)
         self.torque: list[np.ndarray] = []
         self.events: list[EventRecord] = []  # link reports, drained by the loop
         self._reported: list[int] = []
@@ -82,7 +123,8 @@ class HardwareBackend:
         reading.force_true_n = math.nan  # nobody knows the true force of a real contact
         self.readings.append(reading)
         self.kinematics.append(kin)
-        self.tips.append((m.spec.tip_radius_m, np.asarray(r.entry.approach_axis, float)))
+        self.fk.append(_ee_position(kin, setup.native))
+        self.tips.append(m.spec.tip_radius_m * np.asarray(r.entry.approach_axis, float))
         self.torque.append(np.zeros(n))
         self._reported.append(0)
         self.names.append(r.name)
@@ -118,14 +160,14 @@ class HardwareBackend:
         self._refresh(time.perf_counter_ns())
 
     def _refresh(self, now_ns: int) -> None:
-        for d, rd, kin, (radius, approach), tau in zip(
-            self.drivers, self.readings, self.kinematics, self.tips, self.torque, strict=True
+        for d, rd, fk, tip, tau in zip(
+            self.drivers, self.readings, self.fk, self.tips, self.torque, strict=True
         ):
             rd.q_rad[:] = d.q_rad
             rd.dq_rad_s[:] = d.dq_rad_s
             rd.tau_nm[:] = tau
-            rd.ee_position_m[:] = kin.fk(d.q_rad)
-            rd.ee_position_m += radius * approach
+            fk(d.q_rad, rd.ee_position_m)
+            rd.ee_position_m += tip
             rd.force_n = d.force_n
             age = (now_ns - d.received_ns) * 1e-9 if d.received_ns else math.inf
             # fresh: the answer to the last command; the supervisor HOLDs on older states
@@ -196,8 +238,8 @@ class HardwareBackend:
         return [{"port": d.port, **d.stats.as_dict()} for d in self.drivers]
 
     def object_position(self) -> np.ndarray:
-        """Unknown on hardware: NaN."""
-        return np.full(3, math.nan)
+        """Unknown on hardware: NaN (one read-only array, not a new one a tick)."""
+        return _UNKNOWN_POSITION
 
     def close(self) -> None:
         """Motors off, ports closed; safe to call twice."""

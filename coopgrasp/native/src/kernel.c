@@ -550,8 +550,9 @@ void cg_tf_batch(const cg_params *p, const cg_tree *tree, const double *q0, cons
 
 #define SLOT(c, k) ((c)->slot[k])
 
-int cg_tick(cg_channel *c, long k, double t, double force_true) {
+int cg_tick(cg_channel *c, long k, double t, double force_in) {
     const cg_params *p = &c->p;
+    double force_true = force_in;
     cg_state s = c->s; /* worked on a copy: nothing changes unless the tick completes */
     int n_act = (int)p->n_act, n_meas = (int)p->n_meas;
     if (c->bound != (1L << CG_NSLOTS) - 1) {
@@ -577,6 +578,9 @@ int cg_tick(cg_channel *c, long k, double t, double force_true) {
             s.line_pos = (lp + 1) % delay;
             f = old;
         }
+    } else if ((int)p->sensor_kind == 2) { /* sensors/measured.py: the board's calibrated force */
+        f = force_in;
+        force_true = NAN; /* nobody knows the true force of a real contact */
     } else {
         f = force_true;
     }

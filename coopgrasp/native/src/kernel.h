@@ -73,7 +73,7 @@ typedef struct {
 
 typedef struct {
     double dt, robot;
-    /* sensor: 0 ideal, 1 flexiforce_a201 */
+    /* sensor: 0 ideal, 1 flexiforce_a201, 2 the robot's own calibrated reading (hardware) */
     double sensor_kind, range, full_scale, linearity, hysteresis, drift, noise_n, blend, levels,
         vref, delay;
     /* the lab's calibration (sensors/flexiforce.py calibrated): cal_n coefficients of the
@@ -150,8 +150,9 @@ typedef struct {
 } cg_channel;
 
 /* One tick of one robot: returns 1 (done, state and outputs written) or 0 (handed back; nothing
- * changed, s.why says why). k: the History row; t: time (s); force_true: the true force (N). */
-int cg_tick(cg_channel *c, long k, double t, double force_true);
+ * changed, s.why says why). k: the History row; t: time (s); force_in: the true force (N), or
+ * for sensor kind 2 the robot's own reading (N; the true force is then unknown: NaN). */
+int cg_tick(cg_channel *c, long k, double t, double force_in);
 
 /* the pieces, exposed for the per-component equivalence tests */
 double cg_flexiforce(const cg_params *p, cg_state *s, double f_true, double noise);

@@ -176,11 +176,12 @@ static PyObject *py_unbind(PyObject *self, PyObject *buf) {
     Py_RETURN_NONE;
 }
 
-/* tick(channel, k, t, force_true) -> the measured force (N), or NaN: handed back to Python */
+/* tick(channel, k, t, force_in) -> the measured force (N), or NaN: handed back to Python
+ * (force_in: the true force, or the robot's own reading for a measured sensor) */
 static PyObject *py_tick(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
     if (nargs != 4 || !PyByteArray_CheckExact(args[0]) ||
         PyByteArray_GET_SIZE(args[0]) != (Py_ssize_t)sizeof(cg_channel)) {
-        PyErr_SetString(PyExc_TypeError, "tick(channel, k, t, force_true)");
+        PyErr_SetString(PyExc_TypeError, "tick(channel, k, t, force_in)");
         return NULL;
     }
     cg_channel *c = (cg_channel *)PyByteArray_AS_STRING(args[0]);
