@@ -17,8 +17,8 @@ Usage: python benchmarks/hardware_loop.py [seconds per run] [runs] [case ...]
 
 from __future__ import annotations
 
+import math
 import os
-import resource
 import statistics
 import subprocess
 import sys
@@ -66,8 +66,17 @@ def _emulator(tmp: Path, robots: tuple[str, ...], sets: list[str]) -> subprocess
     return emu
 
 
+def _children(pid: int) -> list[int]:
+    out = []
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        with open(f"/proc/{pid}/task/{tid}/children") as f:
+            out += [int(c) for c in f.read().split()]
+    return out
+
+
 def one_run(tmp: Path, case: str, seconds: float) -> dict[str, float]:
-    """One run of a case: timing statistics and CPU per tick (us) of each process."""
+    """One run of a case: timing statistics and, over the loop's steady part (from 0.5 s on),
+    CPU per tick (us) of the loop, the writer and the emulators, and their waits for a CPU."""
     from coopgrasp.builtins import default_registries
     from coopgrasp.config.load import load_experiment
     from coopgrasp.pipeline.build import build
@@ -78,6 +87,15 @@ def one_run(tmp: Path, case: str, seconds: float) -> dict[str, float]:
     sets = [f"rate_hz={rate}"] + [f"robots.{r}.driver.baud={baud}" for r in ROBOTS]
     groups = [(r,) for r in ROBOTS] if boards == "two" else [ROBOTS]
     emus = [_emulator(tmp, g, sets) for g in groups]
+    samples: list[tuple[int, float, list[tuple[float, float]]]] = []
+
+    def sample(done: int, total: int) -> None:  # called by the loop in a tick's slack
+        if done < total and done >= 0.5 * float(rate):
+            emu_pids = [e.pid for e in emus]
+            writer = [c for c in _children(os.getpid()) if c not in emu_pids]
+            pids = [os.getpid(), *writer, *emu_pids]
+            samples.append((done, time.process_time(), [_schedstat(p) for p in pids]))
+
     try:
         registries = default_registries()
         overrides = [*sets, f"duration_s={seconds}", "safety.max_consecutive_overruns=1000000"]
@@ -88,34 +106,32 @@ def one_run(tmp: Path, case: str, seconds: float) -> dict[str, float]:
         assert runtime.control_path == path, (runtime.control_path, path)
         log = tmp / "run.mcap"
         load = os.getloadavg()[0]
-        emu0 = [_schedstat(e.pid) for e in emus]
-        children0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-        cpu0, wall0 = time.process_time(), time.perf_counter()
-        result = run(runtime, log_path=log)
-        cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0
-        children = resource.getrusage(resource.RUSAGE_CHILDREN)
-        emu1 = [_schedstat(e.pid) for e in emus]
-        ticks = result.ticks
+        result = run(runtime, log_path=log, progress=sample, progress_period_s=0.5)
         meta = read_log(log).metadata["coopgrasp.loop_timing"]
         log.unlink()
     finally:
         for emu in emus:
             emu.terminate()
             emu.wait(timeout=20)
-    writer = (children.ru_utime + children.ru_stime) - (children0.ru_utime + children0.ru_stime)
-    emu_cpu = sum(b[0] - a[0] for a, b in zip(emu0, emu1, strict=True))
-    emu_wait = sum(b[1] - a[1] for a, b in zip(emu0, emu1, strict=True))
-    us = 1e6 / ticks
-    return {k: float(meta[k]) for k in KEYS} | {
-        "overruns": float(meta["overruns"]) / ticks,
-        "status_ok": float(result.status == "completed"),
-        "loop_cpu_us": cpu * us,
-        "writer_cpu_us": writer * us,
-        # the boards tick at about this rate before and after the loop too (free-running)
-        "emu_cpu_us": emu_cpu / (wall * float(meta["achieved_hz"])) * 1e6,
-        "emu_wait_us": emu_wait / (wall * float(meta["achieved_hz"])) * 1e6,
-        "load": load,
-    }
+    (k0, cpu0, s0), (k1, cpu1, s1) = samples[0], samples[-1]
+    us = 1e6 / (k1 - k0)
+    on = [(b[0] - a[0]) * us for a, b in zip(s0, s1, strict=True)]
+    queued = [(b[1] - a[1]) * us for a, b in zip(s0, s1, strict=True)]
+    n_emu = len(emus)
+    return (
+        {k: float(meta[k]) for k in KEYS}
+        | {
+            "overruns": float(meta["overruns"]) / result.ticks,
+            "in_a_row": float(meta["max_consecutive_overruns"]),
+            "status_ok": float(result.status == "completed"),
+            "loop_cpu_us": (cpu1 - cpu0) * us,  # the loop's process: control, I/O, recording calls
+            "loop_wait_us": queued[0],
+            "writer_cpu_us": on[1] if len(on) > n_emu + 1 else math.nan,
+            "emu_cpu_us": sum(on[-n_emu:]),
+            "emu_wait_us": sum(queued[-n_emu:]),
+            "load": load,
+        }
+    )
 
 
 def main() -> None:
@@ -134,10 +150,12 @@ def main() -> None:
         print(
             f"{case:>26}: {med['achieved_hz']:6.1f} Hz, period p50 {med['period_p50_ms']:.3f} ms, "
             f"jitter p50 {med['jitter_p50_ms']:.3f} / p99 {med['jitter_p99_ms']:.3f} / max "
-            f"{med['jitter_max_ms']:.3f} ms, {med['overruns'] * 100:.1f} % late; CPU per tick: "
+            f"{med['jitter_max_ms']:.3f} ms, {med['overruns'] * 100:.1f} % late (at most "
+            f"{med['in_a_row']:.0f} in a row); CPU per tick: "
             f"loop {med['loop_cpu_us']:.0f} us, writer {med['writer_cpu_us']:.0f} us, "
-            f"emulator {med['emu_cpu_us']:.0f} us (waited {med['emu_wait_us']:.0f} us for a "
-            f"CPU); {sum(r['status_ok'] for r in rows):.0f}/{len(rows)} completed; "
+            f"emulators {med['emu_cpu_us']:.0f} us; waits for a CPU per tick: loop "
+            f"{med['loop_wait_us']:.0f} us, emulators {med['emu_wait_us']:.0f} us; "
+            f"{sum(r['status_ok'] for r in rows):.0f}/{len(rows)} completed; "
             f"load {loads} (median of {runs} x {seconds:g} s)"
         )
 

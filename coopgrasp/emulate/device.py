@@ -78,7 +78,7 @@ class Device:
 
     def fault(self, kind: str, t_s: float) -> EmulatorFault | None:
         """The active fault of this kind, if any."""
-        if self.enabled_at_s is None:
+        if not self.faults or self.enabled_at_s is None:
             return None
         # time since ENABLE: the physics' or, when it lags, the host's (one command a tick)
         rel = max(t_s - self.enabled_at_s, self.commands_enabled * self.period_s)

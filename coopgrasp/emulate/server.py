@@ -305,13 +305,15 @@ class Emulator:
             int(duration_s * 1e9) if math.isfinite(duration_s) else 1 << 62
         )
         self._next_free_ns = time.perf_counter_ns() + self.period_ns
+        readable: set[int] | None = None  # the ptys with bytes waiting (None: look at all)
         while self.alive:
             self.wakeups += 1
             now = time.perf_counter_ns()
             if now >= end_ns or (should_stop is not None and should_stop()):
                 return
             for d in self.devices:
-                self._receive(d, now)
+                if readable is None or d.master in readable:
+                    self._receive(d, now)
                 self._watchdog(d, now)
             now = time.perf_counter_ns()
             if self._due(now):
@@ -325,9 +327,10 @@ class Emulator:
             now = time.perf_counter_ns()
             for d in self.devices:
                 d.flush(now)
-            self._sleep(now)
+            readable = self._sleep(now)
 
-    def _sleep(self, now_ns: int) -> None:
+    def _sleep(self, now_ns: int) -> set[int] | None:
+        """Wait for the next thing to do; the ptys that have bytes to read (None: unknown)."""
         # commanded devices wake on their commands (and on the watchdog's horizon), free-running
         # ones on their clock
         if self.free_run or not self._synced():
@@ -345,6 +348,6 @@ class Emulator:
         timeout = max(0.0, (wake - now_ns) * 1e-9)
         fds = [d.master for d in self.devices if not d.gone and d.master >= 0]
         if fds:
-            select.select(fds, [], [], min(timeout, 0.05))
-        else:
-            time.sleep(min(timeout, 0.05))
+            return set(select.select(fds, [], [], min(timeout, 0.05))[0])
+        time.sleep(min(timeout, 0.05))
+        return None

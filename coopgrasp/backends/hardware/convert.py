@@ -77,8 +77,12 @@ def counts_to_rad(s: Scaling, counts: tuple[int, ...] | np.ndarray) -> np.ndarra
 
 
 def rad_to_counts(s: Scaling, q_rad: np.ndarray) -> list[int]:
-    """Encoder counts (what a device reports) for joint angles (rad)."""
-    return [int(c) for c in np.rint((np.asarray(q_rad) - s.zero_rad) / s.rad_per_count)]
+    """Encoder counts (what a device reports) for joint angles (rad), to the nearest (half to
+    even, as numpy's rint)."""
+    # Python floats: for a few joints numpy's cost per call is most of the work
+    zero, per_count = s.zero_rad.tolist(), s.rad_per_count.tolist()
+    q = np.asarray(q_rad).tolist()
+    return [round((a - z) / r) for a, z, r in zip(q, zero, per_count, strict=True)]
 
 
 def adc_to_force(s: Scaling, adc: int) -> float:

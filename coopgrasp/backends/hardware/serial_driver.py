@@ -12,6 +12,7 @@ import contextlib
 import math
 import os
 import select
+import struct
 import time
 from pathlib import Path
 from typing import Any
@@ -52,6 +53,16 @@ class SerialDriver:
         self._last_time_us: int | None = None
         self._velocity_tau_s = 1.0 / (2.0 * math.pi * config.velocity_cutoff_hz)
         self._serial: Any = None
+        # the hot path's constants: convert.py's formulas on Python floats (the same IEEE
+        # operations in the same order, so the same numbers; for two or three joints numpy's
+        # cost per call is most of the work), and the frames' layouts compiled once
+        sc = self.scaling
+        self._zero = sc.zero_rad.tolist()
+        self._per_count = sc.rad_per_count.tolist()
+        self._full_scale = sc.torque_full_scale_nm.tolist()
+        self._state_layout = struct.Struct(f"<IB{self.n}iHBH")  # protocol.State
+        self._command_layout = struct.Struct(f"<BB{self.n}h")  # protocol.Command
+        self._applied = np.zeros(self.n)  # the torques last commanded, as the device applies them
 
     # --- link ------------------------------------------------------------------------------
 
@@ -176,38 +187,38 @@ class SerialDriver:
         return fresh
 
     def _take_state(self, payload: bytes) -> bool:
-        try:
-            state = proto.State.unpack(payload)
-        except (ValueError, IndexError):
+        n = self.n
+        # protocol.State's layout for this robot's joints; any other size or joint count is a
+        # frame this robot cannot use
+        if len(payload) != self._state_layout.size or payload[4] != n:
             self.stats.rejected += 1
             return False
+        values = self._state_layout.unpack(payload)
+        time_us, counts, adc, status = values[0], values[2 : 2 + n], values[2 + n], values[3 + n]
         s = self.scaling
-        if len(state.counts) != self.n or state.adc > s.adc_max:
+        if adc > s.adc_max:
             self.stats.rejected += 1  # a well-formed frame with impossible content
             return False
+        # convert.counts_to_rad
+        q = [z + c * r for z, c, r in zip(self._zero, counts, self._per_count, strict=True)]
         if self._last_time_us is not None:
-            dt_us = (state.time_us - self._last_time_us) & 0xFFFFFFFF
+            dt_us = (time_us - self._last_time_us) & 0xFFFFFFFF
             if dt_us == 0 or dt_us >= 0x80000000:  # repeated or running backwards
                 self.stats.rejected += 1
                 return False
             dt = dt_us * 1e-6
-            q = convert.counts_to_rad(s, state.counts)
-            raw = (q - self.q_rad) / dt
             # first-order low-pass of the encoder differences (exact discretisation)
             blend = 1.0 - math.exp(-dt / self._velocity_tau_s)
-            self.dq_rad_s += blend * (raw - self.dq_rad_s)
-            self.q_rad[:] = q
-        else:
-            self.q_rad[:] = convert.counts_to_rad(s, state.counts)
-        self._last_time_us = state.time_us
-        self.status = state.status
-        self.acked = state.ack
-        self.force_n = (
-            math.nan
-            if state.status & proto.Status.ADC_FAULT
-            else convert.adc_to_force(s, state.adc)
-        )
-        if self._enabled and state.status & proto.Status.WATCHDOG:
+            self.dq_rad_s[:] = [
+                v + blend * ((qj - pj) / dt - v)
+                for v, qj, pj in zip(self.dq_rad_s.tolist(), q, self.q_rad.tolist(), strict=True)
+            ]
+        self.q_rad[:] = q
+        self._last_time_us = time_us
+        self.status = status
+        self.acked = values[4 + n]
+        self.force_n = math.nan if status & proto.Status.ADC_FAULT else convert.adc_to_force(s, adc)
+        if self._enabled and status & proto.Status.WATCHDOG:
             self._fail(
                 "link.device_watchdog",
                 f"{self.port}: the device's watchdog turned the motors off (commands too late)",
@@ -240,11 +251,20 @@ class SerialDriver:
         if not self._enabled:
             self._send(proto.FrameType.ENABLE)
             self._enabled = True
-        values = convert.torque_to_command(self.scaling, tau_nm)
+        full = convert.COMMAND_FULL_SCALE
+        values = []
+        for tau, scale in zip(tau_nm.tolist(), self._full_scale, strict=True):
+            # convert.torque_to_command: rint (half to even, as round), clipped to full scale
+            v = tau / scale * full
+            values.append(-full if v <= -full else full if v >= full else round(v))
         self.command_seq = self._seq
-        self._send(proto.FrameType.COMMAND, proto.Command(True, tuple(values)).pack())
+        self._send(proto.FrameType.COMMAND, self._command_layout.pack(1, self.n, *values))
         self.stats.commands += 1
-        return convert.command_to_torque(self.scaling, values)
+        # convert.command_to_torque
+        self._applied[:] = [
+            v * scale / full for v, scale in zip(values, self._full_scale, strict=True)
+        ]
+        return self._applied  # (overwritten by the next command)
 
     def close(self) -> None:
         """Motors off and the port closed; safe to call twice."""

@@ -169,3 +169,43 @@ def test_lost_frames_show_as_sequence_gaps(tmp_path) -> None:
             assert s.sequence_gaps > 20 and s.crc_errors == 0, s  # 25 %: ~67 expected
         finally:
             driver.close()
+
+
+def test_the_drivers_arithmetic_is_convert_s_to_the_bit(tmp_path) -> None:
+    """The driver's per-tick path (Python floats, layouts compiled once) gives exactly the
+    numbers of convert.py's formulas and protocol.py's payloads, and rejects what they reject."""
+    from coopgrasp.backends.hardware import convert
+    from coopgrasp.backends.hardware import protocol as proto
+
+    driver, home = make_driver("serial", tmp_path / "none")  # never opened: no frame leaves
+    s, rng = driver.scaling, np.random.default_rng(11)
+    q_ref, dq_ref = driver.q_rad.copy(), driver.dq_rad_s.copy()
+    time_us, last = 1000, None
+    for _ in range(500):
+        counts = tuple(int(c) for c in rng.integers(-(2**31), 2**31 - 1, driver.n))
+        time_us = (time_us + int(rng.integers(1, 5000))) & 0xFFFFFFFF
+        adc = int(rng.integers(0, s.adc_max + 1))
+        assert driver._take_state(proto.State(time_us, counts, adc, 1, 7).pack())
+        q = convert.counts_to_rad(s, counts)
+        if last is not None:
+            dt = ((time_us - last) & 0xFFFFFFFF) * 1e-6
+            blend = 1.0 - math.exp(-dt / driver._velocity_tau_s)
+            dq_ref += blend * ((q - q_ref) / dt - dq_ref)
+        q_ref[:], last = q, time_us
+        assert driver.q_rad.tolist() == q_ref.tolist()
+        assert driver.dq_rad_s.tolist() == dq_ref.tolist()
+        assert driver.force_n == convert.adc_to_force(s, adc) and driver.acked == 7
+    rejected = driver.stats.rejected
+    assert not driver._take_state(proto.State(time_us + 1, (1, 2), 0, 1).pack())  # 2 joints
+    assert not driver._take_state(proto.State(time_us + 1, (1, 2, 3), s.adc_max + 1, 1).pack())
+    assert not driver._take_state(proto.State(time_us, (1, 2, 3), 0, 1).pack())  # repeated time
+    assert not driver._take_state(b"\x00" * 5)
+    assert driver.stats.rejected == rejected + 4
+    full = s.torque_full_scale_nm
+    for _ in range(500):
+        tau = rng.uniform(-1.5, 1.5, driver.n) * full
+        tau[rng.random(driver.n) < 0.2] = (rng.integers(-1000, 1000) + 0.5) / 1000 * full[0]
+        applied = driver.command(tau).copy()
+        values = convert.torque_to_command(s, tau)
+        assert applied.tolist() == convert.command_to_torque(s, tuple(values)).tolist()
+    assert proto.Command(True, (1, -2, 3)).pack() == driver._command_layout.pack(1, 3, 1, -2, 3)
