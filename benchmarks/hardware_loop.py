@@ -87,14 +87,13 @@ def one_run(tmp: Path, case: str, seconds: float) -> dict[str, float]:
     sets = [f"rate_hz={rate}"] + [f"robots.{r}.driver.baud={baud}" for r in ROBOTS]
     groups = [(r,) for r in ROBOTS] if boards == "two" else [ROBOTS]
     emus = [_emulator(tmp, g, sets) for g in groups]
-    samples: list[tuple[int, float, list[tuple[float, float]]]] = []
+    samples: list[tuple[int, float, dict[int, tuple[float, float]]]] = []
+    emu_pids = [e.pid for e in emus]
 
     def sample(done: int, total: int) -> None:  # called by the loop in a tick's slack
         if done < total and done >= 0.5 * float(rate):
-            emu_pids = [e.pid for e in emus]
-            writer = [c for c in _children(os.getpid()) if c not in emu_pids]
-            pids = [os.getpid(), *writer, *emu_pids]
-            samples.append((done, time.process_time(), [_schedstat(p) for p in pids]))
+            pids = [os.getpid(), *_children(os.getpid())]  # the loop, its writer, the emulators
+            samples.append((done, time.process_time(), {p: _schedstat(p) for p in pids}))
 
     try:
         registries = default_registries()
@@ -108,6 +107,8 @@ def one_run(tmp: Path, case: str, seconds: float) -> dict[str, float]:
         load = os.getloadavg()[0]
         result = run(runtime, log_path=log, progress=sample, progress_period_s=0.5)
         meta = read_log(log).metadata["coopgrasp.loop_timing"]
+        if result.status != "completed":
+            print(f"  {case}: {result.status}: {result.error}", file=sys.stderr)
         log.unlink()
     finally:
         for emu in emus:
@@ -115,23 +116,23 @@ def one_run(tmp: Path, case: str, seconds: float) -> dict[str, float]:
             emu.wait(timeout=20)
     (k0, cpu0, s0), (k1, cpu1, s1) = samples[0], samples[-1]
     us = 1e6 / (k1 - k0)
-    on = [(b[0] - a[0]) * us for a, b in zip(s0, s1, strict=True)]
-    queued = [(b[1] - a[1]) * us for a, b in zip(s0, s1, strict=True)]
-    n_emu = len(emus)
-    return (
-        {k: float(meta[k]) for k in KEYS}
-        | {
-            "overruns": float(meta["overruns"]) / result.ticks,
-            "in_a_row": float(meta["max_consecutive_overruns"]),
-            "status_ok": float(result.status == "completed"),
-            "loop_cpu_us": (cpu1 - cpu0) * us,  # the loop's process: control, I/O, recording calls
-            "loop_wait_us": queued[0],
-            "writer_cpu_us": on[1] if len(on) > n_emu + 1 else math.nan,
-            "emu_cpu_us": sum(on[-n_emu:]),
-            "emu_wait_us": sum(queued[-n_emu:]),
-            "load": load,
-        }
-    )
+
+    def per_tick(pids: list[int], field: int) -> float:
+        return sum(s1[p][field] - s0[p][field] for p in pids if p in s0 and p in s1) * us
+
+    writer = [p for p in s1 if p not in emu_pids and p != os.getpid()]
+    timing = {k: float(meta[k]) for k in KEYS}
+    return timing | {
+        "overruns": float(meta["overruns"]) / result.ticks,
+        "in_a_row": float(meta["max_consecutive_overruns"]),
+        "status_ok": float(result.status == "completed"),
+        "loop_cpu_us": (cpu1 - cpu0) * us,  # the loop's process: control, I/O, recording calls
+        "loop_wait_us": per_tick([os.getpid()], 1),
+        "writer_cpu_us": per_tick(writer, 0) if writer else math.nan,
+        "emu_cpu_us": per_tick(emu_pids, 0),
+        "emu_wait_us": per_tick(emu_pids, 1),
+        "load": load,
+    }
 
 
 def main() -> None:
@@ -145,7 +146,10 @@ def main() -> None:
                 results[case].append(one_run(Path(tmp), case, seconds))
                 time.sleep(0.5)
     for case, rows in results.items():
-        med = {k: statistics.median(r[k] for r in rows) for k in rows[0]}
+        med = {
+            k: statistics.median([r[k] for r in rows if not math.isnan(r[k])] or [math.nan])
+            for k in rows[0]
+        }
         loads = "/".join(f"{r['load']:.1f}" for r in rows)
         print(
             f"{case:>26}: {med['achieved_hz']:6.1f} Hz, period p50 {med['period_p50_ms']:.3f} ms, "

@@ -11,12 +11,13 @@
 # The same experiment as stable_grasp.yaml but for `backend:` and each robot's `driver:`. With
 # your own boards, set each `port:` to its device (e.g. /dev/ttyACM0) and the encoder and force
 # calibration to yours. Nothing on this side can withdraw the support or push the block: you do
-# (there are no events). The loop runs at 500 Hz on the wall clock: one wire round trip plus
-# the host's IK of both robots (~0.5 ms here) does not fit in 1 ms on a 2-core machine; a
-# faster host makes rate_hz: 1000 possible (see docs/hardware.md).
+# (there are no events). The loop runs at 500 Hz on the wall clock: the host's work (~0.2 ms
+# with the native control path), a wire round trip at 1 Mbaud (~0.46 ms) and the boards' tick
+# fit in 2 ms; 1 kHz needs a faster link (2 Mbaud) and boards that are not emulated on the
+# same two cores (see docs/hardware.md).
 # The joint PID gains are half of stable_grasp.yaml's (tuned at 1 kHz): a torque held for 2 ms
 # twice as long as at 1 kHz puts the 3-DOF arm's last joint past discrete stability
-# (kd * dt / I_eff); at 1000 Hz use stable_grasp.yaml's gains.
+# (kd * dt / I_eff); at 1000 Hz use stable_grasp.yaml's gains, below 500 Hz lower them again.
 name: stable_grasp_hw
 description: Stable grasp on the hardware backend (paper section 6.2)
 duration_s: 40.0
@@ -80,14 +81,17 @@ events: []   # on hardware, the support and the push are yours
 safety:
   max_force_n: 10.0
   max_offset_m: 0.02
-  # 200 ms of late ticks in a row: emulated boards share this machine's two cores with the loop
-  # and its log writer, and their physics waits for late commands, so lateness cannot hurt the
-  # grasp there. On real boards, whose motors do not wait, use the default (10, or about the
-  # 50 ms the force sensor may be stale).
-  max_consecutive_overruns: 100
+  # late ticks are counted by the boards' own clocks (a command a board applied for more than
+  # 1.5 periods): real boards' clocks are real time, so the default of 10 in a row stops a loop
+  # that falls behind them; an emulated board's physics waits for the next command, so a late
+  # host does not make it late (docs/hardware.md)
+  max_consecutive_overruns: 10
 # On hardware only the measured forces are known (no true force, no object pose, so no H
 # either): the grasp is judged by contact (analysis/grasp.py), the forces by the sensors.
 # Bounds are this file's own.
 expect:
   grasp_held: {}
-  settling: {band_fraction: 0.05, within_s: 15.0}
+  # the boards' 10-bit ADC settles the clamped block in 14-16 s at 500 Hz (15.5 s for the
+  # five-bar in a 40 s run on two emulators; the simulated run of the same set-up: 14.1 s), so
+  # a 15 s bound failed about every other run: 20 s
+  settling: {band_fraction: 0.05, within_s: 20.0}

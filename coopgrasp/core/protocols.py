@@ -124,6 +124,9 @@ class Driver(Protocol):
     force_n: float  # latest force reading (NaN if the channel is faulty)
     received_ns: int  # perf_counter_ns of the latest good state
     answered: bool  # the latest state reflects the last command (the device acknowledged it)
+    acked: int  # the sequence number of the last command the device says it applied
+    command_held_s: float  # by the device's own clock, how long it applied the command before
+    # the last one it acknowledged (s; NaN until two commands are acknowledged)
     fault: str  # non-empty once the link failed: what happened, naming the port
     fault_code: str  # the event code of that failure, e.g. 'link.disconnected'
     stats: Any  # link counters (backends.hardware.driver.LinkStats)
@@ -260,6 +263,16 @@ class LinkDiagnostics(Protocol):
 
 
 @runtime_checkable
+class DeviceClocks(Protocol):
+    """Devices that time-stamp their states with their own clocks (hardware): how late the
+    loop's commands were is measured where it matters, on the device."""
+
+    def late_commands(self) -> int:
+        """Commands in a row, up to now, that some device applied for longer than 1.5 periods
+        by its own clock (the loop's next command came late); 0 after one that was on time."""
+
+
+@runtime_checkable
 class ProvidesAttachments(Protocol):
     """Made files the log should embed (e.g. the simulator scene it generated)."""
 
@@ -281,6 +294,7 @@ CAPABILITIES: dict[str, type] = {
     "self_contacts": ReportsSelfContacts,
     "own_force_sensors": OwnForceSensors,
     "link_diagnostics": LinkDiagnostics,
+    "device_clocks": DeviceClocks,
     "attachments": ProvidesAttachments,
 }
 

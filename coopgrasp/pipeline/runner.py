@@ -13,6 +13,7 @@ import numpy as np
 from coopgrasp.core.errors import Signalled
 from coopgrasp.core.history import History
 from coopgrasp.core.protocols import (
+    DeviceClocks,
     LinkDiagnostics,
     ReportsObjectPose,
     ReportsTrueContacts,
@@ -258,6 +259,8 @@ def _loop(
     flush, flush_ticks = _flusher(runtime, recorder, on_rows, result.events)
     if h.ring and h.rows < RING_FLUSHES * flush_ticks:  # the writer would read overwritten rows
         raise ValueError(f"a ring History needs >= {RING_FLUSHES} flush periods of rows")
+    # late ticks as the devices' own clocks saw them, where they have them (DeviceClocks)
+    late = backend.late_commands if isinstance(backend, DeviceClocks) else None
     perf_ns = time.perf_counter_ns
     next_progress = time.perf_counter()
     rows = h.rows  # tick k is History row k % rows (k itself unless the History is a ring)
@@ -290,8 +293,9 @@ def _loop(
             next_progress = time.perf_counter() + progress_period_s
         h.busy_ns[r] = perf_ns() - tick_ns
         clock.wait_next()
-        if clock.consecutive_overruns:
-            sup.overruns(t, clock.consecutive_overruns)
+        behind = clock.consecutive_overruns if late is None else late()
+        if behind:
+            sup.overruns(t, behind)
     if sup.stopped and result.status == "completed":  # latched, and the run ended first
         result.status = "safe_stop"
         result.error = sup.stop_reason

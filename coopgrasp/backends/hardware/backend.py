@@ -85,6 +85,8 @@ class HardwareBackend:
         self.names: list[str] = []
         self._next_report = 0.0
         self._due = False
+        self._seen_ack: list[int] = []  # per robot: the last acknowledgement looked at
+        self._late: list[int] = []  # per robot: commands in a row its device held too long
         self._t_s = 0.0
         try:
             for r in setup.robots:
@@ -127,6 +129,8 @@ class HardwareBackend:
         self.tips.append(m.spec.tip_radius_m * np.asarray(r.entry.approach_axis, float))
         self.torque.append(np.zeros(n))
         self._reported.append(0)
+        self._seen_ack.append(-1)
+        self._late.append(0)
         self.names.append(r.name)
 
     # --- the Backend protocol ----------------------------------------------------------------
@@ -160,6 +164,12 @@ class HardwareBackend:
         self._refresh(time.perf_counter_ns())
 
     def _refresh(self, now_ns: int) -> None:
+        late_s = 1.5 * self.dt_s
+        for i, d in enumerate(self.drivers):
+            if d.acked != self._seen_ack[i]:  # a new command applied: how long the last one was
+                self._seen_ack[i] = d.acked
+                held = d.command_held_s
+                self._late[i] = self._late[i] + 1 if held > late_s else 0
         for d, rd, fk, tip, tau in zip(
             self.drivers, self.readings, self.fk, self.tips, self.torque, strict=True
         ):
@@ -223,6 +233,13 @@ class HardwareBackend:
                         },
                     )
                 )
+
+    def late_commands(self) -> int:
+        """Commands in a row that some device applied for longer than 1.5 periods by its own
+        clock. On real boards that is the loop's own lateness (their clocks are real time); a
+        command-synchronous emulated board's physics waits for the next command (its clock
+        advances one period per command), so a late host does not make it late."""
+        return max(self._late, default=0)
 
     def sensor_range_n(self, index: int) -> float:
         """The force the robot's ADC full scale stands for (N)."""

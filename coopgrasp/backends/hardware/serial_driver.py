@@ -42,6 +42,8 @@ class SerialDriver:
         self.received_ns = 0  # host time (perf_counter_ns) of the last good STATE
         self.command_seq: int | None = None  # sequence number of the last COMMAND sent
         self.acked = proto.NO_ACK  # the last COMMAND the device says it applied
+        self.command_held_s = math.nan  # device time between the last two acknowledged commands
+        self._acked_at_us: int | None = None  # device time of the state that first acked it
         self.fault = ""  # set once the link has failed: the message, naming the port
         self.fault_code = ""
         self.stats = LinkStats()
@@ -216,7 +218,12 @@ class SerialDriver:
         self.q_rad[:] = q
         self._last_time_us = time_us
         self.status = status
-        self.acked = values[4 + n]
+        ack = values[4 + n]
+        if ack != self.acked and ack != proto.NO_ACK:  # the device applied a new command
+            if self._acked_at_us is not None:  # ... and held the one before for this long
+                self.command_held_s = ((time_us - self._acked_at_us) & 0xFFFFFFFF) * 1e-6
+            self._acked_at_us = time_us
+        self.acked = ack
         self.force_n = math.nan if status & proto.Status.ADC_FAULT else convert.adc_to_force(s, adc)
         if self._enabled and status & proto.Status.WATCHDOG:
             self._fail(

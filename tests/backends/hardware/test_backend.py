@@ -72,7 +72,7 @@ def _run(registries, use_native: bool, ticks: int):
         _feed(runtime, k)
         for i in range(n):
             forces[i] = steps[i](k, k * DT_NS * 1e-9)
-        h.record(k, k * DT_NS, forces, x_d, x_c, runtime.backend.object_position(), None)
+        h.record(k, k * DT_NS, forces, x_d, x_c, runtime.backend.object_position())
         torques[k] = np.concatenate(runtime.backend.torque)
     for ch in runtime.channels:
         if ch.native is not None:
@@ -132,3 +132,22 @@ def test_the_compiled_forward_kinematics_of_measured_joints_equals_pinocchio(reg
             compiled(q, a)
             python(q, b)
             assert np.abs(a - b).max() < 1e-9, (q, a, b)  # the closure's tolerance, 1e-9
+
+
+def test_late_commands_count_what_the_devices_clocks_saw(registries) -> None:
+    """Commands in a row that a device applied for longer than 1.5 periods by its own clock
+    (the overrun stop's count on hardware); one on time resets it; a repeated acknowledgement
+    (no new command applied) changes nothing."""
+    runtime = build(load_experiment(HW, registries), registries, connect=False)
+    backend, dt = runtime.backend, runtime.experiment.dt_s
+    parallel, serial = backend.drivers
+    held = [dt, 2 * dt, 3 * dt, 3 * dt, dt, 1.6 * dt]
+    counts = []
+    for k, h in enumerate(held):
+        serial.acked, serial.command_held_s = k, h
+        parallel.acked, parallel.command_held_s = k, dt
+        backend._refresh(0)
+        if k == 2:  # the same acknowledgement again: nothing new to judge
+            backend._refresh(0)
+        counts.append(backend.late_commands())
+    assert counts == [0, 1, 2, 3, 0, 1]

@@ -148,3 +148,38 @@ def test_a_stalled_device_trips_the_host_watchdog(tmp_path) -> None:
     assert stop.values["code"] == "link.stale" and stop.values["robot"] == "parallel"
     assert 3.0 <= stop.t_s < 5.0  # during the 2 s stall (how far into it is the machine's load)
     assert log_info(log).finalized
+
+
+# 115 200 baud: a STATE takes 2.6 ms on the wire, so a 1 kHz loop is late on every tick
+SLOW_LINK = [a for r in ("parallel", "serial") for a in ("--set", f"robots.{r}.driver.baud=115200")]
+
+
+@pytest.mark.parametrize("free_run", [False, True])
+def test_late_ticks_stop_the_run_only_when_a_device_ran_on_by_its_own_clock(
+    tmp_path, free_run: bool
+) -> None:
+    """The overrun stop counts commands a device applied for longer than 1.5 periods by its own
+    clock. A command-synchronous board's physics waits for the loop (its clock advances one
+    period per command), so a loop late on every tick completes; a free-running board's clock
+    is real time, like a real board's, and the same lateness stops the run (loop.overruns)."""
+    log = tmp_path / "late.mcap"
+    extra = ("--set", "rate_hz=1000", *(("--free-run",) if free_run else ()))
+    a, b = _two_emulators(tmp_path, (*SLOW_LINK, *extra), (*SLOW_LINK, *extra))
+    args = [*SLOW_LINK, "--set", "rate_hz=1000", "--set", "backend.reply_wait_fraction=20"]
+    # a limit this low trips on a free-running board before its one-tick delay shakes the arm
+    args += ["--set", "safety.max_consecutive_overruns=2", "--set", "expect={}"]
+    with a as p, b as s:
+        out = _run({**p.ports, **s.ports}, log, "--duration", "0.5", "-q", *PATIENT, *args)
+    assert "Traceback" not in out.stderr
+    assert log_info(log).finalized
+    data = read_log(log)
+    timing = data.metadata["coopgrasp.loop_timing"]
+    assert int(timing["overruns"]) > 0.5 * data.count  # late, by the wall clock, all along
+    stops = [e for e in data.events if e.name == "safety.safe_stop"]
+    if free_run:
+        assert out.returncode == 1, out.stderr
+        assert stops and stops[0].values["code"] == "loop.overruns", [e.name for e in stops]
+        assert "missed" in out.stderr
+    else:  # every tick ran (0.5 s is too short to touch the object: that is all it says)
+        assert not stops and data.count == 500, out.stderr
+        assert "safe stop" not in out.stderr and "never touched" in out.stderr

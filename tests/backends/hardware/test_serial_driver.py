@@ -209,3 +209,16 @@ def test_the_drivers_arithmetic_is_convert_s_to_the_bit(tmp_path) -> None:
         values = convert.torque_to_command(s, tau)
         assert applied.tolist() == convert.command_to_torque(s, tuple(values)).tolist()
     assert proto.Command(True, (1, -2, 3)).pack() == driver._command_layout.pack(1, 3, 1, -2, 3)
+
+
+def test_the_device_clock_says_how_long_each_command_was_applied(tmp_path) -> None:
+    """command_held_s: the device time between the first states acknowledging two commands
+    in a row (states that repeat an acknowledgement, or acknowledge none, do not count)."""
+    from coopgrasp.backends.hardware import protocol as proto
+
+    driver, _ = make_driver("serial", tmp_path / "none")
+    for time_us, ack in [(1000, proto.NO_ACK), (2000, 0), (3000, 0), (4000, 1), (9000, 2)]:
+        assert driver._take_state(proto.State(time_us, (0, 0, 0), 0, 1, ack).pack())
+        if time_us == 2000:
+            assert math.isnan(driver.command_held_s)  # one command acknowledged so far
+    assert driver.command_held_s == pytest.approx(0.005) and driver.acked == 2
