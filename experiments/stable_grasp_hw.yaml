@@ -91,7 +91,7 @@ safety:
 # Bounds are this file's own.
 expect:
   grasp_held: {}
-  # the boards' 10-bit ADC settles the clamped block in 14-16 s at 500 Hz (15.5 s for the
-  # five-bar in a 40 s run on two emulators; the simulated run of the same set-up: 14.1 s), so
-  # a 15 s bound failed about every other run: 20 s
+  # the boards' 10-bit ADC settles the clamped block in about 15.5 s at 500 Hz (the five-bar
+  # in 40 s runs on two emulators: 15.4-15.9 s; the arm 7.4 s), so a 15 s bound failed most
+  # runs: 20 s
   settling: {band_fraction: 0.05, within_s: 20.0}
