@@ -37,6 +37,7 @@ from coopgrasp.core.setup import BackendSetup, ComponentContext, RobotSetup, com
 from coopgrasp.emulate.device import Device
 from coopgrasp.emulate.faults import EmulatorFault
 from coopgrasp.pipeline.build import robot_kinematics
+from coopgrasp.pipeline.tuning import wall_clock_tuning
 
 
 class Emulator:
@@ -301,6 +302,13 @@ class Emulator:
 
     def serve(self, duration_s: float = math.inf, should_stop: Any = None) -> None:
         """Run until duration_s of wall time, `should_stop()`, or every device is gone."""
+        # a board answers in real time, as the host's loop does: what was built is frozen out
+        # of the garbage collector (a full collection of the physics' and configs' objects
+        # takes 15 ms here, several times that on a busy machine: past the 50 ms link timeout)
+        with wall_clock_tuning(True):
+            self._serve(duration_s, should_stop)
+
+    def _serve(self, duration_s: float, should_stop: Any) -> None:
         end_ns = time.perf_counter_ns() + (
             int(duration_s * 1e9) if math.isfinite(duration_s) else 1 << 62
         )

@@ -50,3 +50,21 @@ def test_a_command_waiting_for_the_other_boards_sleeps_instead_of_spinning(tmp_p
         for d in drivers:
             d.close()
         emu.close()
+
+
+def test_serving_freezes_what_was_built_out_of_the_garbage_collector(tmp_path) -> None:
+    """While it serves, the emulator's objects built before (physics, models, configs) are
+    frozen: a full collection of them would stall the board past the host's link timeout."""
+    import gc
+
+    registries = default_registries(plugins=False)
+    exp = load_experiment(HW, registries).model
+    emu = Emulator(exp, registries, robots=["parallel"], ports={"parallel": str(tmp_path / "p")})
+    emu.open()
+    frozen: list[int] = []
+    try:
+        emu.serve(should_stop=lambda: frozen.append(gc.get_freeze_count()) or len(frozen) > 2)
+    finally:
+        emu.close()
+    assert min(frozen) > 10_000, frozen  # the whole built heap, not a few objects
+    assert gc.get_freeze_count() == 0  # and given back to the collector afterwards
