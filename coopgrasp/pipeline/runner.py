@@ -236,6 +236,16 @@ def _flusher(
     return flush, flush_ticks
 
 
+def _lateness(runtime: Runtime) -> Callable[[], int]:
+    """behind() -> late ticks in a row, up to now: as the devices' own clocks saw them where
+    the backend has them (DeviceClocks: a command-synchronous device waits for the loop, a real
+    one does not), else by the wall clock."""
+    backend, clock = runtime.backend, runtime.clock
+    if isinstance(backend, DeviceClocks):
+        return backend.late_commands
+    return lambda: clock.consecutive_overruns
+
+
 def _loop(
     runtime: Runtime,
     recorder: Recorder | ProcessRecorder | None,
@@ -245,8 +255,7 @@ def _loop(
     on_rows: RowsFn | None = None,
 ) -> None:
     backend, clock = runtime.backend, runtime.clock
-    sup = runtime.supervisor
-    h = runtime.history
+    sup, h = runtime.supervisor, runtime.history
     n = len(runtime.channels)
     forces, x_d, x_c = np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3))
     steps = _robot_steps(runtime, x_d, x_c)
@@ -259,8 +268,7 @@ def _loop(
     flush, flush_ticks = _flusher(runtime, recorder, on_rows, result.events)
     if h.ring and h.rows < RING_FLUSHES * flush_ticks:  # the writer would read overwritten rows
         raise ValueError(f"a ring History needs >= {RING_FLUSHES} flush periods of rows")
-    # late ticks as the devices' own clocks saw them, where they have them (DeviceClocks)
-    late = backend.late_commands if isinstance(backend, DeviceClocks) else None
+    behind = _lateness(runtime)
     perf_ns = time.perf_counter_ns
     next_progress = time.perf_counter()
     rows = h.rows  # tick k is History row k % rows (k itself unless the History is a ring)
@@ -293,9 +301,8 @@ def _loop(
             next_progress = time.perf_counter() + progress_period_s
         h.busy_ns[r] = perf_ns() - tick_ns
         clock.wait_next()
-        behind = clock.consecutive_overruns if late is None else late()
-        if behind:
-            sup.overruns(t, behind)
+        if late := behind():
+            sup.overruns(t, late)
     if sup.stopped and result.status == "completed":  # latched, and the run ended first
         result.status = "safe_stop"
         result.error = sup.stop_reason
