@@ -5,11 +5,12 @@
     exp = api.load("experiments/stable_grasp.yaml", {"duration_s": 10})
     result = api.run(exp, progress=True)
     result.status, result.metrics.forces[0].settling_time_s, result.log_path
+    [(c.name, c.passed, c.figure) for c in result.claims]   # the `expect:` verdicts
     data = result.data()          # every per-tick signal as numpy arrays
 
 The same functions as the CLI's: `load_experiment` (with its located errors), `build`, the
-loop's `run`, `run_metrics`, `read_log`; no subprocess. A config mistake raises `ConfigError`,
-whose message is the CLI's `file:line:col: error: path: message` lines.
+loop's `run`, `run_metrics`, `run_claims`, `read_log`; no subprocess. A config mistake raises
+`ConfigError`, whose message is the CLI's `file:line:col: error: path: message` lines.
 """
 
 from __future__ import annotations
@@ -22,8 +23,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from coopgrasp.analysis.claims import ClaimResult, failed
 from coopgrasp.analysis.metrics import RunMetrics, rounded
-from coopgrasp.analysis.summary import print_summary, run_metrics
+from coopgrasp.analysis.summary import print_summary, run_claims, run_metrics
 from coopgrasp.config.errors import ConfigError
 from coopgrasp.config.load import Loaded, load_experiment
 from coopgrasp.core.records import EventRecord
@@ -33,7 +35,7 @@ from coopgrasp.pipeline.runner import run as run_loop
 from coopgrasp.recording.reader import LogData, read_log
 from coopgrasp.registry import Registries
 
-__all__ = ["ConfigError", "Experiment", "Result", "load", "read_log", "run"]
+__all__ = ["ClaimResult", "ConfigError", "Experiment", "Result", "load", "read_log", "run"]
 
 Overrides = Mapping[str, Any] | Sequence[str]
 
@@ -97,6 +99,9 @@ class Result:
     error: str | None  # what failed or stopped the run, if anything
     runtime: Runtime = field(repr=False)  # the built run (history, supervisor, backend setup)
     raw: RunResult = field(repr=False)  # the loop's own result
+    # the verdicts of the experiment's declared claims (`expect:`), in file order: name, passed
+    # (None: not judged, the run ended before the time it is about), figure (in words), value
+    claims: list[ClaimResult] = field(default_factory=list)
 
     @property
     def real_time_factor(self) -> float:
@@ -104,13 +109,25 @@ class Result:
         return self.raw.real_time_factor
 
     @property
+    def unmet(self) -> list[ClaimResult]:
+        """The declared claims the run does not meet (not-judged ones are not among them)."""
+        return failed(self.claims)
+
+    @property
     def ok(self) -> bool:
-        """The run completed and every robot touched the object (what exit code 0 means)."""
+        """What exit code 0 of `coopgrasp run` means: the run completed, every robot touched the
+        object, every judged claim is met and the simulation's truth check found nothing."""
         return (
             self.status == "completed"
             and self.metrics is not None
             and all(m.first_contact_s is not None for m in self.metrics.forces)
+            and not self.unmet
+            and not self.raw.truth_failures
         )
+
+    def claims_dict(self) -> list[dict[str, Any]]:
+        """The claims' verdicts as plain data (as claims.json of `coopgrasp report` has them)."""
+        return [c.as_dict() for c in self.claims]
 
     def metrics_dict(self) -> dict[str, Any]:
         """The metrics as metrics.json has them: plain data, rounded to what each unit resolves."""
@@ -134,7 +151,7 @@ class Result:
 
         buf = io.StringIO()
         console = Console(file=buf, width=width, color_system=None)
-        print_summary(console, self.runtime, self.raw, self.metrics)
+        print_summary(console, self.runtime, self.raw, self.metrics, self.claims)
         return buf.getvalue()
 
 
@@ -189,9 +206,10 @@ def run(
     else:
         callback = progress if callable(progress) else None
         raw = run_loop(runtime, log_path=log_path, progress=callback)
+    metrics = run_metrics(runtime, raw)
     return Result(
         status=raw.status,
-        metrics=run_metrics(runtime, raw),
+        metrics=metrics,
         log_path=raw.log_path,
         events=list(raw.events),
         sim_s=raw.sim_s,
@@ -199,4 +217,5 @@ def run(
         error=raw.error,
         runtime=runtime,
         raw=raw,
+        claims=run_claims(runtime, raw) if metrics is not None else [],
     )

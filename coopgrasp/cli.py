@@ -166,11 +166,16 @@ def run(
     ] = False,
     backend: Annotated[str | None, BACKEND_OPTION] = None,
     view: Annotated[
-        bool, typer.Option("--view", help="Watch the run live in the Rerun viewer.")
+        bool,
+        typer.Option(
+            "--view", help="Watch the run live: the Rerun viewer here (or --web, --connect)."
+        ),
     ] = False,
     web: Annotated[
         bool,
-        typer.Option("--web", help="Watch it live in Rerun's web viewer served from here."),
+        typer.Option(
+            "--web", help="Watch it live in Rerun's web viewer served from here; prints its URL."
+        ),
     ] = False,
     connect: Annotated[
         str | None,
@@ -186,26 +191,11 @@ def run(
     """Run an experiment and write its MCAP log (--view, --web, --connect: watch it live)."""
     import math
 
-    from coopgrasp.analysis.summary import digest_for, print_summary, run_claims, run_metrics
     from coopgrasp.config.errors import ConfigError
     from coopgrasp.config.load import load_experiment
     from coopgrasp.pipeline.build import build, default_log_path
-    from coopgrasp.pipeline.runner import run as run_loop
 
-    live_sinks = [n for n, on in (("--view", view), ("--web", web), ("--connect", connect)) if on]
-    if len(live_sinks) > 1:
-        _err(f"error: give one of {', '.join(live_sinks)}, not several")
-        raise typer.Exit(EXIT_CONFIG)
-    if view:
-        from coopgrasp.replay.viewer import no_display
-
-        why = no_display()
-        if why is not None:
-            _err(
-                f"error: --view cannot open a window here: {why}; watch it with --web (served "
-                "from this machine) or --connect URL (a viewer elsewhere), or replay the log later"
-            )
-            raise typer.Exit(EXIT_CONFIG)
+    sink = _live_sink(view, web, connect, web_port, grpc_port)
     registries = _registries()
     overrides: list[str | tuple[str, str]] = list(set_ or [])
     if duration is not None:  # its errors name --duration, not a --set never typed
@@ -219,82 +209,36 @@ def run(
         overrides.append(("<--duration>", f"duration_s={value}"))
     try:
         loaded = load_experiment(experiment, registries, overrides, backend)
-        # a ring History: memory does not grow with the run (the log holds it, the digest
-        # computes the summary's numbers as the ticks go by)
-        runtime = build(loaded, registries, native=not no_native, ring=True)
     except ConfigError as exc:
         _err(str(exc))
         raise typer.Exit(EXIT_CONFIG) from None
-    exp = runtime.experiment
-    log_path = None
-    if exp.recording.enabled and not no_log:
-        try:
-            log_path = _claim_log(out, force, exp, default_log_path)
-        except BaseException:
-            runtime.backend.close()
-            raise
-    live = None
-    if live_sinks:
-        live = _start_live(runtime, log_path, live_sinks[0], connect, web_port, grpc_port)
-
-    if log_path is not None:
-        from coopgrasp.recording.writer import leftover_partials
-
-        for left in leftover_partials(log_path.parent):
-            _err(
-                f"warning: {left} was left by a run that died before its first flush (no tick "
-                "of it was written): delete it"
-            )
-
-    from rich.console import Console
-
-    from coopgrasp.api import progress_bar
-
-    console = Console(stderr=True)
-    wall = runtime.clock.wall  # real time: the loop must not share its ticks with a drawing
-
-    def with_live(progress: Any) -> Any:
-        """The progress callback, which also hands the live view the loop's History (the
-        runner has replaced it with the writer's shared one by the first call)."""
-        if live is None:
-            return progress
-
-        def both(done: int, total: int) -> None:
-            live.attach(runtime.history)
-            if progress is not None:
-                progress(done, total)
-
-        return both
-
-    _catch_signals()
-    result = None
-    digest = digest_for(runtime)
-    rows = digest.rows if digest is not None else None
+    # the live view's process and servers start while the run is built: its URL at once
+    live = _open_live(sink, loaded.model.name, connect, web_port, grpc_port) if sink else None
+    runtime = None
     try:
-        if quiet:
-            result = run_loop(runtime, log_path=log_path, progress=with_live(None), rows=rows)
-        elif wall:
-            result = run_loop(
-                runtime,
-                log_path=log_path,
-                progress=with_live(_wall_progress(exp)),
-                progress_period_s=1.0,
-                rows=rows,
-            )
-        else:
-            with progress_bar(exp, console) as progress:
-                result = run_loop(
-                    runtime, log_path=log_path, progress=with_live(progress), rows=rows
-                )
+        try:
+            # a ring History: memory does not grow with the run (the log holds it, the digest
+            # computes the summary's numbers as the ticks go by)
+            runtime = build(loaded, registries, native=not no_native, ring=True)
+        except ConfigError as exc:
+            _err(str(exc))
+            raise typer.Exit(EXIT_CONFIG) from None
+        exp = runtime.experiment
+        log_path = None
+        if exp.recording.enabled and not no_log:
+            try:
+                log_path = _claim_log(out, force, exp, default_log_path)
+            except BaseException:
+                runtime.backend.close()
+                raise
+        if live is not None:
+            _start_live(live, runtime, log_path)
+        result, metrics, claims, digest = _run_watched(runtime, log_path, quiet, live, web)
     finally:
-        problem = None
-        if live is not None:  # the rest of the run to the live view, even if the run raised
-            problem = live.stop(runtime.history.count, result.events if result else [])
-    metrics = run_metrics(runtime, result, digest)
-    claims = run_claims(runtime, result, digest) if metrics is not None else []
-    print_summary(console, runtime, result, metrics, claims, digest)
-    if live is not None:
-        _finish_live(live, runtime, problem, web)
+        if live is not None:  # an error or a signal before the end: the view must not outlive
+            live.close(timeout_s=5.0)
+            if runtime is not None:
+                runtime.history.release()
     for failure in result.truth_failures:  # simulation truth: the supervisor let it through
         _err(f"error: truth.force_limit at {failure}")
     if result.status == "completed" and metrics is not None:
@@ -342,6 +286,60 @@ def run(
         raise typer.Exit(EXIT_FAILED)
 
 
+def _run_watched(
+    runtime: Any, log_path: Path | None, quiet: bool, live: Any, web: bool
+) -> tuple[Any, Any, list[Any], Any]:
+    """Run the loop (progress bar, live view), print the summary; (result, metrics, claims,
+    digest: a ring History's numbers, or None)."""
+    from rich.console import Console
+
+    from coopgrasp.analysis.summary import digest_for, print_summary, run_claims, run_metrics
+    from coopgrasp.api import progress_bar
+    from coopgrasp.pipeline.runner import run as run_loop
+
+    exp = runtime.experiment
+    if log_path is not None:
+        from coopgrasp.recording.writer import leftover_partials
+
+        for left in leftover_partials(log_path.parent):
+            _err(
+                f"warning: {left} was left by a run that died before its first flush (no tick "
+                "of it was written): delete it"
+            )
+
+    console = Console(stderr=True)
+    wall = runtime.clock.wall  # real time: the loop must not share its ticks with a drawing
+
+    _catch_signals()
+    result = None
+    digest = digest_for(runtime)
+    rows = digest.rows if digest is not None else None
+    try:
+        if quiet:
+            result = run_loop(runtime, log_path=log_path, rows=rows)
+        elif wall:
+            result = run_loop(
+                runtime,
+                log_path=log_path,
+                progress=_wall_progress(exp),
+                progress_period_s=1.0,
+                rows=rows,
+            )
+        else:
+            with progress_bar(exp, console) as progress:
+                result = run_loop(runtime, log_path=log_path, progress=progress, rows=rows)
+    finally:
+        problem = None
+        if live is not None:  # the rest of the run to the live view, even if the run raised
+            problem = live.stop(runtime.history.count, result.events if result else [])
+    metrics = run_metrics(runtime, result, digest)
+    claims = run_claims(runtime, result, digest) if metrics is not None else []
+    print_summary(console, runtime, result, metrics, claims, digest)
+    if live is not None:  # after Ctrl-C of the run the serving ends with it
+        _finish_live(live, problem, web and result.status != "interrupted")
+    return result, metrics, claims, digest
+
+
 def _claim_log(out: Path | None, force: bool, exp: Any, default_log_path: Any) -> Path:
     """The run's log path: a fresh default name (never shared with another run) or `out`,
     which must not be a folder nor an existing log (unless `force`); the disk must have room
@@ -374,25 +372,56 @@ def _claim_log(out: Path | None, force: bool, exp: Any, default_log_path: Any) -
     return path
 
 
-def _start_live(
-    runtime: Any,
-    log_path: Path | None,
-    sink: str,
-    connect: str | None,
-    web_port: int,
-    grpc_port: int,
-) -> Any:
-    """Start the live-view process (before the loop: its start-up is not the loop's)."""
-    from coopgrasp.replay.live import LiveError, LiveView, setup_for, share_history
+def _live_sink(
+    view: bool, web: bool, connect: str | None, web_port: int, grpc_port: int
+) -> str | None:
+    """Where the live view goes ('view', 'web', 'connect', None: no live view): --web and
+    --connect say where (with or without --view), --view alone is the native viewer here.
+    What cannot work is said before anything is built (exit 2)."""
+    if not (view or web or connect is not None):
+        return None
+    from coopgrasp.replay import viewer
+
+    if web and connect is not None:
+        _err("error: give one of --web, --connect, not both")
+        raise typer.Exit(EXIT_CONFIG)
+    try:
+        if connect is not None:
+            url, host, port = viewer.proxy_url(connect)
+            if not viewer.listening(host, port, 2.0):
+                raise viewer.ViewerError(
+                    f"nothing listens at {url}: start a viewer there first (`rerun`)"
+                )
+            return "connect"
+        if web:
+            for port, option in ((web_port, "--web-port"), (grpc_port, "--grpc-port")):
+                if not viewer.port_free(port):
+                    raise viewer.ViewerError(f"port {port} is taken: pick another with {option}")
+            return "web"
+    except viewer.ViewerError as exc:
+        _err(f"error: {exc}")
+        raise typer.Exit(EXIT_CONFIG) from None
+    if not view:
+        return None
+    why = viewer.no_display()
+    if why is not None:
+        _err(
+            f"error: --view cannot open a window here: {why}; watch it with --web (served "
+            "from this machine) or --connect URL (a viewer elsewhere), or replay the log later"
+        )
+        raise typer.Exit(EXIT_CONFIG)
+    return "view"
+
+
+def _open_live(sink: str, name: str, connect: str | None, web_port: int, grpc_port: int) -> Any:
+    """Start the live-view process and its sink (servers, viewer) and say where to watch."""
+    from coopgrasp.replay.live import LiveError, LiveSink, LiveView
     from coopgrasp.replay.viewer import ViewerError, quiet_sdk_logs
 
     quiet_sdk_logs()
     try:
-        share_history(runtime)
-        live = LiveView(setup_for(runtime, log_path, sink, connect, web_port, grpc_port))
+        live = LiveView(LiveSink(sink, name, connect, web_port, grpc_port))
     except (LiveError, ViewerError, OSError) as exc:
-        runtime.history.release()
-        runtime.backend.close()
         _err(f"error: {exc}")
         raise typer.Exit(EXIT_CONFIG) from None
     if live.info.page_url:
@@ -407,11 +436,31 @@ def _start_live(
     return live
 
 
-def _finish_live(live: Any, runtime: Any, problem: str | None, web: bool) -> None:
-    """End the live view; a web view keeps being served until Ctrl-C."""
+def _start_live(live: Any, runtime: Any, log_path: Path | None) -> None:
+    """Hand the live view the built run and its shared History (before the loop)."""
+    from coopgrasp.replay.live import LiveError, setup_for, share_history
+
+    try:
+        share_history(runtime)
+        live.start(setup_for(runtime, log_path), runtime.history)
+    except (LiveError, OSError) as exc:
+        runtime.history.release()
+        runtime.backend.close()
+        if log_path is not None and log_path.is_file() and log_path.stat().st_size == 0:
+            log_path.unlink()  # the empty default name claimed for the log
+        _err(f"error: {exc}")
+        raise typer.Exit(EXIT_CONFIG) from None
+    except BaseException:  # Ctrl-C while it maps the run
+        runtime.history.release()
+        runtime.backend.close()
+        raise
+
+
+def _finish_live(live: Any, problem: str | None, serve: bool) -> None:
+    """End the live view; a web view (`serve`) keeps being served until Ctrl-C."""
     if problem is not None:
         _err(f"warning: {problem}")
-    if web and problem is None:
+    if serve and problem is None:
         import signal
 
         _err(f"the run is over; still serving {live.info.page_url} (Ctrl-C stops)")
@@ -425,7 +474,6 @@ def _finish_live(live: Any, runtime: Any, problem: str | None, web: bool) -> Non
         with contextlib.suppress(KeyboardInterrupt):
             live.wait()
     live.close()
-    runtime.history.release()
 
 
 @app.command()

@@ -1,4 +1,4 @@
-"""The Python API: load with overrides, run, metrics, the log's arrays, from a plain script."""
+"""The Python API: load with overrides, run, metrics, claims, the log's arrays, from a script."""
 
 from __future__ import annotations
 
@@ -63,6 +63,32 @@ def test_run_with_a_log_reads_back_the_same_numbers(tmp_path) -> None:
     assert np.allclose(data.force, result.runtime.history.force[: data.count])
 
 
+def test_run_returns_the_declared_claims_verdicts_as_the_report_judges_them(tmp_path) -> None:
+    from coopgrasp.analysis.report import log_claims
+
+    # ideal_grasp's own claims on a 4 s run, one of them made unreachable: settled by 0.5 s
+    result = api.run(
+        IDEAL, {"duration_s": 4, "expect.settling.within_s": 0.5}, log=tmp_path / "c.mcap"
+    )
+    assert result.status == "completed"
+    verdicts = {c.name: c.passed for c in result.claims}
+    assert list(verdicts) == [  # every claim of the file's expect:, in its order
+        "grasp_held",
+        "settling",
+        "recovery",
+        "separation_below_width",
+        "force_error_rms[0]",
+    ]
+    assert verdicts["grasp_held"] is True and verdicts["separation_below_width"] is True
+    assert verdicts["settling"] is False  # unmet: the run fails, as `coopgrasp run` exits 1
+    assert verdicts["recovery"] is None  # the push at 24 s is after the end: not judged
+    assert [c.name for c in result.unmet] == ["settling"] and not result.ok
+    assert "claimed by 0.5 s" in result.claims[1].figure
+    assert result.claims == log_claims(result.data())  # `coopgrasp report`'s, from the log
+    assert json.loads(json.dumps(result.claims_dict()))[1]["passed"] is False
+    assert "FAIL settling" in result.summary()
+
+
 @pytest.mark.slow
 def test_a_script_runs_stable_grasp_and_gets_its_metrics(tmp_path) -> None:
     script = tmp_path / "grasp.py"
@@ -79,6 +105,8 @@ def test_a_script_runs_stable_grasp_and_gets_its_metrics(tmp_path) -> None:
                 "status": result.status,
                 "log": str(result.log_path),
                 "metrics": result.metrics_dict(),
+                "claims": result.claims_dict(),
+                "ok": result.ok,
                 "ticks": int(data.count),
                 "max_force_n": float(data.force.max()),
             }}))
@@ -90,7 +118,10 @@ def test_a_script_runs_stable_grasp_and_gets_its_metrics(tmp_path) -> None:
     )
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert out["status"] == "completed" and out["ticks"] == 40_000
+    assert out["status"] == "completed" and out["ticks"] == 40_000 and out["ok"] is True
+    claims = {c["name"]: c["passed"] for c in out["claims"]}  # stable_grasp's expect:, all met
+    assert len(claims) >= 5 and all(v is True for v in claims.values()), out["claims"]
+    assert {"grasp_held", "settling", "recovery"} <= set(claims)
     m = out["metrics"]
     assert m["grasp_held"] is True and m["slip_m"] < 0.001
     assert m["final_separation_m"] < m["width_m"]  # H < W: the block is squeezed

@@ -62,7 +62,8 @@ class RunResult:
 
 def open_recorder(runtime: Runtime, path: Path) -> tuple[Recorder | ProcessRecorder, History]:
     """The log writer for one runtime, and the History the loop must write into: a writer
-    process reads it from shared memory, so it is a new, shared one then."""
+    process reads it from shared memory, so it is a shared one then (the runtime's own if it
+    is shared already: a live view maps that one too)."""
     exp = runtime.experiment
     rec = exp.recording
     robots = [
@@ -80,7 +81,8 @@ def open_recorder(runtime: Runtime, path: Path) -> tuple[Recorder | ProcessRecor
     kind: type[Recorder] | type[ProcessRecorder] = Recorder
     if rec.writer == "process":
         try:
-            history = History.shared(history.shape)
+            if history.shared_fd < 0:
+                history = History.shared(history.shape)
             kind = ProcessRecorder
         except OSError:  # no room for the shared buffers (a file-size limit): use a thread
             pass

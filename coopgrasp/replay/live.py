@@ -1,12 +1,15 @@
 """`coopgrasp run --view | --web | --connect URL`: the run streamed to Rerun while it happens.
 
-A process of its own (this module's `__main__`, like the log's writer process) maps the loop's
-History read-only from its shared file mapping, the same rows the writer encodes, and sends
-every `1 / DISPLAY_HZ` s the rows finished since, decimated to DISPLAY_HZ: the robots in 3-D
-(link transforms from Pinocchio FK of the measured joints, geometry from the URDFs), the
-object, the force arrows, forces against F_r, X_d / X_c / X, X_r, H against W, and the events
-(read as they are written from the growing log's chunks). The loop's only extra work is one
-short message when the run starts and one when it ends; the plots use the replay's layout.
+A process of its own (this module's `__main__`, like the log's writer process) starts with the
+command and opens its sink (servers, viewer) while the run is built; then it maps the loop's
+History from its shared memory (the anonymous memory file's descriptor is sent to it over
+their socket pair before the loop runs: the writer process maps the same one), and sends every
+SEND_PERIOD_S the rows finished since, decimated to DISPLAY_HZ: the robots in 3-D (link
+transforms from Pinocchio FK of the measured joints, geometry from the URDFs), the object, the
+force arrows, forces against F_r, X_d / X_c / X, X_r, H against W, and the events (read as they
+are written from the growing log's chunks). During the run it is at a lower priority than the
+loop (VIEW_NICE): on busy cores the view lags, not the loop. The loop does nothing for it per
+tick; it sends one message when the run ends. The plots use the replay's layout.
 """
 
 from __future__ import annotations
@@ -28,6 +31,18 @@ import numpy as np
 DISPLAY_HZ = 25.0  # rows a second sent to the viewer (a 1 kHz loop: every 40th tick)
 START_TIMEOUT_S = 60.0  # the viewer process must be ready (viewer up, servers bound) by then
 EVENTS_PERIOD_S = 1.0  # how often the growing log is read for new events
+# how often the rows finished since are sent (8 updates a second): a send costs about the same
+# whatever its rows (some 26 columns), so fewer, larger batches cost the machine less
+SEND_PERIOD_S = 0.125
+# the robots' 3-D poses sent per batch at most: DISPLAY_HZ a second of wall time, what the
+# viewer draws while it follows the run (a run faster than real time has more rows a batch;
+# the plots get all of them)
+POSES_PER_SEND = max(1, int(np.ceil(DISPLAY_HZ * SEND_PERIOD_S)))
+# the live-view process's niceness once the run's scene is up (its start-up, while the run is
+# built, at the command's own): the writer's (recording.process.WRITER_NICE), below the loop;
+# both only have to keep up on average, and the view's few % of a core come from the loop
+# only when every core is busy
+VIEW_NICE = 10
 
 
 class LiveError(Exception):
@@ -35,11 +50,20 @@ class LiveError(Exception):
 
 
 @dataclass
-class LiveSetup:
-    """What the live-view process needs to know (pickled to it)."""
+class LiveSink:
+    """Where the live view goes (pickled to the live-view process as it starts)."""
 
-    sink: str  # 'view' (native viewer here), 'web' (served from here) or 'connect'
-    name: str  # experiment name
+    kind: str  # 'view' (native viewer here), 'web' (served from here) or 'connect'
+    name: str  # experiment name (the recording's id)
+    url: str | None = None  # --connect
+    web_port: int = 9090
+    grpc_port: int = 9876
+
+
+@dataclass
+class LiveSetup:
+    """What the live view needs to know of the built run (pickled to it)."""
+
     rate_hz: float  # control rate
     robots: list[Any]  # recording.recorder.RobotLog per robot, in History column order
     urdfs: dict[str, str]  # URDF text per robot name (robots with a spec)
@@ -48,15 +72,13 @@ class LiveSetup:
     width_m: float | None  # W of the grasp pair
     with_true: bool  # the backend knows the true force (a simulator)
     log_path: str | None  # the log being written (events are read from it), if any
-    url: str | None = None  # --connect
-    web_port: int = 9090
-    grpc_port: int = 9876
+    history_shape: Any = None  # core.history.HistoryShape of the loop's shared History
     display_hz: float = DISPLAY_HZ
 
 
 @dataclass
 class LiveInfo:
-    """What the live-view process reports once ready."""
+    """What the live-view process reports once its sink is up."""
 
     where: str  # 'the Rerun viewer', 'rerun+http://...', or the web page's URL
     page_url: str | None = None
@@ -65,93 +87,113 @@ class LiveInfo:
 
 
 class LiveView:
-    """The loop process's handle on the live-view process."""
+    """The loop process's handle on the live-view process.
 
-    def __init__(self, setup: LiveSetup) -> None:
+    Started in two steps, so that its URL is printed before the run is built: `LiveView(sink)`
+    starts the process and its sink (servers bound, viewer up); `start(setup, history)` hands it
+    the built run and the descriptor of its shared History, and returns once it has mapped it.
+    """
+
+    def __init__(self, sink: LiveSink) -> None:
         ours, theirs = socket.socketpair()
-        self._proc = subprocess.Popen(
-            [sys.executable, "-m", "coopgrasp.replay.live", str(theirs.fileno())],
-            pass_fds=(theirs.fileno(),),
-            stdin=subprocess.DEVNULL,
-            start_new_session=True,  # Ctrl-C stops the loop, which then ends this process
-            env={**os.environ, "RUST_LOG": os.environ.get("RUST_LOG", _quiet())},
-        )
-        theirs.close()
-        self._conn = Connection(ours.detach())
-        self._conn.send(("setup", setup))
-        if not self._conn.poll(START_TIMEOUT_S):
-            self.close()
-            raise LiveError(f"the live view did not start within {START_TIMEOUT_S:.0f} s")
         try:
-            kind, arg = self._conn.recv()
-        except (EOFError, OSError):
-            self.close()
-            raise LiveError("the live-view process ended as it started") from None
-        if kind == "error":
-            self.close()
-            raise LiveError(arg)
-        self.info: LiveInfo = arg
-        self.attached = False
+            self._proc = subprocess.Popen(
+                [sys.executable, "-m", "coopgrasp.replay.live", str(theirs.fileno())],
+                pass_fds=(theirs.fileno(),),
+                stdin=subprocess.DEVNULL,
+                # its own process group, so Ctrl-C stops the loop, which then ends this
+                # process; not its own session: with Linux's autogroups a new session is a
+                # scheduling group of its own, as heavy as the loop's, whatever its nice value
+                process_group=0,
+                env={**os.environ, "RUST_LOG": os.environ.get("RUST_LOG", _quiet())},
+            )
+        finally:
+            theirs.close()
+        self._conn = Connection(ours.detach())
+        self.rows_sent = 0  # rows the live view sent (told when the run ends)
+        self.info: LiveInfo = self._ask(("sink", sink), "started")
 
-    def attach(self, history: Any) -> None:
-        """Point the live view at the loop's shared History (a few bytes: cheap in a tick)."""
-        if self.attached or history.shared_path is None:
-            return
-        self.attached = True
-        with contextlib.suppress(OSError):
-            # an anonymous memfd is named /proc/self/fd/N in this process: the live-view
-            # process opens it through this process's pid
-            path = str(history.shared_path).replace("/proc/self/", f"/proc/{os.getpid()}/", 1)
-            self._conn.send(("attach", (path, history.shape)))
+    def _ask(self, message: tuple[str, Any], what: str, fd: int = -1) -> Any:
+        """Send a message (and a descriptor) and wait for the answer; LiveError if it fails.
+        On any failure, or Ctrl-C meanwhile, the live-view process is ended."""
+        from multiprocessing.reduction import send_handle
+
+        try:
+            self._conn.send(message)
+            if fd >= 0:
+                send_handle(self._conn, fd, self._proc.pid)
+            if not self._conn.poll(START_TIMEOUT_S):
+                raise LiveError(f"the live view has not {what} within {START_TIMEOUT_S:.0f} s")
+            try:
+                kind, arg = self._conn.recv()
+            except (EOFError, OSError):
+                raise LiveError(f"the live-view process ended before it had {what}") from None
+            if kind == "error":
+                raise LiveError(arg)
+            return arg
+        except BaseException as exc:  # not to outlive us
+            self.close(timeout_s=5.0 if isinstance(exc, Exception) else 0.0)
+            raise
+
+    def start(self, setup: LiveSetup, history: Any) -> None:
+        """Hand the live view the built run and its History (made by `History.shared`, before
+        the loop: the writer process maps the same one); returns once it is mapped there."""
+        if history.shared_fd < 0:
+            raise LiveError("the live view needs the run's History in shared memory")
+        setup.history_shape = history.shape
+        self._ask(("scene", setup), "mapped the run", fd=history.shared_fd)
 
     def stop(self, ticks: int, events: list[Any], timeout_s: float = 30.0) -> str | None:
-        """Send the rest of the run; returns a problem to report (None: all sent)."""
+        """Send the rest of the run (rows up to `ticks`, every event); returns a problem to
+        report (None: all sent). `rows_sent` then holds the rows the view sent in all."""
         try:
             self._conn.send(("stop", (ticks, list(events))))
             if not self._conn.poll(timeout_s):
                 return "the live view did not finish sending in time"
             kind, arg = self._conn.recv()
-            return arg if kind == "error" else None
         except (EOFError, OSError):
             return "the live-view process ended during the run"
+        if kind == "error":
+            return str(arg)
+        self.rows_sent = int(arg)
+        return None
+
+    @property
+    def pid(self) -> int:
+        """The live-view process's id."""
+        return self._proc.pid
 
     def wait(self) -> None:
         """Block until the live-view process ends (a web server: until Ctrl-C)."""
         self._proc.wait()
 
-    def close(self) -> None:
-        """End the live-view process (a viewer it started keeps running)."""
+    def close(self, timeout_s: float = 10.0) -> None:
+        """End the live-view process: it ends when its pipe closes (a viewer it started keeps
+        running); after `timeout_s` it is terminated."""
         with contextlib.suppress(OSError):
             self._conn.close()
-        try:
-            self._proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            self._proc.terminate()
+        for stop in (None, self._proc.terminate, self._proc.kill):
+            if stop is not None:
+                stop()
             try:
-                self._proc.wait(timeout=5)
+                self._proc.wait(timeout=timeout_s if stop is None else 5.0)
+                return
             except subprocess.TimeoutExpired:
-                self._proc.kill()
-                self._proc.wait()
+                continue
+        self._proc.wait()
 
 
 def share_history(runtime: Any) -> None:
-    """Give the run a History in a shared mapping if it has none (no log, or a writer thread;
-    with a writer process the runner makes its own shared one, handed over by `attach`)."""
+    """Give the run a History in shared memory if it has none; the runner's writer process then
+    maps this same one (pipeline.runner.open_recorder), so the live view sees every row."""
     from coopgrasp.core.history import History
 
     if runtime.history.shared_path is None:
         runtime.history = History.shared(runtime.history.shape)
 
 
-def setup_for(
-    runtime: Any,
-    log_path: Path | None,
-    sink: str,
-    url: str | None = None,
-    web_port: int = 9090,
-    grpc_port: int = 9876,
-) -> LiveSetup:
-    """The live view's setup for a built run; `sink` is --view, --web or --connect."""
+def setup_for(runtime: Any, log_path: Path | None) -> LiveSetup:
+    """The live view's setup for a built run whose log (if any) goes to `log_path`."""
     from coopgrasp.recording.recorder import RobotLog
 
     exp = runtime.experiment
@@ -166,8 +208,6 @@ def setup_for(
         for name, entry in exp.robots.items()
     ]
     return LiveSetup(
-        sink=sink.lstrip("-"),
-        name=exp.name,
         rate_hz=exp.rate_hz,
         robots=robots,
         urdfs={
@@ -180,9 +220,6 @@ def setup_for(
         width_m=runtime.grasp_width_m,
         with_true=runtime.simulated,
         log_path=str(log_path) if log_path is not None else None,
-        url=url,
-        web_port=web_port,
-        grpc_port=grpc_port,
     )
 
 
@@ -198,13 +235,14 @@ _RECORD = struct.Struct("<BQ")
 _U16 = struct.Struct("<H")
 _U32 = struct.Struct("<I")
 _U64 = struct.Struct("<Q")
-OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x03, 0x04, 0x05, 0x06
+OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_MESSAGE_INDEX = 0x03, 0x04, 0x05, 0x06, 0x07
 MAGIC = b"\x89MCAP0\r\n"
 
 
 class EventTail:
     """New /events messages of an MCAP file that is still being written: each call reads only
-    the complete records appended since the last one (chunks decompressed once)."""
+    the complete records appended since the last one; of the chunks, only those whose message
+    indexes name /events (or a channel not yet known) are decompressed, each once."""
 
     def __init__(self, path: Path) -> None:
         from coopgrasp.recording.fastread import Messages
@@ -214,6 +252,7 @@ class EventTail:
         self.msgs = Messages()
         self.events_id: int | None = None
         self.decode: Any = None
+        self.chunks_read = 0  # chunks decompressed so far
 
     def _string(self, buf: bytes, pos: int) -> tuple[str, int]:
         (n,) = _U32.unpack_from(buf, pos)
@@ -240,6 +279,39 @@ class EventTail:
                 (n,) = _U32.unpack_from(buf, p)
                 self.msgs.schemas[sid] = (name, buf[p + 4 : p + 4 + n])
 
+    def _indexed(self, buf: bytes, pos: int) -> tuple[set[int], int | None]:
+        """Channel ids of the message index records from `pos`, and where the record after
+        them starts (None: the buffer ends before that record is whole)."""
+        channels: set[int] = set()
+        while pos + 9 <= len(buf):
+            op, length = _RECORD.unpack_from(buf, pos)
+            if op != OP_MESSAGE_INDEX:
+                return channels, pos
+            if pos + 9 + length > len(buf):
+                return channels, None
+            channels.add(_U16.unpack_from(buf, pos + 9)[0])
+            pos += 9 + length
+        return channels, None
+
+    def _chunk(self, buf: bytes, body: int, out: list[bytes]) -> None:
+        """The records of the chunk whose body starts at `body`, decompressed."""
+        p = body + 24 + 4
+        compression, p = self._string(buf, p)
+        (n,) = _U64.unpack_from(buf, p)
+        data = buf[p + 8 : p + 8 + n]
+        if compression == "zstd":
+            import zstandard
+
+            data = zstandard.ZstdDecompressor().decompress(
+                data, max_output_size=_U64.unpack_from(buf, body + 16)[0]
+            )
+        elif compression == "lz4":
+            import lz4.frame
+
+            data = lz4.frame.decompress(data)
+        self.chunks_read += 1
+        self._records(data, out)
+
     def poll(self) -> list[Any]:
         """EventRecords written since the last call."""
         from coopgrasp.core.records import EventRecord
@@ -258,23 +330,15 @@ class EventTail:
             end = pos + 9 + length
             if end > len(buf):
                 break  # still being written
-            body = pos + 9
             if op == OP_CHUNK:
-                p = body + 24 + 4
-                compression, p = self._string(buf, p)
-                (n,) = _U64.unpack_from(buf, p)
-                data = buf[p + 8 : p + 8 + n]
-                if compression == "zstd":
-                    import zstandard
-
-                    data = zstandard.ZstdDecompressor().decompress(
-                        data, max_output_size=_U64.unpack_from(buf, body + 16)[0]
-                    )
-                elif compression == "lz4":
-                    import lz4.frame
-
-                    data = lz4.frame.decompress(data)
-                self._records(data, raw)
+                # its message indexes follow it: which channels it holds (the channel records
+                # come early, /events among them: then only chunks with events are read)
+                channels, after = self._indexed(buf, end)
+                if after is None:
+                    break  # its indexes are still being written
+                if self.events_id is None or not channels or self.events_id in channels:
+                    self._chunk(buf, pos + 9, raw)
+                end = after
             elif op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE):
                 self._records(buf[pos:end], raw)
             pos = end
@@ -291,6 +355,13 @@ class EventTail:
                 values = {kv.key: kv.value for kv in st.values}
                 out.append(EventRecord(t, st.name, int(st.level), values))
         return out
+
+
+def _spread(ks: np.ndarray, n: int) -> np.ndarray:
+    """At most n of the rows ks, evenly spread, the last one always among them."""
+    if len(ks) <= n:
+        return ks
+    return ks[np.unique(np.linspace(len(ks) - 1, 0, n).round().astype(int))]
 
 
 class _Rows:
@@ -310,44 +381,61 @@ class _Rows:
 class _Feed:
     """The live view's side: a recording stream with a sink, fed from the History."""
 
-    def __init__(self, setup: LiveSetup) -> None:
+    def __init__(self, sink: LiveSink) -> None:
+        """The recording stream and its sink: servers bound, viewer up or reached."""
         import rerun as rr
 
         from coopgrasp.replay import viewer
 
-        self.rr, self.setup = rr, setup
+        self.rr = rr
+        self.history: Any = None  # the loop's, once `scene` has mapped it
+        self.rows_sent = 0
         self.rec = rr.RecordingStream(
-            "coopgrasp", recording_id=f"{setup.name}-live-{time.strftime('%Y%m%dT%H%M%S')}"
+            "coopgrasp", recording_id=f"{sink.name}-live-{time.strftime('%Y%m%dT%H%M%S')}"
         )
-        if setup.sink == "web":
-            for port, option in ((setup.web_port, "--web-port"), (setup.grpc_port, "--grpc-port")):
+        if sink.kind == "web":
+            for port, option in ((sink.web_port, "--web-port"), (sink.grpc_port, "--grpc-port")):
                 if not viewer.port_free(port):
                     raise viewer.ViewerError(f"port {port} is taken: pick another with {option}")
-            grpc_url = self.rec.serve_grpc(grpc_port=setup.grpc_port, server_memory_limit="2GiB")
-            local = f"rerun+http://localhost:{setup.grpc_port}/proxy"
-            rr.serve_web_viewer(web_port=setup.web_port, open_browser=False, connect_to=local)
+            grpc_url = self.rec.serve_grpc(grpc_port=sink.grpc_port, server_memory_limit="2GiB")
+            local = f"rerun+http://localhost:{sink.grpc_port}/proxy"
+            rr.serve_web_viewer(web_port=sink.web_port, open_browser=False, connect_to=local)
             from urllib.parse import quote
 
-            page = f"http://localhost:{setup.web_port}/?url={quote(local, safe='')}"
+            page = f"http://localhost:{sink.web_port}/?url={quote(local, safe='')}"
             self.info = LiveInfo(page, page_url=page, grpc_url=grpc_url)
-        elif setup.sink == "connect":
-            url, host, port = viewer.proxy_url(setup.url or "")
+        elif sink.kind == "connect":
+            url, host, port = viewer.proxy_url(sink.url or "")
             if not viewer.listening(host, port, 2.0):
                 raise viewer.ViewerError(f"nothing listens at {url}: start a viewer there first")
             self.rec.connect_grpc(url)
             self.info = LiveInfo(url)
         else:  # the native viewer here, on grpc_port (Rerun's 9876: a running one is reused)
-            viewer.start_viewer(setup.grpc_port)
-            self.rec.connect_grpc(f"rerun+http://127.0.0.1:{setup.grpc_port}/proxy")
-            self.info = LiveInfo(f"the Rerun viewer on port {setup.grpc_port}")
+            viewer.start_viewer(sink.grpc_port)
+            self.rec.connect_grpc(f"rerun+http://127.0.0.1:{sink.grpc_port}/proxy")
+            self.info = LiveInfo(f"the Rerun viewer on port {sink.grpc_port}")
+
+    def scene(self, setup: LiveSetup, fd: int) -> None:
+        """The run's scene (robots, object, plot styles) and its History, mapped from the
+        descriptor the loop passed (our own mapping: the loop drops its descriptor once the
+        writer has mapped it too)."""
+        from coopgrasp.core.history import History
+
+        self.setup = setup
+        try:
+            history = History.attach(setup.history_shape, Path(f"/proc/self/fd/{fd}"))
+        finally:
+            with contextlib.suppress(OSError):
+                os.close(fd)
         self._static()
-        self.history: Any = None
         self.next_k = 0
+        self.rows_sent = 0
         self.every = max(1, int(round(setup.rate_hz / setup.display_hz)))
         self.events = EventTail(Path(setup.log_path)) if setup.log_path else None
         self.sent_events = 0
         self.last_events = 0.0
         self.seen: list = []  # every event so far (the viewer redraws them all)
+        self.history = history
 
     def _static(self) -> None:
         from coopgrasp.recording.tf import RobotTf
@@ -400,11 +488,6 @@ class _Feed:
         self.series = plot_series(names, s.with_true, shape)
         log_series_styles(rec, self.series)
 
-    def attach(self, path: str, shape: Any) -> None:
-        from coopgrasp.core.history import History
-
-        self.history = History.attach(shape, Path(path))
-
     def _written(self) -> int:
         """Ticks the loop has finished, gap and separation included (History.derived, kept in
         the shared block; the loop derives them once a flush period)."""
@@ -413,8 +496,6 @@ class _Feed:
     def push(self, upto: int | None = None) -> None:
         """Send the decimated ticks finished since the last call (all up to `upto` if given)."""
         h, rr, rec = self.history, self.rr, self.rec
-        if h is None:
-            return
         end = self._written() if upto is None else upto
         # a ring History holds its last rows only: ticks it has overwritten are skipped (kept
         # a flush period clear of the loop, which goes on writing while this reads)
@@ -427,6 +508,7 @@ class _Feed:
         if ks.size == 0:
             return
         self.next_k = int(ks[-1]) + self.every
+        self.rows_sent += len(ks)
         t_ns = h.t_ns[ks % h.rows]
         ks = ks % h.rows  # History rows from here on
         rows = _Rows(h, ks, self.setup.width_m)
@@ -453,6 +535,13 @@ class _Feed:
                     colors=np.tile(COLORS[i % len(COLORS)], (len(ks), 1)),
                 ),
             )
+        self._poses(_spread(ks, POSES_PER_SEND))
+
+    def _poses(self, ks: np.ndarray) -> None:
+        """The robots' link transforms at rows `ks` (Pinocchio FK of the measured joints; a
+        closed chain's passive joints solved: the live view's costliest part per row)."""
+        h, rr, rec = self.history, self.rr, self.rec
+        times = rr.TimeColumn("time", duration=h.t_ns[ks] / 1e9)
         for i, rtf, entities in self.tfs:
             trans = np.zeros((len(ks), len(entities), 3))
             quat = np.zeros((len(ks), len(entities), 4))
@@ -471,7 +560,7 @@ class _Feed:
         from coopgrasp.replay.rerun import send_events
 
         new = events[self.sent_events :]
-        if not new or self.history is None:
+        if not new:
             return
         self.sent_events += len(new)
         h = self.history
@@ -493,35 +582,55 @@ class _Feed:
             self.send_events(self.seen)
 
 
+def _lower_priority(nice: int) -> None:
+    """Every thread of this process to `nice` (on Linux a thread's nice value is its own, and
+    the SDK's threads are running by then; threads started later inherit it)."""
+    tasks = Path("/proc/self/task")
+    for tid in [int(t.name) for t in tasks.iterdir()] if tasks.is_dir() else [0]:
+        with contextlib.suppress(OSError):
+            os.setpriority(os.PRIO_PROCESS, tid, nice)
+
+
 def _main(conn: Connection) -> None:
+    from multiprocessing.reduction import recv_handle
+
     from coopgrasp.replay import viewer
 
-    kind, setup = conn.recv()
     try:
-        feed = _Feed(setup)
-    except (viewer.ViewerError, OSError, RuntimeError) as exc:
-        conn.send(("error", str(exc)))
+        _, sink = conn.recv()
+        try:
+            feed = _Feed(sink)
+        except (viewer.ViewerError, OSError, RuntimeError) as exc:
+            conn.send(("error", str(exc)))
+            return
+        conn.send(("ready", feed.info))
+    except (EOFError, OSError):  # the loop's process is gone (Ctrl-C as we started)
         return
-    conn.send(("ready", feed.info))
-    period = 1.0 / setup.display_hz * 2  # the viewer draws at its own pace: batch 2 frames
     stopped = False
     while True:
         try:
-            ready = conn.poll(period)
-            message = conn.recv() if ready else None
+            message = conn.recv() if conn.poll(SEND_PERIOD_S) else None
+            if message is not None and message[0] == "scene":
+                fd = recv_handle(conn)
+                try:
+                    feed.scene(message[1], fd)
+                except (OSError, ValueError, RuntimeError) as exc:
+                    conn.send(("error", f"the live view cannot map the run: {exc}"))
+                    break
+                _lower_priority(VIEW_NICE)  # the loop starts now
+                conn.send(("ready", None))
         except (EOFError, OSError):
             break
         try:
-            if message is not None and message[0] == "attach":
-                feed.attach(*message[1])
-            elif message is not None and message[0] == "stop":
+            if message is not None and message[0] == "stop":
                 ticks, events = message[1]
-                feed.push(upto=ticks)
-                feed.send_events(events)
+                if feed.history is not None:
+                    feed.push(upto=ticks)
+                    feed.send_events(events)
                 feed.rec.flush(timeout_sec=20.0)
                 stopped = True
-                conn.send(("done", None))
-            if not stopped:
+                conn.send(("done", feed.rows_sent))
+            if not stopped and feed.history is not None:
                 feed.push()
                 feed.poll_events()
         except RuntimeError as exc:  # the SDK: the viewer went away

@@ -23,13 +23,15 @@ from coopgrasp.replay import viewer
 from coopgrasp.replay.live import EventTail
 from tests.conftest import ROOT
 
+IDEAL = ROOT / "experiments/ideal_grasp.yaml"
+
 
 def test_event_tail_reads_a_growing_log_record_by_record(tmp_path) -> None:
     registries = default_registries(plugins=False)
     loaded = load_experiment(
         ROOT / "experiments/ideal_grasp.yaml",
         registries,
-        ["duration_s=3", "events[0].t_s=1.0", "recording.flush_period_s=0.1"],
+        ["duration_s=2", "events[0].t_s=1.0", "recording.flush_period_s=0.1"],
     )
     log = tmp_path / "full.mcap"
     assert run(build(loaded, registries), log_path=log).status == "completed"
@@ -43,6 +45,12 @@ def test_event_tail_reads_a_growing_log_record_by_record(tmp_path) -> None:
         growing.write_bytes(data[:cut])
         got += [(e.t_s, e.name) for e in tail.poll()]
     assert got == expected
+    from mcap.reader import make_reader
+
+    with open(log, "rb") as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    # only the chunks with the channel records and with the events are decompressed
+    assert len(chunks) >= 10 and tail.chunks_read <= 4, (len(chunks), tail.chunks_read)
 
 
 def _receiver(grpc_port: int, save: Path) -> subprocess.Popen:
@@ -80,11 +88,6 @@ def _stats(rrd: Path) -> dict[str, int]:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    reason="since the History became an anonymous memfd (no /dev/shm name) the client receives "
-    "no rows in this test; the live-view process attaches and runs (issue 19 left open)",
-    strict=False,
-)
 def test_web_serves_a_live_view_that_a_client_receives_during_the_run(tmp_path) -> None:
     web_port, grpc_port = viewer.free_port(), viewer.free_port()
     log = tmp_path / "live.mcap"
@@ -103,6 +106,7 @@ def test_web_serves_a_live_view_that_a_client_receives_during_the_run(tmp_path) 
             "-q",
             "-o",
             str(log),
+            "--view",  # with --web: the view served to a browser (no display here)
             "--web",
             "--web-port",
             str(web_port),
@@ -120,7 +124,7 @@ def test_web_serves_a_live_view_that_a_client_receives_during_the_run(tmp_path) 
     received = tmp_path / "received.rrd"
     receiver = None
     try:
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + 600  # a hang guard only: a busy machine is slow
         while not any("live view: open http://localhost:" in ln for ln in lines):
             assert proc.poll() is None, "".join(lines)
             assert time.monotonic() < deadline, "".join(lines)
@@ -163,7 +167,7 @@ def test_web_serves_a_live_view_that_a_client_receives_during_the_run(tmp_path) 
         reader.join(timeout=10)
     assert proc.returncode == 0, "".join(lines)
     assert "Traceback" not in "".join(lines)
-    assert read_log(log).count == 20_000  # the log is complete too
+    assert read_log(log).count == 40_000  # the log is complete too (40 s at 1 kHz)
 
 
 def test_view_without_a_display_says_so_before_running(tmp_path) -> None:
@@ -226,11 +230,6 @@ def _kill_viewer_on(port: int) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    reason="passes here since the live view opens the memfd History through the loop's pid; "
-    "non-strict until it has passed on CI (issue 19 left open)",
-    strict=False,
-)
 def test_view_streams_the_run_to_a_native_viewer_on_a_display(x_display) -> None:
     from rerun.experimental import ViewerClient
 
@@ -261,7 +260,7 @@ def test_view_streams_the_run_to_a_native_viewer_on_a_display(x_display) -> None
         assert proc.returncode == 0, proc.stderr
         assert f"live view: streaming to the Rerun viewer on port {port}" in proc.stderr
         client = ViewerClient.connect(f"rerun+http://127.0.0.1:{port}/proxy")
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + 120  # a hang guard: the viewer ingests at its own pace
         while True:  # the viewer, left running for the user, holds the whole run
             state = client.get_state()
             ends = [t.end for r in state.recordings for t in r.timelines if t.name == "time"]
@@ -272,3 +271,81 @@ def test_view_streams_the_run_to_a_native_viewer_on_a_display(x_display) -> None
         assert {v.name for v in state.views} >= {"robots and object", "forces vs F_r (N)"}
     finally:
         _kill_viewer_on(port)
+
+
+def test_web_and_connect_together_are_refused_before_running(tmp_path) -> None:
+    from typer.testing import CliRunner
+
+    from coopgrasp.cli import app
+
+    result = CliRunner().invoke(
+        app,
+        ["run", str(IDEAL), "--web", "--connect", "9876", "-o", str(tmp_path / "x.mcap")],
+    )
+    assert result.exit_code == 2, result.output
+    assert "give one of --web, --connect, not both" in result.stderr
+    assert not (tmp_path / "x.mcap").exists()
+
+
+@pytest.mark.slow
+def test_ctrl_c_of_a_web_run_keeps_the_log_and_ends_the_live_view(tmp_path) -> None:
+    import psutil
+
+    log = tmp_path / "cut.mcap"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "coopgrasp.cli",
+            "run",
+            str(IDEAL),
+            "--duration",
+            "100",
+            "--no-native",  # long enough to be cut while it runs
+            "-q",
+            "-o",
+            str(log),
+            "--set",
+            "recording.flush_period_s=0.1",
+            "--web",
+            "--web-port",
+            str(viewer.free_port()),
+            "--grpc-port",
+            str(viewer.free_port()),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # its own process group, as a shell's foreground job
+        env={k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")},
+    )
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(proc.stderr.readline, "")))
+    reader.start()
+    children: list = []
+    try:
+        deadline = time.monotonic() + 300  # a hang guard only
+        while not (any("live view: open http://" in ln for ln in lines) and log.exists()):
+            assert proc.poll() is None and time.monotonic() < deadline, "".join(lines)
+            time.sleep(0.1)
+        size = log.stat().st_size
+        while log.stat().st_size <= size:  # the loop is running: its flushes reach the file
+            assert proc.poll() is None and time.monotonic() < deadline, "".join(lines)
+            time.sleep(0.1)
+        children = psutil.Process(proc.pid).children(recursive=True)  # writer, live view
+        assert len(children) >= 2, children
+        os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C in the terminal: the foreground group
+        proc.wait(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        reader.join(timeout=10)
+    err = "".join(lines)
+    assert proc.returncode == 130, err
+    assert "interrupted (signal 2)" in err and "the log is finalised" in err
+    assert "still serving" not in err and "Traceback" not in err
+    data = read_log(log)
+    assert 0 < data.count < 100_000  # cut while it ran, every flushed row readable
+    gone, alive = psutil.wait_procs(children, timeout=30)
+    assert not alive, alive  # the live-view process (and the writer) ended with the run
