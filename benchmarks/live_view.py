@@ -5,7 +5,10 @@ view (in alternating order) streaming to a headless Rerun client (a `rerun --ser
 with a `rerun --save` client reading from it: no viewer drawing, which would itself take this
 machine's cores).
 
-    python benchmarks/live_view.py [duration_s] [repeats]
+    python benchmarks/live_view.py [duration_s] [repeats] [receiver_nice]
+
+`receiver_nice` (default 0) runs the proxy and the client at that niceness: 19 stands for a
+viewer on another computer (they then take only what the loop's machine leaves idle).
 
 Prints, per variant, the median wall-clock µs per tick and the median of the loop's own work
 per tick (the run's busy_ns column), the medians of the per-pair ratios, the share of one
@@ -82,16 +85,21 @@ def once(
 def main() -> None:
     duration = float(sys.argv[1]) if len(sys.argv) > 1 else 10.0
     repeats = int(sys.argv[2]) if len(sys.argv) > 2 else 3
+    receiver_nice = int(sys.argv[3]) if len(sys.argv) > 3 else 0
     quiet_sdk_logs()
     registries = default_registries(plugins=False)
     port = _port()
     env = {**os.environ, "RERUN_APP_ONLY": "true"}
+    nice = ["nice", "-n", str(receiver_nice)] if receiver_nice else []
     quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "env": env}
-    server = subprocess.Popen([rerun_executable(), "--serve-grpc", "--port", str(port)], **quiet)
+    server = subprocess.Popen(
+        [*nice, rerun_executable(), "--serve-grpc", "--port", str(port)], **quiet
+    )
     time.sleep(1.0)
     with tempfile.TemporaryDirectory() as tmp:
         client = subprocess.Popen(
             [
+                *nice,
                 rerun_executable(),
                 "--connect",
                 f"rerun+http://127.0.0.1:{port}/proxy",
@@ -118,7 +126,10 @@ def main() -> None:
                 p.terminate()
                 p.wait()
         load.append(os.getloadavg())
-    print(f"stable_grasp, pybullet, 1 kHz, logged, {duration:g} s simulated, {repeats} pairs:")
+    print(
+        f"stable_grasp, pybullet, 1 kHz, logged, {duration:g} s simulated, {repeats} pairs, "
+        f"receiver at nice {receiver_nice}:"
+    )
     for name, rows in (("without live view", plain), ("with live view", live)):
         wall = statistics.median(r[0] for r in rows)
         busy = statistics.median(r[1] for r in rows)

@@ -31,18 +31,18 @@ import numpy as np
 DISPLAY_HZ = 25.0  # rows a second sent to the viewer (a 1 kHz loop: every 40th tick)
 START_TIMEOUT_S = 60.0  # the viewer process must be ready (viewer up, servers bound) by then
 EVENTS_PERIOD_S = 1.0  # how often the growing log is read for new events
-# how often the rows finished since are sent (8 updates a second): a send costs about the same
-# whatever its rows (some 26 columns), so fewer, larger batches cost the machine less
-SEND_PERIOD_S = 0.125
+# how often the rows finished since are sent (4 updates a second): a send costs about the same
+# whatever its rows (some 26 columns), so fewer, larger batches cost the machine less (0.125 s
+# took twice the CPU, and the loop's machine shows it)
+SEND_PERIOD_S = 0.25
 # the robots' 3-D poses sent per batch at most: DISPLAY_HZ a second of wall time, what the
 # viewer draws while it follows the run (a run faster than real time has more rows a batch;
 # the plots get all of them)
 POSES_PER_SEND = max(1, int(np.ceil(DISPLAY_HZ * SEND_PERIOD_S)))
 # the live-view process's niceness once the run's scene is up (its start-up, while the run is
-# built, at the command's own): the writer's (recording.process.WRITER_NICE), below the loop;
-# both only have to keep up on average, and the view's few % of a core come from the loop
-# only when every core is busy
-VIEW_NICE = 10
+# built, at the command's own): the lowest, below the loop and the writer (recording.process
+# WRITER_NICE = 10), whose flushes the loop waits for; the view only has to keep up on average
+VIEW_NICE = 19
 
 
 class LiveError(Exception):
