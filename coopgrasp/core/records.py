@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -38,11 +39,12 @@ class RobotReading:
         return cls(np.zeros(n_joints), np.zeros(n_joints), np.zeros(n_joints))
 
 
-@dataclass(frozen=True)
-class ContactForces:
+class ContactForces(NamedTuple):
     """The true contact between one robot's tool and the object (simulation only).
 
-    normal_n is compressive (>= 0); tangential_n is the friction force's magnitude; both N."""
+    normal_n is compressive (>= 0); tangential_n is the friction force's magnitude; both N.
+    (A named tuple: backends make one per robot and tick, a third of a frozen dataclass's cost.)
+    """
 
     normal_n: float
     tangential_n: float
