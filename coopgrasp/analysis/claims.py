@@ -59,7 +59,31 @@ def _per_robot(names: list[str], values: list[float | None], unit: str, digits: 
     )
 
 
-class ArrayFigures:
+class WindowFigures:
+    """The claims' figures over a time window, from the (F, F_r) rows a subclass's `_window`
+    gives: the run's arrays (ArrayFigures) or its digest (analysis/digest.py)."""
+
+    def _window(self, window: tuple[float, float], signal: str) -> tuple[np.ndarray, ...]:
+        """(F, F_r) of every robot at the ticks in window (s), F 'measured' or 'true' (N)."""
+        raise NotImplementedError
+
+    def error_rms(self, window: tuple[float, float], signal: str) -> list[float] | None:
+        """Each robot's RMS of F - F_r over the window (None: the force is not known there)."""
+        f, fref = self._window(window, signal)
+        err = f - fref
+        if not np.isfinite(err).all():
+            return None
+        return np.sqrt(np.mean(err**2, axis=0)).tolist()
+
+    def true_means(self, window: tuple[float, float]) -> np.ndarray | None:
+        """Each robot's mean true force over the window (None: not known there)."""
+        ft, _ = self._window(window, "true")
+        if not len(ft) or not np.isfinite(ft).all():
+            return None
+        return np.mean(ft, axis=0)
+
+
+class ArrayFigures(WindowFigures):
     """The figures the claims are judged on, from a run's arrays (a History that holds the
     whole run, or a LogData); analysis/digest.py gives the same ones from a ring History."""
 
@@ -127,21 +151,6 @@ class ArrayFigures:
         win = (self.t >= window[0]) & (self.t <= window[1])
         f = self.force if signal == "measured" else self.data.force_true[: self.n]
         return f[win], self.fref[win]
-
-    def error_rms(self, window: tuple[float, float], signal: str) -> list[float] | None:
-        """Each robot's RMS of F - F_r over the window (None: the force is not known there)."""
-        f, fref = self._window(window, signal)
-        err = f - fref
-        if not np.isfinite(err).all():
-            return None
-        return np.sqrt(np.mean(err**2, axis=0)).tolist()
-
-    def true_means(self, window: tuple[float, float]) -> np.ndarray | None:
-        """Each robot's mean true force over the window (None: not known there)."""
-        ft, _ = self._window(window, "true")
-        if not len(ft) or not np.isfinite(ft).all():
-            return None
-        return np.mean(ft, axis=0)
 
     def cone_usage(self) -> Any:
         return cone_usage(self.data, self.events, self.friction)

@@ -32,7 +32,7 @@ import numpy as np
 
 from coopgrasp.analysis import grasp as _grasp
 from coopgrasp.analysis import metrics as _metrics
-from coopgrasp.analysis.claims import ClaimResult, judge_claims
+from coopgrasp.analysis.claims import ClaimResult, WindowFigures, judge_claims
 from coopgrasp.analysis.contacts import ConeUsage
 from coopgrasp.analysis.grasp import LOST_EVENT, GraspLoss
 from coopgrasp.config.claims import ExpectConfig, GraspHeldClaim
@@ -288,7 +288,7 @@ class _Cone:
                 self.worst[i], self.at[i] = col[k], t[k]
 
 
-class Digest:
+class Digest(WindowFigures):
     """The end-of-run numbers of one run, from its ticks as they are written (see the module
     docstring); `rows` is the loop's callback (pipeline.runner.run(rows=...))."""
 
@@ -756,19 +756,6 @@ class Digest:
         if not parts:
             return np.zeros((0, self.n)), np.zeros((0, self.n))
         return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
-
-    def error_rms(self, window: tuple[float, float], signal: str) -> list[float] | None:
-        f, fref = self._window(window, signal)
-        err = f - fref
-        if not np.isfinite(err).all():
-            return None
-        return np.sqrt(np.mean(err**2, axis=0)).tolist()
-
-    def true_means(self, window: tuple[float, float]) -> np.ndarray | None:
-        ft, _ = self._window(window, "true")
-        if not len(ft) or not np.isfinite(ft).all():
-            return None
-        return np.mean(ft, axis=0)
 
     def cone_usage(self) -> list[ConeUsage] | None:
         """contacts.cone_usage of the run (the object's friction as given)."""
