@@ -232,14 +232,7 @@ class History:
             if not name.startswith("/proc/"):
                 os.unlink(name)
             raise
-        h = cls(
-            shape.n_ticks,
-            list(shape.robot_names),
-            list(shape.joints),
-            list(shape.targets),
-            buf,
-            shape.rows,
-        )
+        h = cls._over(shape, buf)
         h.shared_path = Path(name)
         h.shared_fd = fd
         h.clear_unreported()
@@ -251,6 +244,11 @@ class History:
         size = _offsets(shape)[1]
         with open(path, "r+b") as f:
             buf = mmap.mmap(f.fileno(), size)
+        return cls._over(shape, buf)
+
+    @classmethod
+    def _over(cls, shape: HistoryShape, buf: mmap.mmap) -> History:
+        """A History of this shape over a mapped block."""
         return cls(
             shape.n_ticks,
             list(shape.robot_names),
