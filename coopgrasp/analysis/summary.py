@@ -15,8 +15,12 @@ from coopgrasp.core.protocols import LinkDiagnostics
 def digest_for(runtime: Any) -> Digest | None:
     """The digest a run with a ring History needs (None: its History keeps every tick); pass
     its `rows` to pipeline.runner.run and it to the functions below."""
-    if not runtime.history.ring:
-        return None
+    return new_digest(runtime) if runtime.history.ring else None
+
+
+def new_digest(runtime: Any) -> Digest:
+    """A digest of the built run `runtime`, whatever its History (tests compare a whole
+    History's arrays with it)."""
     exp = runtime.experiment
     return Digest(
         list(runtime.history.robot_names),

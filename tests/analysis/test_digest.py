@@ -14,6 +14,7 @@ from coopgrasp.analysis.claims import check_claims
 from coopgrasp.analysis.contacts import cone_usage
 from coopgrasp.analysis.digest import Digest, Settling
 from coopgrasp.analysis.metrics import compute_metrics, settling_time
+from coopgrasp.analysis.summary import new_digest
 from coopgrasp.config.load import load_experiment
 from coopgrasp.core.history import History
 from coopgrasp.core.records import EventRecord
@@ -44,18 +45,6 @@ def _same(a, b, path: str = "") -> None:
         assert a == b, f"{path}: {a!r} != {b!r}"
 
 
-def _digest_of(runtime) -> Digest:
-    exp = runtime.experiment
-    return Digest(
-        list(runtime.history.robot_names),
-        runtime.grasp_width_m,
-        exp.expect,
-        exp.object.friction,
-        exp.rate_hz,
-        runtime.clock.wall,
-    )
-
-
 def _compare(runtime, result, digest: Digest) -> None:
     h, events, exp = runtime.history, result.events, runtime.experiment
     _same(compute_metrics(h, events, runtime.grasp_width_m), digest.metrics())
@@ -71,7 +60,7 @@ def _compare(runtime, result, digest: Digest) -> None:
 def _run(registries, name: str, overrides: list[str]):
     loaded = load_experiment(ROOT / "experiments" / name, registries, overrides)
     runtime = build(loaded, registries)
-    digest = _digest_of(runtime)
+    digest = new_digest(runtime)
     result = run(runtime, rows=digest.rows)
     return runtime, result, digest
 
@@ -116,7 +105,7 @@ def test_a_ring_run_gives_the_numbers_of_a_whole_one(registries) -> None:
     result = run(whole)
     ring = build(loaded, registries, ring=True)
     assert ring.history.ring and ring.history.rows < ring.experiment.n_ticks
-    digest = _digest_of(ring)
+    digest = new_digest(ring)
     ring_result = run(ring, rows=digest.rows)
     assert ring_result.ticks == result.ticks
     events = result.events
