@@ -32,6 +32,19 @@ def write(tmp_path: Path):
     return _write
 
 
+def logged_run(experiment: str, log: Path, *overrides: str) -> Path:
+    """Run experiments/<experiment> in process with `--set`-style overrides, its log written
+    to `log` (asserted completed); returns the log's path."""
+    from coopgrasp.config.load import load_experiment
+    from coopgrasp.pipeline.build import build
+    from coopgrasp.pipeline.runner import run
+
+    registries = default_registries(plugins=False)
+    loaded = load_experiment(ROOT / "experiments" / experiment, registries, list(overrides))
+    assert run(build(loaded, registries), log_path=log).status == "completed"
+    return log
+
+
 PUSH_PULL = """
 name: closed_form
 duration_s: {duration}

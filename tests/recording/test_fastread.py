@@ -17,7 +17,7 @@ from mcap.writer import IndexType, Writer
 from coopgrasp.recording import scan as scan_module
 from coopgrasp.recording.fastread import read_messages
 from coopgrasp.recording.scan import IndexedChunk, Message, _by_index, iter_chunk, scan
-from tests.conftest import ROOT
+from tests.conftest import logged_run
 
 OP_MESSAGE_INDEX = 0x07
 
@@ -25,16 +25,9 @@ OP_MESSAGE_INDEX = 0x07
 @pytest.fixture(scope="module")
 def log(tmp_path_factory) -> Path:
     """2 s of ideal_grasp: a dozen chunks, every per-tick topic."""
-    from coopgrasp.builtins import default_registries
-    from coopgrasp.config.load import load_experiment
-    from coopgrasp.pipeline.build import build
-    from coopgrasp.pipeline.runner import run
-
-    registries = default_registries(plugins=False)
-    loaded = load_experiment(ROOT / "experiments/ideal_grasp.yaml", registries, ["duration_s=2"])
-    path = tmp_path_factory.mktemp("log") / "ideal.mcap"
-    assert run(build(loaded, registries), log_path=path).status == "completed"
-    return path
+    return logged_run(
+        "ideal_grasp.yaml", tmp_path_factory.mktemp("log") / "ideal.mcap", "duration_s=2"
+    )
 
 
 def walked(path: Path) -> list[tuple[int, int, bytes]]:

@@ -15,11 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from coopgrasp.config.load import load_experiment
-from coopgrasp.pipeline.build import build
-from coopgrasp.pipeline.runner import run
 from coopgrasp.replay import viewer
-from tests.conftest import ROOT
+from tests.conftest import logged_run
 
 CHOICES = ("--web", "--save FILE.rrd", "--connect URL")
 
@@ -27,27 +24,16 @@ CHOICES = ("--web", "--save FILE.rrd", "--connect URL")
 @pytest.fixture(scope="module")
 def stable_log(tmp_path_factory) -> Path:
     """3 s of stable_grasp in pybullet (both robots' URDFs, the block, a push at 2.5 s)."""
-    from coopgrasp.builtins import default_registries
-
-    registries = default_registries(plugins=False)
-    loaded = load_experiment(
-        ROOT / "experiments/stable_grasp.yaml", registries, ["duration_s=3", "events[1].t_s=2.5"]
-    )
     log = tmp_path_factory.mktemp("log") / "stable.mcap"
-    assert run(build(loaded, registries), log_path=log).status == "completed"
-    return log
+    return logged_run("stable_grasp.yaml", log, "duration_s=3", "events[1].t_s=2.5")
 
 
 @pytest.fixture(scope="module")
 def quick_log(tmp_path_factory) -> Path:
     """1 s of ideal_grasp (point fingers): enough for what happens before or around a viewer."""
-    from coopgrasp.builtins import default_registries
-
-    registries = default_registries(plugins=False)
-    loaded = load_experiment(ROOT / "experiments/ideal_grasp.yaml", registries, ["duration_s=1"])
-    log = tmp_path_factory.mktemp("log") / "ideal.mcap"
-    assert run(build(loaded, registries), log_path=log).status == "completed"
-    return log
+    return logged_run(
+        "ideal_grasp.yaml", tmp_path_factory.mktemp("log") / "ideal.mcap", "duration_s=1"
+    )
 
 
 def _cli(*args: str, env: dict[str, str] | None = None, timeout: float = 120.0):
