@@ -14,7 +14,7 @@ from setuptools import Extension, setup
 from setuptools.command.build_ext import build_ext
 
 SRC = Path("coopgrasp") / "native" / "src"
-SOURCES = [SRC / "kernel.c", SRC / "module.c"]
+SOURCES = [SRC / "kernel.c", SRC / "span.c", SRC / "module.c"]
 
 
 def source_hash() -> str:
@@ -55,7 +55,7 @@ setup(
         Extension(
             "coopgrasp.native._core",
             sources=[str(s) for s in SOURCES],
-            depends=[str(SRC / "kernel.h")],
+            depends=[str(SRC / "kernel.h"), str(SRC / "span.h")],
             define_macros=[("CG_BUILD_HASH", f'"{source_hash()}"')],
             # the same rounding as the Python reference: no fused multiply-add, no fast math
             extra_compile_args=["-O2", "-ffp-contract=off", "-fno-fast-math"],

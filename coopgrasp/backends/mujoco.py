@@ -38,6 +38,7 @@ from coopgrasp.core.commands import CommandKind
 from coopgrasp.core.errors import BuildError
 from coopgrasp.core.records import ContactForces, RobotReading
 from coopgrasp.core.setup import BackendSetup
+from coopgrasp.native.span import MujocoStepper
 
 #: name of the generated scene among the log's attachments
 MJCF_ATTACHMENT = "scene.mjcf.xml"
@@ -199,19 +200,17 @@ class MujocoBackend:
         self._gather_idx = np.concatenate([idx for _, idx in parts]).astype(np.intp)
         self._gathered = np.zeros(self._gather_idx.size)
         view, at = {}, 0
+        self._layout: dict[str, int] = {}  # where each part starts in the gathered buffer
         for name, idx in parts:
             view[name] = self._gathered[at : at + idx.size]
+            self._layout[name] = at
             at += idx.size
         self._q_all, self._dq_all = view["q"], view["dq"]
         self._ee_raw = view["ee"].reshape(nr, 3)
         self._obj_pos, self._obj_quat = view["pos"], view["quat"]
         self._slots = view["slots"]
         self._f_all = view["force"]
-        # each robot's force along its sensor axis: one product with a block matrix
-        self._axes = np.zeros((3 * nr, nr))
-        for i, r in enumerate(robots):
-            self._axes[3 * i : 3 * i + 3, i] = r.approach
-        self._f_axis = np.zeros(nr)
+        self._approaches = [tuple(r.approach.tolist()) for r in robots]  # each sensor axis
         self._tip_offsets = np.array([r.tip_offset for r in robots])
         self._contacts: list[ContactForces] | None = None  # this tick's, once asked
         self._motors_all = np.concatenate([r.motors for r in robots])
@@ -250,10 +249,12 @@ class MujocoBackend:
         np.copyto(self._tau_all, self._torque_all)
         np.add(self._ee_raw, self._tip_offsets, out=self._ee_all)
         # each sensor's net force is the fingertip's (body1) on the object, world frame:
-        # compression pushes the object along the approach, so it is f . a
-        forces = np.dot(self._f_all, self._axes, out=self._f_axis).tolist()
-        for r, f in zip(self.robots, forces, strict=True):
-            r.reading.force_true_n = f if f > 0.0 else 0.0  # an FSR reads compression only
+        # compression pushes the object along the approach, so it is f . a (in plain floats,
+        # as the native span computes it: the same bits either way)
+        f = self._f_all.tolist()
+        for i, (r, (ax, ay, az)) in enumerate(zip(self.robots, self._approaches, strict=True)):
+            v = f[3 * i] * ax + f[3 * i + 1] * ay + f[3 * i + 2] * az
+            r.reading.force_true_n = v if v > 0.0 else 0.0  # an FSR reads compression only
 
     def read(self, index: int) -> RobotReading:
         """The reading of robot `index`."""
@@ -278,18 +279,61 @@ class MujocoBackend:
             mj.mj_step(m, d, self.steps_per_tick - 1)
         mj.mj_step1(m, d)
         self._ticks += 1
-        if self._bad_qacc.number:  # MuJoCo reset the state after a divergence: stop, say so
-            raise RuntimeError(
-                f"MuJoCo diverged: accelerations blew up at {_dof_name(m, self._bad_qacc.lastinfo)}"
-                "; lower backend.time_step_s"
-            )
+        self._diverged()
         self._refresh()
+
+    def _diverged(self) -> None:
+        """Raise if MuJoCo reset the state after a divergence: stop, say where."""
+        if self._bad_qacc.number:
+            raise RuntimeError(
+                "MuJoCo diverged: accelerations blew up at "
+                f"{_dof_name(self.model, self._bad_qacc.lastinfo)}; lower backend.time_step_s"
+            )
 
     def object_position(self) -> np.ndarray:
         """The object's true centre (world, m)."""
         return self._obj_pos
 
     # --- capabilities ---------------------------------------------------------------------
+
+    def native_stepper(self) -> MujocoStepper:
+        """The arrays and addresses a compiled span steps this backend with (StepsNatively)."""
+        import mujoco
+
+        d = self.data
+        warn = d.warning.number  # int32 counters, one per warning, in MjData itself
+        bad = warn.__array_interface__["data"][0]
+        bad += int(mujoco.mjtWarning.mjWARN_BADQACC) * warn.strides[0]
+        cuts = np.cumsum([0] + [len(r.qadr) for r in self.robots]).tolist()
+        return MujocoStepper(
+            arena=self._arena,
+            gather_idx=self._gather_idx,
+            gathered=self._gathered,
+            layout=self._layout,
+            tau=self._tau_all,
+            torque=self._torque_all,
+            effort=np.concatenate([r.effort for r in self.robots]),
+            ee=self._ee_all,
+            ctrl=self._ctrl,
+            sensordata=self._sensordata,
+            motor_at=cuts,
+            approach=np.array([r.approach for r in self.robots], float),
+            tip_offset=self._tip_offsets,
+            contacts_adr=[r.contacts_adr for r in self.robots],
+            n_slots=TIP_CONTACT_SLOTS,
+            steps_per_tick=self.steps_per_tick,
+            bad_qacc=bad,
+            model=self.model._address,
+            data=d._address,
+        )
+
+    def stepped_natively(self, ticks: int, force_true_n: list[float]) -> None:
+        """A compiled span stepped `ticks` ticks: the tick count and the readings' forces."""
+        self._ticks += ticks
+        self._contacts = None
+        for r, f in zip(self.robots, force_true_n, strict=True):
+            r.reading.force_true_n = f
+        self._diverged()
 
     def simulated_time_s(self) -> float:
         """Simulated time since reset (s)."""
@@ -363,7 +407,7 @@ def tip_contacts(
         if not any(forces[base + 3 : base + width : 3]):  # at most one contact (the largest
             # comes first): its friction's size in its own frame
             fn, f1, f2 = forces[base : base + 3]
-            out.append(ContactForces(abs(fn), math.hypot(f1, f2)))
+            out.append(ContactForces(abs(fn), math.sqrt(f1 * f1 + f2 * f2)))  # as span.c
             continue
         found = [k for k in range(TIP_CONTACT_SLOTS) if forces[base + 3 * k] != 0.0]
         normal = sx = sy = sz = 0.0

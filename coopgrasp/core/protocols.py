@@ -13,7 +13,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from coopgrasp.core.commands import CommandKind
-from coopgrasp.core.records import ContactForces, EventRecord, LinkContact, RobotReading
+from coopgrasp.core.records import ContactForces, EventRecord, LinkContact, Quiet, RobotReading
 
 # --- component kinds ---------------------------------------------------------------------
 
@@ -85,6 +85,16 @@ class Event(Protocol):
 
     def update(self, t_s: float, forces_n: np.ndarray, world: Any) -> list[EventRecord]:
         """Act if triggered; return what happened."""
+
+
+@runtime_checkable
+class Foreseeable(Protocol):
+    """An event that can say when it will next be able to act (every built-in can): the loop
+    runs the ticks before that in one compiled call where it can."""
+
+    def quiet(self) -> list[Quiet] | None:
+        """The conditions under which update() does nothing, as of its last update (all must
+        hold); None when it cannot say."""
 
 
 @runtime_checkable
@@ -279,6 +289,19 @@ class ProvidesAttachments(Protocol):
     attachments: dict[str, bytes]  # file name -> content, added to the log's attachments
 
 
+@runtime_checkable
+class StepsNatively(Protocol):
+    """A simulator the native path can step itself, ticks at a time (native/span.py), with
+    the robots' compiled ticks between its steps."""
+
+    def native_stepper(self) -> Any:
+        """What the compiled span binds: a native.span.MujocoStepper."""
+
+    def stepped_natively(self, ticks: int, force_true_n: list[float]) -> None:
+        """The compiled span stepped `ticks` ticks and left each robot's true force (N): bring
+        the backend's own state up to date (raises as `step` would had the physics failed)."""
+
+
 #: every capability, by the name errors and `coopgrasp plugins` use
 CAPABILITIES: dict[str, type] = {
     "simulated": Simulated,
@@ -296,6 +319,7 @@ CAPABILITIES: dict[str, type] = {
     "link_diagnostics": LinkDiagnostics,
     "device_clocks": DeviceClocks,
     "attachments": ProvidesAttachments,
+    "steps_natively": StepsNatively,
 }
 
 _PROTOCOL_BASE_ATTRS = frozenset(dir(Protocol)) | {

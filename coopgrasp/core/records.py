@@ -61,3 +61,15 @@ class LinkContact:
 
     link: str  # the link's name in the robot's URDF
     normal_n: float  # compressive force (N)
+
+
+class Quiet(NamedTuple):
+    """A condition under which a declared event does nothing at the ticks to come (its
+    `update` returns nothing and changes nothing): while t_s - start_s < after_s (s), and,
+    where above_n is a number, while "every measured force > above_n (N)" stays `above`.
+    The loop runs such ticks in one compiled call (native/span.py)."""
+
+    start_s: float = 0.0
+    after_s: float = math.inf
+    above_n: float = math.nan  # NaN: no condition on the forces
+    above: bool = False

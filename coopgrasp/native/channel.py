@@ -127,6 +127,12 @@ class NativeChannel:
         if kin.robot.spec.task_frame != "base":
             raise Unsupported("task axes in the world frame (task_frame: world)")
 
+    @property
+    def settled(self) -> bool:
+        """No Python tick has run since the last native one (whose supervisor may hold a
+        condition the next native tick clears): the next tick may go in a span."""
+        return not self._dirty
+
     # --- parameters (read from the Python components when the run starts) ----------------
 
     def _fill_components(self, dt_s: float) -> None:

@@ -73,6 +73,8 @@ class Runtime:
     simulated: bool = True  # the backend's time is simulated and knows the true force
     control_path: str = "python"  # 'native', 'python' or 'mixed' (per robot: native_dispatch)
     native_build: str = ""  # hash of the native build's sources, when any robot runs native
+    spans: bool = True  # whole ticks may go in one compiled call where they can (pipeline/span)
+    span: Any = None  # the run's NativeSpan once the loop made one (its counters: tests)
 
 
 def contact_point(

@@ -27,7 +27,7 @@ from coopgrasp.core.protocols import (
     PushesObject,
     WithdrawsSupport,
 )
-from coopgrasp.core.records import EventRecord
+from coopgrasp.core.records import EventRecord, Quiet
 
 
 @dataclass
@@ -66,6 +66,25 @@ class Trigger:
         self.fired = hit
         return hit
 
+    def quiet(self) -> Quiet:
+        """While `check` returns False and changes nothing (as of its last call)."""
+        if self.fired:
+            return Quiet()
+        if self.t_s is not None:
+            return Quiet(0.0, self.t_s - 1e-12)
+        assert self.when is not None
+        threshold = self.when.all_forces_above_n
+        if self._since is None:  # while the forces are not all above
+            return Quiet(above_n=threshold, above=False)
+        return Quiet(self._since, self.when.hold_s - 1e-12, threshold, True)
+
+
+def _quiet(trigger: Trigger, end_s: float | None) -> list[Quiet]:
+    """An event's quiet conditions: its trigger's, and its end's when it has begun."""
+    if end_s is None:
+        return [trigger.quiet()]
+    return [trigger.quiet(), Quiet(0.0, end_s - 1e-12)]
+
 
 class PushObject:
     """An external force on the object for a while."""
@@ -91,6 +110,10 @@ class PushObject:
             out.append(EventRecord(t_s, "push_object.end", 0, _vec("force_n", self.force)))
         return out
 
+    def quiet(self) -> list[Quiet]:
+        """Until its trigger, then until its end."""
+        return _quiet(self.trigger, self.end_s)
+
 
 class WithdrawSupport:
     """Removes the object's support."""
@@ -106,6 +129,10 @@ class WithdrawSupport:
             return []
         world.backend.withdraw_support()
         return [EventRecord(t_s, "withdraw_support", 0, _vec("forces_n", forces_n))]
+
+    def quiet(self) -> list[Quiet]:
+        """Until its trigger."""
+        return _quiet(self.trigger, None)
 
 
 class SetObjectStiffness:
@@ -124,6 +151,10 @@ class SetObjectStiffness:
         world.backend.set_object_stiffness(self.config.stiffness_n_per_m)
         k = self.config.stiffness_n_per_m
         return [EventRecord(t_s, "set_object_stiffness", 0, {"stiffness_n_per_m": f"{k:g}"})]
+
+    def quiet(self) -> list[Quiet]:
+        """Until its trigger."""
+        return _quiet(self.trigger, None)
 
 
 class _Timed:
@@ -157,6 +188,10 @@ class _Timed:
             self.finish(t_s, world)
             out.append(EventRecord(t_s, f"{self.name}.end", 0, {}))
         return out
+
+    def quiet(self) -> list[Quiet]:
+        """Until its trigger, then until its end."""
+        return _quiet(self.trigger, self.end_s)
 
 
 class SensorFault(_Timed):

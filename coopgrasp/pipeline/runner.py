@@ -23,6 +23,7 @@ from coopgrasp.core.records import EventRecord
 from coopgrasp.pipeline.build import RING_FLUSHES, Runtime, flush_period_ticks
 from coopgrasp.pipeline.contacts import unsensed_contacts
 from coopgrasp.pipeline.drain import EventDrain
+from coopgrasp.pipeline.span import spanner
 from coopgrasp.pipeline.step import robot_step
 from coopgrasp.pipeline.truth import TruthCheck
 from coopgrasp.pipeline.tuning import wall_clock_tuning
@@ -155,6 +156,8 @@ def run(
         for ch in runtime.channels:
             if ch.native is not None:
                 ch.native.release()  # the Python components hold the final state
+        if runtime.span is not None:
+            runtime.span.release()
         h = runtime.history
         _flusher(runtime, None, rows, result.events)[0](h.count)  # the ticks since the last flush
         result.ticks = h.count
@@ -227,6 +230,8 @@ def _flusher(
     h = runtime.history
     derive = _deriver(runtime)
     flush_ticks = flush_period_ticks(runtime.experiment)
+    if h.ring and h.rows < RING_FLUSHES * flush_ticks:  # the writer would read overwritten rows
+        raise ValueError(f"a ring History needs >= {RING_FLUSHES} flush periods of rows")
 
     def flush(upto: int) -> None:
         derive()
@@ -262,52 +267,52 @@ def _loop(
     forces, x_d, x_c = np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3))
     steps = _robot_steps(runtime, x_d, x_c)
     indices = range(n)
-
-    readings = [backend.read(i) for i in indices]  # live views
-    drain, truth = _event_sources(runtime, recorder, result, readings)
-    declared = drain.declared
-    measure = _measurer(runtime)
+    drain, truth = _event_sources(runtime, recorder, result, [backend.read(i) for i in indices])
+    declared, measure = drain.declared, _measurer(runtime)
     flush, flush_ticks = _flusher(runtime, recorder, on_rows, result.events)
-    if h.ring and h.rows < RING_FLUSHES * flush_ticks:  # the writer would read overwritten rows
-        raise ValueError(f"a ring History needs >= {RING_FLUSHES} flush periods of rows")
     behind = _lateness(runtime)
     perf_ns = time.perf_counter_ns
     next_progress = time.perf_counter()
     rows = h.rows  # tick k is History row k % rows (k itself unless the History is a ring)
+    loop = {"forces": forces, "xd": x_d, "xc": x_c}
+    span = spanner(runtime, loop, truth, lambda: start_ns, flush, flush_ticks)
     clock.start()
     start_ns = perf_ns()
-    for k in range(h.n_ticks):
-        tick_ns = perf_ns()
-        r = k % rows
-        h.wall_ns[r] = tick_ns - start_ns
-        t_ns = clock.now_ns
-        t = t_ns * 1e-9
-        declared(t, forces)  # a fault declared for this tick acts on this tick's samples
-        for i in indices:
-            forces[i] = steps[i](r, t)
-        obj = measure(r)
-        h.record(k, t_ns, forces, x_d, x_c, obj)
-        if truth is not None:
-            truth.check(t, sup.stopped_at is not None)
-        drain(t)
-        if sup.finished(t):
-            h.busy_ns[r] = perf_ns() - tick_ns  # a ring's row holds an older tick's otherwise
-            result.status = "safe_stop"
-            result.error = sup.stop_reason
-            break
-        backend.step()
-        if (k + 1) % flush_ticks == 0:
-            flush(k + 1)
+    k, n_ticks = 0, h.n_ticks
+    while k < n_ticks:
+        if span is not None and (done := span(k)) > k:  # ticks [k, done) in one compiled call
+            k = done
+        else:
+            tick_ns = perf_ns()
+            r = k % rows
+            h.wall_ns[r] = tick_ns - start_ns
+            t_ns = clock.now_ns
+            t = t_ns * 1e-9
+            declared(t, forces)  # a fault declared for this tick acts on this tick's samples
+            for i in indices:
+                forces[i] = steps[i](r, t)
+            obj = measure(r)
+            h.record(k, t_ns, forces, x_d, x_c, obj)
+            if truth is not None:
+                truth.check(t, sup.stopped_at is not None)
+            drain(t)
+            if sup.finished(t):
+                h.busy_ns[r] = perf_ns() - tick_ns  # a ring's row holds an older tick's otherwise
+                result.status, result.error = "safe_stop", sup.stop_reason
+                break
+            backend.step()
+            k += 1
+            if k % flush_ticks == 0:
+                flush(k)
+            h.busy_ns[r] = perf_ns() - tick_ns
+            clock.wait_next()
+            if late := behind():
+                sup.overruns(t, late)
         if progress is not None and time.perf_counter() >= next_progress:  # in this tick's slack
-            progress(k + 1, h.capacity)
+            progress(k, h.capacity)
             next_progress = time.perf_counter() + progress_period_s
-        h.busy_ns[r] = perf_ns() - tick_ns
-        clock.wait_next()
-        if late := behind():
-            sup.overruns(t, late)
     if sup.stopped and result.status == "completed":  # latched, and the run ended first
-        result.status = "safe_stop"
-        result.error = sup.stop_reason
+        result.status, result.error = "safe_stop", sup.stop_reason
 
 
 def _event_sources(

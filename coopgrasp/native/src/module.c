@@ -9,6 +9,7 @@
 #include <stddef.h>
 
 #include "kernel.h"
+#include "span.h"
 
 #ifndef CG_BUILD_HASH
 #define CG_BUILD_HASH "unknown"
@@ -74,6 +75,26 @@ static const field_t ideal_fields[] = {
     FIELD(cg_ideal, proj), FIELD(cg_ideal, half_width), FIELD(cg_ideal, ee), FIELD(cg_ideal, cmd),
     FIELD(cg_ideal, depth), FIELD(cg_ideal, force), {NULL, 0, 0}};
 
+static const field_t span_fields[] = {
+    FIELD(cg_span, p.n), FIELD(cg_span, p.period_ns), FIELD(cg_span, p.start_ns),
+    FIELD(cg_span, p.rows), FIELD(cg_span, p.n_time), FIELD(cg_span, p.time_start),
+    FIELD(cg_span, p.time_after), FIELD(cg_span, p.n_force), FIELD(cg_span, p.force_above),
+    FIELD(cg_span, p.force_flag), FIELD(cg_span, p.truth), FIELD(cg_span, p.grasped),
+    FIELD(cg_span, p.holding), FIELD(cg_span, p.stopped), FIELD(cg_span, p.contact_n),
+    FIELD(cg_span, p.lost_n), FIELD(cg_span, p.lost_s), FIELD(cg_span, p.max_force),
+    FIELD(cg_span, p.over), FIELD(cg_span, p.touched), FIELD(cg_span, p.low_since),
+    FIELD(cg_span, p.steps_per_tick), FIELD(cg_span, p.n_gather), FIELD(cg_span, p.n_motor),
+    FIELD(cg_span, p.motor_at), FIELD(cg_span, p.g_ee), FIELD(cg_span, p.g_pos),
+    FIELD(cg_span, p.g_quat), FIELD(cg_span, p.g_force), FIELD(cg_span, p.g_slots),
+    FIELD(cg_span, p.n_slots), FIELD(cg_span, p.contacts_adr), FIELD(cg_span, p.approach),
+    FIELD(cg_span, p.tip_offset), FIELD(cg_span, p.force_true), FIELD(cg_span, p.status),
+    FIELD(cg_span, p.handed_back), {NULL, 0, 0}};
+
+static const char *span_double_names[CG_SP_NDOUBLE] = {
+    "forces", "xd", "xc", "arena", "gather", "tau", "torque", "effort", "ee", "ctrl",
+    "sensordata", "h_force", "h_xd", "h_xc", "h_object", "h_quat", "h_normal", "h_tangential"};
+static const char *span_int64_names[CG_SP_NINT64] = {"h_wall", "h_busy", "h_tns"};
+
 static const char *slot_names[CG_NSLOTS] = {
     "in_q", "in_dq", "in_tau", "in_ee", "in_toff", "in_noise", "io_prev", "out_force",
     "out_offset", "out_xd", "out_xc", "h_q", "h_dq", "h_tau", "h_qd", "h_x", "h_ftrue",
@@ -101,20 +122,32 @@ static PyObject *field_dict(const field_t *fields) {
     return d;
 }
 
-static PyObject *py_layout(PyObject *self, PyObject *unused) {
-    PyObject *slots = PyDict_New();
-    for (int i = 0; i < CG_NSLOTS; i++) {
+static PyObject *name_dict(const char *const *names, int n) {
+    PyObject *d = PyDict_New();
+    if (!d) return NULL;
+    for (int i = 0; i < n; i++) {
         PyObject *v = PyLong_FromLong(i);
-        PyDict_SetItemString(slots, slot_names[i], v);
+        if (!v || PyDict_SetItemString(d, names[i], v) < 0) {
+            Py_XDECREF(v);
+            Py_DECREF(d);
+            return NULL;
+        }
         Py_DECREF(v);
     }
+    return d;
+}
+
+static PyObject *py_layout(PyObject *self, PyObject *unused) {
     return Py_BuildValue(
-        "{s:N,s:N,s:N,s:n,s:n,s:i,s:i,s:i,s:i,s:i,s:i,s:i,s:i,s:i,s:i}", "channel",
-        field_dict(channel_fields), "ideal", field_dict(ideal_fields), "slots", slots,
-        "channel_bytes", (Py_ssize_t)sizeof(cg_channel), "ideal_bytes",
-        (Py_ssize_t)sizeof(cg_ideal), "MAXJ", CG_MAXJ, "MAXQ", CG_MAXQ, "MAXF", CG_MAXF, "MAXA",
-        CG_MAXA, "MAXE", CG_MAXE, "MAXC", CG_MAXC, "MAXT", CG_MAXT, "MAXW", CG_MAXW, "MAXD",
-        CG_MAXD, "NOISE", CG_NOISE);
+        "{s:N,s:N,s:N,s:N,s:N,s:N,s:n,s:n,s:n,s:i,s:i,s:i,s:i,s:i,s:i,s:i,s:i,s:i,s:i,s:i,s:i}",
+        "channel", field_dict(channel_fields), "ideal", field_dict(ideal_fields), "span",
+        field_dict(span_fields), "slots", name_dict(slot_names, CG_NSLOTS), "span_doubles",
+        name_dict(span_double_names, CG_SP_NDOUBLE), "span_int64",
+        name_dict(span_int64_names, CG_SP_NINT64), "channel_bytes", (Py_ssize_t)sizeof(cg_channel),
+        "ideal_bytes", (Py_ssize_t)sizeof(cg_ideal), "span_bytes", (Py_ssize_t)sizeof(cg_span),
+        "MAXJ", CG_MAXJ, "MAXQ", CG_MAXQ, "MAXF", CG_MAXF, "MAXA", CG_MAXA, "MAXE", CG_MAXE,
+        "MAXC", CG_MAXC, "MAXT", CG_MAXT, "MAXW", CG_MAXW, "MAXD", CG_MAXD, "NOISE", CG_NOISE,
+        "MAXR", CG_MAXR, "MAXEV", CG_MAXEV);
 }
 
 static void *struct_of(PyObject *buf, size_t size) {
@@ -326,6 +359,117 @@ static PyObject *py_ideal_step(PyObject *self, PyObject *const *args, Py_ssize_t
     Py_RETURN_NONE;
 }
 
+/* --- spans of whole ticks (span.h) --------------------------------------------------------- */
+
+/* a writable C-contiguous int64 buffer's data pointer (the caller keeps the array alive) */
+static long long *int64_buffer(PyObject *obj, Py_ssize_t *n) {
+    Py_buffer view;
+    if (PyObject_GetBuffer(obj, &view, PyBUF_WRITABLE | PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0)
+        return NULL;
+    int ok = view.itemsize == 8 && view.format &&
+             (strcmp(view.format, "l") == 0 || strcmp(view.format, "q") == 0);
+    long long *ptr = view.buf;
+    *n = view.len / 8;
+    PyBuffer_Release(&view);
+    if (!ok) {
+        PyErr_SetString(PyExc_TypeError, "expected a contiguous int64 array");
+        return NULL;
+    }
+    return ptr;
+}
+
+/* span_bind(span, kind, slot, array): kind 0 a float64 slot, 1 an int64 slot */
+static PyObject *py_span_bind(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+    if (nargs != 4) return PyErr_Format(PyExc_TypeError, "span_bind(span, kind, slot, array)");
+    cg_span *s = struct_of(args[0], sizeof(cg_span));
+    if (!s) return NULL;
+    long kind = PyLong_AsLong(args[1]), slot = PyLong_AsLong(args[2]);
+    if (PyErr_Occurred()) return NULL;
+    Py_ssize_t n;
+    if (kind == 0 && slot >= 0 && slot < CG_SP_NDOUBLE) {
+        double *ptr = float_buffer(args[3], &n);
+        if (!ptr) return NULL;
+        s->d[slot] = ptr;
+        s->bound_d |= 1L << slot;
+    } else if (kind == 1 && slot >= 0 && slot < CG_SP_NINT64) {
+        long long *ptr = int64_buffer(args[3], &n);
+        if (!ptr) return NULL;
+        s->i64[slot] = ptr;
+        s->bound_i |= 1L << slot;
+    } else {
+        return PyErr_Format(PyExc_ValueError, "no such slot");
+    }
+    Py_RETURN_NONE;
+}
+
+/* span_mujoco(span, gather_idx, bad_qacc_address, mj_step, mj_step1, mj_step2, model, data):
+ * addresses as ints (the caller keeps the MjModel, MjData and index array alive) */
+static PyObject *py_span_mujoco(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+    if (nargs != 8) return PyErr_Format(PyExc_TypeError, "span_mujoco(span, idx, bad, 5 addr)");
+    cg_span *s = struct_of(args[0], sizeof(cg_span));
+    if (!s) return NULL;
+    Py_ssize_t n;
+    long long *idx = int64_buffer(args[1], &n);
+    if (!idx) return NULL;
+    void *ptr[6];
+    for (int i = 0; i < 6; i++) {
+        ptr[i] = PyLong_AsVoidPtr(args[2 + i]);
+        if (PyErr_Occurred()) return NULL;
+        if (!ptr[i]) return PyErr_Format(PyExc_ValueError, "a null address");
+    }
+    s->gather_idx = (long *)idx;
+    s->bad_qacc = ptr[0];
+    s->step = (cg_mj_fn)ptr[1];
+    s->step1 = (cg_mj_fn)ptr[2];
+    s->step2 = (cg_mj_fn)ptr[3];
+    s->model = ptr[4];
+    s->data = ptr[5];
+    s->bound_other = 1;
+    Py_RETURN_NONE;
+}
+
+/* span_channel(span, i, channel): robot i's compiled tick (the caller keeps it alive) */
+static PyObject *py_span_channel(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+    if (nargs != 3) return PyErr_Format(PyExc_TypeError, "span_channel(span, i, channel)");
+    cg_span *s = struct_of(args[0], sizeof(cg_span));
+    cg_channel *c = s ? struct_of(args[2], sizeof(cg_channel)) : NULL;
+    if (!c) return NULL;
+    long i = PyLong_AsLong(args[1]);
+    if (PyErr_Occurred()) return NULL;
+    if (i < 0 || i >= CG_MAXR) return PyErr_Format(PyExc_ValueError, "robot index");
+    s->channel[i] = c;
+    Py_RETURN_NONE;
+}
+
+/* span_unbind(span): forget every pointer */
+static PyObject *py_span_unbind(PyObject *self, PyObject *buf) {
+    cg_span *s = struct_of(buf, sizeof(cg_span));
+    if (!s) return NULL;
+    memset((char *)s + sizeof(cg_span_params), 0, sizeof(cg_span) - sizeof(cg_span_params));
+    Py_RETURN_NONE;
+}
+
+/* span(span, k0, k_end) -> k1: ticks [k0, k1) done; the span's status says why it stopped */
+static PyObject *py_span(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+    if (nargs != 3 || !PyByteArray_CheckExact(args[0]) ||
+        PyByteArray_GET_SIZE(args[0]) != (Py_ssize_t)sizeof(cg_span))
+        return PyErr_Format(PyExc_TypeError, "span(span, k0, k_end)");
+    cg_span *s = (cg_span *)PyByteArray_AS_STRING(args[0]);
+    long k0 = PyLong_AsLong(args[1]), k_end = PyLong_AsLong(args[2]);
+    if (PyErr_Occurred()) return NULL;
+    return PyLong_FromLong(cg_run_span(s, k0, k_end));
+}
+
+/* span_refresh(span): the readings from MjData as the backend's refresh makes them (tests) */
+static PyObject *py_span_refresh(PyObject *self, PyObject *buf) {
+    cg_span *s = struct_of(buf, sizeof(cg_span));
+    if (!s) return NULL;
+    if (s->bound_d != (1L << CG_SP_NDOUBLE) - 1 || !s->bound_other)
+        return PyErr_Format(PyExc_ValueError, "the span is not bound");
+    cg_span_refresh(s);
+    Py_RETURN_NONE;
+}
+
 static PyObject *py_build_hash(PyObject *self, PyObject *unused) {
     return PyUnicode_FromString(CG_BUILD_HASH);
 }
@@ -343,6 +487,12 @@ static PyMethodDef methods[] = {
     {"tf_batch", (PyCFunction)(void (*)(void))py_tf_batch, METH_FASTCALL, "/tf of m ticks."},
     {"ideal_bind", (PyCFunction)(void (*)(void))py_ideal_bind, METH_FASTCALL, "Bind a reading."},
     {"ideal_step", (PyCFunction)(void (*)(void))py_ideal_step, METH_FASTCALL, "Ideal step."},
+    {"span_bind", (PyCFunction)(void (*)(void))py_span_bind, METH_FASTCALL, "Bind a span array."},
+    {"span_mujoco", (PyCFunction)(void (*)(void))py_span_mujoco, METH_FASTCALL, "Bind MuJoCo."},
+    {"span_channel", (PyCFunction)(void (*)(void))py_span_channel, METH_FASTCALL, "A robot."},
+    {"span_unbind", py_span_unbind, METH_O, "Forget every pointer of a span."},
+    {"span", (PyCFunction)(void (*)(void))py_span, METH_FASTCALL, "Whole ticks in one call."},
+    {"span_refresh", py_span_refresh, METH_O, "The readings after a step."},
     {"build_hash", py_build_hash, METH_NOARGS, "Hash of the sources this was built from."},
     {NULL, NULL, 0, NULL}};
 

@@ -1,0 +1,192 @@
+/* Whole ticks in one call (span.h): the Python loop's tick, operation by operation, for the
+ * ticks where its Python-only parts (events, truth check, supervisor) would do nothing. */
+#include "span.h"
+
+#include <math.h>
+#include <string.h>
+#include <time.h>
+
+static long long now_ns(void) { /* time.perf_counter_ns() on Linux */
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (long long)ts.tv_sec * 1000000000LL + ts.tv_nsec;
+}
+
+/* EventDrain.declared would do nothing at time t (forces: the last tick's, as it sees them) */
+static int events_quiet(const cg_span_params *p, double t, const double *forces) {
+    int n = (int)p->n;
+    for (int e = 0; e < (int)p->n_time; e++)
+        if (t - p->time_start[e] >= p->time_after[e]) return 0;
+    for (int e = 0; e < (int)p->n_force; e++) {
+        int above = 1;
+        for (int i = 0; i < n; i++)
+            if (!(forces[i] > p->force_above[e])) above = 0;
+        if (above != (p->force_flag[e] != 0.0)) return 0;
+    }
+    return 1;
+}
+
+/* TruthCheck.check would change nothing and record nothing at time t */
+static int truth_quiet(const cg_span_params *p, double t) {
+    int n = (int)p->n;
+    if (p->grasped == 0.0) {
+        int all = 1;
+        for (int i = 0; i < n; i++)
+            if (!(p->force_true[i] > p->contact_n)) all = 0;
+        if (all) return 0;
+    }
+    for (int i = 0; i < n; i++) {
+        double f = p->force_true[i];
+        if (f > p->max_force[i]) {
+            if (p->over[i] == 0.0) return 0;
+        } else if (p->over[i] != 0.0) {
+            return 0;
+        }
+        if (f > p->contact_n) {
+            if (p->touched[i] == 0.0 || !isnan(p->low_since[i])) return 0;
+        } else if (f < p->lost_n && p->touched[i] != 0.0 && p->grasped != 0.0 &&
+                   p->holding != 0.0 && p->stopped == 0.0) {
+            if (isnan(p->low_since[i])) return 0;
+            if (t - p->low_since[i] >= p->lost_s - 1e-12) return 0;
+        }
+    }
+    return 1;
+}
+
+void cg_span_contact(const cg_span *s, int i, double *normal, double *tangential) {
+    const cg_span_params *p = &s->p;
+    int slots = (int)p->n_slots, width = 3 * slots;
+    const double *f = s->d[CG_SP_GATHER] + (long)p->g_slots + (long)i * width;
+    int several = 0;
+    for (int k = 1; k < slots; k++)
+        if (f[3 * k] != 0.0) several = 1;
+    if (!several) {
+        *normal = fabs(f[0]);
+        *tangential = sqrt(f[1] * f[1] + f[2] * f[2]);
+        return;
+    }
+    const double *sd = s->d[CG_SP_SENSOR] + (long)p->contacts_adr[i];
+    double fn_sum = 0.0, sx = 0.0, sy = 0.0, sz = 0.0;
+    for (int k = 0; k < slots; k++) {
+        if (!(f[3 * k] != 0.0)) continue;
+        const double *c = sd + 9 * k;
+        double fn = c[0], f1 = c[1], f2 = c[2], nx = c[3], ny = c[4], nz = c[5];
+        double ax = c[6], ay = c[7], az = c[8];
+        double bx = ny * az - nz * ay, by = nz * ax - nx * az, bz = nx * ay - ny * ax;
+        fn_sum += fabs(fn);
+        sx += f1 * ax + f2 * bx;
+        sy += f1 * ay + f2 * by;
+        sz += f1 * az + f2 * bz;
+    }
+    *normal = fn_sum;
+    *tangential = sqrt(sx * sx + sy * sy + sz * sz);
+}
+
+void cg_span_refresh(cg_span *s) {
+    cg_span_params *p = &s->p;
+    int n = (int)p->n, nm = (int)p->n_motor, ng = (int)p->n_gather;
+    const double *arena = s->d[CG_SP_ARENA];
+    double *g = s->d[CG_SP_GATHER], *ee = s->d[CG_SP_EE];
+    for (int m = 0; m < ng; m++) g[m] = arena[s->gather_idx[m]];
+    memcpy(s->d[CG_SP_TAU], s->d[CG_SP_TORQUE], nm * sizeof(double));
+    const double *raw = g + (long)p->g_ee, *force = g + (long)p->g_force;
+    for (int i = 0; i < n; i++) {
+        for (int j = 0; j < 3; j++) ee[3 * i + j] = raw[3 * i + j] + p->tip_offset[i][j];
+        const double *f = force + 3 * i, *a = p->approach[i];
+        double v = f[0] * a[0] + f[1] * a[1] + f[2] * a[2];
+        p->force_true[i] = v > 0.0 ? v : 0.0; /* an FSR reads compression only */
+    }
+}
+
+/* MujocoBackend.step: the torques held over the control period, then the readings */
+static int mujoco_step(cg_span *s) {
+    const cg_span_params *p = &s->p;
+    memcpy(s->d[CG_SP_CTRL], s->d[CG_SP_TORQUE], (size_t)p->n_motor * sizeof(double));
+    s->step2(s->model, s->data);
+    for (int m = 1; m < (int)p->steps_per_tick; m++) s->step(s->model, s->data);
+    s->step1(s->model, s->data);
+    if (*s->bad_qacc) return 0;
+    cg_span_refresh(s);
+    return 1;
+}
+
+long cg_run_span(cg_span *s, long k0, long k_end) {
+    cg_span_params *p = &s->p;
+    int n = (int)p->n;
+    if (s->bound_d != (1L << CG_SP_NDOUBLE) - 1 || s->bound_i != (1L << CG_SP_NINT64) - 1 ||
+        s->bound_other != 1 || n < 1 || n > CG_MAXR) {
+        p->status = CG_SPAN_UNBOUND;
+        return k0;
+    }
+    for (int i = 0; i < n; i++)
+        if (!s->channel[i]) {
+            p->status = CG_SPAN_UNBOUND;
+            return k0;
+        }
+    long rows = (long)p->rows;
+    long long period = (long long)p->period_ns, start = (long long)p->start_ns;
+    double *forces = s->d[CG_SP_FORCES], *xd = s->d[CG_SP_XD], *xc = s->d[CG_SP_XC];
+    const double *obj = s->d[CG_SP_GATHER] + (long)p->g_pos;
+    const double *quat = s->d[CG_SP_GATHER] + (long)p->g_quat;
+    double *torque = s->d[CG_SP_TORQUE];
+    const double *effort = s->d[CG_SP_EFFORT];
+    cg_state saved[CG_MAXR]; /* each robot's state before this tick (a hand-back undoes) */
+    double prev[CG_MAXR][3];
+    p->status = CG_SPAN_END;
+    long k;
+    for (k = k0; k < k_end; k++) {
+        long long tick_ns = now_ns();
+        long r = k % rows;
+        long long t_ns = k * period;
+        double t = (double)t_ns * 1e-9;
+        if (!events_quiet(p, t, forces)) {
+            p->status = CG_SPAN_EVENT;
+            break;
+        }
+        if (p->truth != 0.0 && !truth_quiet(p, t)) {
+            p->status = CG_SPAN_TRUTH;
+            break;
+        }
+        s->i64[CG_SP_HWALL][r] = tick_ns - start;
+        int i;
+        for (i = 0; i < n; i++) { /* each robot's compiled tick, then backend.command */
+            cg_channel *c = s->channel[i];
+            saved[i] = c->s;
+            memcpy(prev[i], c->slot[CG_IO_PREV], sizeof prev[i]);
+            if (!cg_tick(c, r, t, p->force_true[i])) break;
+            forces[i] = c->s.force;
+            for (int m = (int)p->motor_at[i]; m < (int)p->motor_at[i + 1]; m++) {
+                double v = c->s.cmd[m - (int)p->motor_at[i]], e = effort[m];
+                if (v < -e) v = -e; /* np.maximum then np.minimum: NaN passes through */
+                if (v > e) v = e;
+                torque[m] = v;
+            }
+        }
+        if (i < n) { /* undo the robots before it: the Python loop runs this tick whole */
+            for (int j = 0; j < i; j++) {
+                s->channel[j]->s = saved[j];
+                memcpy(s->channel[j]->slot[CG_IO_PREV], prev[j], sizeof prev[j]);
+            }
+            p->status = CG_SPAN_HANDBACK;
+            p->handed_back = i;
+            break;
+        }
+        /* measure and History.record */
+        double *ho = s->d[CG_SP_HOBJ] + 3 * r, *hq = s->d[CG_SP_HQUAT] + 4 * r;
+        memcpy(hq, quat, 4 * sizeof(double));
+        for (i = 0; i < n; i++)
+            cg_span_contact(s, i, s->d[CG_SP_HNORMAL] + r * n + i, s->d[CG_SP_HTANG] + r * n + i);
+        s->i64[CG_SP_HTNS][r] = t_ns;
+        memcpy(s->d[CG_SP_HFORCE] + r * n, forces, n * sizeof(double));
+        memcpy(s->d[CG_SP_HXD] + r * 3 * n, xd, 3 * n * sizeof(double));
+        memcpy(s->d[CG_SP_HXC] + r * 3 * n, xc, 3 * n * sizeof(double));
+        memcpy(ho, obj, 3 * sizeof(double));
+        if (!mujoco_step(s)) {
+            p->status = CG_SPAN_DIVERGED;
+            k++;
+            break;
+        }
+        s->i64[CG_SP_HBUSY][r] = now_ns() - tick_ns;
+    }
+    return k;
+}

@@ -1,0 +1,103 @@
+/* A span of whole ticks in one call: every robot's compiled tick, the History rows the loop
+ * writes, and the MuJoCo step, for as long as the Python loop's own work would be a no-op.
+ *
+ * The Python loop (pipeline/runner.py) hands a span the ticks from k0 while: every robot runs
+ * native (no fault, no stop, nothing to clear), the declared events are quiet (their triggers'
+ * times and force conditions, below), and the truth check would change nothing. The span stops
+ * before the first tick where any of that is no longer so, or where a robot's tick hands back,
+ * and the Python loop runs that tick as always. Plain C99; MuJoCo is called through the
+ * function pointers Python found in the loaded libmujoco (its signature `void(const mjModel*,
+ * mjData*)`), so no MuJoCo header is needed to build this.
+ */
+#ifndef CG_SPAN_H
+#define CG_SPAN_H
+
+#include "kernel.h"
+
+#define CG_MAXR 8   /* robots in one span */
+#define CG_MAXEV 16 /* event conditions of each kind */
+
+typedef void (*cg_mj_fn)(const void *model, void *data);
+
+/* why a span ended */
+enum {
+    CG_SPAN_END,      /* it reached k_end */
+    CG_SPAN_EVENT,    /* a declared event may act at the next tick */
+    CG_SPAN_TRUTH,    /* the truth check would change state or record at the next tick */
+    CG_SPAN_HANDBACK, /* a robot's tick handed back (nothing of that tick was kept) */
+    CG_SPAN_DIVERGED, /* MuJoCo reset the state after a divergence (the tick was done) */
+    CG_SPAN_UNBOUND   /* not every array was bound */
+};
+
+/* arrays bound once (float64 unless named) */
+enum {
+    CG_SP_FORCES,  /* the loop's measured forces (n) */
+    CG_SP_XD,      /* the loop's X_d buffer (n x 3) */
+    CG_SP_XC,      /* the loop's X_c buffer (n x 3) */
+    CG_SP_ARENA,   /* MjData's arrays, one view (backends/mujoco.py _arena) */
+    CG_SP_GATHER,  /* the readings, gathered from the arena */
+    CG_SP_TAU,     /* the readings' applied torques (all robots) */
+    CG_SP_TORQUE,  /* the torques commanded (all robots, clipped) */
+    CG_SP_EFFORT,  /* their limits (N*m) */
+    CG_SP_EE,      /* the readings' fingertip positions (n x 3) */
+    CG_SP_CTRL,    /* MjData.ctrl */
+    CG_SP_SENSOR,  /* MjData.sensordata */
+    CG_SP_HFORCE,  /* History: force (rows x n) */
+    CG_SP_HXD,     /* x_d (rows x n x 3) */
+    CG_SP_HXC,     /* x_c (rows x n x 3) */
+    CG_SP_HOBJ,    /* object (rows x 3) */
+    CG_SP_HQUAT,   /* object_quat (rows x 4) */
+    CG_SP_HNORMAL, /* contact_normal (rows x n) */
+    CG_SP_HTANG,   /* contact_tangential (rows x n) */
+    CG_SP_NDOUBLE
+};
+enum {
+    CG_SP_HWALL, /* History: wall_ns (int64) */
+    CG_SP_HBUSY, /* busy_ns */
+    CG_SP_HTNS,  /* t_ns */
+    CG_SP_NINT64
+};
+
+typedef struct {
+    double n, period_ns, start_ns, rows;
+    /* declared events: quiet while t - time_start < time_after, and while
+       (every force > force_above) == force_flag, for each condition */
+    double n_time, time_start[CG_MAXEV], time_after[CG_MAXEV];
+    double n_force, force_above[CG_MAXEV], force_flag[CG_MAXEV];
+    /* the truth check (pipeline/truth.py), its state as of the span's start */
+    double truth, grasped, holding, stopped, contact_n, lost_n, lost_s;
+    double max_force[CG_MAXR], over[CG_MAXR], touched[CG_MAXR];
+    double low_since[CG_MAXR]; /* NaN: None */
+    /* MuJoCo: steps per tick, the gather's layout, robot i's motors [motor_at[i], [i+1]) */
+    double steps_per_tick, n_gather, n_motor, motor_at[CG_MAXR + 1];
+    double g_ee, g_pos, g_quat, g_force, g_slots, n_slots, contacts_adr[CG_MAXR];
+    double approach[CG_MAXR][3], tip_offset[CG_MAXR][3];
+    /* in and out: each reading's force_true_n (N) */
+    double force_true[CG_MAXR];
+    /* out */
+    double status, handed_back; /* CG_SPAN_*, and which robot handed back */
+} cg_span_params;
+
+typedef struct {
+    cg_span_params p;
+    double *d[CG_SP_NDOUBLE];
+    long long *i64[CG_SP_NINT64];
+    long *gather_idx; /* intp */
+    int *bad_qacc;    /* MjData.warning[mjWARN_BADQACC].number */
+    cg_mj_fn step, step1, step2;
+    const void *model;
+    void *data;
+    cg_channel *channel[CG_MAXR];
+    long bound_d, bound_i, bound_other;
+} cg_span;
+
+/* Ticks [k0, k1) of the loop, k1 <= k_end: returns k1 (p.status says why it stopped). */
+long cg_run_span(cg_span *s, long k0, long k_end);
+
+/* the readings after a step (MujocoBackend._refresh): gather, torques, fingertips, forces */
+void cg_span_refresh(cg_span *s);
+
+/* the true contacts of robot i (backends/mujoco.py tip_contacts): normal and friction (N) */
+void cg_span_contact(const cg_span *s, int i, double *normal, double *tangential);
+
+#endif
