@@ -89,10 +89,22 @@ def transport(registries, backend: str) -> dict[str, float]:
     }
 
 
-def speed(registries, backend: str, duration: float, log: Path | None) -> dict[str, float]:
+#: the speed table's columns: (label, backend, whole ticks in one compiled call where it can)
+VARIANTS = [
+    ("pybullet", "pybullet", True),
+    ("mujoco", "mujoco", True),
+    ("per tick", "mujoco", False),
+]
+
+
+def speed(
+    registries, backend: str, duration: float, log: Path | None, spans: bool = True
+) -> dict[str, float]:
     """One stable_grasp run on the native control path (when built), unwrapped: wall and CPU
-    time per tick of the loop (its thread's CPU; a writer process's own CPU beside it)."""
+    time per tick of the loop (its thread's CPU; a writer process's own CPU beside it).
+    spans=False: the loop calls the robots and the backend tick by tick (pipeline/span.py)."""
     rt = runtime(registries, "stable_grasp", backend, f"duration_s={duration}", record=bool(log))
+    rt.spans = spans
     children = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu0 = time.thread_time_ns()
     result = run(rt, log_path=log)
@@ -106,13 +118,15 @@ def speed(registries, backend: str, duration: float, log: Path | None) -> dict[s
         "cpu us/tick": cpu / 1e3 / ticks,
         "writer cpu us/tick": writer / ticks * 1e6,
         "rtf": result.real_time_factor,
-        "path": rt.control_path,
+        "path": rt.control_path + (" + spans" if rt.span is not None and rt.span.ticks else ""),
     }
 
 
 def physics(registries, backend: str, duration: float) -> float:
-    """us per tick of the backend's own step + readings (its step wrapped, a separate run)."""
+    """us per tick of the backend's own step + readings (its step wrapped, a separate run,
+    tick by tick: a span steps MuJoCo from C)."""
     rt = runtime(registries, "stable_grasp", backend, f"duration_s={duration}")
+    rt.spans = False
     spent = [0]
     step = rt.backend.step
 
@@ -150,19 +164,20 @@ def main() -> None:
 
 
 def speed_table(registries, duration: float, repeats: int) -> None:
-    """Recorded and unrecorded runs of both backends alternated `repeats` times (the same
-    machine load for all four), then the backends' step + readings; medians."""
+    """Recorded and unrecorded runs of pybullet, MuJoCo and MuJoCo tick by tick alternated
+    `repeats` times (the same machine load for all), then the backends' step + readings;
+    medians."""
     kinds = ("no log", "log")
     samples: dict[tuple[str, str], list[dict[str, float]]] = {
-        (b, k): [] for b in BACKENDS for k in kinds
+        (v[0], k): [] for v in VARIANTS for k in kinds
     }
     load0 = os.getloadavg()
     with tempfile.TemporaryDirectory() as tmp:
         for r in range(repeats):
-            for b in BACKENDS:
+            for label, b, spans in VARIANTS:
                 for k in kinds:
                     log = Path(tmp) / f"{b}-{r}.mcap" if k == "log" else None
-                    samples[b, k].append(speed(registries, b, duration, log))
+                    samples[label, k].append(speed(registries, b, duration, log, spans))
                     if log is not None:
                         log.unlink()
     step = {
@@ -171,36 +186,38 @@ def speed_table(registries, duration: float, repeats: int) -> None:
     }
     load1 = os.getloadavg()
 
-    def med(b: str, k: str, key: str) -> float:
-        return statistics.median(s[key] for s in samples[b, k])
+    def med(v: str, k: str, key: str) -> float:
+        return statistics.median(s[key] for s in samples[v, k])
 
-    paths = {b: samples[b, "no log"][0]["path"] for b in BACKENDS}
+    paths = " / ".join(samples[v[0], "no log"][0]["path"] for v in VARIANTS)
     print(
         f"\nspeed: stable_grasp, 1 kHz, {duration:g} s runs, medians of {repeats} alternated; "
-        f"control path {paths['pybullet']} / {paths['mujoco']}; load average (1 min) "
+        f"control path {paths}; load average (1 min) "
         f"{load0[0]:.2f} before, {load1[0]:.2f} after, on {os.cpu_count()} cores"
     )
-    print(f"  {'':<40} {'pybullet':>10} {'mujoco':>10} {'ratio':>7}")
+    print(f"  {'':<36} {'pybullet':>9} {'mujoco':>9} {'per tick':>9} {'mj/pb':>6} {'spans':>6}")
     rows = [
-        ("real time factor, no log", "no log", "rtf", "{:>9.1f}x"),
-        ("real time factor, log written", "log", "rtf", "{:>9.1f}x"),
-        ("us per tick, wall, no log", "no log", "us/tick", "{:>10.1f}"),
-        ("us per tick, wall, log written", "log", "us/tick", "{:>10.1f}"),
-        ("loop CPU us per tick, no log", "no log", "cpu us/tick", "{:>10.1f}"),
-        ("loop CPU us per tick, log written", "log", "cpu us/tick", "{:>10.1f}"),
-        ("writer process CPU us per tick", "log", "writer cpu us/tick", "{:>10.1f}"),
+        ("real time factor, no log", "no log", "rtf", "{:>8.1f}x"),
+        ("real time factor, log written", "log", "rtf", "{:>8.1f}x"),
+        ("us per tick, wall, no log", "no log", "us/tick", "{:>9.1f}"),
+        ("us per tick, wall, log written", "log", "us/tick", "{:>9.1f}"),
+        ("loop CPU us per tick, no log", "no log", "cpu us/tick", "{:>9.1f}"),
+        ("loop CPU us per tick, log written", "log", "cpu us/tick", "{:>9.1f}"),
+        ("writer process CPU us per tick", "log", "writer cpu us/tick", "{:>9.1f}"),
     ]
     for label, k, key, fmt in rows:
-        a, b = med("pybullet", k, key), med("mujoco", k, key)
-        ratio = b / a if key == "rtf" else (a / b if b else float("nan"))
-        print(f"  {label:<40} {fmt.format(a)} {fmt.format(b)} {ratio:>6.2f}x")
+        a, b, c = (med(v[0], k, key) for v in VARIANTS)
+        speedup = (lambda x, y: y / x) if key == "rtf" else (lambda x, y: x / y if y else 0.0)
+        cells = " ".join(fmt.format(x) for x in (a, b, c))
+        print(f"  {label:<36} {cells} {speedup(a, b):>5.2f}x {speedup(c, b):>5.2f}x")
     a, b = step["pybullet"], step["mujoco"]
-    print(f"  {'us per tick, backend step + readings':<40} {a:>10.1f} {b:>10.1f} {a / b:>6.2f}x")
+    print(f"  {'us per tick, backend step + readings':<36} {a:>9.1f} {b:>9.1f}  (per-tick calls)")
     print(
-        "  (ratio: pybullet / MuJoCo time per tick, or MuJoCo / pybullet real time factor; "
-        "CPU: the loop thread's own time, which other processes do not inflate; real time "
-        "by loop CPU: "
+        "  (mj/pb: MuJoCo against pybullet; spans: MuJoCo against MuJoCo tick by tick, in the "
+        "same runs. CPU: the loop thread's own time, which other processes do not inflate; "
+        "real time by loop CPU, no log: "
         f"{1e3 / med('mujoco', 'no log', 'cpu us/tick'):.0f}x MuJoCo, "
+        f"{1e3 / med('per tick', 'no log', 'cpu us/tick'):.0f}x MuJoCo tick by tick, "
         f"{1e3 / med('pybullet', 'no log', 'cpu us/tick'):.0f}x pybullet)"
     )
 

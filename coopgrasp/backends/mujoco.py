@@ -327,12 +327,15 @@ class MujocoBackend:
             data=d._address,
         )
 
-    def stepped_natively(self, ticks: int, force_true_n: list[float]) -> None:
-        """A compiled span stepped `ticks` ticks: the tick count and the readings' forces."""
+    def stepped_natively(self, ticks: int, force_true_n: list[float], failure: str) -> None:
+        """A compiled span stepped `ticks` ticks: the tick count and the readings' forces;
+        MuJoCo's error, or a divergence, raised as `step` raises them."""
         self._ticks += ticks
         self._contacts = None
         for r, f in zip(self.robots, force_true_n, strict=True):
             r.reading.force_true_n = f
+        if failure:
+            raise self._mj.FatalError(failure)
         self._diverged()
 
     def simulated_time_s(self) -> float:

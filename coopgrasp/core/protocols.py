@@ -297,9 +297,10 @@ class StepsNatively(Protocol):
     def native_stepper(self) -> Any:
         """What the compiled span binds: a native.span.MujocoStepper."""
 
-    def stepped_natively(self, ticks: int, force_true_n: list[float]) -> None:
+    def stepped_natively(self, ticks: int, force_true_n: list[float], failure: str) -> None:
         """The compiled span stepped `ticks` ticks and left each robot's true force (N): bring
-        the backend's own state up to date (raises as `step` would had the physics failed)."""
+        the backend's own state up to date; raise as `step` would have if the physics failed
+        (failure: the simulator's error message that ended the span, or '')."""
 
 
 #: every capability, by the name errors and `coopgrasp plugins` use

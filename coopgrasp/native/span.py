@@ -23,8 +23,7 @@ from coopgrasp.native import core
 from coopgrasp.native.tree import Struct, Unsupported
 
 #: why a span stopped (src/span.h CG_SPAN_*)
-STATUS = ["end", "event", "truth", "handback", "diverged", "unbound"]
-_DIVERGED = 4
+STATUS = ["end", "event", "truth", "handback", "diverged", "unbound", "mujoco_error"]
 
 
 class MujocoStepper(NamedTuple):
@@ -52,8 +51,9 @@ class MujocoStepper(NamedTuple):
     data: int  # address of the mjData
 
 
-def mujoco_functions() -> tuple[int, int, int]:
-    """Addresses of mj_step, mj_step1 and mj_step2 in the libmujoco the bindings loaded."""
+def mujoco_functions() -> tuple[int, int, int, int]:
+    """Addresses of mj_step, mj_step1 and mj_step2 in the libmujoco the bindings loaded, and
+    of its error hook (the variable mju_user_error)."""
     import mujoco
 
     libs = sorted(Path(mujoco.__file__).parent.glob("libmujoco.so*"))
@@ -64,7 +64,8 @@ def mujoco_functions() -> tuple[int, int, int]:
         ctypes.cast(lib[name], ctypes.c_void_p).value
         for name in ("mj_step", "mj_step1", "mj_step2")
     )
-    return step, step1, step2
+    hook = ctypes.addressof(ctypes.c_void_p.in_dll(lib, "mju_user_error"))
+    return step, step1, step2, hook
 
 
 class NativeSpan:
@@ -147,8 +148,8 @@ class NativeSpan:
         idx = st.gather_idx
         if idx.dtype != np.int64 or not idx.flags["C_CONTIGUOUS"]:
             raise Unsupported("the gather's indices are not a contiguous int64 array")
-        step, step1, step2 = mujoco_functions()
-        c.span_mujoco(s.buf, idx, st.bad_qacc, step, step1, step2, st.model, st.data)
+        step, step1, step2, hook = mujoco_functions()
+        c.span_mujoco(s.buf, idx, st.bad_qacc, step, step1, step2, st.model, st.data, hook)
         for i, ch in enumerate(channels):
             c.span_channel(s.buf, i, ch.s.buf)
         self._keep = [stepper, channels, loop, history, doubles, ints]
@@ -202,9 +203,10 @@ class NativeSpan:
         return k1
 
     @property
-    def diverged(self) -> bool:
-        """The last span's physics diverged (its last tick was done)."""
-        return int(self.s.get("status")) == _DIVERGED
+    def failure(self) -> str:
+        """MuJoCo's error message when the last span ended on one (its last tick was
+        recorded, its step failed), else ''."""
+        return self._core.span_error(self.s.buf) if self.status == "mujoco_error" else ""
 
     def force_true_after(self) -> list[float]:
         """Each robot's true force after the last span's last step (N)."""

@@ -131,4 +131,4 @@ class _LoopSpan:
         for ch, f, force in zip(self.channels, self.faults, forces, strict=True):
             ch.native_ticks += k1 - k
             f.last, f.last_t = force, t_last  # as the channel's step keeps the sensor line
-        self.backend.stepped_natively(k1 - k, self.native.force_true_after())
+        self.backend.stepped_natively(k1 - k, self.native.force_true_after(), self.native.failure)

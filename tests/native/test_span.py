@@ -182,3 +182,28 @@ def test_where_spans_cannot_run_the_loop_says_why(registries) -> None:
     off = runtime()
     off.spans = False
     assert "off" in why_no_span(off)
+
+
+def test_a_mujoco_error_in_a_span_fails_the_run_as_it_does_tick_by_tick(registries) -> None:
+    """MuJoCo's own error (here an unknown solver, set between two spans once the grasp is
+    under way) ends the run as a failure naming it, at the same tick, instead of MuJoCo's
+    default (exit)."""
+
+    def failing(spans: bool):
+        path = ROOT / "experiments" / "stable_grasp.yaml"
+        loaded = load_experiment(path, registries, ["duration_s=3"], "mujoco")
+        runtime = build(loaded, registries)
+        runtime.spans = spans
+        options = runtime.backend.model.opt
+
+        def rows(history, upto: int, events) -> None:  # after the flush at tick 1500
+            if upto == 1500:
+                options.solver = 99
+
+        return runtime, run(runtime, rows=rows)
+
+    a, b = failing(True), failing(False)
+    assert a[1].status == "failed"
+    assert a[1].error == "FatalError: mj_fwdConstraint: unknown solver type 99"
+    assert (a[1].status, a[1].error, a[1].ticks) == (b[1].status, b[1].error, b[1].ticks)
+    assert a[1].ticks == 1501 and a[0].span.stops == {"mujoco_error": 1} | a[0].span.stops

@@ -402,17 +402,17 @@ static PyObject *py_span_bind(PyObject *self, PyObject *const *args, Py_ssize_t 
     Py_RETURN_NONE;
 }
 
-/* span_mujoco(span, gather_idx, bad_qacc_address, mj_step, mj_step1, mj_step2, model, data):
- * addresses as ints (the caller keeps the MjModel, MjData and index array alive) */
+/* span_mujoco(span, gather_idx, bad_qacc_address, mj_step, mj_step1, mj_step2, model, data,
+ * mju_user_error): addresses as ints (the caller keeps the MjModel, MjData and index alive) */
 static PyObject *py_span_mujoco(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
-    if (nargs != 8) return PyErr_Format(PyExc_TypeError, "span_mujoco(span, idx, bad, 5 addr)");
+    if (nargs != 9) return PyErr_Format(PyExc_TypeError, "span_mujoco(span, idx, bad, 6 addr)");
     cg_span *s = struct_of(args[0], sizeof(cg_span));
     if (!s) return NULL;
     Py_ssize_t n;
     long long *idx = int64_buffer(args[1], &n);
     if (!idx) return NULL;
-    void *ptr[6];
-    for (int i = 0; i < 6; i++) {
+    void *ptr[7];
+    for (int i = 0; i < 7; i++) {
         ptr[i] = PyLong_AsVoidPtr(args[2 + i]);
         if (PyErr_Occurred()) return NULL;
         if (!ptr[i]) return PyErr_Format(PyExc_ValueError, "a null address");
@@ -424,6 +424,7 @@ static PyObject *py_span_mujoco(PyObject *self, PyObject *const *args, Py_ssize_
     s->step2 = (cg_mj_fn)ptr[3];
     s->model = ptr[4];
     s->data = ptr[5];
+    s->user_error = ptr[6];
     s->bound_other = 1;
     Py_RETURN_NONE;
 }
@@ -445,7 +446,13 @@ static PyObject *py_span_channel(PyObject *self, PyObject *const *args, Py_ssize
 static PyObject *py_span_unbind(PyObject *self, PyObject *buf) {
     cg_span *s = struct_of(buf, sizeof(cg_span));
     if (!s) return NULL;
-    memset((char *)s + sizeof(cg_span_params), 0, sizeof(cg_span) - sizeof(cg_span_params));
+    memset(s->d, 0, sizeof s->d);
+    memset(s->i64, 0, sizeof s->i64);
+    memset(s->channel, 0, sizeof s->channel);
+    s->gather_idx = NULL;
+    s->bad_qacc = NULL;
+    s->user_error = NULL;
+    s->bound_d = s->bound_i = s->bound_other = 0;
     Py_RETURN_NONE;
 }
 
@@ -458,6 +465,14 @@ static PyObject *py_span(PyObject *self, PyObject *const *args, Py_ssize_t nargs
     long k0 = PyLong_AsLong(args[1]), k_end = PyLong_AsLong(args[2]);
     if (PyErr_Occurred()) return NULL;
     return PyLong_FromLong(cg_run_span(s, k0, k_end));
+}
+
+/* span_error(span) -> MuJoCo's message when the last span ended on its error, else '' */
+static PyObject *py_span_error(PyObject *self, PyObject *buf) {
+    cg_span *s = struct_of(buf, sizeof(cg_span));
+    if (!s) return NULL;
+    return PyUnicode_DecodeUTF8(s->error, (Py_ssize_t)strnlen(s->error, sizeof s->error),
+                                "replace");
 }
 
 /* span_refresh(span): the readings from MjData as the backend's refresh makes them (tests) */
@@ -493,6 +508,7 @@ static PyMethodDef methods[] = {
     {"span_unbind", py_span_unbind, METH_O, "Forget every pointer of a span."},
     {"span", (PyCFunction)(void (*)(void))py_span, METH_FASTCALL, "Whole ticks in one call."},
     {"span_refresh", py_span_refresh, METH_O, "The readings after a step."},
+    {"span_error", py_span_error, METH_O, "MuJoCo's error that ended the last span."},
     {"build_hash", py_build_hash, METH_NOARGS, "Hash of the sources this was built from."},
     {NULL, NULL, 0, NULL}};
 

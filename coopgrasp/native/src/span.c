@@ -3,6 +3,7 @@
 #include "span.h"
 
 #include <math.h>
+#include <stdio.h>
 #include <string.h>
 #include <time.h>
 
@@ -98,10 +99,20 @@ void cg_span_refresh(cg_span *s) {
     }
 }
 
-/* MujocoBackend.step: the torques held over the control period, then the readings */
+static _Thread_local cg_span *cg_running; /* the span whose MuJoCo call is under way */
+
+static void on_mujoco_error(const char *message) {
+    cg_span *s = cg_running;
+    snprintf(s->error, sizeof s->error, "%s", message);
+    longjmp(s->jump, 1);
+}
+
+/* MujocoBackend.step: the torques held over the control period, then the readings;
+ * 1 done, 0 diverged, -1 MuJoCo raised an error (s->error) */
 static int mujoco_step(cg_span *s) {
     const cg_span_params *p = &s->p;
     memcpy(s->d[CG_SP_CTRL], s->d[CG_SP_TORQUE], (size_t)p->n_motor * sizeof(double));
+    if (setjmp(s->jump)) return -1;
     s->step2(s->model, s->data);
     for (int m = 1; m < (int)p->steps_per_tick; m++) s->step(s->model, s->data);
     s->step1(s->model, s->data);
@@ -133,6 +144,10 @@ long cg_run_span(cg_span *s, long k0, long k_end) {
     cg_state saved[CG_MAXR]; /* each robot's state before this tick (a hand-back undoes) */
     double prev[CG_MAXR][3];
     p->status = CG_SPAN_END;
+    s->error[0] = 0;
+    cg_mj_error_fn previous = *s->user_error;
+    *s->user_error = on_mujoco_error;
+    cg_running = s;
     long k;
     for (k = k0; k < k_end; k++) {
         long long tick_ns = now_ns();
@@ -181,12 +196,15 @@ long cg_run_span(cg_span *s, long k0, long k_end) {
         memcpy(s->d[CG_SP_HXD] + r * 3 * n, xd, 3 * n * sizeof(double));
         memcpy(s->d[CG_SP_HXC] + r * 3 * n, xc, 3 * n * sizeof(double));
         memcpy(ho, obj, 3 * sizeof(double));
-        if (!mujoco_step(s)) {
-            p->status = CG_SPAN_DIVERGED;
+        int stepped = mujoco_step(s);
+        if (stepped <= 0) {
+            p->status = stepped ? CG_SPAN_MJERROR : CG_SPAN_DIVERGED;
             k++;
             break;
         }
         s->i64[CG_SP_HBUSY][r] = now_ns() - tick_ns;
     }
+    *s->user_error = previous;
+    cg_running = NULL;
     return k;
 }

@@ -12,12 +12,15 @@
 #ifndef CG_SPAN_H
 #define CG_SPAN_H
 
+#include <setjmp.h>
+
 #include "kernel.h"
 
 #define CG_MAXR 8   /* robots in one span */
 #define CG_MAXEV 16 /* event conditions of each kind */
 
 typedef void (*cg_mj_fn)(const void *model, void *data);
+typedef void (*cg_mj_error_fn)(const char *message);
 
 /* why a span ended */
 enum {
@@ -26,7 +29,8 @@ enum {
     CG_SPAN_TRUTH,    /* the truth check would change state or record at the next tick */
     CG_SPAN_HANDBACK, /* a robot's tick handed back (nothing of that tick was kept) */
     CG_SPAN_DIVERGED, /* MuJoCo reset the state after a divergence (the tick was done) */
-    CG_SPAN_UNBOUND   /* not every array was bound */
+    CG_SPAN_UNBOUND,  /* not every array was bound */
+    CG_SPAN_MJERROR   /* MuJoCo raised an error in its step (the tick was recorded): `error` */
 };
 
 /* arrays bound once (float64 unless named) */
@@ -89,6 +93,11 @@ typedef struct {
     void *data;
     cg_channel *channel[CG_MAXR];
     long bound_d, bound_i, bound_other;
+    /* libmujoco's mju_user_error: while a span runs, an error returns to it (longjmp) and
+       ends it, as the bindings turn one into an exception (MuJoCo's default would exit) */
+    cg_mj_error_fn *user_error;
+    jmp_buf jump;
+    char error[256];
 } cg_span;
 
 /* Ticks [k0, k1) of the loop, k1 <= k_end: returns k1 (p.status says why it stopped). */
