@@ -20,6 +20,7 @@ from coopgrasp.core.commands import CommandKind
 from coopgrasp.core.errors import BuildError
 from coopgrasp.core.records import ContactForces, RobotReading
 from coopgrasp.core.setup import BackendSetup
+from coopgrasp.native.span import IdealStepper
 
 #: the object's orientation, which never changes here (read-only, so it is shared safely)
 _IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
@@ -204,6 +205,18 @@ class IdealBackend:
         if np.linalg.norm(across) > float(np.min(self.half_width)):
             self.present = False
         self.obj[:] = self.initial_object + self.basis.T @ self.obj_s + across * (not self.present)
+
+    def native_stepper(self) -> IdealStepper | None:
+        """The native step's structure for a compiled span (StepsNatively); None when the
+        step runs in Python."""
+        return None if self._native is None else IdealStepper(self._native)
+
+    def stepped_natively(self, ticks: int, force_true_n: list[float], failure: str) -> None:
+        """A compiled span stepped `ticks` ticks: the tick count and the readings' forces
+        (the spring model cannot fail)."""
+        self.ticks += ticks
+        for r, f in zip(self.readings, force_true_n, strict=True):
+            r.force_true_n = f
 
     def close(self) -> None:
         """Nothing to release."""

@@ -295,7 +295,8 @@ class StepsNatively(Protocol):
     the robots' compiled ticks between its steps."""
 
     def native_stepper(self) -> Any:
-        """What the compiled span binds: a native.span.MujocoStepper."""
+        """What the compiled span binds (a native.span.MujocoStepper or IdealStepper), or
+        None when this backend's step is not native in this run."""
 
     def stepped_natively(self, ticks: int, force_true_n: list[float], failure: str) -> None:
         """The compiled span stepped `ticks` ticks and left each robot's true force (N): bring

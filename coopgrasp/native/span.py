@@ -51,6 +51,16 @@ class MujocoStepper(NamedTuple):
     data: int  # address of the mjData
 
 
+class IdealStepper(NamedTuple):
+    """What the ideal backend gives a span (backends/ideal.py native_stepper): its native
+    step's structure, whose readings are bound already."""
+
+    state: bytearray  # the cg_ideal structure (native.tree.Struct("ideal").buf)
+
+
+_MUJOCO, _IDEAL = 0, 1  # src/span.h CG_BACKEND_*
+
+
 def mujoco_functions() -> tuple[int, int, int, int]:
     """Addresses of mj_step, mj_step1 and mj_step2 in the libmujoco the bindings loaded, and
     of its error hook (the variable mju_user_error)."""
@@ -87,23 +97,53 @@ class NativeSpan:
 
     def bind(
         self,
-        stepper: MujocoStepper,
+        stepper: MujocoStepper | IdealStepper,
         channels: list[Any],
         loop: dict[str, np.ndarray],
         history: Any,
         rows: int,
         period_ns: int,
     ) -> None:
-        """Point the span at the backend's arrays, the robots' channels (NativeChannel.s.buf,
+        """Point the span at the backend's state, the robots' channels (NativeChannel.s.buf,
         bound by the loop already), the loop's buffers ('forces', 'xd', 'xc') and the
         History's columns."""
         s, c = self.s, self._core
         lay = c.layout()
-        st = stepper
+        s["period_ns"], s["rows"] = period_ns, rows
+        h = history
+        doubles = {
+            "forces": loop["forces"],
+            "xd": loop["xd"],
+            "xc": loop["xc"],
+            "h_force": h.force,
+            "h_xd": h.x_d,
+            "h_xc": h.x_c,
+            "h_object": h.object,
+            "h_quat": h.object_quat,
+            "h_normal": h.contact_normal,
+            "h_tangential": h.contact_tangential,
+        }
+        if isinstance(stepper, IdealStepper):
+            s["backend"] = _IDEAL
+            c.span_ideal(s.buf, stepper.state)
+        else:
+            s["backend"] = _MUJOCO
+            doubles |= self._bind_mujoco(stepper)
+        for name, index in lay["span_doubles"].items():
+            if name in doubles:
+                c.span_bind(s.buf, 0, index, doubles[name])
+        ints = {"h_wall": h.wall_ns, "h_busy": h.busy_ns, "h_tns": h.t_ns}
+        for name, index in lay["span_int64"].items():
+            c.span_bind(s.buf, 1, index, ints[name])
+        for i, ch in enumerate(channels):
+            c.span_channel(s.buf, i, ch.s.buf)
+        self._keep = [stepper, channels, loop, history, doubles, ints]
+
+    def _bind_mujoco(self, st: MujocoStepper) -> dict[str, np.ndarray]:
+        """MuJoCo's parameters, functions and addresses; its arrays, by slot name."""
+        s = self.s
         g = st.layout
         for name, value in (
-            ("period_ns", period_ns),
-            ("rows", rows),
             ("steps_per_tick", st.steps_per_tick),
             ("n_gather", st.gather_idx.size),
             ("n_motor", st.torque.size),
@@ -119,11 +159,12 @@ class NativeSpan:
             ("tip_offset", st.tip_offset),
         ):
             s[name] = value
-        h = history
-        doubles = {
-            "forces": loop["forces"],
-            "xd": loop["xd"],
-            "xc": loop["xc"],
+        idx = st.gather_idx
+        if idx.dtype != np.int64 or not idx.flags["C_CONTIGUOUS"]:
+            raise Unsupported("the gather's indices are not a contiguous int64 array")
+        step, step1, step2, hook = mujoco_functions()
+        self._core.span_mujoco(s.buf, idx, st.bad_qacc, step, step1, step2, st.model, st.data, hook)
+        return {
             "arena": st.arena.view(np.float64),  # a ctypes view says "<d"; the same memory
             "gather": st.gathered,
             "tau": st.tau,
@@ -132,27 +173,7 @@ class NativeSpan:
             "ee": st.ee,
             "ctrl": st.ctrl,
             "sensordata": st.sensordata,
-            "h_force": h.force,
-            "h_xd": h.x_d,
-            "h_xc": h.x_c,
-            "h_object": h.object,
-            "h_quat": h.object_quat,
-            "h_normal": h.contact_normal,
-            "h_tangential": h.contact_tangential,
         }
-        for name, index in lay["span_doubles"].items():
-            c.span_bind(s.buf, 0, index, doubles[name])
-        ints = {"h_wall": h.wall_ns, "h_busy": h.busy_ns, "h_tns": h.t_ns}
-        for name, index in lay["span_int64"].items():
-            c.span_bind(s.buf, 1, index, ints[name])
-        idx = st.gather_idx
-        if idx.dtype != np.int64 or not idx.flags["C_CONTIGUOUS"]:
-            raise Unsupported("the gather's indices are not a contiguous int64 array")
-        step, step1, step2, hook = mujoco_functions()
-        c.span_mujoco(s.buf, idx, st.bad_qacc, step, step1, step2, st.model, st.data, hook)
-        for i, ch in enumerate(channels):
-            c.span_channel(s.buf, i, ch.s.buf)
-        self._keep = [stepper, channels, loop, history, doubles, ints]
 
     def release(self) -> None:
         """Forget every pointer (the run is over)."""

@@ -30,6 +30,8 @@ def why_no_span(runtime: Runtime) -> str:
         return "spans are off for this run"
     if not isinstance(runtime.backend, StepsNatively):
         return f"the {runtime.experiment.backend.type} backend is stepped from Python"
+    if runtime.backend.native_stepper() is None:
+        return f"the {runtime.experiment.backend.type} backend's native step is not built"
     if isinstance(runtime.clock, WallClock):
         return "the loop keeps to the wall clock"
     if not runtime.channels or any(ch.native is None for ch in runtime.channels):

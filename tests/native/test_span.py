@@ -1,5 +1,5 @@
-"""Whole ticks in one compiled call (native/span.py, pipeline/span.py): a MuJoCo run with spans
-is the same run without them, to the bit (every History column, every event at its tick, the
+"""Whole ticks in one compiled call (native/span.py, pipeline/span.py): a run with spans (on
+MuJoCo or the ideal backend) is the same run without them, to the bit (every History column, every event at its tick, the
 status), whatever happens in it: the shipped experiments, every kind of declared event and
 fault at random times, a safe stop, a ring History; and spans really ran (their tick counter),
 so a silent fallback to per-tick calls cannot pass."""
@@ -41,9 +41,16 @@ COLUMNS = (
 PER_ROBOT = ("q", "dq", "tau", "q_d")
 
 
-def _run(registries, name: str, *overrides: str, spans: bool = True, ring: bool = False):
+def _run(
+    registries,
+    name: str,
+    *overrides: str,
+    spans: bool = True,
+    ring: bool = False,
+    backend: str | None = "mujoco",
+):
     path = ROOT / "experiments" / f"{name}.yaml"
-    loaded = load_experiment(path, registries, list(overrides), "mujoco")
+    loaded = load_experiment(path, registries, list(overrides), backend)
     runtime = build(loaded, registries, ring=ring)
     runtime.spans = spans
     return runtime, run(runtime)
@@ -67,22 +74,26 @@ def _assert_same(with_spans, without) -> None:
 
 
 @pytest.mark.parametrize(
-    ("name", "overrides"),
+    ("name", "backend", "overrides", "first_event"),
     [
         # the support withdrawn once both forces hold above 0.8 N, the push moved into the run
-        ("stable_grasp", ("duration_s=5.5", "events.1.t_s=4.6")),
-        ("transport", ("duration_s=9",)),  # the sinusoid carried over the withdrawal
+        ("stable_grasp", "mujoco", ("duration_s=5.5", "events.1.t_s=4.6"), "withdraw_support"),
+        ("transport", "mujoco", ("duration_s=9",), "withdraw_support"),  # carried
+        ("ideal_grasp", None, ("duration_s=12", "events.0.t_s=9"), "push_object.start"),
+        ("three_fingers_ideal", None, ("duration_s=12", "events.0.t_s=9"), "push_object.start"),
     ],
 )
-def test_spans_change_nothing_in_the_paper_experiments(registries, name, overrides) -> None:
-    a = _run(registries, name, *overrides)
-    _assert_same(a, _run(registries, name, *overrides, spans=False))
+def test_spans_change_nothing_in_the_shipped_experiments(
+    registries, name, backend, overrides, first_event
+) -> None:
+    a = _run(registries, name, *overrides, backend=backend)
+    _assert_same(a, _run(registries, name, *overrides, spans=False, backend=backend))
     runtime, result = a
     assert runtime.span.ticks > 0.95 * result.ticks  # really in spans
     assert runtime.span.stops.get("event", 0) >= 1  # it stopped for the events, and the truth
     assert runtime.span.stops.get("truth", 0) >= 1  # check's changes of state
     assert all(ch.native.python_ticks == 0 for ch in runtime.channels)
-    assert [e.name for e in result.events][:1] == ["withdraw_support"]
+    assert [e.name for e in result.events][:1] == [first_event]
 
 
 TEMPLATES = [
@@ -107,11 +118,15 @@ def _event(template: str, robot: str, t_s: float) -> str:
     return template % (robot, f"{t_s:.3f}")
 
 
-def _faults_case(registries, events: list[str], duration_s: float = 6.0):
-    """Both runs of stable_grasp with these events; the run with spans."""
+def _faults_case(
+    registries, events: list[str], duration_s: float = 6.0, name: str = "stable_grasp"
+):
+    """Both runs of an experiment (stable_grasp on MuJoCo, or one on its own backend) with
+    these events; the run with spans."""
     overrides = (f"duration_s={duration_s}", "events=[" + ", ".join(events) + "]")
-    a = _run(registries, "stable_grasp", *overrides)
-    _assert_same(a, _run(registries, "stable_grasp", *overrides, spans=False))
+    backend = "mujoco" if name == "stable_grasp" else None
+    a = _run(registries, name, *overrides, backend=backend)
+    _assert_same(a, _run(registries, name, *overrides, spans=False, backend=backend))
     return a
 
 
@@ -148,6 +163,22 @@ def test_spans_change_nothing_through_every_kind_of_fault(registries) -> None:
     assert all(ch.native.python_ticks > 0 for ch in runtime.channels)  # faults ran in Python
 
 
+def test_spans_change_nothing_through_faults_on_the_ideal_backend(registries) -> None:
+    events = [
+        "{type: set_object_stiffness, stiffness_n_per_m: 500.0, t_s: 4.0}",
+        "{type: sensor_fault, robot: serial, fault: dropout, duration_s: 0.02, t_s: 4.5}",
+        "{type: target_offset, robot: parallel, offset_m: [0.001, 0.0, 0.0], duration_s: 0.3,"
+        " t_s: 5.0}",
+        "{type: sensor_fault, robot: parallel, fault: stuck, duration_s: 0.05, t_s: 5.5}",
+        "{type: push_object, force_n: [0.3, 0.0, 0.0], duration_s: 0.2, t_s: 6.0}",
+        "{type: contact_loss, offset_m: [0.0, 0.0, 0.1], t_s: 7.0}",
+    ]
+    runtime, result = _faults_case(registries, events, 8.0, "ideal_grasp")
+    names = [e.name for e in result.events]
+    assert "fault.contact_loss.start" in names and "fault.sensor.end" in names
+    assert runtime.span.spans >= 6 and all(ch.native.python_ticks for ch in runtime.channels)
+
+
 @pytest.mark.slow
 @settings(
     max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
@@ -163,6 +194,26 @@ def test_spans_change_nothing_under_random_fault_sequences(registries, cases) ->
     _faults_case(registries, [_event(t, robot, at) for t, robot, at in cases], 5.0)
 
 
+@pytest.mark.slow
+@settings(
+    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    st.lists(
+        st.tuples(
+            st.sampled_from([t for t in TEMPLATES if "friction" not in t]),  # not in the model
+            st.sampled_from(["parallel", "serial"]),
+            st.floats(0.5, 7.9),
+        ),
+        min_size=1,
+        max_size=6,
+    )
+)
+def test_spans_change_nothing_under_random_faults_on_the_ideal_backend(registries, cases) -> None:
+    _faults_case(registries, [_event(t, robot, at) for t, robot, at in cases], 8.0, "ideal_grasp")
+
+
+@pytest.mark.slow
 def test_a_ring_history_with_spans_is_the_same_ring(registries) -> None:
     over = ("duration_s=9", "recording.history_s=1.0")
     a = _run(registries, "stable_grasp", *over, ring=True)
@@ -178,6 +229,8 @@ def test_where_spans_cannot_run_the_loop_says_why(registries) -> None:
 
     assert why_no_span(runtime()) == ""
     assert "stepped from Python" in why_no_span(runtime(backend="pybullet"))
+    ideal = load_experiment(ROOT / "experiments" / "ideal_grasp.yaml", registries, [], None)
+    assert why_no_span(build(ideal, registries)) == ""
     assert "Python components" in why_no_span(runtime(use_native=False))
     off = runtime()
     off.spans = False

@@ -77,7 +77,7 @@ static const field_t ideal_fields[] = {
 
 static const field_t span_fields[] = {
     FIELD(cg_span, p.n), FIELD(cg_span, p.period_ns), FIELD(cg_span, p.start_ns),
-    FIELD(cg_span, p.rows), FIELD(cg_span, p.n_time), FIELD(cg_span, p.time_start),
+    FIELD(cg_span, p.rows), FIELD(cg_span, p.backend), FIELD(cg_span, p.n_time), FIELD(cg_span, p.time_start),
     FIELD(cg_span, p.time_after), FIELD(cg_span, p.n_force), FIELD(cg_span, p.force_above),
     FIELD(cg_span, p.force_flag), FIELD(cg_span, p.truth), FIELD(cg_span, p.grasped),
     FIELD(cg_span, p.holding), FIELD(cg_span, p.stopped), FIELD(cg_span, p.contact_n),
@@ -429,6 +429,17 @@ static PyObject *py_span_mujoco(PyObject *self, PyObject *const *args, Py_ssize_
     Py_RETURN_NONE;
 }
 
+/* span_ideal(span, backend): the ideal backend's structure (the caller keeps it alive) */
+static PyObject *py_span_ideal(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+    if (nargs != 2) return PyErr_Format(PyExc_TypeError, "span_ideal(span, backend)");
+    cg_span *s = struct_of(args[0], sizeof(cg_span));
+    cg_ideal *b = s ? struct_of(args[1], sizeof(cg_ideal)) : NULL;
+    if (!b) return NULL;
+    s->ideal = b;
+    s->bound_other = 1;
+    Py_RETURN_NONE;
+}
+
 /* span_channel(span, i, channel): robot i's compiled tick (the caller keeps it alive) */
 static PyObject *py_span_channel(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
     if (nargs != 3) return PyErr_Format(PyExc_TypeError, "span_channel(span, i, channel)");
@@ -452,6 +463,7 @@ static PyObject *py_span_unbind(PyObject *self, PyObject *buf) {
     s->gather_idx = NULL;
     s->bad_qacc = NULL;
     s->user_error = NULL;
+    s->ideal = NULL;
     s->bound_d = s->bound_i = s->bound_other = 0;
     Py_RETURN_NONE;
 }
@@ -475,16 +487,6 @@ static PyObject *py_span_error(PyObject *self, PyObject *buf) {
                                 "replace");
 }
 
-/* span_refresh(span): the readings from MjData as the backend's refresh makes them (tests) */
-static PyObject *py_span_refresh(PyObject *self, PyObject *buf) {
-    cg_span *s = struct_of(buf, sizeof(cg_span));
-    if (!s) return NULL;
-    if (s->bound_d != (1L << CG_SP_NDOUBLE) - 1 || !s->bound_other)
-        return PyErr_Format(PyExc_ValueError, "the span is not bound");
-    cg_span_refresh(s);
-    Py_RETURN_NONE;
-}
-
 static PyObject *py_build_hash(PyObject *self, PyObject *unused) {
     return PyUnicode_FromString(CG_BUILD_HASH);
 }
@@ -504,10 +506,10 @@ static PyMethodDef methods[] = {
     {"ideal_step", (PyCFunction)(void (*)(void))py_ideal_step, METH_FASTCALL, "Ideal step."},
     {"span_bind", (PyCFunction)(void (*)(void))py_span_bind, METH_FASTCALL, "Bind a span array."},
     {"span_mujoco", (PyCFunction)(void (*)(void))py_span_mujoco, METH_FASTCALL, "Bind MuJoCo."},
+    {"span_ideal", (PyCFunction)(void (*)(void))py_span_ideal, METH_FASTCALL, "Bind ideal."},
     {"span_channel", (PyCFunction)(void (*)(void))py_span_channel, METH_FASTCALL, "A robot."},
     {"span_unbind", py_span_unbind, METH_O, "Forget every pointer of a span."},
     {"span", (PyCFunction)(void (*)(void))py_span, METH_FASTCALL, "Whole ticks in one call."},
-    {"span_refresh", py_span_refresh, METH_O, "The readings after a step."},
     {"span_error", py_span_error, METH_O, "MuJoCo's error that ended the last span."},
     {"build_hash", py_build_hash, METH_NOARGS, "Hash of the sources this was built from."},
     {NULL, NULL, 0, NULL}};

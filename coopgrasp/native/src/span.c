@@ -121,33 +121,91 @@ static int mujoco_step(cg_span *s) {
     return 1;
 }
 
+/* backend.command(i, cmd) of robot i's compiled tick */
+static void command(cg_span *s, int i, const cg_channel *c) {
+    const cg_span_params *p = &s->p;
+    if ((int)p->backend == CG_BACKEND_IDEAL) { /* IdealBackend.command: the X_c target */
+        memcpy(s->ideal->cmd[i], c->s.cmd, 3 * sizeof(double));
+        return;
+    }
+    double *torque = s->d[CG_SP_TORQUE];
+    const double *effort = s->d[CG_SP_EFFORT];
+    int first = (int)p->motor_at[i];
+    for (int m = first; m < (int)p->motor_at[i + 1]; m++) { /* MujocoBackend.command */
+        double v = c->s.cmd[m - first], e = effort[m];
+        if (v < -e) v = -e; /* np.maximum then np.minimum: NaN passes through */
+        if (v > e) v = e;
+        torque[m] = v;
+    }
+}
+
+/* the loop's measure(r): the object's pose and each true contact, into History row r */
+static void measure(cg_span *s, long r) {
+    const cg_span_params *p = &s->p;
+    int n = (int)p->n;
+    double *ho = s->d[CG_SP_HOBJ] + 3 * r, *hq = s->d[CG_SP_HQUAT] + 4 * r;
+    double *normal = s->d[CG_SP_HNORMAL] + r * n, *tangential = s->d[CG_SP_HTANG] + r * n;
+    if ((int)p->backend == CG_BACKEND_IDEAL) { /* no rotation, a frictionless spring */
+        memcpy(ho, s->ideal->obj, 3 * sizeof(double));
+        hq[0] = hq[1] = hq[2] = 0.0;
+        hq[3] = 1.0;
+        for (int i = 0; i < n; i++) {
+            normal[i] = p->force_true[i];
+            tangential[i] = 0.0;
+        }
+        return;
+    }
+    const double *g = s->d[CG_SP_GATHER];
+    memcpy(ho, g + (long)p->g_pos, 3 * sizeof(double));
+    memcpy(hq, g + (long)p->g_quat, 4 * sizeof(double));
+    for (int i = 0; i < n; i++) cg_span_contact(s, i, normal + i, tangential + i);
+}
+
+/* backend.step(): 1 done, 0 diverged, -1 an error (s->error) */
+static int backend_step(cg_span *s) {
+    cg_span_params *p = &s->p;
+    if ((int)p->backend == CG_BACKEND_IDEAL) {
+        cg_ideal_step(s->ideal);
+        for (int i = 0; i < (int)p->n; i++) p->force_true[i] = s->ideal->force[i];
+        return 1;
+    }
+    return mujoco_step(s);
+}
+
+static int bound(const cg_span *s) {
+    const cg_span_params *p = &s->p;
+    int n = (int)p->n;
+    if (n < 1 || n > CG_MAXR || !s->bound_other || s->bound_i != (1L << CG_SP_NINT64) - 1)
+        return 0;
+    long need = (int)p->backend == CG_BACKEND_IDEAL ? CG_SP_COMMON : (1L << CG_SP_NDOUBLE) - 1;
+    if ((s->bound_d & need) != need) return 0;
+    if ((int)p->backend == CG_BACKEND_IDEAL ? !s->ideal : !s->user_error) return 0;
+    for (int i = 0; i < n; i++)
+        if (!s->channel[i]) return 0;
+    return 1;
+}
+
 long cg_run_span(cg_span *s, long k0, long k_end) {
     cg_span_params *p = &s->p;
     int n = (int)p->n;
-    if (s->bound_d != (1L << CG_SP_NDOUBLE) - 1 || s->bound_i != (1L << CG_SP_NINT64) - 1 ||
-        s->bound_other != 1 || n < 1 || n > CG_MAXR) {
+    if (!bound(s)) {
         p->status = CG_SPAN_UNBOUND;
         return k0;
     }
-    for (int i = 0; i < n; i++)
-        if (!s->channel[i]) {
-            p->status = CG_SPAN_UNBOUND;
-            return k0;
-        }
     long rows = (long)p->rows;
     long long period = (long long)p->period_ns, start = (long long)p->start_ns;
     double *forces = s->d[CG_SP_FORCES], *xd = s->d[CG_SP_XD], *xc = s->d[CG_SP_XC];
-    const double *obj = s->d[CG_SP_GATHER] + (long)p->g_pos;
-    const double *quat = s->d[CG_SP_GATHER] + (long)p->g_quat;
-    double *torque = s->d[CG_SP_TORQUE];
-    const double *effort = s->d[CG_SP_EFFORT];
     cg_state saved[CG_MAXR]; /* each robot's state before this tick (a hand-back undoes) */
     double prev[CG_MAXR][3];
+    int mujoco = (int)p->backend == CG_BACKEND_MUJOCO;
     p->status = CG_SPAN_END;
     s->error[0] = 0;
-    cg_mj_error_fn previous = *s->user_error;
-    *s->user_error = on_mujoco_error;
-    cg_running = s;
+    cg_mj_error_fn previous = NULL;
+    if (mujoco) {
+        previous = *s->user_error;
+        *s->user_error = on_mujoco_error;
+        cg_running = s;
+    }
     long k;
     for (k = k0; k < k_end; k++) {
         long long tick_ns = now_ns();
@@ -170,12 +228,7 @@ long cg_run_span(cg_span *s, long k0, long k_end) {
             memcpy(prev[i], c->slot[CG_IO_PREV], sizeof prev[i]);
             if (!cg_tick(c, r, t, p->force_true[i])) break;
             forces[i] = c->s.force;
-            for (int m = (int)p->motor_at[i]; m < (int)p->motor_at[i + 1]; m++) {
-                double v = c->s.cmd[m - (int)p->motor_at[i]], e = effort[m];
-                if (v < -e) v = -e; /* np.maximum then np.minimum: NaN passes through */
-                if (v > e) v = e;
-                torque[m] = v;
-            }
+            command(s, i, c);
         }
         if (i < n) { /* undo the robots before it: the Python loop runs this tick whole */
             for (int j = 0; j < i; j++) {
@@ -186,17 +239,12 @@ long cg_run_span(cg_span *s, long k0, long k_end) {
             p->handed_back = i;
             break;
         }
-        /* measure and History.record */
-        double *ho = s->d[CG_SP_HOBJ] + 3 * r, *hq = s->d[CG_SP_HQUAT] + 4 * r;
-        memcpy(hq, quat, 4 * sizeof(double));
-        for (i = 0; i < n; i++)
-            cg_span_contact(s, i, s->d[CG_SP_HNORMAL] + r * n + i, s->d[CG_SP_HTANG] + r * n + i);
+        measure(s, r); /* then History.record */
         s->i64[CG_SP_HTNS][r] = t_ns;
         memcpy(s->d[CG_SP_HFORCE] + r * n, forces, n * sizeof(double));
         memcpy(s->d[CG_SP_HXD] + r * 3 * n, xd, 3 * n * sizeof(double));
         memcpy(s->d[CG_SP_HXC] + r * 3 * n, xc, 3 * n * sizeof(double));
-        memcpy(ho, obj, 3 * sizeof(double));
-        int stepped = mujoco_step(s);
+        int stepped = backend_step(s);
         if (stepped <= 0) {
             p->status = stepped ? CG_SPAN_MJERROR : CG_SPAN_DIVERGED;
             k++;
@@ -204,7 +252,9 @@ long cg_run_span(cg_span *s, long k0, long k_end) {
         }
         s->i64[CG_SP_HBUSY][r] = now_ns() - tick_ns;
     }
-    *s->user_error = previous;
-    cg_running = NULL;
+    if (mujoco) {
+        *s->user_error = previous;
+        cg_running = NULL;
+    }
     return k;
 }

@@ -1,5 +1,6 @@
 /* A span of whole ticks in one call: every robot's compiled tick, the History rows the loop
- * writes, and the MuJoCo step, for as long as the Python loop's own work would be a no-op.
+ * writes, and the backend's step (MuJoCo's, or the ideal backend's spring model), for as long
+ * as the Python loop's own work would be a no-op.
  *
  * The Python loop (pipeline/runner.py) hands a span the ticks from k0 while: every robot runs
  * native (no fault, no stop, nothing to clear), the declared events are quiet (their triggers'
@@ -18,6 +19,10 @@
 
 #define CG_MAXR 8   /* robots in one span */
 #define CG_MAXEV 16 /* event conditions of each kind */
+
+/* backends a span steps */
+#define CG_BACKEND_MUJOCO 0
+#define CG_BACKEND_IDEAL 1
 
 typedef void (*cg_mj_fn)(const void *model, void *data);
 typedef void (*cg_mj_error_fn)(const char *message);
@@ -64,6 +69,7 @@ enum {
 
 typedef struct {
     double n, period_ns, start_ns, rows;
+    double backend; /* CG_BACKEND_* */
     /* declared events: quiet while t - time_start < time_after, and while
        (every force > force_above) == force_flag, for each condition */
     double n_time, time_start[CG_MAXEV], time_after[CG_MAXEV];
@@ -91,6 +97,7 @@ typedef struct {
     cg_mj_fn step, step1, step2;
     const void *model;
     void *data;
+    cg_ideal *ideal; /* the ideal backend's state (backends/ideal.py), its readings bound */
     cg_channel *channel[CG_MAXR];
     long bound_d, bound_i, bound_other;
     /* libmujoco's mju_user_error: while a span runs, an error returns to it (longjmp) and
@@ -102,6 +109,12 @@ typedef struct {
 
 /* Ticks [k0, k1) of the loop, k1 <= k_end: returns k1 (p.status says why it stopped). */
 long cg_run_span(cg_span *s, long k0, long k_end);
+
+/* the float64 slots every backend needs (the loop's buffers and the History's columns) */
+#define CG_SP_COMMON                                                                          \
+    ((1L << CG_SP_FORCES) | (1L << CG_SP_XD) | (1L << CG_SP_XC) | (1L << CG_SP_HFORCE) |       \
+     (1L << CG_SP_HXD) | (1L << CG_SP_HXC) | (1L << CG_SP_HOBJ) | (1L << CG_SP_HQUAT) |        \
+     (1L << CG_SP_HNORMAL) | (1L << CG_SP_HTANG))
 
 /* the readings after a step (MujocoBackend._refresh): gather, torques, fingertips, forces */
 void cg_span_refresh(cg_span *s);
