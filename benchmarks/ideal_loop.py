@@ -1,7 +1,10 @@
 """Real-time factor and us per tick of the ideal backend, with and without the log.
 
-The Python and native control paths, with and without the log, alternated in one process,
-several times; medians are printed.
+The Python path, the native path tick by tick and the native path in spans (whole ticks in one
+compiled call: docs/native.md), with and without the log, alternated in one process, several
+times; medians are printed.
+
+    python benchmarks/ideal_loop.py [duration_s]
 """
 
 from __future__ import annotations
@@ -20,38 +23,46 @@ ROOT = Path(__file__).resolve().parents[1]
 REPEATS = 5
 
 
-def once(registries, log: Path | None, duration: float, native: bool) -> tuple[float, float]:
+#: (label, native path, spans)
+PATHS = [("Python", False, False), ("native, tick by tick", True, False), ("native", True, True)]
+
+
+def once(
+    registries, log: Path | None, duration: float, native: bool, spans: bool
+) -> tuple[float, float]:
     loaded = load_experiment(
         ROOT / "experiments" / "ideal_grasp.yaml", registries, [f"duration_s={duration}"]
     )
-    result = run(build(loaded, registries, native=native), log_path=log)
+    runtime = build(loaded, registries, native=native)
+    runtime.spans = spans
+    result = run(runtime, log_path=log)
+    assert spans == (runtime.span is not None and runtime.span.ticks > 0)
     return result.wall_s / result.ticks * 1e6, result.real_time_factor
 
 
 def main() -> None:
     duration = float(sys.argv[1]) if len(sys.argv) > 1 else 10.0
     registries = default_registries(plugins=False)
-    rows: dict[tuple[bool, bool], list[tuple[float, float]]] = {}
+    rows: dict[tuple[str, bool], list[tuple[float, float]]] = {}
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(REPEATS):
-            for native in (False, True):
-                rows.setdefault((native, False), []).append(
-                    once(registries, None, duration, native)
-                )
-                log = Path(tmp) / f"{i}-{native}.mcap"
-                rows.setdefault((native, True), []).append(once(registries, log, duration, native))
-    for native in (False, True):
-        path = "native" if native else "Python"
+            for path, native, spans in PATHS:
+                for logged in (False, True):
+                    log = Path(tmp) / f"{i}-{native}-{spans}.mcap" if logged else None
+                    rows.setdefault((path, logged), []).append(
+                        once(registries, log, duration, native, spans)
+                    )
+    for path, _, _ in PATHS:
         for logged in (False, True):
-            r = rows[native, logged]
+            r = rows[path, logged]
             us = statistics.median(x[0] for x in r)
             rtf = statistics.median(x[1] for x in r)
             name = "with log" if logged else "no log"
             print(
-                f"ideal_grasp {path:>6} {name:>8}: {us:7.1f} us/tick, {rtf:6.1f}x real time "
+                f"ideal_grasp {path:>20} {name:>8}: {us:7.2f} us/tick, {rtf:7.1f}x real time "
                 f"(median of {REPEATS})"
             )
-        ratios = [b[0] / a[0] for a, b in zip(rows[native, False], rows[native, True], strict=True)]
+        ratios = [b[0] / a[0] for a, b in zip(rows[path, False], rows[path, True], strict=True)]
         print(f"  {path}: recording costs {statistics.median(ratios):.2f}x an unrecorded tick")
 
 

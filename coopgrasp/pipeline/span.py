@@ -14,7 +14,12 @@ from typing import Any
 
 import numpy as np
 
-from coopgrasp.core.protocols import Foreseeable, StepsNatively
+from coopgrasp.core.protocols import (
+    Foreseeable,
+    LinkDiagnostics,
+    ReportsLinkContacts,
+    StepsNatively,
+)
 from coopgrasp.pipeline.build import Runtime
 from coopgrasp.pipeline.clock import WallClock
 from coopgrasp.pipeline.truth import TruthCheck
@@ -32,6 +37,8 @@ def why_no_span(runtime: Runtime) -> str:
         return f"the {runtime.experiment.backend.type} backend is stepped from Python"
     if runtime.backend.native_stepper() is None:
         return f"the {runtime.experiment.backend.type} backend's native step is not built"
+    if isinstance(runtime.backend, ReportsLinkContacts | LinkDiagnostics):
+        return "the backend reports link contacts or link events, which the loop drains per tick"
     if isinstance(runtime.clock, WallClock):
         return "the loop keeps to the wall clock"
     if not runtime.channels or any(ch.native is None for ch in runtime.channels):
