@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import struct
 import tty
 from collections import deque
 from dataclasses import dataclass, field
@@ -61,6 +62,21 @@ class Device:
     commands_enabled: int = 0  # COMMANDs taken since the first ENABLE: the host's ticks
     period_s: float = 0.001  # control period
 
+    def __post_init__(self) -> None:
+        # the hot path's constants: a STATE frame's header and payload in one layout
+        # (protocol.encode of a protocol.State, the same bytes), a COMMAND's payload layout,
+        # the encoder scaling as Python floats (for two or three joints numpy's cost per call
+        # is most of the work), and the wire time of each frame size met
+        n = self.torque.size
+        self._state_frame = struct.Struct(f"<BBHIB{n}iHBH")  # type, length, seq | State
+        self._state_length = 4 + 1 + 4 * n + 5
+        self._command_layout = struct.Struct(f"<BB{n}h")  # protocol.Command
+        self._wire: dict[int, int] = {}
+        if self.scaling is not None:
+            self._zero = self.scaling.zero_rad.tolist()
+            self._per_count = self.scaling.rad_per_count.tolist()
+            self._full_scale = self.scaling.torque_full_scale_nm.tolist()
+
     def open(self) -> None:
         """Create the pty and link it at the port path (replacing only a stale link)."""
         self.master, self.slave = os.openpty()
@@ -89,13 +105,57 @@ class Device:
 
     def wire_ns(self, n_bytes: int) -> int:
         """Time n_bytes take on the line (8N1)."""
-        return int(proto.wire_time_s(n_bytes, self.baud) * 1e9)
+        ns = self._wire.get(n_bytes)
+        if ns is None:
+            ns = self._wire[n_bytes] = int(proto.wire_time_s(n_bytes, self.baud) * 1e9)
+        return ns
 
     def send(self, frame_type: int, payload: bytes, ready_ns: int) -> None:
         """Queue a frame; it leaves when its wire time from `ready_ns` has passed."""
         frame = proto.encode(frame_type, self.seq, payload)
         self.seq = (self.seq + 1) & 0xFFFF
         self.outbox.append((ready_ns + self.wire_ns(len(frame)), frame))
+
+    def send_state(
+        self, time_us: int, counts: list[int], adc: int, status: int, ready_ns: int
+    ) -> None:
+        """Queue a STATE frame (protocol.State(time_us, counts, adc, status, self.ack)), as
+        `send` does, packed in one call."""
+        body = self._state_frame.pack(
+            proto.FrameType.STATE,
+            self._state_length,
+            self.seq,
+            time_us,
+            len(counts),
+            *counts,
+            adc,
+            status,
+            self.ack,
+        )
+        frame = proto.SYNC + body + proto.crc16(body).to_bytes(2, "little")
+        self.seq = (self.seq + 1) & 0xFFFF
+        self.outbox.append((ready_ns + self.wire_ns(len(frame)), frame))
+
+    def counts(self, q_rad: np.ndarray) -> list[int]:
+        """Encoder counts for joint angles (rad): convert.rad_to_counts."""
+        return [
+            round((a - z) / r)
+            for a, z, r in zip(q_rad.tolist(), self._zero, self._per_count, strict=True)
+        ]
+
+    def command(self, payload: bytes) -> tuple[bool, tuple[int, ...]] | None:
+        """A COMMAND payload for this board's joints: (enable, values), or None for one that
+        is malformed or for another joint count (protocol.Command.unpack, checked)."""
+        layout = self._command_layout
+        if len(payload) != layout.size or payload[1] != self.torque.size:
+            return None
+        enable, _, *values = layout.unpack(payload)
+        return bool(enable), tuple(values)
+
+    def apply(self, values: tuple[int, ...]) -> None:
+        """The torques (N*m) for per-mille commands: convert.command_to_torque, in place."""
+        full = convert.COMMAND_FULL_SCALE
+        self.torque[:] = [v * s / full for v, s in zip(values, self._full_scale, strict=True)]
 
     def flush(self, now_ns: int) -> None:
         """Write the frames that are due, whole: a pty the host has not read for a while may

@@ -188,22 +188,20 @@ class Emulator:
             d.pending.clear()
             d.torque[:] = 0.0
         elif ft == proto.FrameType.COMMAND:
-            try:
-                cmd = proto.Command.unpack(frame.payload)
-            except (ValueError, IndexError):
+            cmd = d.command(frame.payload)
+            if cmd is None:  # malformed, or for another number of joints
                 return
-            if len(cmd.values) != d.torque.size:
-                return
+            enable, values = cmd
             d.last_command_ns = now_ns
             d.commands += 1
             if d.enabled_at_s is not None:
                 d.commands_enabled += 1
-            if d.enabled and not d.tripped and cmd.enable:
+            if d.enabled and not d.tripped and enable:
                 if self.free_run:  # the latest command wins at the next tick
                     d.pending.clear()
                 # usable at once: the physics may run while the bytes arrive, since the answer
                 # leaves only after the command's wire time (answer_ns) plus its own
-                d.pending.append((cmd.values, arrived, frame.seq))
+                d.pending.append((values, arrived, frame.seq))
 
     def _watchdog(self, d: Device, now_ns: int) -> None:
         if d.enabled and not d.tripped and now_ns - d.last_command_ns > d.watchdog_ns:
@@ -231,14 +229,13 @@ class Emulator:
         status = (proto.Status.ENABLED if d.enabled and not d.tripped else 0) | (
             proto.Status.WATCHDOG if d.tripped else 0
         )
-        counts = tuple(convert.rad_to_counts(d.scaling, r.q_rad))
+        counts = d.counts(r.q_rad)  # convert.rad_to_counts
         time_us = int(round(self.sim_t * 1e6)) & 0xFFFFFFFF
-        payload = proto.State(time_us, counts, adc, int(status), d.ack).pack()
         drop = d.fault("drop", self.sim_t)
         if drop and d.rng.random() < drop.fraction:
             d.seq = (d.seq + 1) & 0xFFFF  # the frame was sent and lost: the host sees a gap
             return
-        d.send(proto.FrameType.STATE, payload, now_ns)
+        d.send_state(time_us, counts, adc, int(status), now_ns)  # a protocol.State
         crc = d.fault("crc", self.sim_t)
         if crc and d.rng.random() < crc.fraction:
             due, frame = d.outbox[-1]
@@ -260,7 +257,7 @@ class Emulator:
             while d.pending:
                 newest, d.answer_ns, d.ack = d.pending.popleft()
             if newest is not None and d.enabled and not d.tripped:
-                d.torque[:] = convert.command_to_torque(d.scaling, newest)
+                d.apply(newest)  # convert.command_to_torque
             if not d.enabled or d.tripped or d.gone:
                 d.torque[:] = 0.0
             self.world.command(d.index, d.torque)

@@ -13,6 +13,7 @@ import binascii
 import struct
 from dataclasses import dataclass, field
 from enum import IntEnum
+from typing import NamedTuple
 
 SYNC = b"\xa5\x5a"
 PROTOCOL_VERSION = 1
@@ -145,9 +146,8 @@ PAYLOADS = {
 }
 
 
-@dataclass(frozen=True)
-class Frame:
-    """A decoded frame."""
+class Frame(NamedTuple):
+    """A decoded frame (a named tuple: a decoder makes one per frame, twice a tick per robot)."""
 
     type: int
     seq: int
@@ -195,9 +195,8 @@ class FrameDecoder:
             total = 2 + HEADER.size + length + 2
             if len(buf) < total:
                 break
-            body = bytes(buf[2 : 2 + HEADER.size + length])
-            (crc,) = struct.unpack_from("<H", buf, total - 2)
-            if crc != crc16(body):
+            body = bytes(buf[2 : total - 2])
+            if buf[total - 2] | buf[total - 1] << 8 != crc16(body):  # the CRC, little-endian
                 self.crc_errors += 1
                 del buf[:2]  # resynchronise after this sync
                 continue
