@@ -36,6 +36,17 @@ CLOSE_TIMEOUT_S = 120.0
 WRITER_NICE = 10
 
 
+def _yield_to_the_loop() -> None:
+    """The control loop comes first when the cores are busy; the writer only has to keep up
+    on average (its backlog is bounded by the pipe): a lower weight, and the batch policy,
+    under which its wake-ups (a flush every 0.25 s, then milliseconds of encoding) never
+    preempt the loop or an emulated board (it keeps its share of the CPU: it cannot starve)."""
+    with contextlib.suppress(OSError):
+        os.nice(WRITER_NICE)
+    with contextlib.suppress(OSError, AttributeError):  # Linux only; needs no privilege
+        os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
+
+
 def _writer_main(conn: Any) -> None:
     """The writer process: map the History, then write what the loop reports as flushed."""
     try:
@@ -45,10 +56,7 @@ def _writer_main(conn: Any) -> None:
     # Ctrl-C reaches the whole process group: the loop stops and tells us; we finish the file
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    # the control loop comes first when the cores are busy; the writer only has to keep up
-    # on average (its backlog is bounded by the pipe)
-    with contextlib.suppress(OSError):
-        os.nice(WRITER_NICE)
+    _yield_to_the_loop()
     from coopgrasp.recording.recorder import LogCore
 
     try:
