@@ -178,7 +178,8 @@ def test_an_offset_clamped_most_of_the_run(registries, backend) -> None:
 
 
 @pytest.mark.slow
-def test_mujoco_diverging_inside_a_span(registries) -> None:
+def test_mujoco_diverging_inside_a_span(registries, tmp_path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)  # MuJoCo appends its warning to ./MUJOCO_LOG.TXT
     backend = "backend={type: mujoco, solver_iterations: 1, noslip_iterations: 0}"
     runtime, result = _same(registries, "stable_grasp", "duration_s=3", backend, backend=None)
     assert result.status == "failed" and "diverged" in result.error
