@@ -53,6 +53,12 @@ def _catch_signals() -> None:
     signal.signal(signal.SIGTERM, handler)
 
 
+def _interrupted_before_the_run(exc: Any) -> typer.Exit:
+    """SIGINT or SIGTERM (a Signalled) while the run is loaded or built: say so; exit code."""
+    _err(f"interrupted (signal {exc.signum}) before the run started: nothing was run or logged")
+    return typer.Exit(128 + exc.signum)
+
+
 def _err(text: str) -> None:
     typer.echo(text, err=True)
 
@@ -193,8 +199,10 @@ def run(
 
     from coopgrasp.config.errors import ConfigError
     from coopgrasp.config.load import load_experiment
+    from coopgrasp.core.errors import Signalled
     from coopgrasp.pipeline.build import build, default_log_path
 
+    _catch_signals()  # from here a SIGTERM is a clean stop too, while the run is built as well
     sink = _live_sink(view, web, connect, web_port, grpc_port)
     registries = _registries()
     overrides: list[str | tuple[str, str]] = list(set_ or [])
@@ -212,6 +220,8 @@ def run(
     except ConfigError as exc:
         _err(str(exc))
         raise typer.Exit(EXIT_CONFIG) from None
+    except Signalled as exc:
+        raise _interrupted_before_the_run(exc) from None
     # the live view's process and servers start while the run is built: its URL at once
     live = _open_live(sink, loaded.model.name, connect, web_port, grpc_port) if sink else None
     runtime = None
@@ -223,6 +233,8 @@ def run(
         except ConfigError as exc:
             _err(str(exc))
             raise typer.Exit(EXIT_CONFIG) from None
+        except Signalled as exc:
+            raise _interrupted_before_the_run(exc) from None
         exp = runtime.experiment
         log_path = None
         if exp.recording.enabled and not no_log:
@@ -310,7 +322,6 @@ def _run_watched(
     console = Console(stderr=True)
     wall = runtime.clock.wall  # real time: the loop must not share its ticks with a drawing
 
-    _catch_signals()
     result = None
     digest = digest_for(runtime)
     rows = digest.rows if digest is not None else None

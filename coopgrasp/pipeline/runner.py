@@ -29,6 +29,7 @@ from coopgrasp.pipeline.truth import TruthCheck
 from coopgrasp.pipeline.tuning import wall_clock_tuning
 from coopgrasp.recording.process import ProcessRecorder
 from coopgrasp.recording.recorder import RecorderError, RobotLog
+from coopgrasp.recording.scan import is_finalized
 from coopgrasp.recording.thread import Recorder
 
 #: progress(ticks_done, ticks_total) is called about every `progress_period_s` of wall time.
@@ -135,6 +136,8 @@ def run(
         except KeyboardInterrupt as exc:  # a signal while the writer starts: no tick ran
             runtime.backend.close()
             result.log_path = log_path if log_path.exists() else None
+            # the writer finishes a log it began once the loop is gone (an empty one)
+            result.log_finalized = result.log_path is not None and is_finalized(log_path)
             result.status = "interrupted"
             result.signal = exc.signum if isinstance(exc, Signalled) else 2
             return result

@@ -646,6 +646,25 @@ def _damage(report: ScanReport, start: int, stop: int, why: str, *, tail: bool) 
         report.damage.append(f"bytes {start}-{stop} damaged ({why}), skipped")
 
 
+def is_finalized(path: str | Path) -> bool:
+    """Whether the file is a whole MCAP file: its magic, and at its end a footer record then
+    the magic again (what a writer's finish leaves; a cut-short file lacks them)."""
+    tail = len(MAGIC) + 9 + 20  # footer record (opcode, length, 20 bytes), then the magic
+    try:
+        with open(path, "rb") as f:
+            if f.read(len(MAGIC)) != MAGIC:
+                return False
+            f.seek(0, 2)
+            if f.tell() < len(MAGIC) + tail:
+                return False
+            f.seek(-tail, 2)
+            end = f.read(tail)
+    except OSError:
+        return False
+    op, length = _RECORD.unpack_from(end, 0)
+    return op == OP_FOOTER and length == 20 and end[-len(MAGIC) :] == MAGIC
+
+
 def is_mcap(path: str | Path) -> bool:
     """Whether the file starts with the MCAP magic."""
     try:

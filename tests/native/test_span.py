@@ -237,10 +237,13 @@ def test_where_spans_cannot_run_the_loop_says_why(registries) -> None:
     assert "off" in why_no_span(off)
 
 
-def test_a_mujoco_error_in_a_span_fails_the_run_as_it_does_tick_by_tick(registries) -> None:
+def test_a_mujoco_error_in_a_span_fails_the_run_as_it_does_tick_by_tick(
+    registries, tmp_path, monkeypatch
+) -> None:
     """MuJoCo's own error (here an unknown solver, set between two spans once the grasp is
     under way) ends the run as a failure naming it, at the same tick, instead of MuJoCo's
     default (exit)."""
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes MUJOCO_LOG.TXT where it runs
 
     def failing(spans: bool):
         path = ROOT / "experiments" / "stable_grasp.yaml"

@@ -85,3 +85,38 @@ def test_any_signal_at_any_moment_leaves_a_good_log_or_none(tmp_path_factory, si
     if proc.returncode == 0:
         assert log_info(log).finalized and min(counts.values()) == 3000
     assert "Traceback" not in err or sig == signal.SIGINT  # Ctrl-C during the imports
+
+
+def test_a_signal_while_the_writer_starts_leaves_a_finalised_empty_log(
+    registries, tmp_path, monkeypatch
+) -> None:
+    """Ctrl-C while the loop waits for its writer process to start (the file begun, no tick
+    run): the writer finishes the empty log, and the run says so (not 'not finalised')."""
+    from coopgrasp.config.load import load_experiment
+    from coopgrasp.pipeline.build import build
+    from coopgrasp.pipeline.runner import run
+    from coopgrasp.recording.process import ProcessRecorder
+
+    log = tmp_path / "run.mcap"
+    real = ProcessRecorder._wait_ready
+
+    def interrupted(self) -> None:
+        deadline = time.monotonic() + 60
+        while not (log.exists() or partial_path(log).exists()):  # the writer began the file
+            assert time.monotonic() < deadline
+            time.sleep(0.002)
+        monkeypatch.setattr(self._conn, "poll", _raise_interrupt)  # the signal, while waiting
+        real(self)
+
+    monkeypatch.setattr(ProcessRecorder, "_wait_ready", interrupted)
+    loaded = load_experiment(ROOT / "experiments" / "ideal_grasp.yaml", registries, [])
+    result = run(build(loaded, registries), log_path=log)
+    assert result.status == "interrupted" and result.ticks == 0
+    assert result.log_path == log and result.log_finalized
+    info = log_info(log)
+    assert info.finalized and "experiment.yaml" in info.attachments
+    assert not partial_path(log).exists()
+
+
+def _raise_interrupt(*args) -> bool:
+    raise KeyboardInterrupt
