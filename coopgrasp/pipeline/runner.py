@@ -134,12 +134,7 @@ def run(
             _fail(result, str(exc), exc, runtime, record=True)
             return result
         except KeyboardInterrupt as exc:  # a signal while the writer starts: no tick ran
-            runtime.backend.close()
-            result.log_path = log_path if log_path.exists() else None
-            # the writer finishes a log it began once the loop is gone (an empty one)
-            result.log_finalized = result.log_path is not None and is_finalized(log_path)
-            result.status = "interrupted"
-            result.signal = exc.signum if isinstance(exc, Signalled) else 2
+            _interrupted_at_start(result, runtime, log_path, exc)
             return result
         except BaseException:
             runtime.backend.close()
@@ -174,6 +169,18 @@ def run(
         if progress is not None:
             progress(h.count, h.capacity)
     return result
+
+
+def _interrupted_at_start(
+    result: RunResult, runtime: Runtime, log_path: Path, exc: KeyboardInterrupt
+) -> None:
+    """A signal while the log's writer started: no tick ran; the writer finishes a log it
+    began once the loop is gone (an empty one)."""
+    runtime.backend.close()
+    result.log_path = log_path if log_path.exists() else None
+    result.log_finalized = result.log_path is not None and is_finalized(log_path)
+    result.status = "interrupted"
+    result.signal = exc.signum if isinstance(exc, Signalled) else 2
 
 
 def _fail(
