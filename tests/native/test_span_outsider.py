@@ -17,27 +17,12 @@ from coopgrasp.pipeline.build import build
 from coopgrasp.pipeline.runner import run
 from coopgrasp.recording.reader import read_log
 from tests.conftest import ROOT
+from tests.native.test_span import COLUMNS as SPAN_COLUMNS
+from tests.native.test_span import PER_ROBOT
 
 pytestmark = pytest.mark.skipif(not native.available(), reason=native.unavailable_reason())
 
-COLUMNS = (
-    "t_ns",
-    "force",
-    "force_true",
-    "x",
-    "x_d",
-    "x_c",
-    "x_r",
-    "force_ref",
-    "error",
-    "object",
-    "object_quat",
-    "contact_normal",
-    "contact_tangential",
-    "gap",
-    "separation",
-)
-PER_ROBOT = ("q", "dq", "tau", "q_d")
+COLUMNS = SPAN_COLUMNS[1:]  # every History column but wall_ns (a wall clock)
 WITHDRAW = "{type: withdraw_support, when: {all_forces_above_n: 0.8, hold_s: 0.5}}"
 PUSH = "{type: push_object, t_s: 4.5, force_n: [-0.6, 0.0, 0.0], duration_s: 0.4}"
 
