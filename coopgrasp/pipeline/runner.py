@@ -240,8 +240,6 @@ def _flusher(
     h = runtime.history
     derive = _deriver(runtime)
     flush_ticks = flush_period_ticks(runtime.experiment)
-    if h.ring and h.rows < RING_FLUSHES * flush_ticks:  # the writer would read overwritten rows
-        raise ValueError(f"a ring History needs >= {RING_FLUSHES} flush periods of rows")
 
     def flush(upto: int) -> None:
         derive()
@@ -271,8 +269,7 @@ def _loop(
     progress_period_s: float,
     on_rows: RowsFn | None = None,
 ) -> None:
-    backend, clock = runtime.backend, runtime.clock
-    sup, h = runtime.supervisor, runtime.history
+    backend, clock, sup, h = runtime.backend, runtime.clock, runtime.supervisor, runtime.history
     n = len(runtime.channels)
     forces, x_d, x_c = np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3))
     steps = _robot_steps(runtime, x_d, x_c)
@@ -280,8 +277,9 @@ def _loop(
     drain, truth = _event_sources(runtime, recorder, result, [backend.read(i) for i in indices])
     declared, measure = drain.declared, _measurer(runtime)
     flush, flush_ticks = _flusher(runtime, recorder, on_rows, result.events)
-    behind = _lateness(runtime)
-    perf_ns = time.perf_counter_ns
+    if h.ring and h.rows < RING_FLUSHES * flush_ticks:  # the writer would read overwritten rows
+        raise ValueError(f"a ring History needs >= {RING_FLUSHES} flush periods of rows")
+    behind, perf_ns = _lateness(runtime), time.perf_counter_ns
     next_progress = time.perf_counter()
     rows = h.rows  # tick k is History row k % rows (k itself unless the History is a ring)
     loop = {"forces": forces, "xd": x_d, "xc": x_c}

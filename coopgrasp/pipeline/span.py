@@ -68,13 +68,13 @@ def spanner(
     h = runtime.history
     try:
         native = NativeSpan(len(runtime.channels))
-        channels = [ch.native for ch in runtime.channels]
+        span = _LoopSpan(runtime, native, loop, truth, start_ns, flush, flush_ticks)
         stepper = runtime.backend.native_stepper()
-        native.bind(stepper, channels, loop, h, h.rows, runtime.clock.period_ns)
+        native.bind(stepper, span.channels, loop, h, h.rows, runtime.clock.period_ns)
     except Unsupported:
         return None
     runtime.span = native
-    return _LoopSpan(runtime, native, loop, truth, start_ns, flush, flush_ticks)
+    return span
 
 
 class _LoopSpan:

@@ -88,7 +88,7 @@ static const field_t span_fields[] = {
     FIELD(cg_span, p.g_quat), FIELD(cg_span, p.g_force), FIELD(cg_span, p.g_slots),
     FIELD(cg_span, p.n_slots), FIELD(cg_span, p.contacts_adr), FIELD(cg_span, p.approach),
     FIELD(cg_span, p.tip_offset), FIELD(cg_span, p.force_true), FIELD(cg_span, p.status),
-    FIELD(cg_span, p.handed_back), {NULL, 0, 0}};
+    {NULL, 0, 0}};
 
 static const char *span_double_names[CG_SP_NDOUBLE] = {
     "forces", "xd", "xc", "arena", "gather", "tau", "torque", "effort", "ee", "ctrl",

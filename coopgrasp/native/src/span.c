@@ -54,7 +54,8 @@ static int truth_quiet(const cg_span_params *p, double t) {
     return 1;
 }
 
-void cg_span_contact(const cg_span *s, int i, double *normal, double *tangential) {
+/* the true contacts of robot i (backends/mujoco.py tip_contacts): normal and friction (N) */
+static void span_contact(const cg_span *s, int i, double *normal, double *tangential) {
     const cg_span_params *p = &s->p;
     int slots = (int)p->n_slots, width = 3 * slots;
     const double *f = s->d[CG_SP_GATHER] + (long)p->g_slots + (long)i * width;
@@ -83,7 +84,8 @@ void cg_span_contact(const cg_span *s, int i, double *normal, double *tangential
     *tangential = sqrt(sx * sx + sy * sy + sz * sz);
 }
 
-void cg_span_refresh(cg_span *s) {
+/* the readings after a step (MujocoBackend._refresh): gather, torques, fingertips, forces */
+static void span_refresh(cg_span *s) {
     cg_span_params *p = &s->p;
     int n = (int)p->n, nm = (int)p->n_motor, ng = (int)p->n_gather;
     const double *arena = s->d[CG_SP_ARENA];
@@ -117,7 +119,7 @@ static int mujoco_step(cg_span *s) {
     for (int m = 1; m < (int)p->steps_per_tick; m++) s->step(s->model, s->data);
     s->step1(s->model, s->data);
     if (*s->bad_qacc) return 0;
-    cg_span_refresh(s);
+    span_refresh(s);
     return 1;
 }
 
@@ -158,7 +160,7 @@ static void measure(cg_span *s, long r) {
     const double *g = s->d[CG_SP_GATHER];
     memcpy(ho, g + (long)p->g_pos, 3 * sizeof(double));
     memcpy(hq, g + (long)p->g_quat, 4 * sizeof(double));
-    for (int i = 0; i < n; i++) cg_span_contact(s, i, normal + i, tangential + i);
+    for (int i = 0; i < n; i++) span_contact(s, i, normal + i, tangential + i);
 }
 
 /* backend.step(): 1 done, 0 diverged, -1 an error (s->error) */
@@ -236,7 +238,6 @@ long cg_run_span(cg_span *s, long k0, long k_end) {
                 memcpy(s->channel[j]->slot[CG_IO_PREV], prev[j], sizeof prev[j]);
             }
             p->status = CG_SPAN_HANDBACK;
-            p->handed_back = i;
             break;
         }
         measure(s, r); /* then History.record */

@@ -85,7 +85,7 @@ typedef struct {
     /* in and out: each reading's force_true_n (N) */
     double force_true[CG_MAXR];
     /* out */
-    double status, handed_back; /* CG_SPAN_*, and which robot handed back */
+    double status; /* CG_SPAN_* */
 } cg_span_params;
 
 typedef struct {
@@ -115,11 +115,5 @@ long cg_run_span(cg_span *s, long k0, long k_end);
     ((1L << CG_SP_FORCES) | (1L << CG_SP_XD) | (1L << CG_SP_XC) | (1L << CG_SP_HFORCE) |       \
      (1L << CG_SP_HXD) | (1L << CG_SP_HXC) | (1L << CG_SP_HOBJ) | (1L << CG_SP_HQUAT) |        \
      (1L << CG_SP_HNORMAL) | (1L << CG_SP_HTANG))
-
-/* the readings after a step (MujocoBackend._refresh): gather, torques, fingertips, forces */
-void cg_span_refresh(cg_span *s);
-
-/* the true contacts of robot i (backends/mujoco.py tip_contacts): normal and friction (N) */
-void cg_span_contact(const cg_span *s, int i, double *normal, double *tangential);
 
 #endif
