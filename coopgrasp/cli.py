@@ -19,7 +19,6 @@ app = typer.Typer(
     name="coopgrasp",
     help="Declarative experiments for cooperative robot grasping with optimal admittance control.",
     no_args_is_help=True,
-    add_completion=False,
     pretty_exceptions_enable=False,
 )
 
@@ -36,6 +35,26 @@ log_app = typer.Typer(help="Look into and repair MCAP logs.", no_args_is_help=Tr
 app.add_typer(log_app, name="log")
 robot_app = typer.Typer(help="Look at robot files: their joints and a picture, their reach.")
 app.add_typer(robot_app, name="robot")
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        from coopgrasp import __version__
+
+        typer.echo(f"coopgrasp {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _options(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", callback=_print_version, is_eager=True, help="Print the version and exit."
+        ),
+    ] = False,
+) -> None:
+    """Declarative experiments for cooperative robot grasping with optimal admittance control."""
 
 
 def _catch_signals() -> None:
