@@ -155,11 +155,60 @@ class Result:
         return buf.getvalue()
 
 
+#: seconds of wall time between two progress lines when the output is not a terminal
+PLAIN_PROGRESS_PERIOD_S = 5.0
+
+
+def plain_progress(
+    line: Callable[[int, int, float], str],
+    write: Callable[[str], object] | None = None,
+    period_s: float = PLAIN_PROGRESS_PERIOD_S,
+) -> Callable[[int, int], None]:
+    """A progress callback for output that is not a terminal (a CI log, `| tee`, nohup): one
+    line, `line(done, total, wall_s)`, every `period_s` of wall time and one at the end, where a
+    progress bar would draw nothing. `write` defaults to stderr."""
+    import sys
+
+    out = write if write is not None else (lambda text: print(text, file=sys.stderr, flush=True))
+    t0 = time.perf_counter()
+    state = {"next": t0 + period_s, "ended": False}
+
+    def progress(done: int, total: int) -> None:
+        now = time.perf_counter()
+        end = done >= total
+        if (now >= state["next"] and not end) or (end and not state["ended"]):
+            state["next"] = now + period_s
+            state["ended"] = end
+            out(line(done, total, now - t0))
+
+    return progress
+
+
+def _run_line(exp: Any) -> Callable[[int, int, float], str]:
+    """'stable_grasp: 12.0 / 40.0 s simulated (30 %), 9.8x real time'"""
+
+    def line(done: int, total: int, wall_s: float) -> str:
+        sim = done * exp.dt_s
+        rtf = f", {sim / wall_s:.1f}x real time" if wall_s > 0 else ""
+        return (
+            f"{exp.name}: {sim:.1f} / {exp.duration_s:.1f} s simulated "
+            f"({100.0 * done / max(total, 1):.0f} %){rtf}"
+        )
+
+    return line
+
+
 @contextlib.contextmanager
 def progress_bar(exp: Any, console: Any = None) -> Iterator[Callable[[int, int], None]]:
-    """A rich progress bar for a simulated run (the CLI's): yields the loop's progress callback."""
+    """A rich progress bar for a simulated run (the CLI's): yields the loop's progress callback.
+    Where the console is not a terminal, a plain line every few seconds instead."""
+    from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
+    console = console if console is not None else Console(stderr=True)
+    if not console.is_terminal and not console.is_jupyter:
+        yield plain_progress(_run_line(exp))
+        return
     with Progress(
         TextColumn(f"[bold]{exp.name}[/]"),
         BarColumn(),

@@ -122,9 +122,15 @@ def _registries() -> Registries:
 def _wall_progress(exp: Any) -> Any:
     """A one-line status for wall-clock runs, drawn once a second by the loop between ticks
     (a rich progress bar costs milliseconds a draw, and its thread takes the GIL at random).
-    Nothing is drawn when stderr is not a terminal."""
+    Where stderr is not a terminal, a plain line every few seconds instead."""
     if not sys.stderr.isatty():
-        return None
+        from coopgrasp.api import plain_progress
+
+        return plain_progress(
+            lambda done, total, wall_s: (
+                f"{exp.name}: {done * exp.dt_s:.1f} / {exp.duration_s:.1f} s on the wall clock"
+            )
+        )
 
     def progress(done: int, total: int) -> None:
         sys.stderr.write(
@@ -264,6 +270,11 @@ def run(
                 raise
         if live is not None:
             _start_live(live, runtime, log_path)
+        for name, why in runtime.python_path_why.items():
+            _err(
+                f"note: {name} runs the Python control path ({why}), several times slower "
+                "than the compiled one (docs/native.md says what it covers)"
+            )
         result, metrics, claims, digest = _run_watched(runtime, log_path, quiet, live, web)
     finally:
         if live is not None:  # an error or a signal before the end: the view must not outlive
@@ -919,6 +930,13 @@ def sweep(
     default = config.name if backend is None else f"{config.name}-{backend}"
     folder = out if out is not None else Path("logs") / "sweeps" / default
     console = Console(stderr=True)
+    plain = None
+    if not console.is_terminal:  # a CI log or a pipe: a line every few seconds, not a bar
+        from coopgrasp.api import plain_progress
+
+        plain = plain_progress(
+            lambda done, total, wall_s: f"{config.name}: {done} / {total} points, {wall_s:.0f} s"
+        )
     with Progress(
         TextColumn(f"[bold]{config.name}[/]"),
         BarColumn(),
@@ -935,7 +953,8 @@ def sweep(
                 backend=backend,
                 workers=workers,
                 executor=executor,
-                progress=lambda done, total: bar.update(task, completed=done, total=total),
+                progress=plain
+                or (lambda done, total: bar.update(task, completed=done, total=total)),
             )
         except OSError as exc:  # a full disk, an output folder that cannot be made
             raise _write_failed(folder, exc) from None

@@ -73,6 +73,7 @@ class Runtime:
     simulated: bool = True  # the backend's time is simulated and knows the true force
     control_path: str = "python"  # 'native', 'python' or 'mixed' (per robot: native_dispatch)
     native_build: str = ""  # hash of the native build's sources, when any robot runs native
+    python_path_why: dict[str, str] = field(default_factory=dict)  # robot -> why it runs Python
     spans: bool = True  # whole ticks may go in one compiled call where they can (pipeline/span)
     span: Any = None  # the run's NativeSpan once the loop made one (its counters: tests)
 
@@ -168,6 +169,7 @@ def native_dispatch(runtime: Runtime, native: bool = True) -> None:
     is available and `native` is True; any other robot runs its Python components. Sets each
     channel's `native` and the runtime's `control_path` / `native_build` (for the log)."""
     dt = runtime.experiment.dt_s
+    runtime.python_path_why = {}
     for ch in runtime.channels:
         ch.native = None
     if native:  # on hardware too: the robots' own sensors (MeasuredForce) are built-ins
@@ -177,9 +179,11 @@ def native_dispatch(runtime: Runtime, native: bool = True) -> None:
             from coopgrasp.native.channel import NativeChannel
 
             for ch in runtime.channels:
-                ch.native, _ = NativeChannel.create(
+                ch.native, why = NativeChannel.create(
                     ch.name, ch.sensor, ch.controller, ch.motion, ch.trajectory, dt
                 )
+                if why:
+                    runtime.python_path_why[ch.name] = why
             runtime.native_build = native_mod.build_hash()
         else:
             native_mod.note_fallback()
