@@ -26,7 +26,7 @@ from typing import Any
 from coopgrasp.analysis.claims import ClaimResult, failed
 from coopgrasp.analysis.metrics import RunMetrics, rounded
 from coopgrasp.analysis.summary import print_summary, run_claims, run_metrics
-from coopgrasp.config.errors import ConfigError
+from coopgrasp.config.errors import ConfigError, Location, Problem
 from coopgrasp.config.load import Loaded, load_experiment
 from coopgrasp.core.records import EventRecord
 from coopgrasp.pipeline.build import Runtime, build, default_log_path
@@ -83,7 +83,28 @@ def load(
 
         registries = default_registries()
     args = _set_args(overrides)
+    _check_exists(Path(path))
     return Experiment(Path(path), tuple(args), load_experiment(path, registries, args), registries)
+
+
+def _check_exists(path: Path) -> None:
+    """A relative path that is not there (a notebook runs in its own folder, not the
+    repository's): say where it was looked for, and where the shipped experiments are."""
+    if path.exists() or path.is_absolute():
+        return
+    shipped = Path(__file__).resolve().parents[1] / "experiments"
+    hint = ""
+    if (shipped / path.name).is_file():
+        hint = f"; the shipped one is {shipped / path.name}"
+    raise ConfigError(
+        [
+            Problem(
+                Location(str(path), 1, 1),
+                (),
+                f"no such file (relative to the current folder {Path.cwd()}){hint}",
+            )
+        ]
+    )
 
 
 @dataclass
@@ -150,9 +171,18 @@ class Result:
         from rich.console import Console
 
         buf = io.StringIO()
-        console = Console(file=buf, width=width, color_system=None)
+        # never Jupyter's display: in a notebook rich would show it in the cell, not return it
+        console = Console(
+            file=buf, width=width, color_system=None, force_jupyter=False, force_terminal=False
+        )
         print_summary(console, self.runtime, self.raw, self.metrics, self.claims)
         return buf.getvalue()
+
+    def _repr_html_(self) -> str:
+        """A notebook cell's view of the result: the summary as preformatted text."""
+        import html
+
+        return f"<pre>{html.escape(self.summary())}</pre>"
 
 
 #: seconds of wall time between two progress lines when the output is not a terminal
@@ -198,6 +228,12 @@ def _run_line(exp: Any) -> Callable[[int, int, float], str]:
     return line
 
 
+def _has_ipywidgets() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("ipywidgets") is not None
+
+
 @contextlib.contextmanager
 def progress_bar(exp: Any, console: Any = None) -> Iterator[Callable[[int, int], None]]:
     """A rich progress bar for a simulated run (the CLI's): yields the loop's progress callback.
@@ -206,6 +242,9 @@ def progress_bar(exp: Any, console: Any = None) -> Iterator[Callable[[int, int],
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
     console = console if console is not None else Console(stderr=True)
+    if console.is_jupyter and not _has_ipywidgets():  # rich's bar needs them in a notebook
+        yield plain_progress(_run_line(exp), print)  # lines in the cell's output
+        return
     if not console.is_terminal and not console.is_jupyter:
         yield plain_progress(_run_line(exp))
         return

@@ -132,3 +132,28 @@ def test_a_script_runs_stable_grasp_and_gets_its_metrics(tmp_path) -> None:
     assert out["max_force_n"] == pytest.approx(
         max(f["peak_force_n"] for f in m["forces"]), abs=1e-4
     )
+
+
+def test_in_a_notebook_the_summary_is_returned_and_progress_is_plain_lines(
+    monkeypatch, capsys
+) -> None:
+    import rich.console
+
+    monkeypatch.setattr(rich.console, "_is_jupyter", lambda: True)  # as under IPython's kernel
+    result = api.run(IDEAL, {"duration_s": 1, "events": []}, log=False, progress=True)
+    out = capsys.readouterr().out
+    assert "ideal_grasp: 1.0 / 1.0 s simulated (100 %)" in out  # no ipywidgets: lines
+    text = result.summary()
+    assert text.startswith("ideal_grasp: completed") and "claims" in text
+    assert capsys.readouterr().out == ""  # returned, not displayed into the cell
+    html = result._repr_html_()
+    assert html.startswith("<pre>ideal_grasp: completed") and html.endswith("</pre>")
+
+
+def test_a_relative_path_from_another_folder_says_where_it_looked(tmp_path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)  # a notebook's own folder
+    with pytest.raises(api.ConfigError) as info:
+        api.load("experiments/ideal_grasp.yaml")
+    msg = str(info.value)
+    assert msg.startswith("experiments/ideal_grasp.yaml:1:1: error: <root>: no such file")
+    assert str(tmp_path) in msg and str(IDEAL) in msg
