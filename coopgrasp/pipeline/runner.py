@@ -75,6 +75,7 @@ def open_recorder(runtime: Runtime, path: Path) -> tuple[Recorder | ProcessRecor
             spec=entry.spec,
             base_position_m=entry.base.position_m,
             base_rpy_rad=entry.base.rpy_rad,
+            approach=tuple(entry.approach_axis),
         )
         for (name, entry), kin in zip(exp.robots.items(), runtime.kinematics, strict=True)
     ]

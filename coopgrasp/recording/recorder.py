@@ -23,7 +23,7 @@ from coopgrasp import __version__
 from coopgrasp.core.history import History
 from coopgrasp.core.records import EventRecord
 from coopgrasp.recording.cdr import FixedLayout
-from coopgrasp.recording.tf import RobotTf
+from coopgrasp.recording.tf import RobotTf, transform
 from coopgrasp.recording.topics import (
     CONTACT_LEAF,
     CONTROLLER_STATE,
@@ -60,6 +60,19 @@ class RobotLog:
     spec: Any  # the robot's RobotSpec (None: a point end effector, no tf)
     base_position_m: tuple[float, float, float]
     base_rpy_rad: tuple[float, float, float]
+    # world direction the finger pushes into the object: the z axis of its `<robot>/sensor` frame
+    approach: tuple[float, float, float] = (0.0, 0.0, 1.0)
+
+
+def sensor_rotation(approach: tuple[float, float, float]) -> tuple[float, float, float, float]:
+    """The quaternion (x, y, z, w) of the shortest rotation taking world z to `approach`."""
+    a = np.asarray(approach, float)
+    a = a / np.linalg.norm(a)
+    if a[2] < -1.0 + 1e-12:  # opposite: half a turn about x
+        return (1.0, 0.0, 0.0, 0.0)
+    q = np.array([-a[1], a[0], 0.0, 1.0 + a[2]])  # (z x a, 1 + z . a), then normalised
+    q /= np.linalg.norm(q)
+    return (float(q[0]), float(q[1]), float(q[2]), float(q[3]))
 
 
 def _stamp(t_ns: int) -> dict:
@@ -162,6 +175,9 @@ class LogCore:
         # (channel id, layout, columns(rows) -> dict) per per-tick topic, in write order
         self.streams: list[tuple[int, FixedLayout, Any]] = []
         self.tfs: list[tuple[int, RobotTf]] = []
+        self.robot_logs = robots
+        # the rotation taking z to each robot's approach: its sensor frame's (constant)
+        self.sensor_quat = [sensor_rotation(r.approach) for r in robots]
         for i, robot in enumerate(robots):
             self._robot_streams(i, robot, simulated, attachments.get(f"{robot.name}.urdf"))
         self._experiment_streams(grasp_width_m is not None, wall_clock)
@@ -203,6 +219,11 @@ class LogCore:
         self.writer.channel(EVENTS, DIAGNOSTICS)
         tf_proto = [e for _, rtf in self.tfs for e in rtf.prototype()]
         tf_proto.append({"header": {"frame_id": "world"}, "child_frame_id": "object"})
+        # the frames the force topics are in, so Foxglove and RViz can draw the wrenches
+        tf_proto.extend(
+            {"header": {"frame_id": "world"}, "child_frame_id": f"{r.name}/sensor"}
+            for r in self.robot_logs
+        )
         self.tf_layout = FixedLayout(TF, {"transforms": tf_proto})
         self.tf_channel = self.writer.channel(TF_TOPIC, TF)
 
@@ -244,6 +265,10 @@ class LogCore:
             w.channel(topic, STRING)
             w.write(topic, {"data": rtf.description}, 0)
             static.extend(rtf.static())
+        for r in robots:  # the contact wrench's frame: at the sensor, z the contact normal
+            static.append(
+                transform(f"{r.name}/sensor", f"{r.name}/contact", (0, 0, 0), (0, 0, 0, 1))
+            )
         w.channel(TF_STATIC, TF)
         w.write(TF_STATIC, {"transforms": static}, 0)
         # on disk before the loop starts: a disk that cannot take the header stops the run
@@ -380,8 +405,15 @@ class LogCore:
         quat = h.object_quat[idx]
         for j, a in enumerate("xyzw"):
             cols[f"{base}rotation.{a}"] = quat[:, j]
+        for i, quat_i in enumerate(self.sensor_quat):  # each fingertip's sensor frame
+            base = f"transforms.{offset + 1 + i}.transform."
+            x = h.x[idx, i]
+            for j, a in enumerate("xyz"):
+                cols[f"{base}translation.{a}"] = x[:, j]
+            for j, a in enumerate("xyzw"):
+                cols[f"{base}rotation.{a}"] = np.full(len(ticks), quat_i[j])
         t_ns = h.t_ns[idx]
-        for e in range(offset + 1):
+        for e in range(offset + 1 + len(self.sensor_quat)):
             cols.update(_stamps(f"transforms.{e}.header.", t_ns))
         return self.tf_layout.encode(cols, len(ticks))
 

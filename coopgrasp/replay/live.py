@@ -204,6 +204,7 @@ def setup_for(runtime: Any, log_path: Path | None) -> LiveSetup:
             spec=entry.spec,
             base_position_m=entry.base.position_m,
             base_rpy_rad=entry.base.rpy_rad,
+            approach=tuple(entry.approach_axis),
         )
         for name, entry in exp.robots.items()
     ]

@@ -133,6 +133,59 @@ def test_tf_chain_reproduces_the_fingertip_position(stable_log) -> None:
     assert np.allclose(contact, h.x[k, 1], atol=1e-6)
 
 
+def test_every_frame_a_force_topic_names_is_published(stable_log) -> None:
+    """The wrenches' frames are on /tf or /tf_static (Foxglove and RViz draw them there): the
+    sensor frame at the fingertip's X with its z axis along the approach, the contact frame on
+    it."""
+    import pinocchio as pin
+
+    log, runtime = stable_log
+    frames: set[str] = set()
+    published: set[str] = set()
+    sensor_tf = {}
+    with open(log, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _, channel, message, msg in reader.iter_decoded_messages():
+            if channel.topic in ("/tf", "/tf_static"):
+                for tr in msg.transforms:
+                    published.add(tr.child_frame_id)
+                    if tr.child_frame_id.endswith("/sensor"):
+                        sensor_tf[tr.child_frame_id] = (message.log_time, tr)
+            elif hasattr(msg, "wrench"):
+                frames.add(msg.header.frame_id)
+    assert {"parallel/sensor", "serial/sensor", "parallel/contact", "serial/contact"} <= frames
+    assert frames <= published
+    h = runtime.history
+    for i, ch in enumerate(runtime.channels):
+        t_ns, tr = sensor_tf[f"{ch.name}/sensor"]
+        k = int(t_ns // 1_000_000)
+        t, q = tr.transform.translation, tr.transform.rotation
+        assert tr.header.frame_id == "world"
+        assert np.allclose([t.x, t.y, t.z], h.x[k, i], atol=1e-12)
+        z = pin.Quaternion(q.w, q.x, q.y, q.z).matrix()[:, 2]
+        assert np.allclose(z, ch.approach, atol=1e-12)
+
+
+def test_sensor_rotation_takes_z_to_any_approach() -> None:
+    import pinocchio as pin
+    from hypothesis import given
+    from hypothesis import strategies as st
+
+    from coopgrasp.recording.recorder import sensor_rotation
+
+    unit = st.tuples(*[st.floats(-1, 1)] * 3).filter(lambda v: np.linalg.norm(v) > 1e-3)
+
+    @given(unit)
+    def check(v: tuple[float, float, float]) -> None:
+        x, y, z, w = sensor_rotation(v)
+        R = pin.Quaternion(w, x, y, z).matrix()
+        assert np.allclose(R[:, 2], np.asarray(v) / np.linalg.norm(v), atol=1e-9)
+
+    check()
+    for v in ((0, 0, 1), (0, 0, -1), (1, 0, 0), (-1, 0, 0)):
+        check.hypothesis.inner_test(v)
+
+
 def test_rosbags_reads_every_topic(stable_log) -> None:
     from rosbags.highlevel import AnyReader
 
