@@ -70,7 +70,10 @@ class Entry:
             return self.factory
         module_name, _, attr = self.factory.partition(":")
         try:
-            return getattr(importlib.import_module(module_name), attr)  # getattr-ok: a factory
+            factory: Callable[..., Any] = getattr(  # getattr-ok: a factory
+                importlib.import_module(module_name), attr
+            )
+            return factory
         except (ImportError, AttributeError) as exc:
             raise RegistryError(
                 f"{self.kind} type '{self.tag}': cannot load factory {self.factory!r}: {exc}"
@@ -173,7 +176,8 @@ class Registries:
         """The registry of one kind by name."""
         if name not in KINDS:
             raise RegistryError(f"unknown component kind {name!r}; kinds: {', '.join(KINDS)}")
-        return getattr(self, name)  # getattr-ok: one of its own fields
+        registry: Registry = getattr(self, name)  # getattr-ok: one of its own fields
+        return registry
 
     def all(self) -> Iterator[Registry]:
         """Every registry, in KINDS order."""

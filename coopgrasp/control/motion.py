@@ -56,7 +56,8 @@ class KinematicMotion:
     @property
     def q_target(self) -> np.ndarray:
         """The joint angles of the last reachable IK solution (rad)."""
-        return self.q
+        q: np.ndarray = self.q
+        return q
 
     def reset(self, reading: object) -> None:
         """Start from home."""

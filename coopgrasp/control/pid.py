@@ -51,7 +51,7 @@ def model_gains(
     return kp, 2.0 * damping_ratio * omega * inertia, integral_fraction * kp * omega
 
 
-def joint_gains(config: JointPidConfig, kin: Any, path: tuple) -> PidGains:
+def joint_gains(config: JointPidConfig, kin: Any, path: tuple[str | int, ...]) -> PidGains:
     """The PID gains of `config` for this robot: explicit ones (checked against the number of
     actuated joints), else from the joint-space inertia at home (Pinocchio's CRBA)."""
     from coopgrasp.core.errors import BuildError

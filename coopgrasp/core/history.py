@@ -206,7 +206,7 @@ class History:
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = self.take(self.contact_tangential, a, b) / normal
         ratio[~(normal > 0)] = np.nan
-        return ratio
+        return np.asarray(ratio)
 
     @classmethod
     def shared(cls, shape: HistoryShape, directory: str | None = None) -> History:
@@ -320,4 +320,4 @@ class History:
     @property
     def t_s(self) -> np.ndarray:
         """Time stamps of the held ticks in seconds (every written tick unless a ring)."""
-        return self.take(self.t_ns, self.first, self.count) * 1e-9
+        return np.asarray(self.take(self.t_ns, self.first, self.count) * 1e-9)
