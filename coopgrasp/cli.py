@@ -847,7 +847,7 @@ def _replay_to(
         dims = _size(size)
         with tempfile.TemporaryDirectory(prefix="coopgrasp-shot-") as tmp:
             rrd = write_rrd(log, Path(tmp) / "replay.rrd")
-            png, _ = viewer.screenshot(rrd, at, dims)
+            png, _ = viewer.screenshot(rrd, at, dims, warn=lambda m: _err(f"warning: {m}"))
         screenshot.parent.mkdir(parents=True, exist_ok=True)
         screenshot.write_bytes(png)
         return f"wrote {screenshot}"

@@ -17,7 +17,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -288,9 +288,11 @@ def screenshot(
     size: tuple[int, int] = (1600, 900),
     views: bool = False,
     timeout_s: float = 60.0,
+    warn: Callable[[str], object] | None = None,
 ) -> tuple[bytes, dict[str, bytes]]:
     """A PNG of the viewer showing `rrd` at `at_s` seconds (None: the end of the recording),
-    and, if `views`, a PNG of each view by its name."""
+    and, if `views`, a PNG of each view by its name. A time past the end shows the end, and
+    `warn` is told so."""
     with headless_viewer(size, timeout_s) as (client, _):
         client.open(str(rrd.resolve()))
         deadline = time.monotonic() + timeout_s
@@ -307,6 +309,11 @@ def screenshot(
         if line:
             end = line[0].end or 0
             t_ns = end if at_s is None else min(int(round(at_s * 1e9)), end)
+            if at_s is not None and at_s * 1e9 > end and warn is not None:
+                warn(
+                    f"--at {at_s:g} s is past the end of the recording ({end * 1e-9:.3f} s): "
+                    "the picture shows its end"
+                )
             client.set_time(TIMELINE, duration=t_ns * 1e-9, play_state="paused")
         whole = _settled(client.take_screenshot)
         parts = {}

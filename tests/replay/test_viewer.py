@@ -295,6 +295,15 @@ def test_screenshot_shows_both_robots_the_block_and_filled_plots(stable_log, tmp
 
 
 @pytest.mark.slow
+def test_a_screenshot_past_the_end_says_it_shows_the_end(stable_log, tmp_path) -> None:
+    png = tmp_path / "late.png"
+    proc = _cli("replay", str(stable_log), "--screenshot", str(png), "--at", "100")
+    assert proc.returncode == 0, proc.stderr
+    assert "warning: --at 100 s is past the end of the recording (" in proc.stderr
+    assert "the picture shows its end" in proc.stderr and png.stat().st_size > 0
+
+
+@pytest.mark.slow
 def test_with_a_display_the_native_viewer_starts_and_shows_the_log(
     stable_log, x_display, monkeypatch
 ) -> None:
