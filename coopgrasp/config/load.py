@@ -182,14 +182,20 @@ def _experiment(
     backend: str | None = None,
 ) -> Loaded:
     n_set = 0
+    later: list[tuple[str, int, str]] = []  # `--set backend.*` with --backend: after the swap
     for arg in overrides:
-        if isinstance(arg, tuple):
-            apply_override(doc, arg[1], source=arg[0])
-        else:
+        text, source = (arg[1], arg[0]) if isinstance(arg, tuple) else (arg, "<--set>")
+        if source == "<--set>":
             n_set += 1
-            apply_override(doc, arg, n_set)
+        if backend is not None and _sets_backend(text):
+            later.append((text, n_set, source))
+        else:
+            apply_override(doc, text, n_set, source=source)
     if backend is not None:
         swap_backend(doc, backend, registries)
+        # applied to the new backend's block: a key it lacks is an error located at the --set
+        for text, index, source in later:
+            apply_override(doc, text, index, source=source)
     model = validate_doc(doc, experiment_model(registries))
     if model.n_ticks < 1:
         raise ConfigError(
@@ -205,6 +211,12 @@ def _experiment(
     if backend is not None:
         _check_robot_models(loaded, backend)
     return loaded
+
+
+def _sets_backend(arg: str) -> bool:
+    """Does this `path=value` override write into the `backend:` block?"""
+    key = arg.partition("=")[0].strip()
+    return key == "backend" or key.startswith("backend.")
 
 
 def swap_backend(doc: LocatedDoc, backend: str, registries: Registries) -> None:

@@ -242,3 +242,23 @@ def test_the_wrong_kind_of_file_names_the_right_command(command, file, expected)
     assert len(lines) == 1, result.stderr
     assert lines[0].endswith(expected.format(path=path)), lines[0]
     assert result.exception is None or isinstance(result.exception, SystemExit)
+
+
+def test_set_backend_keys_apply_to_the_backend_that_backend_swaps_in() -> None:
+    """`--backend mujoco --set backend.X=...`: set on MuJoCo's block, or an error located at the
+    --set for a key MuJoCo lacks, never dropped in silence (issue 26)."""
+    from coopgrasp.builtins import default_registries
+    from coopgrasp.config.errors import ConfigError
+    from coopgrasp.config.load import load_experiment
+
+    registries = default_registries(plugins=False)
+    path = ROOT / "experiments/stable_grasp.yaml"
+    loaded = load_experiment(
+        path, registries, ["duration_s=5", "backend.condim=6", "backend.floor=false"], "mujoco"
+    )
+    backend = loaded.model.backend
+    assert backend.type == "mujoco" and backend.condim == 6 and backend.floor is False
+    assert loaded.model.duration_s == 5
+    with pytest.raises(ConfigError) as info:
+        load_experiment(path, registries, ["duration_s=5", "backend.substeps=2"], "mujoco")
+    assert str(info.value).startswith("<--set>:2:1: error: backend.substeps: unknown key")
