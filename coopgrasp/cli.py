@@ -502,7 +502,7 @@ def validate(
     from coopgrasp.config.sweep import SweepConfig
     from coopgrasp.core.errors import BuildError
     from coopgrasp.pipeline.build import build
-    from coopgrasp.pipeline.checks import delay_bound_warnings
+    from coopgrasp.pipeline.checks import validate_warnings
 
     registries = _registries()
     failed = False
@@ -511,7 +511,7 @@ def validate(
             loaded = load_any(f, registries, list(set_ or []), backend)
             if isinstance(loaded.model, ExperimentBase):
                 build(loaded, registries, connect=False).backend.close()
-                for warning in delay_bound_warnings(loaded):
+                for warning in validate_warnings(loaded):
                     _err(warning)
             if isinstance(loaded.model, RobotSpec):  # a robot.yaml: its URDF is checked too
                 from coopgrasp.robots.model import load_robot_model

@@ -189,13 +189,13 @@ def validate_points(sweep: SweepConfig, points: list[Point], registries: Any) ->
 def point_warnings(sweep: SweepConfig, points: list[Point], registries: Any) -> list[str]:
     """The warnings of every (valid) point, e.g. a broken delay bound, with the point's values."""
     from coopgrasp.config.load import load_experiment
-    from coopgrasp.pipeline.checks import delay_bound_warnings
+    from coopgrasp.pipeline.checks import validate_warnings
 
     out = []
     for p in points:
         where = ", ".join(f"{k}={v!r}" for k, v in p.values.items())
         loaded = load_experiment(sweep.base, registries, p.overrides, p.backend)
-        out += [f"point {p.index} ({where}): {w}" for w in delay_bound_warnings(loaded)]
+        out += [f"point {p.index} ({where}): {w}" for w in validate_warnings(loaded)]
     return out
 
 

@@ -25,21 +25,39 @@ class GraspHeldClaim(Config):
     max_drop_m: float = Field(0.005, gt=0)  # drop along gravity since the grasp began
 
 
+def _one_bound(claim: Any) -> Any:
+    if (claim.within_s is None) == (claim.within_time_constants is None):
+        raise ValueError("give exactly one of within_s and within_time_constants")
+    return claim
+
+
 class SettlingClaim(Config):
     """Every measured force enters the band F_r +- band_fraction F_r and stays there (until the
-    first perturbation) by `within_s` after the start of the run."""
+    first perturbation) by `within_s` after the start of the run, or by
+    `within_time_constants` x tau after every finger touches, tau the slowest closed-form time
+    constant over the declared uncertainty (`uncertain:`, docs/claims.md)."""
 
     band_fraction: float = Field(0.05, gt=0)  # half-width of the band, as a fraction of F_r
-    within_s: float = Field(gt=0)  # settled by this time (s from the start)
+    within_s: float | None = Field(None, gt=0)  # settled by this time (s from the start), or
+    within_time_constants: float | None = Field(None, gt=0)  # ... by this many tau after
+    # the last finger's first contact
+
+    _bound = model_validator(mode="after")(_one_bound)
 
 
 class RecoveryClaim(Config):
     """After each `after_event` event, every measured force is back in F_r +- band within
-    `within_s` and stays there until the next perturbation or the end."""
+    `within_s` (or `within_time_constants` x tau) and stays there until the next perturbation
+    or the end."""
 
     after_event: str = "push_object.start"  # the event name (as in the log) that perturbs
     band_fraction: float = Field(0.05, gt=0)  # half-width of the band, as a fraction of F_r
-    within_s: float = Field(gt=0)  # recovered within this long after the event (s)
+    within_s: float | None = Field(None, gt=0)  # recovered within this long after the event
+    # (s), or
+    within_time_constants: float | None = Field(None, gt=0)  # ... within this many tau (the
+    # slowest closed-form time constant over `uncertain:`)
+
+    _bound = model_validator(mode="after")(_one_bound)
 
 
 class SeparationClaim(Config):
@@ -94,6 +112,26 @@ class FrictionMarginClaim(Config):
     stays below 1 - min_margin (needs a backend that reports the true contacts)."""
 
     min_margin: float = Field(gt=0, lt=1)  # required distance from the cone's edge (fraction)
+
+
+def _range(value: tuple[float, float] | None) -> tuple[float, float] | None:
+    if value is not None and not 0 < value[0] <= value[1]:
+        raise ValueError("give [min, max] with 0 < min <= max")
+    return value
+
+
+class UncertainConfig(Config):
+    """What the experiment does not know, as ranges: the claims whose bounds follow from the
+    closed-form time constants (settling, recovery with `within_time_constants`) and the
+    delay check of `coopgrasp validate` hold over these (docs/claims.md). A range left out
+    is the experiment's own value."""
+
+    stiffness_n_per_m: tuple[float, float] | None = None  # [min, max] of the true K_o (N/m)
+    position_error_m: float | None = Field(None, ge=0)  # how far the object may be from
+    # where the planner believes it (m, any direction): first contact moves, tau does not
+    friction: tuple[float, float] | None = None  # [min, max] of the true friction mu
+
+    _k = field_validator("stiffness_n_per_m", "friction")(_range)
 
 
 def _flag(value: Any) -> Any:

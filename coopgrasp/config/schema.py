@@ -23,7 +23,7 @@ from pydantic import (
 )
 
 from coopgrasp.config.base import Config, Direction, FilePath, Vec3, _resolve_path
-from coopgrasp.config.claims import ExpectConfig
+from coopgrasp.config.claims import ExpectConfig, UncertainConfig
 
 if TYPE_CHECKING:
     from coopgrasp.registry import Registries
@@ -286,6 +286,8 @@ class ExperimentBase(Config):
     # the run (`truth.force_limit`), a lost grasp is an event (`grasp.lost`)
     recording: RecordingConfig = RecordingConfig()  # log options
     expect: ExpectConfig = ExpectConfig()  # what a run must show to count (config/claims.py)
+    uncertain: UncertainConfig = UncertainConfig()  # the ranges of what is unknown that the
+    # claims and checks hold over (config/claims.py, docs/claims.md)
 
     @field_validator("robots", check_fields=False)
     @classmethod
