@@ -77,12 +77,28 @@ safety: {max_force_n: 10.0, max_offset_m: 0.02}
 # paper's claims (section 6.2): the grasp holds, the forces return to F_r after the push, and
 # H < W while holding. The bounds on time, peak and RMS are this file's own (the paper gives
 # no numbers for them), set with margin over seeds 1-7.
+# What the controllers do not know (the paper's point: robust to the object's unknown stiffness
+# and position). The claims below hold over these ranges (docs/claims.md); the ranges are this
+# file's own. tau, the slowest closed-form time constant, is (1 + alpha G_mean K_o) /
+# (G_mean K_o) with G_mean = (0.00022 + 0.001) / 2: 4.20 s at 400 N/m, 2.15 s at 800, 1.12 s at
+# 1600 (pybullet's contact is the block's own K_o: the fingertips set no contact stiffness).
+uncertain:
+  stiffness_n_per_m: [400, 1600]   # K_o from half to twice the nominal 800 N/m
+  position_error_m: 0.003          # the block is 3 mm from where the planner believes it
 expect:
   grasp_held: {}                         # (or `true`) the block never drops (paper: a stable grasp)
-  settling: {band_fraction: 0.05, within_s: 15.0}   # F within +-5 % of F_r before the push
-  recovery: {after_event: push_object.start, band_fraction: 0.05, within_s: 3.0}  # paper Fig. 8
+  # F within +-5 % of F_r before the push, 5 tau (tau at the softest K_o) after both fingers
+  # touch: a first-order error decays into the band in tau ln(E_0 / 0.05 F_r), 3.0 tau from
+  # E_0 = F_r, and the approach moves X_d on for 1.2 s after contact; measured 3.5 tau at
+  # 400 N/m (14.8 s after contact), 9.7 s at 800 and 5.9 s at 1600 (5.3 of its own tau, 1.4 of
+  # the claim's). 5 tau = 21 s puts the bound (22.8 s) before the push at 24 s.
+  settling: {band_fraction: 0.05, within_time_constants: 5.0}
+  # back in the band after the push (paper Fig. 8) within 1 tau: the push leaves an error of
+  # under e x the band (measured 0.41-0.45 s at 400-1600 N/m: 0.1-0.4 tau)
+  recovery: {after_event: push_object.start, band_fraction: 0.05, within_time_constants: 1.0}
   separation_below_width: {}             # paper Fig. 9: H < W
-  peak_force: {max_n: 5.0}               # first contact overshoots (3.6 N at seed 7)
+  peak_force: {max_n: 5.0}               # first contact overshoots (3.00 N measured, 3.27 N
+                                         # true at seed 7; 4.72 N at K_o = 1600 N/m)
   force_error_rms:
     - {window_s: [20.0, 24.0], max_n: 0.02}   # measured force error before the push
   # what the block feels, with the calibrated sensors: the mean true force within +-3 % of F_r

@@ -17,6 +17,9 @@ from coopgrasp.analysis.contacts import cone_usage
 from coopgrasp.analysis.grasp import CONTACT, grasp_loss
 from coopgrasp.analysis.metrics import PERTURBATIONS, settling_time
 from coopgrasp.config.claims import ExpectConfig
+from coopgrasp.control.bounds import TimeConstant
+
+STOP = "safety.safe_stop"
 
 
 @dataclass(frozen=True)
@@ -95,7 +98,9 @@ class ArrayFigures(WindowFigures):
         self.names = list(data.robot_names)
         self.fr = np.abs(self.fref[-1]) if n else np.ones(len(self.names))
         self.perturb = sorted(e.t_s for e in events if e.name in PERTURBATIONS)
-        self.until = self.perturb[0] if self.perturb else np.inf
+        # a safe stop ends what the claims judge, as it ends the metrics' run (one number)
+        self.stops = sorted(e.t_s for e in events if e.name == STOP)
+        self.until = min([*self.perturb, *self.stops], default=np.inf)
         t = self.t
         # the run's end: its last tick's time plus one period (a 40 s run's last tick is 39.999 s)
         self.end_s = float(t[-1]) + (float(t[1] - t[0]) if n > 1 else 0.0) if n else 0.0
@@ -118,7 +123,7 @@ class ArrayFigures(WindowFigures):
         """(time of each `after_event`, each robot's settling time after it minus that time)."""
         t = self.t
         starts = sorted(e.t_s for e in self.events if e.name == after_event)
-        bounds = sorted({*self.perturb, *starts})
+        bounds = sorted({*self.perturb, *self.stops, *starts})
         out = []
         for tp in starts:
             later = [b for b in bounds if b > tp]
@@ -143,6 +148,19 @@ class ArrayFigures(WindowFigures):
             return "never", None
         return "held", float(np.max(sep[hold]))
 
+    def first_contacts(self) -> list[float | None]:
+        """Each robot's first tick with its force above CONTACT x F_r, before any safe stop
+        (metrics.ForceMetrics.first_contact_s)."""
+        t_stop = self.stops[0] - 1e-12 if self.stops else np.inf
+        t = self.data.t_ns[: self.n] / 1e9
+        before = t < t_stop
+        touching = self.force[before] > CONTACT * np.maximum(self.fref[before], 1e-3)
+        out: list[float | None] = []
+        for i in range(len(self.names)):
+            hit = np.flatnonzero(touching[:, i])
+            out.append(float(t[hit[0]]) if hit.size else None)
+        return out
+
     def peaks(self) -> list[float]:
         f, n = self.force, self.n
         return [float(np.max(f[:, i])) if n else 0.0 for i in range(len(self.names))]
@@ -156,6 +174,22 @@ class ArrayFigures(WindowFigures):
         return cone_usage(self.data, self.events, self.friction)
 
 
+def _zero_reference(names: list[str], fr: np.ndarray) -> str | None:
+    """'cannot be judged: ...' when some robot's F_r is 0 (a band or tolerance relative to F_r
+    is empty there, and an untouched object meets an absolute one vacuously)."""
+    zero = [n for n, f in zip(names, fr, strict=True) if not abs(f) > 1e-12]
+    if not zero:
+        return None
+    return (
+        f"cannot be judged: F_r = 0 N for {', '.join(zero)} (no force to track: a bound "
+        "relative to F_r is empty and an untouched object would meet any other)"
+    )
+
+
+def _empty(fig: Any, window: tuple[float, float], signal: str) -> bool:
+    return len(fig._window(window, signal)[0]) == 0
+
+
 def _true_force(c: Any, fig: Any) -> ClaimResult:
     """The true_force claim: each window's mean true force against F_r."""
     names, fr, end_s = fig.names, fig.fr, fig.end_s
@@ -163,14 +197,21 @@ def _true_force(c: Any, fig: Any) -> ClaimResult:
         return ClaimResult(
             "true_force", None, f"not judged: the run ends at {end_s:.2f} s, before its windows"
         )
+    zero = _zero_reference(names, fr)
+    if zero is not None:
+        return ClaimResult("true_force", False, zero)
     parts, worst_rel, ok = [], 0.0, True
     for a, b in c.windows_s:
+        if _empty(fig, (a, b), "true"):
+            return ClaimResult(
+                "true_force", False, f"cannot be judged: the window {a:g}-{b:g} s holds no tick"
+            )
         means = fig.true_means((a, b))
         if means is None:
             ok = False
             parts.append(f"{a:g}-{b:g} s: no true force")
             continue
-        rel = (means - fr) / np.maximum(fr, 1e-9)
+        rel = (means - fr) / fr
         worst_rel = max(worst_rel, float(np.max(np.abs(rel))))
         parts.append(
             f"{a:g}-{b:g} s: "
@@ -188,24 +229,124 @@ def _true_force(c: Any, fig: Any) -> ClaimResult:
     )
 
 
+def _tau_bound(n_tau: float, tau: TimeConstant | None) -> tuple[float | None, str]:
+    """(n tau in s, how it follows), or (None, why it cannot be judged)."""
+    if tau is None:
+        return None, "cannot be judged: no finger has the optimal admittance law (no tau)"
+    if not np.isfinite(tau.tau_s):
+        return None, f"cannot be judged: {tau.formula}"
+    return n_tau * tau.tau_s, tau.formula
+
+
+def _settling(c: Any, fig: Any, tau: TimeConstant | None) -> ClaimResult:
+    """The settling claim: by `within_s`, or `within_time_constants` tau after every finger's
+    first contact; not judged when the run (or its first perturbation or safe stop) ends
+    before the bound and the forces had not settled by then."""
+    names, end_s, until = fig.names, fig.end_s, fig.until
+    zero = _zero_reference(names, fig.fr)
+    if zero is not None:
+        return ClaimResult("settling", False, zero)
+    if c.within_s is not None:
+        bound, how = c.within_s, f"{c.within_s:g} s"
+    else:
+        span, formula = _tau_bound(c.within_time_constants, tau)
+        if span is None:
+            return ClaimResult("settling", False, formula)
+        contacts = fig.first_contacts()
+        never = [n for n, t in zip(names, contacts, strict=True) if t is None]
+        if never:
+            return ClaimResult(
+                "settling", False, f"cannot be judged: {', '.join(never)} never touched"
+            )
+        t_c = max(t for t in contacts if t is not None)
+        bound = t_c + span
+        how = (
+            f"{t_c:.2f} s (the last first contact) + {c.within_time_constants:g} tau "
+            f"({span:.2f} s) = {bound:.2f} s; {formula}"
+        )
+    times = fig.settling(c.band_fraction)
+    worst = _worst(times)
+    figure = (
+        f"into +-{c.band_fraction * 100:g} % of F_r at {_per_robot(names, times, 's', 2)} "
+        f"(claimed by {how})"
+    )
+    if end_s < min(bound, until):  # cut short: "stays" cannot be told
+        return ClaimResult(
+            "settling",
+            None,
+            f"not judged: the run ends at {end_s:.2f} s, before its bound "
+            f"{min(bound, until):.2f} s: {figure}",
+            worst,
+        )
+    if until < bound and worst is None:  # perturbed (or stopped) before the bound
+        return ClaimResult(
+            "settling",
+            None,
+            f"not judged: the first perturbation or stop at {until:.2f} s comes before "
+            f"the bound: {figure}",
+        )
+    return ClaimResult("settling", worst is not None and worst <= bound, figure, worst)
+
+
+def _recovery(c: Any, fig: Any, tau: TimeConstant | None) -> ClaimResult:
+    """The recovery claim: within `within_s`, or `within_time_constants` tau, of each event."""
+    names, end_s = fig.names, fig.end_s
+    zero = _zero_reference(names, fig.fr)
+    if zero is not None:
+        return ClaimResult("recovery", False, zero)
+    if c.within_s is not None:
+        bound, how = c.within_s, f"{c.within_s:g} s"
+    else:
+        span, formula = _tau_bound(c.within_time_constants, tau)
+        if span is None:
+            return ClaimResult("recovery", False, formula)
+        bound = span
+        how = f"{c.within_time_constants:g} tau = {span:.2f} s; {formula}"
+    recovered = fig.recovery(c.after_event, c.band_fraction)
+    if not recovered:
+        return ClaimResult("recovery", None, f"not judged: no {c.after_event} event in the run")
+    worst = _worst([_worst(rec) for _, rec in recovered])
+    parts = [f"after {tp:.2f} s: {_per_robot(names, rec, 's', 2)}" for tp, rec in recovered]
+    figure = (
+        f"back in +-{c.band_fraction * 100:g} % of F_r {'; '.join(parts)} (claimed within {how})"
+    )
+    short = end_s < recovered[-1][0] + bound  # the last one too close to the end
+    if short:
+        return ClaimResult(
+            "recovery",
+            None,
+            f"not judged: the run ends at {end_s:.2f} s, before "
+            f"{recovered[-1][0] + bound:.2f} s: {figure}",
+            worst,
+        )
+    return ClaimResult("recovery", worst is not None and worst <= bound, figure, worst)
+
+
 def check_claims(
     expect: ExpectConfig,
     data: Any,
     events: list[Any],
     width_m: float | None,
     friction: float | None = None,
+    tau: TimeConstant | None = None,
 ) -> list[ClaimResult]:
     """Every declared claim of `expect`, judged on one run (`data`: History or LogData);
-    `friction` is the object's coefficient mu (for the friction-cone margin)."""
-    return judge_claims(expect, ArrayFigures(data, events, friction), width_m, friction)
+    `friction` is the object's coefficient mu (for the friction-cone margin), `tau` the
+    experiment's slowest closed-form time constant (control.bounds.experiment_time_constant,
+    for the bounds given in time constants)."""
+    return judge_claims(expect, ArrayFigures(data, events, friction), width_m, friction, tau)
 
 
 def judge_claims(
-    expect: ExpectConfig, fig: Any, width_m: float | None, friction: float | None = None
+    expect: ExpectConfig,
+    fig: Any,
+    width_m: float | None,
+    friction: float | None = None,
+    tau: TimeConstant | None = None,
 ) -> list[ClaimResult]:
     """Every declared claim of `expect`, judged on a run's figures (`ArrayFigures`, or a
     ring History's analysis.digest.Digest)."""
-    names, end_s, until = fig.names, fig.end_s, fig.until
+    names, end_s = fig.names, fig.end_s
     out: list[ClaimResult] = []
 
     if expect.grasp_held is not None:
@@ -216,41 +357,10 @@ def judge_claims(
             out.append(ClaimResult("grasp_held", False, f"lost at {loss.t_s:.3f} s: {loss.reason}"))
 
     if expect.settling is not None:
-        c = expect.settling
-        times = fig.settling(c.band_fraction)
-        worst = _worst(times)
-        short = end_s < min(c.within_s, until)  # cut short: "stays" cannot be told
-        out.append(
-            ClaimResult(
-                "settling",
-                None if short else worst is not None and worst <= c.within_s,
-                f"into +-{c.band_fraction * 100:g} % of F_r at "
-                f"{_per_robot(names, times, 's', 2)} (claimed by {c.within_s:g} s)",
-                worst,
-            )
-        )
+        out.append(_settling(expect.settling, fig, tau))
 
     if expect.recovery is not None:
-        c = expect.recovery
-        recovered = fig.recovery(c.after_event, c.band_fraction)
-        if not recovered:
-            out.append(
-                ClaimResult("recovery", None, f"not judged: no {c.after_event} event in the run")
-            )
-        else:
-            worst_all = [_worst(rec) for _, rec in recovered]
-            parts = [f"after {tp:.2f} s: {_per_robot(names, rec, 's', 2)}" for tp, rec in recovered]
-            worst = _worst(worst_all)
-            short = end_s < recovered[-1][0] + c.within_s  # the last one too close to the end
-            out.append(
-                ClaimResult(
-                    "recovery",
-                    None if short else worst is not None and worst <= c.within_s,
-                    f"back in +-{c.band_fraction * 100:g} % of F_r {'; '.join(parts)} "
-                    f"(claimed within {c.within_s:g} s)",
-                    worst,
-                )
-            )
+        out.append(_recovery(expect.recovery, fig, tau))
 
     if expect.separation_below_width is not None:
         c = expect.separation_below_width
@@ -292,6 +402,20 @@ def judge_claims(
                     None,
                     f"not judged: the run ends at {end_s:.2f} s, inside or "
                     f"before {list(c.window_s)} s",
+                )
+            )
+            continue
+        zero = _zero_reference(names, fig.fr)
+        if zero is not None:
+            out.append(ClaimResult(name, False, zero))
+            continue
+        if _empty(fig, tuple(c.window_s), c.signal):
+            out.append(
+                ClaimResult(
+                    name,
+                    False,
+                    f"cannot be judged: the window {c.window_s[0]:g}-{c.window_s[1]:g} s "
+                    "holds no tick",
                 )
             )
             continue

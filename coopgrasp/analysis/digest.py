@@ -36,6 +36,7 @@ from coopgrasp.analysis.claims import ClaimResult, WindowFigures, judge_claims
 from coopgrasp.analysis.contacts import ConeUsage
 from coopgrasp.analysis.grasp import LOST_EVENT, GraspLoss
 from coopgrasp.config.claims import ExpectConfig, GraspHeldClaim
+from coopgrasp.control.bounds import TimeConstant
 
 _STOP = "safety.safe_stop"
 _WITHDRAW = "withdraw_support"
@@ -300,8 +301,10 @@ class Digest(WindowFigures):
         friction: float | None = None,
         rate_hz: float = 1000.0,
         wall_clock: bool = False,
+        time_constant: TimeConstant | None = None,
     ) -> None:
         n = len(robot_names)
+        self.time_constant = time_constant  # the claims' tau (control.bounds)
         self.names, self.width_m, self.n = list(robot_names), width_m, n
         self.expect = expect or ExpectConfig()
         self.friction, self.rate_hz, self.wall_clock = friction, rate_hz, wall_clock
@@ -352,20 +355,25 @@ class Digest(WindowFigures):
         e = self.expect
         settle, recover = e.settling, e.recovery
         s_band = settle.band_fraction if settle is not None else 0.0
+        # a safe stop ends what the claims judge, as it ends the metrics' run
         self.c_seg = _Segments(
-            set(_metrics.PERTURBATIONS), n, distinct=False, band=lambda fr: s_band * fr
+            {*_metrics.PERTURBATIONS, _STOP}, n, distinct=False, band=lambda fr: s_band * fr
         )
         self.c_seg.wanted = {0}  # the claim: before the first perturbation
         after = {recover.after_event} if recover is not None else set()
         r_band = recover.band_fraction if recover is not None else 0.0
         self.r_seg = _Segments(
-            set(_metrics.PERTURBATIONS) | after, n, distinct=True, band=lambda fr: r_band * fr
+            {*_metrics.PERTURBATIONS, _STOP} | after,
+            n,
+            distinct=True,
+            band=lambda fr: r_band * fr,
         )
         self.r_seg.wanted = set()  # the segments after each `after_event`
         self.fr_first: np.ndarray | None = None  # each robot's F_r at the first tick
         self.fr_constant = True  # ... and at every tick since
         self.recovery_starts: list[float] = []
         self.perturb: list[float] = []
+        self.stops: list[float] = []  # the safe stops' times
         self.n_all = 0
         self.fref_last = np.ones(n)
         self.peak_all = _Extrema(n)
@@ -436,6 +444,7 @@ class Digest(WindowFigures):
     def _event(self, e: Any) -> None:
         if e.name == _STOP:
             self.cut_s = min(self.cut_s, e.t_s - 1e-12)
+            self.stops.append(e.t_s)
         if e.name in _metrics.PERTURBATIONS:
             self.perturb.append(e.t_s)
         if e.name == _WITHDRAW:
@@ -665,7 +674,7 @@ class Digest(WindowFigures):
                     force_ref_n=fr,
                     first_contact_s=self.first_contact[i],
                     settling_time_s=self.m_seg.parts[0][i].time(band),
-                    overshoot_percent=max(0.0, (pre_peak - fr) / max(fr, 1e-9) * 100.0),
+                    overshoot_percent=_metrics.overshoot_percent(pre_peak, fr),
                     steady_state_error_n=float(np.mean(err)) if err.size else float("nan"),
                     steady_state_rms_n=float(np.sqrt(np.mean(err**2)))
                     if err.size
@@ -709,7 +718,7 @@ class Digest(WindowFigures):
     def claims(self) -> list[ClaimResult]:
         """claims.check_claims of the run against the digest's `expect`."""
         self._catch_up()
-        return judge_claims(self.expect, self, self.width_m, self.friction)
+        return judge_claims(self.expect, self, self.width_m, self.friction, self.time_constant)
 
     @property
     def end_s(self) -> float:
@@ -722,7 +731,11 @@ class Digest(WindowFigures):
 
     @property
     def until(self) -> float:
-        return min(self.perturb) if self.perturb else np.inf
+        return min([*self.perturb, *self.stops], default=np.inf)
+
+    def first_contacts(self) -> list[float | None]:
+        self._catch_up()
+        return list(self.first_contact)
 
     def grasp_loss(self, claim: Any) -> GraspLoss | None:
         return self._loss(self.loss_c)

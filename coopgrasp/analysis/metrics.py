@@ -24,7 +24,8 @@ class ForceMetrics:
     force_ref_n: float  # F_r at the end of the run
     first_contact_s: float | None  # first tick with the measured force above 10 % of F_r
     settling_time_s: float | None  # time after which |F - F_r| <= 5 % F_r until the first push
-    overshoot_percent: float  # peak F above F_r before the first push, in % of F_r
+    overshoot_percent: float | None  # peak F above F_r before the first push, in % of F_r
+    # (None: F_r = 0, where a percentage of it means nothing)
     steady_state_error_n: float  # mean(F - F_r) over the steady window
     steady_state_rms_n: float  # RMS(F - F_r) over the steady window
     peak_force_n: float  # maximum measured force of the whole run
@@ -95,6 +96,13 @@ def tilt_deg(quat_xyzw: np.ndarray) -> np.ndarray:
     return np.degrees(2.0 * np.arccos(np.clip(w, 0.0, 1.0)))
 
 
+def overshoot_percent(peak_n: float, force_ref_n: float) -> float | None:
+    """How far the peak force passed F_r, in % of F_r (0 if it never did); None at F_r <= 0."""
+    if not force_ref_n > 0:
+        return None
+    return max(0.0, (peak_n - force_ref_n) / force_ref_n * 100.0)
+
+
 def settling_time(t_s: np.ndarray, error: np.ndarray, band: float) -> float | None:
     """First time after which |error| stays within `band` to the end of the arrays (None: never)."""
     if t_s.size == 0:
@@ -149,7 +157,7 @@ def compute_metrics(data: Any, events: list[Any], width_m: float | None) -> RunM
                 force_ref_n=fr,
                 first_contact_s=first,
                 settling_time_s=settling_time(t[pre], err[pre], band),
-                overshoot_percent=max(0.0, (pre_peak - fr) / max(fr, 1e-9) * 100.0),
+                overshoot_percent=overshoot_percent(pre_peak, fr),
                 steady_state_error_n=float(np.mean(err[steady])) if steady.any() else float("nan"),
                 steady_state_rms_n=float(np.sqrt(np.mean(err[steady] ** 2)))
                 if steady.any()

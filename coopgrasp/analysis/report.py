@@ -515,7 +515,12 @@ def log_claims(data: LogData) -> list[ClaimResult]:
     expect = ExpectConfig.model_validate(data.experiment.get("expect") or {})
     if not expect.any:
         return []
-    return check_claims(expect, data, data.events, data.width_m, friction=friction_of(data))
+    from coopgrasp.control.bounds import experiment_time_constant
+
+    tau = experiment_time_constant(data.experiment) if data.experiment else None
+    return check_claims(
+        expect, data, data.events, data.width_m, friction=friction_of(data), tau=tau
+    )
 
 
 def friction_of(data: LogData) -> float | None:

@@ -9,7 +9,18 @@ from coopgrasp.analysis.claims import ClaimResult, check_claims
 from coopgrasp.analysis.contacts import ConeUsage, cone_usage
 from coopgrasp.analysis.digest import Digest
 from coopgrasp.analysis.metrics import RunMetrics, compute_metrics
+from coopgrasp.control.bounds import TimeConstant, experiment_time_constant
 from coopgrasp.core.protocols import LinkDiagnostics
+
+
+def time_constant_of(experiment: Any) -> TimeConstant | None:
+    """The claims' tau of a loaded experiment model (control.bounds), None if it claims
+    nothing in time constants (no need to compute it then)."""
+    e = experiment.expect
+    wanted = any(
+        c is not None and c.within_time_constants is not None for c in (e.settling, e.recovery)
+    )
+    return experiment_time_constant(experiment.model_dump(mode="json")) if wanted else None
 
 
 def digest_for(runtime: Any) -> Digest | None:
@@ -29,6 +40,7 @@ def new_digest(runtime: Any) -> Digest:
         exp.object.friction,
         exp.rate_hz,
         runtime.clock.wall,
+        time_constant_of(exp),
     )
 
 
@@ -61,6 +73,7 @@ def run_claims(runtime: Any, result: Any, digest: Digest | None = None) -> list[
         result.events,
         runtime.grasp_width_m,
         friction=exp.object.friction,
+        tau=time_constant_of(exp),
     )
 
 
@@ -70,7 +83,7 @@ def print_claims(console: Any, claims: list[ClaimResult]) -> None:
         return
     met = sum(c.passed is True for c in claims)
     skipped = sum(c.passed is None for c in claims)
-    note = f" ({skipped} not judged: the run is too short)" if skipped else ""
+    note = f" ({skipped} not judged: each says why)" if skipped else ""
     console.print(f"claims: {met} of {len(claims)} met{note}")
     for c in claims:
         mark = {True: "[green]pass[/]", False: "[red]FAIL[/]", None: "[yellow]skip[/]"}[c.passed]
@@ -110,7 +123,12 @@ def print_metrics(console: Any, metrics: RunMetrics) -> None:
         ("F_r", lambda m: _fmt(m.force_ref_n, "N", digits=2)),
         ("first contact", lambda m: _fmt(m.first_contact_s, "s", digits=2)),
         ("settling (±5 %)", lambda m: _fmt(m.settling_time_s, "s", digits=2)),
-        ("overshoot", lambda m: f"{m.overshoot_percent:.0f} %"),
+        (
+            "overshoot",
+            lambda m: (
+                "- (F_r = 0)" if m.overshoot_percent is None else f"{m.overshoot_percent:.0f} %"
+            ),
+        ),
         ("steady error", lambda m: _fmt(m.steady_state_error_n, "N", digits=4)),
         ("steady RMS", lambda m: _fmt(m.steady_state_rms_n, "N", digits=4)),
         ("peak force", lambda m: _fmt(m.peak_force_n, "N", digits=2)),

@@ -76,9 +76,7 @@ def delay_bound_alpha_s(
     crossing from alpha = 0, to 1e-9 relative)."""
 
     def rho(a: float) -> float:
-        return delay_spectral_radius(
-            gain_m_per_n_s, a, stiffness_n_per_m, damping_n_s_per_m, dt_s
-        )
+        return delay_spectral_radius(gain_m_per_n_s, a, stiffness_n_per_m, damping_n_s_per_m, dt_s)
 
     if rho(0.0) >= 1.0:
         return 0.0
@@ -198,9 +196,15 @@ def experiment_time_constant(experiment: Mapping[str, Any]) -> TimeConstant | No
         (slowest_time_constant_s(gains, alphas, k, approaches, free), k) for k in {k_lo, k_hi}
     )
     names = ", ".join(n for n, *_ in fingers)
-    where = f"K_o = {k_o:g} N/m" + (
-        "" if k_lo == k_hi else f", the softest of [{k_lo:g}, {k_hi:g}] N/m"
-    )
+    if declared is not None and not declared[0] <= k_nom <= declared[1]:
+        where = (
+            f"K_o = {k_o:g} N/m (the run's own {k_nom:g} N/m is outside the declared "
+            f"[{declared[0]:g}, {declared[1]:g}] N/m: the range is widened to it)"
+        )
+    elif k_lo == k_hi:
+        where = f"K_o = {k_o:g} N/m"
+    else:
+        where = f"K_o = {k_o:g} N/m, the softest of [{k_lo:g}, {k_hi:g}] N/m"
     if not math.isfinite(tau):
         return TimeConstant(tau, k_o, "no balanced force set: nothing settles")
     alpha = max(alphas)

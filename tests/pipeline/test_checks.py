@@ -55,7 +55,9 @@ def test_without_damping_the_bound_is_the_closed_form(g: float, k_o: float, dt: 
     k_o=st.floats(50.0, 5000.0),
     c=st.floats(0.0, 5.0),
 )
-def test_the_bound_separates_stable_roots_from_unstable_ones(g: float, k_o: float, c: float) -> None:
+def test_the_bound_separates_stable_roots_from_unstable_ones(
+    g: float, k_o: float, c: float
+) -> None:
     dt = 1e-3
     bound = delay_bound_alpha_s(g, k_o, c, dt)
     if bound == 0 or not math.isfinite(bound):
@@ -160,9 +162,7 @@ def _chatters(registries, alpha: float, gamma: float, damping: float) -> bool:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    ("gamma", "damping"), [(0.001, 0.5), (0.001, 0.0), (0.003, 2.0)], ids=str
-)
+@pytest.mark.parametrize(("gamma", "damping"), [(0.001, 0.5), (0.001, 0.0), (0.003, 2.0)], ids=str)
 def test_the_chatter_onset_in_simulation_is_the_bound(registries, gamma, damping) -> None:
     bound = delay_bound_alpha_s(gamma, 800.0, damping, 1e-3)
     lo, hi = 0.5 * bound, 2.0 * bound
