@@ -14,7 +14,7 @@ from coopgrasp.analysis.claims import check_claims
 from coopgrasp.analysis.contacts import cone_usage
 from coopgrasp.analysis.digest import Digest, Settling
 from coopgrasp.analysis.metrics import compute_metrics, settling_time
-from coopgrasp.analysis.summary import new_digest
+from coopgrasp.analysis.summary import new_digest, time_constant_of
 from coopgrasp.config.load import load_experiment
 from coopgrasp.core.history import History
 from coopgrasp.core.records import EventRecord
@@ -48,7 +48,10 @@ def _same(a, b, path: str = "") -> None:
 def _compare(runtime, result, digest: Digest) -> None:
     h, events, exp = runtime.history, result.events, runtime.experiment
     _same(compute_metrics(h, events, runtime.grasp_width_m), digest.metrics())
-    claims = check_claims(exp.expect, h, events, runtime.grasp_width_m, exp.object.friction)
+    tau = time_constant_of(exp)
+    claims = check_claims(
+        exp.expect, h, events, runtime.grasp_width_m, exp.object.friction, tau=tau
+    )
     _same(claims, digest.claims())
     _same(cone_usage(h, events, exp.object.friction), digest.cone_usage())
     for i in range(len(h.robot_names)):
