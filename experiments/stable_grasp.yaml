@@ -2,8 +2,8 @@
 # styrofoam block that they believe is 3 mm from where it is, hold it at F_r = 1 N once its
 # support is gone, and are pushed along -x by an unknown force at t = 24 s.
 #
-# From the paper: the block (6 x 6 x 5 cm, 0.03 kg, mu = 0.5 against silicone), F_r = 1 N, the
-# gains gamma (0.00022 parallel, 0.001 serial) and alpha = 0.1, a push along -x at about 24 s,
+# From the paper: the block (6 x 6 x 5 cm, 0.03 kg, mu = 0.5, which the paper assumes for
+# plastic-styrofoam), F_r = 1 N, the gains gamma (0.00022 parallel, 0.001 serial) and alpha = 0.1, a push along -x at about 24 s,
 # the joint PID motion controller. This file's own assumptions (the paper does not give them):
 # the robots' geometry and base poses (robots/generate_robots.py), K = 1 (only gamma K
 # matters), the true K_o = 800 N/m and its 0.5 N s/m damping, the 3 mm position error, the
