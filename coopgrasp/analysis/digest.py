@@ -302,8 +302,10 @@ class Digest(WindowFigures):
         rate_hz: float = 1000.0,
         wall_clock: bool = False,
         time_constant: TimeConstant | None = None,
+        axis: np.ndarray | None = None,
     ) -> None:
         n = len(robot_names)
+        self.axis = axis  # the grasp axis (metrics.grasp_axis): tilt and spin about it
         self.time_constant = time_constant  # the claims' tau (control.bounds)
         self.names, self.width_m, self.n = list(robot_names), width_m, n
         self.expect = expect or ExpectConfig()
@@ -338,6 +340,7 @@ class Digest(WindowFigures):
         self.first_obj: np.ndarray | None = None
         self.q0: np.ndarray | None = None
         self.tilt = -np.inf
+        self.spin = -np.inf
         self.obj_finite = True
         self.sep_contact = _Extrema(1)
         self.sep_sum = (0.0, 0.0)  # exact sum (two floats) and count of H while touching
@@ -499,8 +502,13 @@ class Digest(WindowFigures):
             self.first_obj, self.q0 = obj[0].copy(), a["quat"][0].copy()
         if not np.isfinite(obj).all():
             self.obj_finite = False
-        w = np.abs(a["quat"] @ self.q0)  # as metrics.tilt_deg
-        self.tilt = np.maximum(self.tilt, np.max(np.degrees(2.0 * np.arccos(np.clip(w, 0, 1)))))
+        quat = np.vstack([self.q0[None], a["quat"]])  # as compute_metrics: from the first
+        if self.axis is None:
+            self.tilt = np.maximum(self.tilt, np.max(_metrics.tilt_deg(quat)[1:]))
+        else:
+            tilt, spin = _metrics.tilt_spin_deg(quat, self.axis)
+            self.tilt = np.maximum(self.tilt, np.max(tilt[1:]))
+            self.spin = np.maximum(self.spin, np.max(spin[1:]))
         contact = np.all(touching, axis=1)
         sep = a["sep"]
         if self.width_m is not None:
@@ -711,6 +719,7 @@ class Digest(WindowFigures):
             perturbations_s=perturb,
             stopped_s=min(stops) if stops else None,
             max_tilt_deg=float(self.tilt) if n else None,
+            max_spin_deg=float(self.spin) if n and self.axis is not None else None,
         )
 
     # --- the claims' figures (claims.ArrayFigures' interface) ----------------------------------

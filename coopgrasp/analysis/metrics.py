@@ -52,7 +52,9 @@ class RunMetrics:
     grasp_lost_reason: str  # ... and what showed it
     perturbations_s: list[float] = field(default_factory=list)  # times of pushes etc.
     stopped_s: float | None = None  # a safe stop: every number is of the run before it
-    max_tilt_deg: float | None = None  # the object's largest rotation from its start (deg)
+    max_tilt_deg: float | None = None  # the largest angle the grasp axis turned from its
+    # start (deg; the object's whole rotation where the grasp has no single axis)
+    max_spin_deg: float | None = None  # the largest rotation about the grasp axis (deg)
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary (full precision; `rounded` makes it readable)."""
@@ -103,6 +105,38 @@ def overshoot_percent(peak_n: float, force_ref_n: float) -> float | None:
     return max(0.0, (peak_n - force_ref_n) / force_ref_n * 100.0)
 
 
+def grasp_axis(approaches: Any) -> np.ndarray | None:
+    """The grasp's axis (a world unit vector) from the fingers' approach directions: their
+    common line when they are collinear (a pinch), the normal of their plane when coplanar
+    (three fingers round a cylinder: its axis); None when they span 3-D."""
+    a = np.asarray(approaches, float).reshape(-1, 3)
+    if not len(a):
+        return None
+    a = a / np.linalg.norm(a, axis=1, keepdims=True)
+    _, sv, vt = np.linalg.svd(a)
+    rank = int(np.sum(sv > 1e-9 * max(1.0, float(sv[0]))))
+    return vt[0] if rank == 1 else vt[2] if rank == 2 else None
+
+
+def tilt_spin_deg(quat_xyzw: np.ndarray, axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(tilt, spin) in deg of each orientation relative to the first (unit quaternions x, y,
+    z, w in the world frame): how far the body axis that started along `axis` (world) has
+    turned, and the rotation about it (the twist of the swing-twist decomposition)."""
+    q = np.asarray(quat_xyzw, float)
+    v0, w0 = -q[0, :3], q[0, 3]  # the start's inverse (conjugate)
+    v, w = q[:, :3], q[:, 3]
+    # q_rel = q * q0^-1 (Hamilton product, xyzw)
+    rw = w * w0 - v @ v0
+    rv = w[:, None] * v0 + w0 * v + np.cross(v, v0)
+    u = np.asarray(axis, float) / np.linalg.norm(axis)
+    # the axis rotated: u' = u + 2 rw (rv x u) + 2 rv x (rv x u)
+    c = np.cross(rv, u)
+    turned = u + 2 * rw[:, None] * c + 2 * np.cross(rv, c)
+    tilt = np.degrees(np.arccos(np.clip(turned @ u, -1.0, 1.0)))
+    spin = np.degrees(2.0 * np.arctan2(np.abs(rv @ u), np.abs(rw)))
+    return tilt, spin
+
+
 def settling_time(t_s: np.ndarray, error: np.ndarray, band: float) -> float | None:
     """First time after which |error| stays within `band` to the end of the arrays (None: never)."""
     if t_s.size == 0:
@@ -114,8 +148,11 @@ def settling_time(t_s: np.ndarray, error: np.ndarray, band: float) -> float | No
     return None if last + 1 >= t_s.size else float(t_s[last + 1])
 
 
-def compute_metrics(data: Any, events: list[Any], width_m: float | None) -> RunMetrics:
-    """All metrics of one run; `data` is a History or a LogData, `events` its EventRecords."""
+def compute_metrics(
+    data: Any, events: list[Any], width_m: float | None, axis: np.ndarray | None = None
+) -> RunMetrics:
+    """All metrics of one run; `data` is a History or a LogData, `events` its EventRecords,
+    `axis` the grasp axis (`grasp_axis`; None: the tilt is the object's whole rotation)."""
     n = data.count
     # a run that safe-stopped is judged by what happened before the stop: the release of
     # the grip (and a stop inside the steady window) says nothing of how the grasp held
@@ -181,6 +218,11 @@ def compute_metrics(data: Any, events: list[Any], width_m: float | None) -> RunM
 
     loss = grasp_loss(data, events)
 
+    rot: tuple[np.ndarray, np.ndarray | None] | None = None
+    if n and data.object_quat is not None:
+        quat = data.object_quat[:n]
+        rot = (tilt_deg(quat), None) if axis is None else tilt_spin_deg(quat, axis)
+
     def stat(fn, mask) -> float | None:
         return float(fn(sep[mask])) if sep is not None and mask.any() else None
 
@@ -199,7 +241,6 @@ def compute_metrics(data: Any, events: list[Any], width_m: float | None) -> RunM
         grasp_lost_reason="" if loss is None else loss.reason,
         perturbations_s=perturb,
         stopped_s=stopped_s,
-        max_tilt_deg=float(np.max(tilt_deg(data.object_quat[:n])))
-        if n and data.object_quat is not None
-        else None,
+        max_tilt_deg=None if rot is None else float(np.max(rot[0])),
+        max_spin_deg=None if rot is None or rot[1] is None else float(np.max(rot[1])),
     )

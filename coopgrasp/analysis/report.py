@@ -532,7 +532,12 @@ def friction_of(data: LogData) -> float | None:
 def write_report(data: LogData, out: Path) -> tuple[RunMetrics, list[Path], list[ClaimResult]]:
     """metrics.json, claims.json and figures for one log, into `out`."""
     out.mkdir(parents=True, exist_ok=True)
-    metrics = compute_metrics(data, data.events, data.width_m)
+    from coopgrasp.analysis.metrics import grasp_axis
+
+    robots = (data.experiment or {}).get("robots") or {}
+    approaches = [r["approach_axis"] for r in robots.values() if "approach_axis" in r]
+    axis = grasp_axis(approaches) if len(approaches) == len(robots) else None
+    metrics = compute_metrics(data, data.events, data.width_m, axis)
     claims = log_claims(data)
     usage = cone_usage(data, data.events, friction_of(data))
     (out / "claims.json").write_text(

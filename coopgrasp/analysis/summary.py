@@ -13,6 +13,13 @@ from coopgrasp.control.bounds import TimeConstant, experiment_time_constant
 from coopgrasp.core.protocols import LinkDiagnostics
 
 
+def axis_of(experiment: Any) -> Any:
+    """The grasp axis of a loaded experiment model (metrics.grasp_axis of its approaches)."""
+    from coopgrasp.analysis.metrics import grasp_axis
+
+    return grasp_axis([e.approach_axis for e in experiment.robots.values()])
+
+
 def time_constant_of(experiment: Any) -> TimeConstant | None:
     """The claims' tau of a loaded experiment model (control.bounds), None if it claims
     nothing in time constants (no need to compute it then)."""
@@ -41,6 +48,7 @@ def new_digest(runtime: Any) -> Digest:
         exp.rate_hz,
         runtime.clock.wall,
         time_constant_of(exp),
+        axis_of(exp),
     )
 
 
@@ -56,7 +64,9 @@ def run_metrics(runtime: Any, result: Any, digest: Digest | None = None) -> RunM
     _whole(runtime, digest)
     if digest is not None:
         return digest.metrics()
-    return compute_metrics(runtime.history, result.events, runtime.grasp_width_m)
+    return compute_metrics(
+        runtime.history, result.events, runtime.grasp_width_m, axis_of(runtime.experiment)
+    )
 
 
 def run_claims(runtime: Any, result: Any, digest: Digest | None = None) -> list[ClaimResult]:
@@ -166,7 +176,12 @@ def print_metrics(console: Any, metrics: RunMetrics) -> None:
     if metrics.slip_m != metrics.slip_m:  # NaN: the object is not observed (hardware)
         console.print(f"grasp {held} (by contact: the object itself is not observed)")
         return
-    tilt = [] if metrics.max_tilt_deg is None else [f"tilted up to {metrics.max_tilt_deg:.2f} deg"]
+    tilt = []
+    if metrics.max_tilt_deg is not None:
+        what = "grasp axis" if metrics.max_spin_deg is not None else "object"
+        tilt.append(f"{what} tilted up to {metrics.max_tilt_deg:.2f} deg")
+    if metrics.max_spin_deg is not None:
+        tilt.append(f"spun about it up to {metrics.max_spin_deg:.2f} deg")
     print_phrases(
         console,
         [

@@ -91,13 +91,15 @@ def expand(sweep: SweepConfig, backend: str | None = None) -> list[Point]:
 def row_from_run(point: Point, runtime: Any, result: Any) -> dict[str, Any]:
     """The summary row of one finished run."""
     from coopgrasp.analysis.metrics import compute_metrics
-    from coopgrasp.analysis.summary import run_claims
+    from coopgrasp.analysis.summary import axis_of, run_claims
 
     row: dict[str, Any] = {"point": point.index, "key": point.key, **point.values}
     row["status"] = result.status
     row["error"] = result.error or ""
     if runtime.history.count:
-        m = compute_metrics(runtime.history, result.events, runtime.grasp_width_m)
+        m = compute_metrics(
+            runtime.history, result.events, runtime.grasp_width_m, axis_of(runtime.experiment)
+        )
         settle = [f.settling_time_s for f in m.forces]
         claims = run_claims(runtime, result)
         held = next((c.passed for c in claims if c.name == "grasp_held"), m.grasp_held)

@@ -184,3 +184,49 @@ def test_a_safe_stop_ends_the_judged_run_for_the_claims_as_for_the_table() -> No
     d.rows(h, h.count, events)
     (cd,) = d.claims()
     assert cd.value == pytest.approx(c.value) and cd.passed == c.passed
+
+
+# --- tilt of the grasp axis, apart from the spin about it ----------------------------------
+
+
+def _quat(axis, angle: float) -> np.ndarray:
+    a = np.asarray(axis, float) / np.linalg.norm(axis)
+    return np.array([*(a * np.sin(angle / 2)), np.cos(angle / 2)])
+
+
+def _mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    pv, pw, qv, qw = p[:3], p[3], q[:3], q[3]
+    return np.array([*(pw * qv + qw * pv + np.cross(pv, qv)), pw * qw - pv @ qv])
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    tilt=st.floats(0.0, 3.0),
+    spin=st.floats(0.0, 3.0),
+    start=st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(0.1, 1)),
+    start_angle=st.floats(0, 3),
+)
+def test_tilt_and_spin_are_the_swing_and_the_twist(tilt, spin, start, start_angle) -> None:
+    from coopgrasp.analysis.metrics import tilt_deg, tilt_spin_deg
+
+    u = np.array([0.0, 0.0, 1.0])  # the grasp axis (world)
+    q0 = _quat(start, start_angle)  # any starting orientation
+    # a twist about u by `spin`, then a swing about a perpendicular axis by `tilt` (world)
+    rel = _mul(_quat([1.0, 0.3, 0.0], tilt), _quat(u, spin))
+    quats = np.array([q0, _mul(rel, q0)])
+    t, s = tilt_spin_deg(quats, u)
+    assert t[0] == pytest.approx(0, abs=1e-5) and s[0] == pytest.approx(0, abs=1e-5)
+    assert t[1] == pytest.approx(np.degrees(tilt), abs=1e-5)
+    assert s[1] == pytest.approx(np.degrees(spin), abs=1e-5)
+    if tilt == 0:  # a pure spin: the whole rotation, none of it tilt
+        assert tilt_deg(quats)[1] == pytest.approx(np.degrees(spin), abs=1e-4)
+
+
+def test_the_grasp_axis_of_a_pinch_and_of_three_fingers_round_a_cylinder() -> None:
+    from coopgrasp.analysis.metrics import grasp_axis
+
+    pinch = grasp_axis([(1, 0, 0), (-1, 0, 0)])
+    assert pinch is not None and abs(pinch @ (1, 0, 0)) == pytest.approx(1)
+    three = grasp_axis([(1, 0, 0), (-0.5, 0.866, 0), (-0.5, -0.866, 0)])
+    assert three is not None and abs(three @ (0, 0, 1)) == pytest.approx(1)
+    assert grasp_axis([(1, 0, 0), (0, 1, 0), (0, 0, 1)]) is None

@@ -14,7 +14,7 @@ from coopgrasp.analysis.claims import check_claims
 from coopgrasp.analysis.contacts import cone_usage
 from coopgrasp.analysis.digest import Digest, Settling
 from coopgrasp.analysis.metrics import compute_metrics, settling_time
-from coopgrasp.analysis.summary import new_digest, time_constant_of
+from coopgrasp.analysis.summary import axis_of, new_digest, time_constant_of
 from coopgrasp.config.load import load_experiment
 from coopgrasp.core.history import History
 from coopgrasp.core.records import EventRecord
@@ -47,7 +47,8 @@ def _same(a, b, path: str = "") -> None:
 
 def _compare(runtime, result, digest: Digest) -> None:
     h, events, exp = runtime.history, result.events, runtime.experiment
-    _same(compute_metrics(h, events, runtime.grasp_width_m), digest.metrics())
+    axis = axis_of(exp)
+    _same(compute_metrics(h, events, runtime.grasp_width_m, axis), digest.metrics())
     tau = time_constant_of(exp)
     claims = check_claims(
         exp.expect, h, events, runtime.grasp_width_m, exp.object.friction, tau=tau
@@ -112,7 +113,8 @@ def test_a_ring_run_gives_the_numbers_of_a_whole_one(registries) -> None:
     ring_result = run(ring, rows=digest.rows)
     assert ring_result.ticks == result.ticks
     events = result.events
-    _same(compute_metrics(whole.history, events, whole.grasp_width_m), digest.metrics())
+    axis = axis_of(whole.experiment)
+    _same(compute_metrics(whole.history, events, whole.grasp_width_m, axis), digest.metrics())
     k = ring.history.count
     a = ring.history.first
     assert np.array_equal(ring.history.take(ring.history.force, a, k), whole.history.force[a:k])
