@@ -9,8 +9,10 @@
 # integral would carry it (a slower, sagging motion); with it the fingertips follow X_c as in
 # the horizontal plane, and the grasp, the forces and H < W are claimed as in stable_grasp
 # (seed 7: settling 11.5/11.6 s, recovery 0.42 s, true force 0.994/0.995 N at the end). The
-# push is harder on the grasp: the serial arm's contact slides for a moment at its onset
-# (100 % of its cone, 86 % in the horizontal plane), the block slips 0.2 mm.
+# block slips 0.19 mm after its support goes, between 3 and 8 s while the forces settle (then
+# creeps 0.04 mm more by the end; the push adds 0.002 mm). The push is harder on the contacts:
+# the serial arm's reaches the edge of its cone at its onset (100 %, 86 % in the horizontal
+# plane).
 # The base poses are stable_grasp's turned about the line y = 0.25, z = 0.10 and lifted: this
 # file's assumption, like the rest of stable_grasp's geometry.
 name: stable_grasp_vertical
@@ -84,12 +86,13 @@ expect:
   settling: {band_fraction: 0.05, within_s: 15.0}   # F within +-5 % of F_r before the push
   recovery: {after_event: push_object.start, band_fraction: 0.05, within_s: 3.0}  # paper Fig. 8
   separation_below_width: {}             # paper Fig. 9: H < W
-  peak_force: {max_n: 5.0}               # first contact overshoots (3.6 N at seed 7)
+  peak_force: {max_n: 5.0}               # first contact overshoots (3.00 N at seed 7)
   force_error_rms:
     - {window_s: [20.0, 24.0], max_n: 0.02}   # measured force error before the push
   # what the block feels, with the calibrated sensors: the mean true force within +-3 % of F_r
   # before the push and at the end (uncalibrated, it sits about 18 % low)
   true_force: {windows_s: [[22.0, 24.0], [35.0, 40.0]], tolerance_fraction: 0.03}
   # (no friction-margin claim here: at the push the serial arm's contact reaches the edge of
-  # its cone and slides for a moment, the block slips 0.2 mm and is held; in the horizontal
-  # plane the same push uses 86 % of it. The report's friction_cone.png shows it.)
+  # its cone, 100 % at 24.01 s, and the block is held; in the horizontal plane the same push
+  # uses 86 % of it. The 0.19 mm slip is earlier, at 3-8 s. The report's friction_cone.png
+  # shows both.)
