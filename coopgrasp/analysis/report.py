@@ -474,7 +474,7 @@ def object_pose_figure(data: LogData, marks: list[Marker]) -> Any:
     pitch = np.degrees(np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0)))
     yaw = np.degrees(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
     fig, ax = plt.subplots(figsize=(WIDTH_IN, 2.6), layout="constrained")
-    ax.plot(t, tilt_deg(q), color="0.1", lw=1.2, label="tilt from the start")
+    ax.plot(t, tilt_deg(q), color="0.1", lw=1.2, label="whole rotation from the start")
     for values, label, style in ((roll, "roll", ":"), (pitch, "pitch", "--"), (yaw, "yaw", "-.")):
         ax.plot(t, values - values[0], lw=0.9, ls=style, label=label)
     ax.legend(loc="best", frameon=False)
