@@ -93,8 +93,9 @@ expect:
   # 400 N/m (14.8 s after contact), 9.7 s at 800 and 5.9 s at 1600 (5.3 of its own tau, 1.4 of
   # the claim's). 5 tau = 21 s puts the bound (22.8 s) before the push at 24 s.
   settling: {band_fraction: 0.05, within_time_constants: 5.0}
-  # back in the band after the push (paper Fig. 8) within 1 tau: the push leaves an error of
-  # under e x the band (measured 0.41-0.45 s at 400-1600 N/m: 0.1-0.4 tau)
+  # back in the band after the push (paper Fig. 8) within 1 tau (4.2 s at 400 N/m), the time
+  # an error of e x the band takes to decay into it; measured 0.41-0.46 s at 400-1600 N/m on
+  # pybullet and MuJoCo (the integral has taken up most of the push by the time it ends)
   recovery: {after_event: push_object.start, band_fraction: 0.05, within_time_constants: 1.0}
   separation_below_width: {}             # paper Fig. 9: H < W
   peak_force: {max_n: 5.0}               # first contact overshoots (3.00 N measured, 3.27 N
