@@ -474,7 +474,7 @@ def object_pose_figure(data: LogData, marks: list[Marker]) -> Any:
     pitch = np.degrees(np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0)))
     yaw = np.degrees(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
     fig, ax = plt.subplots(figsize=(WIDTH_IN, 2.6), layout="constrained")
-    ax.plot(t, tilt_deg(q), color="0.1", lw=1.2, label="tilt from the start")
+    ax.plot(t, tilt_deg(q), color="0.1", lw=1.2, label="whole rotation from the start")
     for values, label, style in ((roll, "roll", ":"), (pitch, "pitch", "--"), (yaw, "yaw", "-.")):
         ax.plot(t, values - values[0], lw=0.9, ls=style, label=label)
     ax.legend(loc="best", frameon=False)
@@ -515,7 +515,12 @@ def log_claims(data: LogData) -> list[ClaimResult]:
     expect = ExpectConfig.model_validate(data.experiment.get("expect") or {})
     if not expect.any:
         return []
-    return check_claims(expect, data, data.events, data.width_m, friction=friction_of(data))
+    from coopgrasp.control.bounds import experiment_time_constant
+
+    tau = experiment_time_constant(data.experiment) if data.experiment else None
+    return check_claims(
+        expect, data, data.events, data.width_m, friction=friction_of(data), tau=tau
+    )
 
 
 def friction_of(data: LogData) -> float | None:
@@ -527,7 +532,12 @@ def friction_of(data: LogData) -> float | None:
 def write_report(data: LogData, out: Path) -> tuple[RunMetrics, list[Path], list[ClaimResult]]:
     """metrics.json, claims.json and figures for one log, into `out`."""
     out.mkdir(parents=True, exist_ok=True)
-    metrics = compute_metrics(data, data.events, data.width_m)
+    from coopgrasp.analysis.metrics import grasp_axis
+
+    robots = (data.experiment or {}).get("robots") or {}
+    approaches = [r["approach_axis"] for r in robots.values() if "approach_axis" in r]
+    axis = grasp_axis(approaches) if len(approaches) == len(robots) else None
+    metrics = compute_metrics(data, data.events, data.width_m, axis)
     claims = log_claims(data)
     usage = cone_usage(data, data.events, friction_of(data))
     (out / "claims.json").write_text(

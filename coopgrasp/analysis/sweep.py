@@ -91,13 +91,15 @@ def expand(sweep: SweepConfig, backend: str | None = None) -> list[Point]:
 def row_from_run(point: Point, runtime: Any, result: Any) -> dict[str, Any]:
     """The summary row of one finished run."""
     from coopgrasp.analysis.metrics import compute_metrics
-    from coopgrasp.analysis.summary import run_claims
+    from coopgrasp.analysis.summary import axis_of, run_claims
 
     row: dict[str, Any] = {"point": point.index, "key": point.key, **point.values}
     row["status"] = result.status
     row["error"] = result.error or ""
     if runtime.history.count:
-        m = compute_metrics(runtime.history, result.events, runtime.grasp_width_m)
+        m = compute_metrics(
+            runtime.history, result.events, runtime.grasp_width_m, axis_of(runtime.experiment)
+        )
         settle = [f.settling_time_s for f in m.forces]
         claims = run_claims(runtime, result)
         held = next((c.passed for c in claims if c.name == "grasp_held"), m.grasp_held)
@@ -189,13 +191,13 @@ def validate_points(sweep: SweepConfig, points: list[Point], registries: Any) ->
 def point_warnings(sweep: SweepConfig, points: list[Point], registries: Any) -> list[str]:
     """The warnings of every (valid) point, e.g. a broken delay bound, with the point's values."""
     from coopgrasp.config.load import load_experiment
-    from coopgrasp.pipeline.checks import delay_bound_warnings
+    from coopgrasp.pipeline.checks import validate_warnings
 
     out = []
     for p in points:
         where = ", ".join(f"{k}={v!r}" for k, v in p.values.items())
         loaded = load_experiment(sweep.base, registries, p.overrides, p.backend)
-        out += [f"point {p.index} ({where}): {w}" for w in delay_bound_warnings(loaded)]
+        out += [f"point {p.index} ({where}): {w}" for w in validate_warnings(loaded)]
     return out
 
 
