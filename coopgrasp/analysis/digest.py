@@ -315,6 +315,7 @@ class Digest(WindowFigures):
         self._claims_init(n)
         self._wall: list[np.ndarray] = []
         self._busy: list[np.ndarray] = []
+        self._due: list[np.ndarray] = []  # the ticks' t_ns: their periods' deadlines
         self._timing_kept = 0
 
     def _metrics_init(self, n: int) -> None:
@@ -431,6 +432,7 @@ class Digest(WindowFigures):
         for _, rows in h.segments(self._timing_kept, upto):
             self._wall.append(h.wall_ns[rows].copy())
             self._busy.append(h.busy_ns[rows].copy())
+            self._due.append(h.t_ns[rows].copy())
         self._timing_kept = upto
 
     def _event(self, e: Any) -> None:
@@ -781,7 +783,8 @@ class Digest(WindowFigures):
         self._catch_up()
         if not self.wall_clock or not self._wall:
             return None
-        return loop_timing(np.concatenate(self._wall), np.concatenate(self._busy), self.rate_hz)
+        wall, busy, due = (np.concatenate(a) for a in (self._wall, self._busy, self._due))
+        return loop_timing(wall, busy, self.rate_hz, due)
 
     def true_peak(self, i: int) -> float:
         """Robot i's largest true force over the run (0 where it is not known at every tick)."""

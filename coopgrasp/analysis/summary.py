@@ -216,7 +216,8 @@ def print_summary(
         if digest is not None:
             timing = digest.loop_timing()
         else:
-            timing = loop_timing(h.wall_ns[: h.count], h.busy_ns[: h.count], exp.rate_hz)
+            c = h.count
+            timing = loop_timing(h.wall_ns[:c], h.busy_ns[:c], exp.rate_hz, h.t_ns[:c])
         if timing is not None:
             console.print(timing.line())
     links = runtime.backend.link_stats() if isinstance(runtime.backend, LinkDiagnostics) else []

@@ -23,6 +23,8 @@ class LoopTiming:
     busy_p99_ms: float
     overruns: int  # ticks whose work ran past the next deadline
     max_consecutive_overruns: int  # ... in a row
+    skipped_periods: int = 0  # periods without a tick (missed, not made up: WallClock)
+    skipped_pct: float = 0.0  # ... in % of the periods the run spanned
 
     def as_dict(self) -> dict[str, float | int]:
         """The fields by name."""
@@ -34,22 +36,36 @@ class LoopTiming:
             f"loop {self.achieved_hz:.1f} Hz of {self.target_hz:g} Hz: period p50 "
             f"{self.period_p50_ms:.3f} ms, jitter p99 {self.jitter_p99_ms:.3f} ms, max "
             f"{self.jitter_max_ms:.3f} ms; work p50 {self.busy_p50_ms:.3f} ms; "
-            f"{self.overruns} overruns (at most {self.max_consecutive_overruns} in a row)"
+            f"{self.overruns} overruns (at most {self.max_consecutive_overruns} in a row); "
+            f"{self.skipped_periods} periods skipped ({self.skipped_pct:.2f} %)"
         )
 
 
-def loop_timing(wall_ns: np.ndarray, busy_ns: np.ndarray, rate_hz: float) -> LoopTiming | None:
+def loop_timing(
+    wall_ns: np.ndarray,
+    busy_ns: np.ndarray,
+    rate_hz: float,
+    t_ns: np.ndarray | None = None,
+) -> LoopTiming | None:
     """Statistics of ticks that started at wall_ns (ns from the loop's start) and worked
-    busy_ns each; None for fewer than two ticks."""
+    busy_ns each, due at t_ns (their periods' deadlines, ns from the start; None: tick k at k
+    periods, no period skipped); None for fewer than two ticks.
+
+    A period's jitter is how far it is from its schedule: |start-to-start - deadline-to-
+    deadline|, so the gap of a skipped period is not jitter (it is counted in
+    `skipped_periods`)."""
     n = len(wall_ns)
     if n < 2:
         return None
     period_ns = 1e9 / rate_hz
+    due = np.arange(n) * period_ns if t_ns is None else t_ns.astype(np.float64)
     periods = np.diff(wall_ns.astype(np.float64))
-    jitter = np.abs(periods - period_ns)
-    # tick k overran when its work ended after tick k+1's deadline
-    deadline_next = (np.arange(n) + 1) * period_ns
-    over = (wall_ns + busy_ns) > deadline_next
+    scheduled = np.diff(due)
+    jitter = np.abs(periods - scheduled)
+    slots = np.rint(scheduled / period_ns)
+    skipped = int((slots - 1).clip(min=0).sum())
+    # tick k overran when its work ended after the next period's deadline
+    over = (wall_ns + busy_ns) > due + period_ns
     longest = run = 0
     for flag in over.tolist():
         run = run + 1 if flag else 0
@@ -70,4 +86,6 @@ def loop_timing(wall_ns: np.ndarray, busy_ns: np.ndarray, rate_hz: float) -> Loo
         busy_p99_ms=float(p(busy_ns, 99) * ms),
         overruns=int(over.sum()),
         max_consecutive_overruns=int(longest),
+        skipped_periods=skipped,
+        skipped_pct=float(100.0 * skipped / (skipped + n - 1)),
     )

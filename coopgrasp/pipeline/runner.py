@@ -287,7 +287,7 @@ def _loop(
     clock.start()
     start_ns = perf_ns()
     k, n_ticks = 0, h.n_ticks
-    while k < n_ticks:
+    while k < n_ticks and clock.tick < n_ticks:  # a wall clock's skipped periods count too
         if span is not None and (done := span(k)) > k:  # ticks [k, done) in one compiled call
             k = done
         else:

@@ -157,6 +157,7 @@ class LogCore:
         self._timing_kept = 0  # ticks whose loop timing is kept (wall-clock runs)
         self._wall: list[np.ndarray] = []
         self._busy: list[np.ndarray] = []
+        self._due: list[np.ndarray] = []  # the ticks' t_ns: their periods' deadlines
         self.width = grasp_width_m
         self.tf_every = max(1, int(round(rate_hz / tf_rate_hz)))
         # (channel id, layout, columns(rows) -> dict) per per-tick topic, in write order
@@ -309,14 +310,19 @@ class LogCore:
     def _timing(self, rows: slice) -> dict[str, Any]:
         h = self.history
         wall = h.wall_ns[rows].astype(np.float64)
+        due = h.t_ns[rows]  # each tick's period's deadline (WallClock: skipped ones leave gaps)
         start = self._tick0  # the tick of rows.start
-        previous = h.wall_ns[h.slot(start - 1)] if start > 0 else wall[0] - 1e9 / self.rate_hz
+        period_ns = 1e9 / self.rate_hz
+        before = h.slot(start - 1)
+        previous = h.wall_ns[before] if start > 0 else wall[0] - period_ns
+        previous_due = h.t_ns[before] if start > 0 else due[0] - period_ns
         period = np.diff(wall, prepend=previous)
-        deadline = np.arange(start, start + len(wall)) * (1e9 / self.rate_hz)
+        slots = np.rint(np.diff(due, prepend=previous_due) / period_ns)
         return {
             "period_s": period * 1e-9,
-            "lateness_s": (wall - deadline) * 1e-9,
+            "lateness_s": (wall - due) * 1e-9,
             "busy_s": h.busy_ns[rows] * 1e-9,
+            "skipped_periods": (slots - 1).clip(min=0).astype(np.uint32),
         }
 
     def _grasp(self, rows: slice) -> dict[str, Any]:
@@ -361,6 +367,7 @@ class LogCore:
         for _, rows in h.segments(self._timing_kept, upto):
             self._wall.append(h.wall_ns[rows].copy())
             self._busy.append(h.busy_ns[rows].copy())
+            self._due.append(h.t_ns[rows].copy())
         self._timing_kept = max(self._timing_kept, upto)
 
     def _tf_batch(self, ticks: list[int]) -> bytes:  # ticks: History rows
@@ -413,7 +420,8 @@ class LogCore:
             self._keep_timing(self.done)
             wall = np.concatenate(self._wall) if self._wall else np.zeros(0, np.int64)
             busy = np.concatenate(self._busy) if self._busy else np.zeros(0, np.int64)
-            stats = loop_timing(wall, busy, self.rate_hz)
+            due = np.concatenate(self._due) if self._due else np.zeros(0, np.int64)
+            stats = loop_timing(wall, busy, self.rate_hz, due)
             if stats is not None:
                 data = {k: f"{v:.6g}" for k, v in stats.as_dict().items()}
                 self.writer.metadata("coopgrasp.loop_timing", data)

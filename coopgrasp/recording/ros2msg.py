@@ -60,6 +60,7 @@ DEFINITIONS: dict[str, str] = {
         "float64 period_s         # from the previous tick's start to this one's\n"
         "float64 lateness_s       # this tick's start after its deadline\n"
         "float64 busy_s           # the work of this tick (sense, control, actuate, record)\n"
+        "uint32 skipped_periods   # periods before this tick that had none (missed, not made up)\n"
     ),
     "coopgrasp_msgs/GraspState": (
         "# Finger separation H against the object width W\n"
