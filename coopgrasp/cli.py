@@ -1023,6 +1023,14 @@ def emulate(
         float | None, typer.Option("--duration", help="Stop after this many seconds.")
     ] = None,
     protocol_version: Annotated[int, typer.Option("--protocol-version", hidden=True)] = 1,
+    record_commands: Annotated[
+        Path | None,
+        typer.Option(
+            "--record-commands",
+            help="At exit, write every COMMAND's arrival here (CSV: robot, seq, read_ns: the "
+            "host-wide monotonic clock, ns).",
+        ),
+    ] = None,
 ) -> None:
     """Emulate the experiment's robot boards on ptys, with pybullet behind them."""
     import math
@@ -1053,6 +1061,7 @@ def emulate(
             watchdog_ms=watchdog_ms,
             protocol_version=protocol_version,
             log=lambda line: typer.echo(line) or sys.stdout.flush(),
+            record_commands=record_commands is not None,
         )
     except ConfigError as exc:
         _err(str(exc))
@@ -1080,6 +1089,12 @@ def emulate(
         emu.serve(duration if duration is not None else math.inf, lambda: bool(stop))
     finally:
         emu.close()
+        if record_commands is not None:
+            with open(record_commands, "w") as out:
+                out.write("robot,seq,read_ns\n")
+                for d in emu.devices:
+                    pairs = zip(d.arrivals[0::2], d.arrivals[1::2], strict=True)
+                    out.writelines(f"{d.name},{seq},{ns}\n" for seq, ns in pairs)
     for d in emu.devices:
         typer.echo(
             f"{d.name}: {d.commands} commands, {d.frames_sent} frames sent, "

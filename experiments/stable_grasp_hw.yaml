@@ -11,17 +11,18 @@
 # The same experiment as stable_grasp.yaml but for `backend:` and each robot's `driver:`. With
 # your own boards, set each `port:` to its device (e.g. /dev/ttyACM0) and the encoder and force
 # calibration to yours. Nothing on this side can withdraw the support or push the block: you do
-# (there are no events). The loop runs at 500 Hz on the wall clock: the host's work (~0.2 ms
-# with the native control path), a wire round trip at 1 Mbaud (~0.46 ms) and the boards' tick
-# fit in 2 ms; 1 kHz needs a faster link (2 Mbaud) and boards that are not emulated on the
-# same two cores (see docs/hardware.md).
-# The joint PID gains are half of stable_grasp.yaml's (tuned at 1 kHz): a torque held for 2 ms
-# twice as long as at 1 kHz puts the 3-DOF arm's last joint past discrete stability
-# (kd * dt / I_eff); at 1000 Hz use stable_grasp.yaml's gains, below 500 Hz lower them again.
+# (there are no events). The loop runs at 1 kHz on the wall clock: the host's work (~0.2 ms
+# with the native control path) and a wire round trip at 2 Mbaud (~0.23 ms) fit in 1 ms. A
+# board answers each command at once with the state it sampled as the command arrived, then
+# applies it, so the state a tick uses is about one period old (as on any real bus); the
+# emulated boards do the same (docs/hardware.md).
+# The joint PID gains are half of stable_grasp.yaml's (tuned in simulation, where the state
+# has no delay): with a board's one-period delay the halved gains hold the 3-DOF arm's last
+# joint at 1 kHz; at 500 Hz (a 2 ms delay and a torque held 2 ms) no gains tried held it.
 name: stable_grasp_hw
 description: Stable grasp on the hardware backend (paper section 6.2)
 duration_s: 40.0
-rate_hz: 500
+rate_hz: 1000
 seed: 7
 backend:
   type: hardware
@@ -48,11 +49,11 @@ robots:
     driver:
       type: serial
       port: /tmp/coopgrasp/parallel.tty   # coopgrasp emulate links its pty here
-      baud: 1000000
+      baud: 2000000
       counts_per_rev: 4000                # 1000 ppr optical encoders, quadrature
       gear_ratio: [19, 19]
       force_calibration: {adc_counts: [0, 1023], force_n: [0.0, 10.0]}
-    motion: {type: joint_pid, kp: [50.0, 50.0], kd: [0.15, 0.15], ki: [50.0, 50.0]}  # half of 1 kHz's
+    motion: {type: joint_pid, kp: [50.0, 50.0], kd: [0.15, 0.15], ki: [50.0, 50.0]}  # half of stable_grasp.yaml's
     trajectory:
       type: waypoints
       points:
@@ -67,7 +68,7 @@ robots:
     driver:
       type: serial
       port: /tmp/coopgrasp/serial.tty
-      baud: 1000000
+      baud: 2000000
       counts_per_rev: 4000
       gear_ratio: [19, 19, 19]
       force_calibration: {adc_counts: [0, 1023], force_n: [0.0, 10.0]}
@@ -91,7 +92,7 @@ safety:
 # Bounds are this file's own.
 expect:
   grasp_held: {}
-  # the boards' 10-bit ADC settles the clamped block in about 15.5 s at 500 Hz (the five-bar
-  # in 40 s runs on two emulators: 15.4-15.9 s; the arm 7.4 s), so a 15 s bound failed most
-  # runs: 20 s
+  # the boards' 10-bit ADC settles the clamped block in about 15.5 s (the five-bar in 40 s
+  # runs on two emulators: 15.4-15.9 s at 500 Hz before the boards answered at once, 15.7 s
+  # at 1 kHz since; the arm 7.4-7.5 s), so a 15 s bound failed most runs: 20 s
   settling: {band_fraction: 0.05, within_s: 20.0}

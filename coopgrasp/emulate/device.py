@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import os
 import struct
+import time
 import tty
 from collections import deque
 from dataclasses import dataclass, field
@@ -47,12 +48,16 @@ class Device:
     tripped: bool = False  # the watchdog turned the motors off
     gone: bool = False  # disconnected for good
     enabled_at_s: float | None = None  # device time of the first ENABLE (fault clock)
+    enabled_at_ns: int = 0  # ... and its wall time (perf_counter_ns)
     last_command_ns: int = 0
-    # COMMANDs not yet applied, oldest first, each with the time its wire time has passed:
-    # a command-synchronous device ticks once per command, however late it reads them
+    # COMMANDs not yet applied by a free-running device, oldest first, each with the time its
+    # wire time has passed
     pending: deque[tuple[tuple[int, ...], int, int]] = field(default_factory=deque)
     ack: int = proto.NO_ACK  # sequence number of the last COMMAND applied
     answer_ns: int = 0  # when the last applied COMMAND had fully arrived: its answer's start
+    next_command: tuple[int, ...] | None = None  # answered, applied at the next physics step
+    sampled_step: int = -1  # the physics step of the last STATE (an answer is always newer)
+    arrivals: Any = None  # (seq, perf_counter_ns read) of every COMMAND, or None: not recorded
     torque: np.ndarray = field(default_factory=lambda: np.zeros(0))
     adc_held: int | None = None  # the stuck ADC value
     outbox: list[tuple[int, bytes]] = field(default_factory=list)  # (due ns, frame)
@@ -96,8 +101,11 @@ class Device:
         """The active fault of this kind, if any."""
         if not self.faults or self.enabled_at_s is None:
             return None
-        # time since ENABLE: the physics' or, when it lags, the host's (one command a tick)
-        rel = max(t_s - self.enabled_at_s, self.commands_enabled * self.period_s)
+        # time since ENABLE: the host's run time, which is the wall clock's (a host that skips
+        # a missed period sends no command for it; the physics lags the host when the
+        # emulator falls behind)
+        wall_s = (time.perf_counter_ns() - self.enabled_at_ns) * 1e-9
+        rel = max(t_s - self.enabled_at_s, self.commands_enabled * self.period_s, wall_s)
         for f in self.faults:
             if f.kind == kind and f.active(rel):
                 return f

@@ -7,12 +7,16 @@ the experiment's `backend.emulator` (pybullet); with only some of the robots emu
 object is clamped in place, since the other robots are not there to hold it.
 
 Timing, as firmware would do it: a device is *command-synchronous* — every COMMAND is its tick:
-it applies the torques, the physics advances one period, and it answers with a STATE, after
-the emulated wire time of both frames. A device without commands (before ENABLE, after its
-watchdog) free-runs at the state rate. `free_run=True` makes devices always free-run (the
-command is applied at the next tick), to exercise an asynchronous link.
+it answers at once with a STATE of what it sampled as the command arrived (after the emulated
+wire time of both frames), and only then applies the torques and lets the physics advance one
+period. The host's critical path is its own work and the wire, as with a real board; the
+physics' cost is the emulator's own (a real board's motors move while the host computes). A
+device without commands (before ENABLE, after its watchdog) free-runs at the state rate.
+`free_run=True` makes devices always free-run (the command is applied at the next tick, the
+state sampled after it), to exercise an asynchronous link.
 
-Faults (times in seconds since the device's first ENABLE, which is the host's run time):
+Faults (times in seconds since the device's first ENABLE, which is the host's run time: the
+wall clock's):
 disconnect (the pty closes, like a pulled cable), stall (the firmware hangs: nothing in or out),
 drop (STATE frames lost), crc (STATE frames corrupted on the wire), stuck (the ADC repeats one
 value). A fault is written `KIND[:ROBOT]@START[+DURATION][%PERCENT]`.
@@ -24,6 +28,7 @@ import math
 import os
 import select
 import time
+from array import array
 from pathlib import Path
 from typing import Any
 
@@ -54,6 +59,7 @@ class Emulator:
         watchdog_ms: int = 50,
         protocol_version: int = proto.PROTOCOL_VERSION,
         log: Any = None,
+        record_commands: bool = False,
     ) -> None:
         self.log = log or (lambda line: None)  # one line per device event (HELLO, watchdog, ...)
         exp = experiment
@@ -116,6 +122,7 @@ class Emulator:
                     rate_hz=int(round(exp.rate_hz)),
                     period_s=exp.dt_s,
                     torque=np.zeros(kin.n_actuated),
+                    arrivals=array("q") if record_commands else None,
                 )
             )
         if len(names) < len(exp.robots):  # nobody holds the object from the other side
@@ -175,6 +182,7 @@ class Emulator:
         if ft == proto.FrameType.HELLO:
             d.connected, d.enabled, d.tripped = True, False, False
             d.pending.clear()
+            d.next_command = None
             d.ack = proto.NO_ACK
             self.log(f"{d.name}: HELLO from the host")
             ack = proto.HelloAck(d.version, d.torque.size, d.rate_hz, d.watchdog_ns // 1_000_000)
@@ -182,10 +190,11 @@ class Emulator:
         elif ft == proto.FrameType.ENABLE:
             d.enabled, d.tripped, d.last_command_ns = True, False, now_ns
             if d.enabled_at_s is None:
-                d.enabled_at_s = self.sim_t
+                d.enabled_at_s, d.enabled_at_ns = self.sim_t, now_ns
         elif ft == proto.FrameType.DISABLE:
             d.enabled = False
             d.pending.clear()
+            d.next_command = None
             d.torque[:] = 0.0
         elif ft == proto.FrameType.COMMAND:
             cmd = d.command(frame.payload)
@@ -194,19 +203,32 @@ class Emulator:
             enable, values = cmd
             d.last_command_ns = now_ns
             d.commands += 1
+            if d.arrivals is not None:
+                d.arrivals.extend((frame.seq, now_ns))
             if d.enabled_at_s is not None:
                 d.commands_enabled += 1
-            if d.enabled and not d.tripped and enable:
-                if self.free_run:  # the latest command wins at the next tick
-                    d.pending.clear()
-                # usable at once: the physics may run while the bytes arrive, since the answer
-                # leaves only after the command's wire time (answer_ns) plus its own
+            if not (d.enabled and not d.tripped and enable):
+                return
+            if self.free_run:  # the latest command wins at the next tick
+                d.pending.clear()
                 d.pending.append((values, arrived, frame.seq))
+                return
+            # a board answers at once with what it samples now, then applies the command: the
+            # answer must be newer than this board's last one (the world steps first if it has
+            # not moved since: a command not yet applied, or the free-running state before)
+            if d.next_command is not None or d.sampled_step >= self.steps:
+                self._step(now_ns)
+                if d.gone:
+                    return
+            d.ack = frame.seq
+            self._state(d, arrived)
+            d.next_command = values
 
     def _watchdog(self, d: Device, now_ns: int) -> None:
         if d.enabled and not d.tripped and now_ns - d.last_command_ns > d.watchdog_ns:
             d.tripped = True  # motors off until the host enables them again
             d.pending.clear()
+            d.next_command = None
             d.torque[:] = 0.0
             self.log(
                 f"{d.name}: watchdog: no command for {d.watchdog_ns // 1_000_000} ms "
@@ -217,6 +239,7 @@ class Emulator:
         """Sample the encoders and the ADC; send a STATE (unless a fault eats it)."""
         if d.gone or not d.connected or d.fault("stall", self.sim_t):
             return
+        d.sampled_step = self.steps
         r = self.world.read(d.index)
         measured = d.sensor.read(self.sim_t, r.force_true_n)
         adc = convert.force_to_adc(d.scaling, measured)
@@ -244,18 +267,23 @@ class Emulator:
             d.outbox[-1] = (due, bytes(bad))
 
     def _step(self, now_ns: int) -> None:
-        """One tick of the physics with every device's newest torques, then the states.
+        """One tick of the physics with every device's newest torques, then the states of the
+        devices that tick on their own clock (command-synchronous ones answered their commands
+        as they arrived, before this step).
 
-        A device that fell behind (several commands usable at once: the emulator did not get
-        the CPU) applies the newest and drops the older ones, as firmware that reads its latest
-        command does; the physics then lags the host by the ticks dropped, but the fault clock
-        (`Device.fault`) counts commands, so faults land at the host's times."""
-        newest_applied = [False] * len(self.devices)
+        Free-running devices (`free_run`) that fell behind (several commands usable at once:
+        the emulator did not get the CPU) apply the newest and drop the older ones, as firmware
+        that reads its latest command does; the fault clock (`Device.fault`) counts commands,
+        so faults land at the host's times."""
+        applied = [False] * len(self.devices)
         for d in self.devices:
             newest = None
-            newest_applied[d.index] = bool(d.pending)
-            while d.pending:
-                newest, d.answer_ns, d.ack = d.pending.popleft()
+            if self.free_run:
+                applied[d.index] = bool(d.pending)
+                while d.pending:
+                    newest, d.answer_ns, d.ack = d.pending.popleft()
+            else:
+                newest, d.next_command = d.next_command, None
             if newest is not None and d.enabled and not d.tripped:
                 d.apply(newest)  # convert.command_to_torque
             if not d.enabled or d.tripped or d.gone:
@@ -269,33 +297,32 @@ class Emulator:
                 d.close()
                 self.log(f"{d.name}: disconnected at t = {self.sim_t:.3f} s (fault)")
                 continue
-            # the answer to a command starts when the command has arrived, not when the
-            # emulator is done (a board samples at once; the physics is the emulator's cost)
-            self._state(d, d.answer_ns if newest_applied[d.index] else now_ns)
+            if self.free_run:
+                # the answer to a command starts when the command has arrived, not when the
+                # emulator is done
+                self._state(d, d.answer_ns if applied[d.index] else now_ns)
+            elif not self._driven(d):  # a board that is not commanded streams its states
+                self._state(d, now_ns)
+
+    def _driven(self, d: Device) -> bool:
+        """The host commands this device (it ticks on the host's commands)."""
+        return d.enabled and not d.tripped and not d.gone and not d.fault("stall", self.sim_t)
 
     def _due(self, now_ns: int) -> bool:
-        """Is it time for a tick? Command-synchronous devices tick on their commands."""
+        """Is it time for a tick? Command-synchronous devices tick on their commands: once
+        each driven device has one to apply and its answer is on the wire (the physics is off
+        the host's critical path). A board whose command is late does not hold the others'
+        answers (they went out at once); its next command steps the world first."""
         if now_ns >= self._next_free_ns and (self.free_run or not self._synced()):
             return True
         if self.free_run:
             return False
-        driven = [d for d in self.devices if d.enabled and not d.tripped and not d.gone]
-        driven = [d for d in driven if not d.fault("stall", self.sim_t)]
-        if not driven:
-            return False
-        ready = [bool(d.pending) for d in driven]
-        if all(ready):
-            return True
-        # one link late: do not hold the world for it longer than a period
-        waiting = [d.pending[0][1] for d in driven if d.pending]
-        return bool(waiting) and now_ns - min(waiting) > self.period_ns
+        driven = [d for d in self.devices if self._driven(d)]
+        return bool(driven) and all(d.next_command is not None and not d.outbox for d in driven)
 
     def _synced(self) -> bool:
         """Some device is being commanded (the host is the clock)."""
-        return any(
-            d.enabled and not d.tripped and not d.gone and not d.fault("stall", self.sim_t)
-            for d in self.devices
-        )
+        return any(self._driven(d) for d in self.devices)
 
     def serve(self, duration_s: float = math.inf, should_stop: Any = None) -> None:
         """Run until duration_s of wall time, `should_stop()`, or every device is gone."""
@@ -321,6 +348,8 @@ class Emulator:
                     self._receive(d, now)
                 self._watchdog(d, now)
             now = time.perf_counter_ns()
+            for d in self.devices:  # the answers first: the physics is the emulator's own cost
+                d.flush(now)
             if self._due(now):
                 self._step(now)
                 if now >= self._next_free_ns:
@@ -345,11 +374,6 @@ class Emulator:
         for d in self.devices:
             if d.outbox:
                 wake = min(wake, min(due for due, _ in d.outbox))
-            if d.pending:
-                # a command waiting for the other boards' (the shared world steps on all of
-                # them): until theirs arrive (their ptys wake the select) or the late-link
-                # horizon of `_due`, not at once, which would spin a core the loop needs
-                wake = min(wake, d.pending[0][1] + self.period_ns + 1)
         timeout = max(0.0, (wake - now_ns) * 1e-9)
         fds = [d.master for d in self.devices if not d.gone and d.master >= 0]
         if fds:

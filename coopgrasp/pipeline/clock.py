@@ -46,10 +46,12 @@ class WallClock(SimClock):
     "Overrun detected", instead of running the missed updates back to back). Here a tick may
     start up to `grace_ns` (half a period) after its deadline; a loop that cannot start it by
     then (its work ran long, or the process woke late or got no CPU) skips that period and
-    waits for the next deadline. So ticks start at least half a period apart and a device never
-    sees a burst of commands after a stall; `now_ns` stays the time of the tick's own period,
-    so a skipped period shows as a gap in the run's time stamps. Skipped periods are counted
-    here (`skipped`, `skipped_last`) and in the log's `/loop/timing` (`skipped_periods`)."""
+    waits for the next deadline; after a tick whose work ran past the next deadline it also
+    rests half a period (that tick's own command went out late). So ticks start at least half
+    a period apart, and a device never gets a burst of commands after a stall. `now_ns` stays
+    the time of the tick's own period, so a skipped period is a gap in the run's time stamps.
+    Skipped periods are counted here (`skipped`, `skipped_last`) and in the log's
+    `/loop/timing` (`skipped_periods`)."""
 
     wall = True
 
@@ -82,20 +84,26 @@ class WallClock(SimClock):
         self.tick += 1
         now, period, grace = self._time_ns, self.period_ns, self.grace_ns
         deadline = self.start_ns + self.tick * period
+        ended = now()
+        # after a tick that ran past the next deadline (its command went out late) the loop
+        # rests half a period: the device never gets two commands within half a period
+        rest_until = ended + grace if ended > deadline else 0
         skipped = 0
         while True:
-            late = now() - deadline
+            t = now()
+            late = max(t, rest_until) - deadline
             if late >= grace:  # this period's start window has closed: on to the next one
                 n = (late - grace) // period + 1
                 skipped += n
                 self.tick += n
                 deadline += n * period
                 continue
-            if late >= 0:
+            target = max(deadline, rest_until)
+            if t >= target:
                 break
-            if -late > self.spin_ns:
-                self._sleep((-late - self.spin_ns) / 1e9)
-            while now() < deadline:
+            if target - t > self.spin_ns:
+                self._sleep((target - t - self.spin_ns) / 1e9)
+            while now() < target:
                 pass
             # a sleep or a spin that ended too late (the process got no CPU) goes round again
         self.skipped_last = skipped

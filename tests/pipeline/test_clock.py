@@ -55,13 +55,14 @@ def test_wall_clock_skips_missed_periods_and_never_bursts(work_ms, oversleep_ms)
     c = WallClock(200.0, time_ns=fake.now, sleep=sleep)  # 5 ms periods
     c.start()
     period, grace = c.period_ns, c.grace_ns
-    starts, slots, skipped = [], [], 0
+    starts, slots, ends, skipped = [], [], [], 0
     for w in work_ms:
         starts.append(fake.ns - c.start_ns)
         slots.append(c.tick)
         assert c.now_ns == c.tick * period  # the tick's time is its own period's
         fake.ns += int(w * 1e6)  # the tick's work
         end = fake.ns - c.start_ns
+        ends.append(end)
         c.wait_next()
         skipped += c.skipped_last
         # a period is skipped only once its window has closed by the time the loop looked
@@ -72,6 +73,10 @@ def test_wall_clock_skips_missed_periods_and_never_bursts(work_ms, oversleep_ms)
     for s, k in zip(starts, slots, strict=True):
         assert k * period <= s < k * period + grace + 2_000  # (+ the reads of the fake clock)
     assert all(b - a >= period - grace for a, b in zip(starts, starts[1:], strict=False))
+    # after an overrun (its command went out late) the next tick waits half a period
+    for k, (end, s) in enumerate(zip(ends, starts[1:], strict=False)):
+        if end > (slots[k] + 1) * period:
+            assert s - end >= grace
     assert c.tick == len(work_ms) + c.skipped and c.skipped == skipped
 
 

@@ -22,7 +22,7 @@ from coopgrasp.pipeline.runner import _robot_steps
 from tests.backends.hardware.conftest import HW
 
 needs_native = pytest.mark.skipif(not native.available(), reason=native.unavailable_reason())
-DT_NS = 2_000_000  # stable_grasp_hw's 500 Hz
+DT_NS = 1_000_000  # stable_grasp_hw's 1 kHz
 STALE = range(700, 706)  # ticks whose state is not the answer to the last command (HOLD)
 FAULT_AT = 1500  # the serial robot's link fails here (SAFE_STOP), the ramp runs after it
 

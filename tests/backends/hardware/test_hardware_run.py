@@ -19,8 +19,8 @@ SIM = ROOT / "experiments" / "stable_grasp.yaml"
 
 
 def _hw_gains() -> list[str]:
-    """--set overrides giving each simulated robot the hardware file's joint PID (tuned for its
-    500 Hz: a torque held 2 ms needs half the 1 kHz gains)."""
+    """--set overrides giving each simulated robot the hardware file's joint PID (half of the
+    simulation's: a board's answer is one period old)."""
     robots = yaml.safe_load(HW.read_text())["robots"]
     out = []
     for name, robot in robots.items():
@@ -30,7 +30,7 @@ def _hw_gains() -> list[str]:
     return out
 
 
-DT = 1 / 500
+DT = 1 / 1000
 
 
 # The emulated boards are command-synchronous: a late host tick pauses their physics too, so
@@ -69,7 +69,7 @@ def test_stable_grasp_on_two_emulators_settles_like_the_simulated_run(tmp_path) 
     a, b = _two_emulators(tmp_path)
     with a as p, b as s:
         # the experiment's claims are for its whole 40 s; this 24 s run (the calibrated sensor
-        # settles the clamped block in about 15 s at 500 Hz) is judged below against
+        # settles the clamped block in about 15.5 s) is judged below against
         # the simulated run of the same experiment instead
         out = _run({**p.ports, **s.ports}, log, "--duration", "24", *PATIENT, "--set", "expect={}")
     assert out.returncode == 0, out.stderr + out.stdout
@@ -78,7 +78,7 @@ def test_stable_grasp_on_two_emulators_settles_like_the_simulated_run(tmp_path) 
     sim_log = tmp_path / "sim.mcap"
     sim = subprocess.run(
         [*CLI, "run", str(SIM), "--out", str(sim_log), "-q", "--duration", "24"]
-        + ["--set", "rate_hz=500", "--set", "events=[]", "--set", "backend.object_fixed=true"]
+        + ["--set", "rate_hz=1000", "--set", "events=[]", "--set", "backend.object_fixed=true"]
         + ["--set", "expect={}", *_hw_gains()],  # the hardware run's bounds, asserted below
         capture_output=True,
         text=True,
@@ -101,11 +101,14 @@ def test_stable_grasp_on_two_emulators_settles_like_the_simulated_run(tmp_path) 
     assert hw_topics == expected
     info = log_info(log)
     assert info.finalized
-    assert info.topics["/loop/timing"][1] == hw.count == 24 * 500
     timing = hw.metadata["coopgrasp.loop_timing"]
+    # every period up to the run's duration ran a tick or is counted as skipped
+    assert info.topics["/loop/timing"][1] == hw.count <= 24 * 1000
+    # (but for the periods the loop's last wait skipped: not logged, no tick followed)
+    assert 24 * 1000 - 100 <= hw.count + int(timing["skipped_periods"]) <= 24 * 1000
     # the timing is logged (rates are benchmarks' business: benchmarks/hardware_loop.py)
     assert float(timing["achieved_hz"]) > 0 and float(timing["period_p50_ms"]) > 0
-    assert re.search(r"loop \d+\.\d Hz of 500 Hz", out.stdout + out.stderr)
+    assert re.search(r"loop \d+\.\d Hz of 1000 Hz", out.stdout + out.stderr)
     links = [e for e in hw.events if e.name == "link.stats"]
     assert {e.values["robot"] for e in links} == {"parallel", "serial"}
     assert all(int(e.values["crc_errors"]) == 0 for e in links)
@@ -126,7 +129,8 @@ def test_unplugging_a_robot_stops_safely_within_two_periods(tmp_path) -> None:
         s.read_until("disconnected", 5)
     assert out.returncode == 1, out.stderr
     port = str(s.ports["serial"])
-    assert port in out.stderr and "the device is gone" in out.stderr, out.stderr
+    assert port in out.stderr, out.stderr
+    assert "the device is gone" in out.stderr or "cannot write to the device" in out.stderr
     assert "Traceback" not in out.stderr
     assert log_info(log).finalized
     stop = _stop_event(log)
@@ -181,5 +185,6 @@ def test_late_ticks_stop_the_run_only_when_a_device_ran_on_by_its_own_clock(
         assert stops and stops[0].values["code"] == "loop.overruns", [e.name for e in stops]
         assert "missed" in out.stderr
     else:  # every tick ran (0.5 s is too short to touch the object: that is all it says)
-        assert not stops and data.count == 500, out.stderr
+        assert not stops, out.stderr
+        assert 490 <= data.count + int(timing["skipped_periods"]) <= 500
         assert "safe stop" not in out.stderr and "never touched" in out.stderr
