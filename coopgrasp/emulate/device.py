@@ -89,7 +89,14 @@ class Device:
         os.set_blocking(self.master, False)
         self.pty_name = os.ttyname(self.slave)
         if self.link.is_symlink():
-            self.link.unlink()
+            target = os.readlink(self.link)
+            if os.path.exists(target):  # a live pty: another emulator's board is there
+                self.close()
+                raise FileExistsError(
+                    f"{self.link} is linked to {target}, which is open (another `coopgrasp "
+                    "emulate`?): stop that one or give this one another --port"
+                )
+            self.link.unlink()  # stale: its emulator is gone
         elif self.link.exists():
             raise FileExistsError(
                 f"{self.link} exists and is not a link: give the emulator another port path"
@@ -211,5 +218,6 @@ class Device:
                     os.close(fd)
         self.master = self.slave = -1
         with contextlib.suppress(OSError):
-            if self.link.is_symlink():
+            # only our own link: another emulator's (after this one's went stale) stays
+            if self.pty_name and os.readlink(self.link) == self.pty_name:
                 self.link.unlink()

@@ -137,10 +137,21 @@ class HardwareBackend:
 
     def reset(self) -> None:
         """Wait for every device's first state (the robots stay where they are)."""
-        for d in self.drivers if self.connected else ():
-            if not d.wait_state(max(1.0, 20 * self.dt_s)) and not d.fault:
-                d.fault = f"{d.port}: the device sends no state after the handshake"
-                d.fault_code = "link.silent"
+        # every device at once: waiting on one after another would leave the first ones'
+        # states as old as the wait, and blame a healthy board for a silent one
+        drivers = list(self.drivers) if self.connected else []
+        waiting = [d for d in drivers if not d.fault]
+        deadline = time.monotonic() + max(1.0, 20 * self.dt_s)
+        while waiting and (remaining := deadline - time.monotonic()) > 0:
+            select.select([d.fileno() for d in waiting], [], [], min(remaining, 0.01))
+            for d in drivers:
+                d.poll()
+            waiting = [d for d in waiting if not d.received_ns and not d.fault]
+        for d in waiting:
+            d.fault = f"{d.port}: the device sends no state after the handshake"
+            d.fault_code = "link.silent"
+        for d in drivers:  # the others' latest states
+            d.poll()
         for t in self.torque:
             t[:] = 0.0
         self._refresh(time.perf_counter_ns())

@@ -89,6 +89,9 @@ class HelloAck:
 
     @classmethod
     def unpack(cls, p: bytes) -> HelloAck:
+        """ValueError for a payload of another size (a device speaking something else)."""
+        if len(p) != 6:
+            raise ValueError(f"HELLO_ACK payload of {len(p)} bytes, not 6")
         return cls(*struct.unpack("<BBHH", p))
 
 
@@ -209,6 +212,12 @@ class FrameDecoder:
             self.frames += 1
             out.append(Frame(ftype, seq, body[HEADER.size :]))
         return out
+
+
+def printable(text: str) -> str:
+    """A device's text made safe for a terminal and a log: control characters (ESC sequences
+    that would retitle, erase or hide lines) written as escapes."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
 def check_handshake(ack: HelloAck, joints: int, port: str) -> None:

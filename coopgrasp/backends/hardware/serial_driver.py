@@ -109,7 +109,15 @@ class SerialDriver:
             self._wait(min(remaining, 0.05))
             for frame in self._frames():
                 if frame.type == proto.FrameType.HELLO_ACK:
-                    self.ack = proto.HelloAck.unpack(frame.payload)
+                    try:
+                        self.ack = proto.HelloAck.unpack(frame.payload)
+                    except ValueError as exc:
+                        self.close()
+                        raise BuildError(
+                            where,
+                            f"{self.port}: malformed answer to HELLO ({exc}): is this a "
+                            "coopgrasp board, with firmware of this protocol version?",
+                        ) from None
         try:
             proto.check_handshake(self.ack, self.n, self.port)
         except ConnectionError as exc:
@@ -184,7 +192,7 @@ class SerialDriver:
                 fresh = self._take_state(frame.payload) or fresh
             elif frame.type == proto.FrameType.FAULT:
                 self.stats.device_faults += 1
-                text = frame.payload.decode("ascii", "replace") or "unspecified"
+                text = proto.printable(frame.payload.decode("ascii", "replace")) or "unspecified"
                 self._fail("link.device_fault", f"{self.port}: the device reports a fault: {text}")
         return fresh
 
