@@ -31,13 +31,19 @@ HW = ROOT / "experiments" / "stable_grasp_hw.yaml"
 CLI = [sys.executable, "-m", "coopgrasp.cli"]
 ROBOTS = ("parallel", "serial")
 DEFAULT_CASES = [
-    "two:500:1000000:native",  # the README's path, as shipped
-    "two:500:1000000:python",
-    "one:1000:2000000:native",  # issue 16's goal: 1 kHz, one emulator, 2 Mbaud
+    "one:1000:2000000:native",  # issue 28's target: 1 kHz, one emulator, 2 Mbaud
+    "two:1000:2000000:native",  # the README's path, as shipped
     "one:1000:2000000:python",
     "one:1000:1000000:native",
 ]
-KEYS = ("achieved_hz", "period_p50_ms", "jitter_p50_ms", "jitter_p99_ms", "jitter_max_ms")
+KEYS = (
+    "achieved_hz",
+    "period_p50_ms",
+    "jitter_p50_ms",
+    "jitter_p99_ms",
+    "jitter_max_ms",
+    "skipped_pct",  # periods the wall clock skipped (missed, not made up)
+)
 
 
 def _schedstat(pid: int) -> tuple[float, float]:
@@ -121,7 +127,7 @@ def one_run(tmp: Path, case: str, seconds: float) -> dict[str, float]:
         return sum(s1[p][field] - s0[p][field] for p in pids if p in s0 and p in s1) * us
 
     writer = [p for p in s1 if p not in emu_pids and p != os.getpid()]
-    timing = {k: float(meta[k]) for k in KEYS}
+    timing = {k: float(meta.get(k, "nan")) for k in KEYS}
     return timing | {
         "overruns": float(meta["overruns"]) / result.ticks,
         "in_a_row": float(meta["max_consecutive_overruns"]),
@@ -154,7 +160,8 @@ def main() -> None:
         print(
             f"{case:>26}: {med['achieved_hz']:6.1f} Hz, period p50 {med['period_p50_ms']:.3f} ms, "
             f"jitter p50 {med['jitter_p50_ms']:.3f} / p99 {med['jitter_p99_ms']:.3f} / max "
-            f"{med['jitter_max_ms']:.3f} ms, {med['overruns'] * 100:.1f} % late (at most "
+            f"{med['jitter_max_ms']:.3f} ms, {med['skipped_pct']:.2f} % of periods skipped, "
+            f"{med['overruns'] * 100:.1f} % overran (at most "
             f"{med['in_a_row']:.0f} in a row); CPU per tick: "
             f"loop {med['loop_cpu_us']:.0f} us, writer {med['writer_cpu_us']:.0f} us, "
             f"emulators {med['emu_cpu_us']:.0f} us; waits for a CPU per tick: loop "
