@@ -251,6 +251,9 @@ def run(
             live.close(timeout_s=5.0)
             if runtime is not None:
                 runtime.history.release()
+    unconfirmed = [e for e in result.events if e.name == "motors.unconfirmed"]
+    for e in unconfirmed:  # a stop that could not be confirmed: said whatever else happened
+        _err(f"error: {e.values['message']}")
     for failure in result.truth_failures:  # simulation truth: the supervisor let it through
         _err(f"error: truth.force_limit at {failure}")
     if result.status == "completed" and metrics is not None:
@@ -279,7 +282,7 @@ def run(
             + "; ".join(f"{c.name} ({c.figure})" for c in unmet)
         )
         raise typer.Exit(EXIT_FAILED)
-    if result.truth_failures and result.status != "interrupted":
+    if (result.truth_failures or unconfirmed) and result.status != "interrupted":
         raise typer.Exit(EXIT_FAILED)
     if result.status == "interrupted":
         signum = result.signal or 2

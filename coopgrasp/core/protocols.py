@@ -139,6 +139,7 @@ class Driver(Protocol):
     # the last one it acknowledged (s; NaN until two commands are acknowledged)
     fault: str  # non-empty once the link failed: what happened, naming the port
     fault_code: str  # the event code of that failure, e.g. 'link.disconnected'
+    enabled: bool  # the host enabled the motors (and has not disabled them since)
     stats: Any  # link counters (backends.hardware.driver.LinkStats)
     scaling: Any  # unit conversions (backends.hardware.convert.Scaling)
 
@@ -156,6 +157,13 @@ class Driver(Protocol):
 
     def command(self, tau_nm: np.ndarray) -> np.ndarray:
         """Send joint torques (N*m); return the torques the device was actually given."""
+
+    def disable(self) -> None:
+        """Send motors-off now, without waiting (also after a link fault); safe to call twice."""
+
+    def motors_off(self) -> bool:
+        """Non-blocking: True once the device has confirmed the last `disable` (or the motors
+        were never enabled)."""
 
     def close(self) -> None:
         """Motors off, port closed; safe to call twice."""
@@ -283,6 +291,16 @@ class DeviceClocks(Protocol):
 
 
 @runtime_checkable
+class DisablesMotors(Protocol):
+    """Real motors (hardware): a stop turns them off and waits for the devices to confirm, before
+    the log is finalised (pipeline/runner.py)."""
+
+    def disable_motors(self, timeout_s: float) -> list[EventRecord]:
+        """Every motor off, waiting up to `timeout_s` (wall s) for confirmations; one event per
+        robot that was enabled: `motors.off`, or `motors.unconfirmed` (an error) on timeout."""
+
+
+@runtime_checkable
 class ProvidesAttachments(Protocol):
     """Made files the log should embed (e.g. the simulator scene it generated)."""
 
@@ -320,6 +338,7 @@ CAPABILITIES: dict[str, type] = {
     "own_force_sensors": OwnForceSensors,
     "link_diagnostics": LinkDiagnostics,
     "device_clocks": DeviceClocks,
+    "disables_motors": DisablesMotors,
     "attachments": ProvidesAttachments,
     "steps_natively": StepsNatively,
 }

@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 import os
 import select
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -38,6 +39,10 @@ from coopgrasp.emulate.device import Device
 from coopgrasp.emulate.faults import EmulatorFault
 from coopgrasp.pipeline.build import robot_kinematics
 from coopgrasp.pipeline.tuning import wall_clock_tuning
+
+#: Linux's CLOCK_REALTIME_COARSE (5, not in the time module), the clock a file's mtime is
+#: stamped from; elsewhere the realtime clock
+_REALTIME_COARSE = 5 if sys.platform.startswith("linux") else time.CLOCK_REALTIME
 
 
 class Emulator:
@@ -184,9 +189,17 @@ class Emulator:
             if d.enabled_at_s is None:
                 d.enabled_at_s = self.sim_t
         elif ft == proto.FrameType.DISABLE:
+            was = "on" if d.enabled and not d.tripped else "already off"
             d.enabled = False
             d.pending.clear()
             d.torque[:] = 0.0
+            # the realtime clock a file's mtime is stamped from (coarse): a test orders this
+            # against the host's log finalisation by it
+            stamp = time.clock_gettime_ns(_REALTIME_COARSE)
+            self.log(
+                f"{d.name}: DISABLE from the host at t = {self.sim_t:.3f} s, motors off "
+                f"(they were {was}; realtime {stamp} ns)"
+            )
         elif ft == proto.FrameType.COMMAND:
             cmd = d.command(frame.payload)
             if cmd is None:  # malformed, or for another number of joints

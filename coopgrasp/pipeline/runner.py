@@ -14,6 +14,7 @@ from coopgrasp.core.errors import Signalled
 from coopgrasp.core.history import History
 from coopgrasp.core.protocols import (
     DeviceClocks,
+    DisablesMotors,
     LinkDiagnostics,
     ReportsObjectPose,
     ReportsTrueContacts,
@@ -151,6 +152,8 @@ def run(
     except Exception as exc:  # a fault ends the run; the log is still finalised below
         _fail(result, f"{type(exc).__name__}: {exc}", exc, runtime)
     finally:
+        # motors off and confirmed before anything else: the log waits, a robot does not
+        _motors_off(runtime, recorder, result)
         for ch in runtime.channels:
             if ch.native is not None:
                 ch.native.release()  # the Python components hold the final state
@@ -169,6 +172,27 @@ def run(
         if progress is not None:
             progress(h.count, h.capacity)
     return result
+
+
+#: How long a stop waits for the devices to confirm motors off (wall s): a board answers
+#: within a state period and a wire round trip; this allows for a busy machine.
+MOTORS_OFF_TIMEOUT_S = 0.5
+
+
+def _motors_off(
+    runtime: Runtime, recorder: Recorder | ProcessRecorder | None, result: RunResult
+) -> None:
+    """On every way out of the loop, first: real motors off (DisablesMotors), acknowledged by
+    their devices, before the log is finalised; the confirmations (or their absence) are
+    events of the run and the log."""
+    backend = runtime.backend
+    if not isinstance(backend, DisablesMotors):
+        return
+    for record in backend.disable_motors(MOTORS_OFF_TIMEOUT_S):
+        result.events.append(record)
+        if recorder is not None:
+            with contextlib.suppress(RecorderError):  # said by the result; the log's own error
+                recorder.event(record)  # is raised by its close
 
 
 def _interrupted_at_start(

@@ -9,6 +9,7 @@ robot's own sensor, calibrated by its driver.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import select
 import time
@@ -257,6 +258,49 @@ class HardwareBackend:
     def object_position(self) -> np.ndarray:
         """Unknown on hardware: NaN (one read-only array, not a new one a tick)."""
         return _UNKNOWN_POSITION
+
+    def disable_motors(self, timeout_s: float) -> list[EventRecord]:
+        """Every robot's motors off: DISABLE to every device at once, then up to `timeout_s`
+        (wall s) for each to confirm; one event per robot whose motors had been on (or whose
+        device was commanded): `motors.off` (confirmed) or `motors.unconfirmed` (an error)."""
+        t0 = time.perf_counter()
+        was_on = [d.enabled for d in self.drivers]
+        for d in self.drivers:
+            d.disable()
+        pending = [d for d, on in zip(self.drivers, was_on, strict=True) if on]
+        deadline = t0 + timeout_s
+        confirmed: dict[int, float] = {}
+        while pending:
+            for d in pending:
+                if d.motors_off():
+                    confirmed[id(d)] = time.perf_counter() - t0
+            pending = [d for d in pending if id(d) not in confirmed]
+            remaining = deadline - time.perf_counter()
+            if not pending or remaining <= 0:
+                break
+            fds = []
+            for d in pending:
+                with contextlib.suppress(OSError, AttributeError, TypeError):  # a closed port
+                    fds.append(d.fileno())
+            if not fds:
+                break
+            select.select(fds, [], [], min(remaining, 0.01))
+        events = []
+        for i, (d, on) in enumerate(zip(self.drivers, was_on, strict=True)):
+            if not on:
+                continue
+            values = {"robot": self.names[i], "port": d.port}
+            if id(d) in confirmed:
+                ms = confirmed[id(d)] * 1e3
+                values["message"] = f"{d.port}: motors off, confirmed by the device in {ms:.1f} ms"
+                events.append(EventRecord(self._t_s, "motors.off", 0, values))
+            else:
+                values["message"] = (
+                    f"{d.port}: the device did not confirm motors off within "
+                    f"{timeout_s * 1e3:.0f} ms: its motors may still be powered (cut its power)"
+                )
+                events.append(EventRecord(self._t_s, "motors.unconfirmed", 2, values))
+        return events
 
     def close(self) -> None:
         """Motors off, ports closed; safe to call twice."""

@@ -52,6 +52,7 @@ class SerialDriver:
         self._decoder = proto.FrameDecoder()
         self._seq = 0
         self._enabled = False
+        self._off_confirmed = True  # the device confirmed motors off (True until an ENABLE)
         self._last_time_us: int | None = None
         self._velocity_tau_s = 1.0 / (2.0 * math.pi * config.velocity_cutoff_hz)
         self._serial: Any = None
@@ -258,6 +259,7 @@ class SerialDriver:
         if not self._enabled:
             self._send(proto.FrameType.ENABLE)
             self._enabled = True
+            self._off_confirmed = False
         full = convert.COMMAND_FULL_SCALE
         values = []
         for tau, scale in zip(tau_nm.tolist(), self._full_scale, strict=True):
@@ -273,13 +275,49 @@ class SerialDriver:
         ]
         return self._applied  # (overwritten by the next command)
 
+    @property
+    def enabled(self) -> bool:
+        """The host enabled the motors (ENABLE sent, no DISABLE since)."""
+        return self._enabled
+
+    def disable(self) -> None:
+        """Send DISABLE (motors off) if the motors may be on: also after a link fault, since a
+        device that still listens must stop; `motors_off` then says when the device confirms."""
+        if self._serial is None or not self._enabled:
+            return
+        self._enabled = False
+        self._off_confirmed = False
+        frame = proto.encode(proto.FrameType.DISABLE, self._seq)
+        self._seq = (self._seq + 1) % proto.NO_ACK
+        with contextlib.suppress(OSError):  # a port that is gone: `motors_off` stays False
+            os.write(self._serial.fd, frame)
+
+    def motors_off(self) -> bool:
+        """Take in what arrived (non-blocking); True once the device has confirmed the last
+        DISABLE (a STATE with its ENABLED bit clear: the motors are unpowered, by DISABLE or by
+        its own watchdog), or if they were never enabled."""
+        if self._off_confirmed or self._serial is None:
+            return self._off_confirmed
+        # read even after a link fault (the normal path reads nothing once `fault` is set):
+        # only the status byte of well-formed states is looked at here
+        try:
+            data = os.read(self._serial.fd, 4096)
+        except OSError:  # nothing there (EAGAIN), or the device is gone (EIO)
+            return False
+        layout = self._state_layout
+        for frame in self._decoder.feed(data):
+            if frame.type == proto.FrameType.STATE and len(frame.payload) == layout.size:
+                status = frame.payload[layout.size - 3]  # status u8, then ack u16
+                if not status & proto.Status.ENABLED:
+                    self._off_confirmed = True
+        return self._off_confirmed
+
     def close(self) -> None:
-        """Motors off and the port closed; safe to call twice."""
+        """Motors off (DISABLE, not waited for: `disable` and `motors_off` do that) and the
+        port closed; safe to call twice."""
         if self._serial is None:
             return
-        if self._enabled:
-            self._send(proto.FrameType.DISABLE)
-            self._enabled = False
+        self.disable()
         with contextlib.suppress(Exception):  # a port that is gone closes as well as it can
             self._serial.close()
         self._serial = None

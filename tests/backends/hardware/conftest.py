@@ -47,6 +47,22 @@ class EmulatorProcess:
                 return line
         raise AssertionError(f"emulator never printed {text!r}; it printed: {self.lines}")
 
+    def finish(self, timeout_s: float = 20) -> list[str]:
+        """Stop the emulator (SIGTERM: it closes its ptys and prints its counters); every line
+        it printed."""
+        if self.proc.poll() is None:
+            self.proc.terminate()
+        deadline = time.monotonic() + timeout_s
+        while (left := deadline - time.monotonic()) > 0:
+            try:
+                line = self._queue.get(timeout=left)
+            except queue.Empty:
+                break
+            if line is None:
+                break
+            self.lines.append(line)
+        return self.lines
+
 
 @contextlib.contextmanager
 def emulate(tmp_path: Path, robots: list[str], *args: str) -> Iterator[EmulatorProcess]:
