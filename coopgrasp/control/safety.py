@@ -395,6 +395,20 @@ class Supervisor:
         """A robot's link failed (hardware): SAFE_STOP at once, with the driver's message."""
         self._stop(i, t, Decision(Action.SAFE_STOP, code, math.nan, math.nan, message))
 
+    def recorder_lag(self, t: float, lag_s: float, limit_s: float, writer: str) -> None:
+        """The log's writer has owed a flush for `lag_s` (wall s): past `limit_s`, a SAFE_STOP
+        through the normal ramp (a wall-clock loop never waits for its log). The reason names
+        the writer, not a robot (the event is filed under the first robot, as loop.overruns)."""
+        if lag_s < limit_s or self.stopped_at is not None:
+            return
+        message = (
+            f"{writer} has not written the rows flushed {lag_s:.2f} s ago (limit "
+            f"{limit_s:.2f} s): a wall-clock loop does not wait for its log (a stalled disk, or "
+            "a stopped writer process?)"
+        )
+        self._stop(0, t, Decision(Action.SAFE_STOP, "recorder.lag", lag_s, limit_s, message))
+        self.stop_reason = f"recorder.lag: {message}"
+
     def overruns(self, t: float, consecutive: int) -> None:
         """The wall-clock loop missed `consecutive` deadlines in a row: SAFE_STOP past the limit."""
         limit = min(s.robot.limits.max_consecutive_overruns for s in self.state)

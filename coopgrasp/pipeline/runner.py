@@ -93,6 +93,7 @@ def open_recorder(runtime: Runtime, path: Path) -> tuple[Recorder | ProcessRecor
         path,
         history,
         **options,
+        never_wait=runtime.clock.wall,  # a wall-clock loop stops on a lagging log, never waits
         experiment_name=exp.name,
         resolved_yaml=runtime.resolved_yaml,
         seed=exp.seed,
@@ -275,6 +276,31 @@ def _flusher(
     return flush, flush_ticks
 
 
+#: How far a wall-clock loop's log writer may fall behind (wall s since the flush it has not
+#: answered) before the run stops (`recorder.lag`): two flush periods of the default 0.25 s.
+RECORDER_LAG_LIMIT_S = 0.5
+
+
+def _lag_watch(
+    runtime: Runtime, recorder: Recorder | ProcessRecorder | None, flush_ticks: int
+) -> Callable[[float], bool] | None:
+    """lagging(t), after each flush of a wall-clock loop (None otherwise: a simulation waits
+    for its writer): a writer behind by RECORDER_LAG_LIMIT_S is a SAFE_STOP through the normal
+    ramp; True once the next flush period would overwrite rows of a ring History the writer
+    has not written yet (then the run must end at once, its log intact up to there)."""
+    if recorder is None or not runtime.clock.wall:
+        return None
+    sup, h = runtime.supervisor, runtime.history
+
+    def lagging(t: float) -> bool:
+        lag = recorder.lag_s()
+        if lag > 0.0:
+            sup.recorder_lag(t, lag, RECORDER_LAG_LIMIT_S, recorder.writer_name)
+        return h.ring and h.count + flush_ticks - recorder.written > h.rows
+
+    return lagging
+
+
 def _lateness(runtime: Runtime) -> Callable[[], int]:
     """behind() -> late ticks in a row, up to now: as the devices' own clocks saw them where
     the backend has them (DeviceClocks: a command-synchronous device waits for the loop, a real
@@ -301,6 +327,7 @@ def _loop(
     drain, truth = _event_sources(runtime, recorder, result, [backend.read(i) for i in indices])
     declared, measure = drain.declared, _measurer(runtime)
     flush, flush_ticks = _flusher(runtime, recorder, on_rows, result.events)
+    lagging = _lag_watch(runtime, recorder, flush_ticks)
     if h.ring and h.rows < RING_FLUSHES * flush_ticks:  # the writer would read overwritten rows
         raise ValueError(f"a ring History needs >= {RING_FLUSHES} flush periods of rows")
     behind, perf_ns = _lateness(runtime), time.perf_counter_ns
@@ -336,6 +363,9 @@ def _loop(
             k += 1
             if k % flush_ticks == 0:
                 flush(k)
+                if lagging is not None and lagging(t):  # the ring holds no more: end now
+                    result.status, result.error = "safe_stop", sup.stop_reason
+                    break
             h.busy_ns[r] = perf_ns() - tick_ns
             clock.wait_next()
             if late := behind():

@@ -21,6 +21,7 @@ import signal
 import socket
 import subprocess
 import sys
+import time
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
@@ -110,10 +111,17 @@ class ProcessRecorder:
     """The loop's handle on a writer process (same calls as `Recorder`)."""
 
     def __init__(
-        self, path: Path, history: History, wait_ready: bool = True, **options: Any
+        self,
+        path: Path,
+        history: History,
+        wait_ready: bool = True,
+        never_wait: bool = False,
+        **options: Any,
     ) -> None:
         """Start the writer and wait until it has mapped the History and written the log's
-        header (`wait_ready` False: not waiting, for tests of a writer's start-up only)."""
+        header (`wait_ready` False: not waiting, for tests of a writer's start-up only).
+        `never_wait` (a wall-clock loop): `flush` never blocks on a writer that is behind; the
+        loop reads `lag_s` and stops (recorder.lag) instead."""
         if history.shared_path is None:
             raise ValueError("ProcessRecorder needs a History made by History.shared")
         self.path = Path(path)
@@ -141,6 +149,8 @@ class ProcessRecorder:
         self._closed = False
         self._sent = 0  # rows of the last flush sent ...
         self._written = 0  # ... and of the last the writer answered
+        self._sent_ns = 0  # when that flush was sent (perf_counter_ns)
+        self._never_wait = never_wait
         self._send(("open", (self.path, history.shape, str(history.shared_path), options)))
         if wait_ready:
             self._wait_ready()
@@ -200,10 +210,37 @@ class ProcessRecorder:
 
     # --- called from the control loop --------------------------------------------------------
 
+    @property
+    def writer_name(self) -> str:
+        """The writer, as messages name it."""
+        return f"the log writer (process {self._proc.pid})"
+
+    @property
+    def written(self) -> int:
+        """Rows [.., written) the writer has said are in the file."""
+        return self._written
+
+    def lag_s(self) -> float:
+        """How long the writer has owed the answer to the last flush sent (wall s; 0 when it
+        has answered every one)."""
+        with contextlib.suppress(EOFError, OSError):  # a writer gone: flush/close say so
+            self._poll()
+        if self._written >= self._sent:
+            return 0.0
+        return (time.perf_counter_ns() - self._sent_ns) * 1e-9
+
     def flush(self, upto: int) -> None:
         """Tell the writer that rows [.., upto) are complete, once it has written the rows of
-        the flush before (back-pressure: the file trails by at most two flush periods)."""
+        the flush before (back-pressure: the file trails by at most two flush periods). With
+        `never_wait`, a writer still busy with the flush before is not waited for: this one
+        is left for the next call (or `close`), and `lag_s` grows."""
         self._check()
+        if self._never_wait:
+            if self._written < self._sent:
+                return
+            self._send(("flush", upto))
+            self._sent, self._sent_ns = upto, time.perf_counter_ns()
+            return
         while self._written < self._sent and self._error is None:
             try:
                 if not self._conn.poll(CLOSE_TIMEOUT_S):
@@ -213,7 +250,7 @@ class ProcessRecorder:
                 break  # reported by _check
         self._check()
         self._send(("flush", upto))
-        self._sent = upto
+        self._sent, self._sent_ns = upto, time.perf_counter_ns()
 
     def event(self, record: EventRecord) -> None:
         """Send one event for /events."""

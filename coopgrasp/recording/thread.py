@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import queue
 import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -15,7 +16,11 @@ from coopgrasp.recording.recorder import LogCore, RecorderError
 class Recorder:
     """The log written by a thread of this process: the loop calls flush, event and close."""
 
-    def __init__(self, path: Path, history: History, **options: Any) -> None:
+    def __init__(
+        self, path: Path, history: History, never_wait: bool = False, **options: Any
+    ) -> None:
+        """The header written here; `never_wait` (a wall-clock loop): `flush` never blocks on
+        a writer thread still busy with the flush before (the loop reads `lag_s`)."""
         try:
             self.core = LogCore(path, history, **options)
         except OSError as exc:  # the header could not be written: the run must not start
@@ -27,6 +32,9 @@ class Recorder:
         self._jobs: queue.Queue = queue.Queue()
         self._flush_slot = threading.Semaphore(1)
         self._error: BaseException | None = None
+        self._never_wait = never_wait
+        self._sent = self._written = 0  # rows of the last flush queued / written
+        self._sent_ns = 0  # when it was queued (perf_counter_ns)
         self._thread = threading.Thread(target=self._work, name="coopgrasp-recorder", daemon=True)
         self._thread.start()
 
@@ -37,6 +45,7 @@ class Recorder:
                 if self._error is None:
                     if job == "flush":
                         self.core.write_rows(arg)
+                        self._written = arg
                     elif job == "event":
                         self.core.write_event(arg)
                 if job == "stop":
@@ -55,11 +64,27 @@ class Recorder:
 
     # --- called from the control loop --------------------------------------------------------
 
+    writer_name = "the log writer thread"
+
+    @property
+    def written(self) -> int:
+        """Rows [.., written) the writer has put in the file."""
+        return self._written
+
+    def lag_s(self) -> float:
+        """How long the writer has owed the last flush queued (wall s; 0 once written)."""
+        if self._written >= self._sent:
+            return 0.0
+        return (time.perf_counter_ns() - self._sent_ns) * 1e-9
+
     def flush(self, upto: int) -> None:
-        """Queue rows [done, upto) for encoding and writing, once the last flush is written."""
+        """Queue rows [done, upto) for encoding and writing, once the last flush is written
+        (with `never_wait`, a flush that finds the writer busy is left for the next one)."""
         self._check()
-        self._flush_slot.acquire()
+        if not self._flush_slot.acquire(blocking=not self._never_wait):
+            return
         self._check()
+        self._sent, self._sent_ns = upto, time.perf_counter_ns()
         self._jobs.put(("flush", upto))
 
     def event(self, record: EventRecord) -> None:
