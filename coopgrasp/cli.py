@@ -1,16 +1,57 @@
 """The `coopgrasp` command. Heavy modules are imported inside commands so `--help` is instant.
 
-Exit codes: 0 success, 1 a run that failed, 2 a usage or config error, 130 interrupted.
+Exit codes: 0 success, 1 a run that failed, 2 a usage or config error, 130 interrupted by
+SIGINT, 143 by SIGTERM.
+
+Signals, at any moment of the process's life: the handlers are installed here, before anything
+heavy is imported. While the program starts (its imports) a signal ends it at once (nothing is
+running yet); once a command runs, SIGINT and SIGTERM raise `Signalled` (a KeyboardInterrupt),
+which the run turns into a clean stop, and a second one too (the run then stops waiting for
+its log); a third, or a signal whose exception something swallowed, never leaves the process
+unkillable: a third ends it at once. Once the command is over and its exit code decided, a
+signal no longer changes it.
 """
 
 from __future__ import annotations
 
 import contextlib
+import os
+import signal
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any
 
-import typer
+from coopgrasp.core.errors import Signalled  # (core imports nothing heavy)
+
+#: the SIGINTs and SIGTERMs received, in order; the first decides the exit code (128 + it)
+_RECEIVED: list[int] = []
+#: "start" while the program imports, "work" while a command runs, "exit" once it is decided;
+#: the exit code then, and whether "interrupted" was said
+_STATE: dict = {"phase": "start", "code": 0, "said": False}
+
+
+def _on_signal(signum: int, frame: object) -> None:
+    _RECEIVED.append(signum)
+    if _STATE["phase"] == "exit":  # the command is over: its exit code stands
+        os._exit(_STATE["code"])
+    if _STATE["phase"] == "work" and len(_RECEIVED) < 3:  # a command cleans up
+        raise Signalled(signum)
+    # importing (nothing to clean up), or a third signal: end now, as asked
+    with contextlib.suppress(OSError):
+        os.write(2, f"interrupted (signal {_RECEIVED[0]})\n".encode())
+    os._exit(128 + _RECEIVED[0])
+
+
+def _install_handlers() -> None:
+    signal.signal(signal.SIGINT, _on_signal)
+    signal.signal(signal.SIGTERM, _on_signal)
+
+
+if __name__ == "__main__" or Path(sys.argv[0]).name == "coopgrasp":  # the program, not an import
+    _install_handlers()
+
+from typing import TYPE_CHECKING, Annotated, Any  # noqa: E402 - after the handlers
+
+import typer  # noqa: E402
 
 if TYPE_CHECKING:
     from coopgrasp.registry import Registries
@@ -39,27 +80,28 @@ app.add_typer(robot_app, name="robot")
 
 
 def _catch_signals() -> None:
-    """Turn SIGINT and SIGTERM into a clean stop of the loop (once; a second one is ignored)."""
-    import signal
-
-    from coopgrasp.core.errors import Signalled
-
-    def handler(signum: int, frame: object) -> None:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
-        raise Signalled(signum)
-
-    signal.signal(signal.SIGINT, handler)
-    signal.signal(signal.SIGTERM, handler)
+    """Turn SIGINT and SIGTERM into a clean stop of the loop (a second one stops its waits; the
+    handlers are never set to ignore: see the module's docstring)."""
+    _STATE["phase"] = "work"
+    _install_handlers()
 
 
 def _interrupted_before_the_run(exc: Any) -> typer.Exit:
     """SIGINT or SIGTERM (a Signalled) while the run is loaded or built: say so; exit code."""
-    _err(f"interrupted (signal {exc.signum}) before the run started: nothing was run or logged")
-    return typer.Exit(128 + exc.signum)
+    signum = _RECEIVED[0] if _RECEIVED else exc.signum
+    _err(f"interrupted (signal {signum}) before the run started: nothing was run or logged")
+    return typer.Exit(128 + signum)
+
+
+def _signalled() -> Signalled | None:
+    """The signal behind an error, if one came (a compiled module's init may turn the
+    Signalled it was interrupted by into an ImportError, and a loader into a config error)."""
+    return Signalled(_RECEIVED[0]) if _RECEIVED else None
 
 
 def _err(text: str) -> None:
+    if text.startswith("interrupted"):
+        _STATE["said"] = True
     typer.echo(text, err=True)
 
 
@@ -120,6 +162,8 @@ def _wall_progress(exp: Any) -> Any:
 
 def _log_state(result: Any) -> str:
     """What the run left on disk, said as it is."""
+    if result.log_note:
+        return result.log_note
     if result.log_path is None:
         return "no log was written"
     if result.log_finalized:
@@ -217,11 +261,15 @@ def run(
         overrides.append(("<--duration>", f"duration_s={value}"))
     try:
         loaded = load_experiment(experiment, registries, overrides, backend)
-    except ConfigError as exc:
-        _err(str(exc))
-        raise typer.Exit(EXIT_CONFIG) from None
     except Signalled as exc:
         raise _interrupted_before_the_run(exc) from None
+    except Exception as exc:
+        if (sig := _signalled()) is not None:
+            raise _interrupted_before_the_run(sig) from None
+        if not isinstance(exc, ConfigError):
+            raise
+        _err(str(exc))
+        raise typer.Exit(EXIT_CONFIG) from None
     # the live view's process and servers start while the run is built: its URL at once
     live = _open_live(sink, loaded.model.name, connect, web_port, grpc_port) if sink else None
     runtime = None
@@ -230,11 +278,15 @@ def run(
             # a ring History: memory does not grow with the run (the log holds it, the digest
             # computes the summary's numbers as the ticks go by)
             runtime = build(loaded, registries, native=not no_native, ring=True)
-        except ConfigError as exc:
-            _err(str(exc))
-            raise typer.Exit(EXIT_CONFIG) from None
         except Signalled as exc:
             raise _interrupted_before_the_run(exc) from None
+        except Exception as exc:  # e.g. MuJoCo's init interrupted: "initialization failed"
+            if (sig := _signalled()) is not None:
+                raise _interrupted_before_the_run(sig) from None
+            if not isinstance(exc, ConfigError):
+                raise
+            _err(str(exc))
+            raise typer.Exit(EXIT_CONFIG) from None
         exp = runtime.experiment
         log_path = None
         if exp.recording.enabled and not no_log:
@@ -1129,12 +1181,46 @@ def schema(
 
 
 def main() -> None:
-    """Console-script entry point."""
+    """Console-script entry point: the command's exit code, 128 + the first signal if one
+    interrupted it (whatever became of its exception), and no traceback for that."""
+    _STATE["phase"] = "work"
+    _install_handlers()
+    code: int = 0
     try:
         app()
+    except SystemExit as exc:  # typer's exit (a KeyboardInterrupt that escaped: 130)
+        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
     except KeyboardInterrupt:
-        _err("interrupted")
-        sys.exit(EXIT_INTERRUPTED)
+        code = EXIT_INTERRUPTED
+    except BaseException:
+        if not _RECEIVED:
+            raise  # a bug, not a signal: its traceback
+        code = EXIT_FAILED
+    if _RECEIVED:
+        code = 128 + _RECEIVED[0]
+        if not _STATE["said"]:
+            with contextlib.suppress(Exception):
+                _err(f"interrupted (signal {_RECEIVED[0]})")
+    _exit(code)
+
+
+def _exit(code: int) -> None:
+    """Exit with `code`: a signal from here on exits with it too (the command is over), and
+    during the interpreter's finalisation (which resets Python handlers to the default, where
+    a signal would kill the process) signals are ignored."""
+    import atexit
+
+    _STATE["code"], _STATE["phase"] = code, "exit"
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+
+    def ignore() -> None:  # runs first among the exit handlers (registered last)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+    atexit.register(ignore)
+    sys.exit(code)
 
 
 if __name__ == "__main__":

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import contextlib
+import signal
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -50,6 +51,7 @@ class RunResult:
     events: list[EventRecord] = field(default_factory=list)  # everything that happened
     log_path: Path | None = None  # the MCAP log, if recorded
     log_finalized: bool = False  # the log was closed with its summary and footer
+    log_note: str | None = None  # where the log stands, when its writer was left to finish it
     error: str | None = None  # what failed, if anything
     exception: BaseException | None = None  # the failure itself, for --debug
     signal: int | None = None  # the signal that interrupted the run
@@ -89,29 +91,46 @@ def open_recorder(runtime: Runtime, path: Path) -> tuple[Recorder | ProcessRecor
             kind = ProcessRecorder
         except OSError:  # no room for the shared buffers (a file-size limit): use a thread
             pass
-    recorder = kind(
-        path,
-        history,
-        **options,
-        never_wait=runtime.clock.wall,  # a wall-clock loop stops on a lagging log, never waits
-        experiment_name=exp.name,
-        resolved_yaml=runtime.resolved_yaml,
-        seed=exp.seed,
-        backend=exp.backend.type,
-        chunk_size=rec.chunk_size_kib * 1024,
-        compression=rec.compression,
-        grasp_width_m=runtime.grasp_width_m,
-        robots=robots,
-        rate_hz=exp.rate_hz,
-        tf_rate_hz=rec.tf_rate_hz,
-        attachments=runtime.attachments,
-        simulated=runtime.simulated,
-        wall_clock=runtime.clock.wall,
-        control_path=runtime.control_path,
-        native_build=runtime.native_build,
-        true_contacts=isinstance(runtime.backend, ReportsTrueContacts),
-    )
+    if kind is ProcessRecorder:
+        options["wait_ready"] = False  # started with the stop signals blocked, waited for below
+    with _stop_signals_blocked():  # a child inherits the blocked mask: Ctrl-C reaches the whole
+        # process group, and the writer must finish the file, not die in its imports
+        recorder = kind(
+            path,
+            history,
+            **options,
+            never_wait=runtime.clock.wall,  # a wall-clock loop stops on a lagging log, never waits
+            experiment_name=exp.name,
+            resolved_yaml=runtime.resolved_yaml,
+            seed=exp.seed,
+            backend=exp.backend.type,
+            chunk_size=rec.chunk_size_kib * 1024,
+            compression=rec.compression,
+            grasp_width_m=runtime.grasp_width_m,
+            robots=robots,
+            rate_hz=exp.rate_hz,
+            tf_rate_hz=rec.tf_rate_hz,
+            attachments=runtime.attachments,
+            simulated=runtime.simulated,
+            wall_clock=runtime.clock.wall,
+            control_path=runtime.control_path,
+            native_build=runtime.native_build,
+            true_contacts=isinstance(runtime.backend, ReportsTrueContacts),
+        )
+    if isinstance(recorder, ProcessRecorder):
+        recorder.wait_ready()
     return recorder, history
+
+
+@contextlib.contextmanager
+def _stop_signals_blocked() -> Iterator[None]:
+    """SIGINT and SIGTERM held back (pending, not lost) while a child process starts."""
+    stop = {signal.SIGINT, signal.SIGTERM}
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, stop)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def run(
@@ -146,34 +165,56 @@ def run(
         with wall_clock_tuning(runtime.clock.wall):
             _loop(runtime, recorder, result, progress, progress_period_s, rows)
     except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM turned into one by the CLI
-        result.status = "interrupted"
-        result.signal = exc.signum if isinstance(exc, Signalled) else 2
+        _interrupted(result, exc)
     except RecorderError as exc:  # the log cannot be written: stop, say so, keep what is on disk
         _fail(result, str(exc), exc, runtime, record=True)
     except Exception as exc:  # a fault ends the run; the log is still finalised below
         _fail(result, f"{type(exc).__name__}: {exc}", exc, runtime)
     finally:
-        # motors off and confirmed before anything else: the log waits, a robot does not
-        _motors_off(runtime, recorder, result)
-        for ch in runtime.channels:
-            if ch.native is not None:
-                ch.native.release()  # the Python components hold the final state
-        if runtime.span is not None:
-            runtime.span.release()
-        h = runtime.history
-        _flusher(runtime, None, rows, result.events)[0](h.count)  # the ticks since the last flush
-        result.ticks = h.count
-        result.sim_s = h.count * runtime.experiment.dt_s
-        result.wall_s = time.perf_counter() - start
-        try:
-            if recorder is not None:
-                _close_log(runtime, recorder, result)
-        finally:
-            runtime.backend.close()
-        if progress is not None:
-            progress(h.count, h.capacity)
+        _finish(runtime, recorder, result, rows, start, progress)
     return result
 
+
+def _finish(
+    runtime: Runtime,
+    recorder: Recorder | ProcessRecorder | None,
+    result: RunResult,
+    rows: RowsFn | None,
+    start: float,
+    progress: ProgressFn | None,
+) -> None:
+    """The end of every run, in this order: motors off (confirmed), the compiled state handed
+    back, the last ticks to `rows`, the log finalised, the backend closed."""
+    # motors off and confirmed before anything else: the log waits, a robot does not
+    try:
+        _motors_off(runtime, recorder, result)
+    except KeyboardInterrupt as exc:  # a second signal: the DISABLEs are out; go on
+        _interrupted(result, exc)
+    for ch in runtime.channels:
+        if ch.native is not None:
+            ch.native.release()  # the Python components hold the final state
+    if runtime.span is not None:
+        runtime.span.release()
+    h = runtime.history
+    # the ticks since the last flush to `rows` (close gives them to the writer: a stalled
+    # writer is not waited for twice)
+    _flusher(runtime, None, rows, result.events)[0](h.count)
+    result.ticks = h.count
+    result.sim_s = h.count * runtime.experiment.dt_s
+    result.wall_s = time.perf_counter() - start
+    try:
+        if recorder is not None:
+            _close_log(runtime, recorder, result)
+    finally:
+        runtime.backend.close()
+    if progress is not None:
+        progress(h.count, h.capacity)
+
+
+#: After an interrupt, how long the log's writer may take to finish the file (wall s) before it
+#: is left to finish it on its own (it needs a flush period's rows and the summary: well under
+#: a second on a writer that is not stalled).
+INTERRUPTED_CLOSE_S = 3.0
 
 #: How long a stop waits for the devices to confirm motors off (wall s): a board answers
 #: within a state period and a wire round trip; this allows for a busy machine.
@@ -194,6 +235,13 @@ def _motors_off(
         if recorder is not None:
             with contextlib.suppress(RecorderError):  # said by the result; the log's own error
                 recorder.event(record)  # is raised by its close
+
+
+def _interrupted(result: RunResult, exc: KeyboardInterrupt) -> None:
+    """A signal stopped the run, or a part of its end (the first signal's number is kept)."""
+    if result.status != "interrupted":
+        result.status = "interrupted"
+        result.signal = exc.signum if isinstance(exc, Signalled) else 2
 
 
 def _interrupted_at_start(
@@ -258,10 +306,11 @@ def _flusher(
     recorder: Recorder | ProcessRecorder | None,
     on_rows: RowsFn | None,
     events: list[EventRecord],
-) -> tuple[Callable[[int], None], int]:
+) -> tuple[Callable[[int], bool], int]:
     """flush(upto), called every flush period and at the end: the gap and separation of the
     ticks written since (History.derive), then the writer and `rows` told of them (before a
-    ring History overwrites them); and the period in ticks."""
+    ring History overwrites them), True when the run must end at once (_lag_watch); and the
+    period in ticks."""
     h = runtime.history
     derive = _deriver(runtime)
     flush_ticks = flush_period_ticks(runtime.experiment)
@@ -273,7 +322,7 @@ def _flusher(
         if on_rows is not None:
             on_rows(h, upto, events)
 
-    return flush, flush_ticks
+    return _lag_watch(runtime, recorder, flush, flush_ticks), flush_ticks
 
 
 #: How far a wall-clock loop's log writer may fall behind (wall s since the flush it has not
@@ -282,23 +331,32 @@ RECORDER_LAG_LIMIT_S = 0.5
 
 
 def _lag_watch(
-    runtime: Runtime, recorder: Recorder | ProcessRecorder | None, flush_ticks: int
-) -> Callable[[float], bool] | None:
-    """lagging(t), after each flush of a wall-clock loop (None otherwise: a simulation waits
-    for its writer): a writer behind by RECORDER_LAG_LIMIT_S is a SAFE_STOP through the normal
-    ramp; True once the next flush period would overwrite rows of a ring History the writer
-    has not written yet (then the run must end at once, its log intact up to there)."""
+    runtime: Runtime,
+    recorder: Recorder | ProcessRecorder | None,
+    flush: Callable[[int], None],
+    flush_ticks: int,
+) -> Callable[[int], bool]:
+    """The loop's flush(upto), True when the run must end at once. On a wall-clock loop a
+    writer behind by RECORDER_LAG_LIMIT_S is a SAFE_STOP through the normal ramp, and the run
+    ends at once when the next flush period would overwrite rows of a ring History the writer
+    has not written yet (its log intact up to there); a simulation waits for its writer."""
     if recorder is None or not runtime.clock.wall:
-        return None
-    sup, h = runtime.supervisor, runtime.history
 
-    def lagging(t: float) -> bool:
+        def flush_only(upto: int) -> bool:
+            flush(upto)
+            return False
+
+        return flush_only
+    sup, h, clock = runtime.supervisor, runtime.history, runtime.clock
+
+    def flush_watched(upto: int) -> bool:
+        flush(upto)
         lag = recorder.lag_s()
         if lag > 0.0:
-            sup.recorder_lag(t, lag, RECORDER_LAG_LIMIT_S, recorder.writer_name)
-        return h.ring and h.count + flush_ticks - recorder.written > h.rows
+            sup.recorder_lag(clock.now_ns * 1e-9, lag, RECORDER_LAG_LIMIT_S, recorder.writer_name)
+        return h.ring and upto + flush_ticks - recorder.written > h.rows
 
-    return lagging
+    return flush_watched
 
 
 def _lateness(runtime: Runtime) -> Callable[[], int]:
@@ -327,7 +385,6 @@ def _loop(
     drain, truth = _event_sources(runtime, recorder, result, [backend.read(i) for i in indices])
     declared, measure = drain.declared, _measurer(runtime)
     flush, flush_ticks = _flusher(runtime, recorder, on_rows, result.events)
-    lagging = _lag_watch(runtime, recorder, flush_ticks)
     if h.ring and h.rows < RING_FLUSHES * flush_ticks:  # the writer would read overwritten rows
         raise ValueError(f"a ring History needs >= {RING_FLUSHES} flush periods of rows")
     behind, perf_ns = _lateness(runtime), time.perf_counter_ns
@@ -361,11 +418,8 @@ def _loop(
                 break
             backend.step()
             k += 1
-            if k % flush_ticks == 0:
-                flush(k)
-                if lagging is not None and lagging(t):  # the ring holds no more: end now
-                    result.status, result.error = "safe_stop", sup.stop_reason
-                    break
+            if k % flush_ticks == 0 and flush(k):  # a lagging writer's ring is full: end now
+                break
             h.busy_ns[r] = perf_ns() - tick_ns
             clock.wait_next()
             if late := behind():
@@ -436,8 +490,16 @@ def _close_log(runtime: Runtime, recorder: Recorder | ProcessRecorder, result: R
                 stats["message"] = f"{link['port']}: link counters at the end of the run"
                 with contextlib.suppress(RecorderError):
                     recorder.event(EventRecord(t, "link.stats", 0, stats))
-        recorder.close(h.count)
+        # after an interrupt a stalled writer is given up on quickly (it finishes the file on
+        # its own), and a second signal stops the wait at once
+        quick = result.status == "interrupted"
+        recorder.close(h.count, **({"timeout_s": INTERRUPTED_CLOSE_S} if quick else {}))
         result.log_finalized = True
+    except KeyboardInterrupt as exc:
+        _interrupted(result, exc)
+        result.log_note = recorder.left_note
     except RecorderError as exc:
-        if result.status == "completed":
+        if recorder.left_note is not None:  # the writer finishes the file on its own
+            result.log_note = recorder.left_note
+        elif result.status == "completed":
             _fail(result, str(exc), exc, runtime, record=True)

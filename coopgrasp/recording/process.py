@@ -29,6 +29,7 @@ from typing import Any
 from coopgrasp.core.history import History
 from coopgrasp.core.records import EventRecord
 from coopgrasp.recording.recorder import RecorderError
+from coopgrasp.recording.writer import partial_path
 
 #: How long close() waits for the writer to finish the file (s); it has only the last flush
 #: period's rows left to write.
@@ -94,8 +95,9 @@ def _writer_main(conn: Any) -> None:
             elif job in ("stop", "orphaned"):
                 core.write_rows(arg)
                 core.finish()
-                if job == "stop":
-                    conn.send(("done", None))
+                if job == "stop":  # a loop that gave up waiting is gone: the file is done
+                    with contextlib.suppress(OSError):
+                        conn.send(("done", None))
                 return
         except BaseException as exc:  # noqa: BLE001 - a full disk, say: report, keep the file
             failed = True
@@ -154,6 +156,11 @@ class ProcessRecorder:
         self._send(("open", (self.path, history.shape, str(history.shared_path), options)))
         if wait_ready:
             self._wait_ready()
+
+    def wait_ready(self) -> None:
+        """Wait until the writer has mapped the History and written the log's header (what
+        the constructor does unless `wait_ready` is False)."""
+        self._wait_ready()
 
     def _wait_ready(self) -> None:
         try:
@@ -257,17 +264,30 @@ class ProcessRecorder:
         self._check()
         self._send(("event", record))
 
-    def close(self, upto: int) -> None:
-        """Write what is left, finalise the file, end the writer process."""
+    def close(self, upto: int, timeout_s: float = CLOSE_TIMEOUT_S) -> None:
+        """Write what is left, finalise the file, end the writer process. With a `timeout_s`
+        shorter than CLOSE_TIMEOUT_S (after an interrupt), a writer still busy then — or when a
+        signal interrupts this wait — is left to finish the file on its own (it has the stop
+        request), and RecorderError says where the log stands."""
         if self._closed:
             return
         self._closed = True
+        give_up = timeout_s < CLOSE_TIMEOUT_S
+        deadline = time.monotonic() + timeout_s
         try:
             with contextlib.suppress(RecorderError):
                 self._send(("stop", upto))
             finished = False
             while not finished:
-                if not self._conn.poll(CLOSE_TIMEOUT_S):
+                try:
+                    answered = self._conn.poll(max(0.0, deadline - time.monotonic()))
+                except KeyboardInterrupt:  # a second Ctrl-C: stop waiting at once
+                    self._leave("was interrupted")
+                    raise
+                if not answered and give_up:
+                    self._leave(f"did not finish within {timeout_s:g} s")
+                    break
+                if not answered:
                     self._error = self._error or "the writer did not finish in time"
                     self._proc.kill()
                     break
@@ -280,15 +300,40 @@ class ProcessRecorder:
                     self._error = self._error or arg
                     finished = True
                 finished = finished or kind == "done"
-            try:
-                self._proc.wait(timeout=CLOSE_TIMEOUT_S)
-            except subprocess.TimeoutExpired:
-                self._proc.kill()
+            if not self.left_running:
+                try:
+                    self._proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    if give_up:
+                        self._leave(f"did not end within {timeout_s:g} s")
+                    else:
+                        self._proc.kill()
         finally:
             self._conn.close()
             self.history.release()
+        if self.left_running:
+            raise RecorderError(self._error or "")
         if self._error is not None:
             raise RecorderError(f"cannot write the log {self.path}: {self._error}")
+
+    #: set when close() left the writer to finish the file on its own
+    left_running = False
+
+    @property
+    def left_note(self) -> str | None:
+        """Where the log stands, if close() left the writer to finish it on its own."""
+        return self._error if self.left_running else None
+
+    def _leave(self, why: str) -> None:
+        """Stop waiting for a writer that has the stop request: it finishes the file when it
+        can (a stalled disk, a stopped process); say where the log stands meanwhile."""
+        self.left_running = True
+        where = self.path if self.path.exists() else partial_path(self.path)
+        self._error = (
+            f"{self.writer_name} {why}: it is left to finish {self.path} on its own; until it "
+            f"does, {where} is readable up to its last flush (`coopgrasp log recover {where} "
+            "OUT.mcap` writes a finalised copy)"
+        )
 
 
 if __name__ == "__main__":

@@ -65,6 +65,7 @@ class Recorder:
     # --- called from the control loop --------------------------------------------------------
 
     writer_name = "the log writer thread"
+    left_note: str | None = None  # (a thread is never left to finish on its own)
 
     @property
     def written(self) -> int:
@@ -92,11 +93,19 @@ class Recorder:
         self._check()
         self._jobs.put(("event", record))
 
-    def close(self, upto: int) -> None:
-        """Write what is left, finalise the file and stop the writer thread."""
+    def close(self, upto: int, timeout_s: float | None = None) -> None:
+        """Write what is left, finalise the file and stop the writer thread (waiting at most
+        `timeout_s`, after an interrupt: a thread still writing then leaves the file readable
+        up to its last flush, unfinalised)."""
         self._jobs.put(("flush", upto))
         self._jobs.put(("stop", None))
-        self._thread.join()
+        self._thread.join(timeout_s)
+        if self._thread.is_alive():
+            raise RecorderError(
+                f"{self.writer_name} did not finish within {timeout_s:g} s: {self.path} is "
+                f"readable up to its last flush (`coopgrasp log recover {self.path} OUT.mcap` "
+                "writes a finalised copy)"
+            )
         try:
             if self._error is None:
                 self.core.finish()

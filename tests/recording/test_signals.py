@@ -120,3 +120,74 @@ def test_a_signal_while_the_writer_starts_leaves_a_finalised_empty_log(
 
 def _raise_interrupt(*args) -> bool:
     raise KeyboardInterrupt
+
+
+def _writer_of(pid: int, timeout_s: float = 60) -> int:
+    """The log writer process of the run `pid` (its child running coopgrasp.recording.process)."""
+    from pathlib import Path
+
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        for child in Path(f"/proc/{pid}/task/{pid}/children").read_text().split():
+            if b"coopgrasp.recording.process" in Path(f"/proc/{child}/cmdline").read_bytes():
+                return int(child)
+        time.sleep(0.01)
+    raise AssertionError("the run started no writer process")
+
+
+def _stalled_run(log, stderr):
+    """A run whose writer is stopped (SIGSTOP) once the log is on disk, and that writer (its
+    stderr to a file: the stopped writer holds it open)."""
+    proc = subprocess.Popen(
+        [*CLI, "run", IDEAL, "-o", str(log), "-q", "--duration", "60"],
+        stdout=subprocess.DEVNULL,
+        stderr=stderr,
+        start_new_session=True,
+    )
+    writer = _writer_of(proc.pid)
+    deadline = time.monotonic() + 120
+    while not log.exists():  # the first flush is written (the log under its final name)
+        assert time.monotonic() < deadline and proc.poll() is None
+        time.sleep(0.01)
+    os.kill(writer, signal.SIGSTOP)
+    time.sleep(0.5)  # the loop now waits for the writer (a simulation does: back-pressure)
+    return proc, writer
+
+
+def _writer_finishes(writer: int, log) -> None:
+    """The writer, continued, finishes the log on its own (it had the stop request)."""
+    os.kill(writer, signal.SIGCONT)
+    deadline = time.monotonic() + 120
+    while os.path.exists(f"/proc/{writer}") and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert log_info(log).finalized
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("second", [False, True])
+def test_ctrl_c_with_a_stalled_writer_gives_up_on_it_quickly_and_says_where_the_log_is(
+    tmp_path, second: bool
+) -> None:
+    """Ctrl-C while the writer is stalled: the run stops waiting for it within seconds (a
+    second Ctrl-C at once), says where the log stands, exits 130 without a traceback; the
+    writer, once it can, finishes the file itself."""
+    log = tmp_path / "run.mcap"
+    with open(tmp_path / "stderr.txt", "w+") as stderr:
+        proc, writer = _stalled_run(log, stderr)
+        try:
+            proc.send_signal(signal.SIGINT)
+            if second:
+                time.sleep(0.5)  # the run is waiting for its writer to finish the file
+                proc.send_signal(signal.SIGINT)
+            proc.wait(timeout=60)  # (it used to wait 120 s, then another 120 s)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+            _writer_finishes(writer, log)
+        stderr.seek(0)
+        err = stderr.read()
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err, err
+    why = "was interrupted" if second else "did not finish within 3 s"
+    assert f"the log writer (process {writer}) {why}: it is left to finish {log}" in err, err
+    assert f"coopgrasp log recover {log}" in err, err
