@@ -4,6 +4,7 @@ under its final name: a `.partial` at most, which the next run reports)."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -57,6 +58,7 @@ def test_any_signal_at_any_moment_leaves_a_good_log_or_none(tmp_path_factory, si
         text=True,
         start_new_session=True,
     )
+    _handlers_installed(proc.pid)
     time.sleep(delay_s)
     try:
         if group:
@@ -84,7 +86,82 @@ def test_any_signal_at_any_moment_leaves_a_good_log_or_none(tmp_path_factory, si
     assert not partial_path(log).exists()
     if proc.returncode == 0:
         assert log_info(log).finalized and min(counts.values()) == 3000
-    assert "Traceback" not in err or sig == signal.SIGINT  # Ctrl-C during the imports
+    assert "Traceback" not in err, err
+    if sig != signal.SIGKILL:
+        assert proc.returncode in (0, 128 + sig), (proc.returncode, err)
+
+
+def _handlers_installed(pid: int, timeout_s: float = 30) -> None:
+    """Wait until the process catches SIGTERM: coopgrasp's handlers are installed (its first
+    lines; before them only the interpreter's own start, ~50 ms, which no program can cover)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            with open(f"/proc/{pid}/status") as f:
+                caught = next(line for line in f if line.startswith("SigCgt:"))
+        except (FileNotFoundError, StopIteration, ProcessLookupError):
+            return  # it has ended
+        if int(caught.split()[1], 16) & (1 << (signal.SIGTERM - 1)):
+            return
+        time.sleep(0.001)
+
+
+RUNS = {
+    # a run and its duration on this machine, about (s): the delays cover its whole life
+    "ideal": ([IDEAL, "--duration", "3"], 3.0),
+    "mujoco": (
+        [str(ROOT / "experiments" / "stable_grasp.yaml"), "--backend", "mujoco"]
+        + ["--duration", "4", "--set", "expect={}"],
+        9.0,
+    ),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("which", list(RUNS))
+def test_sigint_and_sigterm_at_random_moments_exit_cleanly(tmp_path, which: str) -> None:
+    """SIGINT or SIGTERM at a seeded random moment of a run's life, its start (the imports,
+    MuJoCo's native init) and its exit included: exit 130 or 143 (or the run's own code when
+    the signal came after it was over), never a traceback, never killed by the signal, and
+    the log finalised or recoverable (or absent, if no tick was written)."""
+    import random
+
+    args, life_s = RUNS[which]
+    rng = random.Random(f"signals-{which}")
+    baseline = None
+    for n in range(12):
+        log = tmp_path / f"run{n}.mcap"
+        sig = rng.choice([signal.SIGINT, signal.SIGTERM])
+        delay_s = rng.uniform(0.0, 1.2 * life_s) if n else None  # the first: no signal
+        with open(tmp_path / f"err{n}.txt", "w+") as err_file:
+            proc = subprocess.Popen(
+                [*CLI, "run", *args, "-o", str(log), "-q"],
+                stdout=subprocess.DEVNULL,
+                stderr=err_file,
+                start_new_session=True,
+            )
+            if delay_s is not None:
+                _handlers_installed(proc.pid)
+                time.sleep(delay_s)
+                with contextlib.suppress(ProcessLookupError):  # it had ended
+                    os.killpg(proc.pid, sig)  # Ctrl-C reaches the group: the writer too
+            proc.wait(timeout=300)
+            deadline = time.monotonic() + 120
+            while not _gone(proc.pid):  # a writer finishing the file on its own
+                assert time.monotonic() < deadline, "the writer did not end"
+                time.sleep(0.05)
+            err_file.seek(0)
+            err = err_file.read()
+        where = f"run {n}, {sig!r} at {delay_s} s: exit {proc.returncode}\n{err}"
+        assert "Traceback" not in err, where
+        if baseline is None:
+            baseline = proc.returncode  # the run's own code (0, or 1 for an unmet claim)
+            assert baseline in (0, 1), where
+        assert proc.returncode in (baseline, 128 + sig), where
+        if log.exists():
+            info = log_info(log)
+            if not info.finalized:
+                assert recover(log, tmp_path / f"recovered{n}.mcap").finalized, where
 
 
 def test_a_signal_while_the_writer_starts_leaves_a_finalised_empty_log(
