@@ -10,6 +10,7 @@ a line cut by a kill is dropped on the next run. Pool workers die with the sweep
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import hashlib
 import itertools
@@ -322,6 +323,8 @@ def _die_with_parent(parent: int) -> None:
         pass
     if os.getppid() != parent:  # the parent died before prctl took effect
         os._exit(1)
+    # Ctrl-C reaches the whole process group: the sweep's process stops, and terminates us
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     def watch() -> None:
         while os.getppid() == parent:
@@ -370,5 +373,24 @@ def _execute(
         try:
             for f in as_completed(futures):
                 yield f.result()
+        except BaseException:  # a signal, or the sweep stopping early (a full disk)
+            _terminate_workers(pool)
+            raise
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _terminate_workers(pool: Any) -> None:
+    """End a pool's workers now (SIGTERM; SIGKILL for one still there after 5 s) rather than
+    wait for their points: a point cut short writes no row, so the next run redoes it; the
+    pool's queues and semaphores are then released by its shutdown, not leaked."""
+    procs = list((pool._processes or {}).values())  # the executor's own table of workers
+    for proc in procs:
+        with contextlib.suppress(OSError, ValueError):
+            proc.terminate()
+    for proc in procs:
+        proc.join(5.0)
+        if proc.is_alive():
+            with contextlib.suppress(OSError, ValueError):
+                proc.kill()
+            proc.join(5.0)

@@ -105,6 +105,54 @@ def test_sigkill_of_a_sweep_kills_its_workers_and_keeps_finished_points(tmp_path
     assert len(kept) >= len(first) - 1  # only a line cut by the kill may be gone
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signalled_sweep_ends_its_workers_exits_128_plus_the_signal_and_resumes(
+    tmp_path, sig: int
+) -> None:
+    """SIGTERM to the sweep's process (or Ctrl-C to its group): the workers are terminated
+    at once, the sweep exits 143 (130) without a traceback or a "leaked semaphore" warning,
+    and running it again completes every point once."""
+    sweep = _sweep_file(tmp_path, 20, 8)
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen(
+        [*CLI, "sweep", str(sweep), "-j", "2", "-o", str(out)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        start_new_session=True,
+    )
+    deadline = time.monotonic() + 240
+    workers: set[int] = set()
+    while not _lines(out / "points.jsonl") or len(workers) < 2:
+        assert time.monotonic() < deadline and proc.poll() is None, "the sweep made no progress"
+        workers |= _children(proc.pid)
+        time.sleep(0.05)
+    if sig == signal.SIGINT:
+        os.killpg(proc.pid, sig)  # Ctrl-C: the whole group
+    else:
+        proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)  # (the points under way run ~20 s each)
+    assert proc.returncode == 128 + sig, err
+    assert "Traceback" not in err and "leaked" not in err, err
+    deadline = time.monotonic() + 30  # a hang guard (its resource tracker ends after it)
+    while any(_alive(w) for w in workers):
+        assert time.monotonic() < deadline, f"orphaned workers: {[w for w in workers if _alive(w)]}"
+        time.sleep(0.05)
+    res = subprocess.run(
+        [*CLI, "sweep", str(sweep), "-j", "2", "-o", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=env,
+    )
+    assert res.returncode == 0, res.stderr
+    rows = [json.loads(line) for line in _lines(out / "points.jsonl")]
+    assert sorted(r["point"] for r in rows) == list(range(8))
+
+
 def test_a_cut_last_line_is_ignored_and_the_next_row_starts_clean(tmp_path) -> None:
     sweep = validate_doc(parse_file(_sweep_file(tmp_path, 0.3, 4)), SweepConfig)
     out = tmp_path / "out"
