@@ -334,7 +334,7 @@ def run(
             + "; ".join(f"{c.name} ({c.figure})" for c in unmet)
         )
         raise typer.Exit(EXIT_FAILED)
-    if (result.truth_failures or unconfirmed) and result.status != "interrupted":
+    if result.truth_failures and result.status != "interrupted":
         raise typer.Exit(EXIT_FAILED)
     if result.status == "interrupted":
         signum = result.signal or 2
@@ -350,6 +350,8 @@ def run(
             import traceback
 
             traceback.print_exception(result.exception)
+        raise typer.Exit(EXIT_FAILED)
+    if unconfirmed:  # a completed run whose motors may still be on has not ended well
         raise typer.Exit(EXIT_FAILED)
 
 
