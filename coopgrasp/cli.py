@@ -503,6 +503,7 @@ def validate(
     from coopgrasp.core.errors import BuildError
     from coopgrasp.pipeline.build import build
     from coopgrasp.pipeline.checks import delay_bound_warnings
+    from coopgrasp.pipeline.robot_checks import robot_findings
 
     registries = _registries()
     failed = False
@@ -510,9 +511,15 @@ def validate(
         try:
             loaded = load_any(f, registries, list(set_ or []), backend)
             if isinstance(loaded.model, ExperimentBase):
-                build(loaded, registries, connect=False).backend.close()
-                for warning in delay_bound_warnings(loaded):
+                runtime = build(loaded, registries, connect=False)
+                try:  # what `robot check` checks: reach along the path, singularity, start
+                    problems, warnings = robot_findings(loaded, runtime)
+                finally:
+                    runtime.backend.close()
+                for warning in warnings + delay_bound_warnings(loaded):
                     _err(warning)
+                if problems:
+                    raise ConfigError(problems)
             if isinstance(loaded.model, RobotSpec):  # a robot.yaml: its URDF is checked too
                 from coopgrasp.robots.model import load_robot_model
 
@@ -575,16 +582,21 @@ def robot_info(
 @robot_app.command("check")
 def robot_check(
     file: Annotated[Path, typer.Argument(help="An experiment YAML.")],
+    set_: Annotated[
+        list[str] | None, typer.Option("--set", help="Override: path.to.key=value (repeatable).")
+    ] = None,
 ) -> None:
     """Per robot: is every point of its path reachable within the joint limits, how close it
-    comes to a limit and to a singularity, and whether its start pose touches the object."""
+    comes to a limit and to a singularity, and whether its start pose is clear of the floor,
+    the object, the other robots and its own links."""
     from coopgrasp.config.errors import ConfigError
     from coopgrasp.config.load import load_experiment
     from coopgrasp.pipeline.build import build
 
     registries = _registries()
     try:
-        runtime = build(load_experiment(file, registries), registries, connect=False)
+        loaded = load_experiment(file, registries, list(set_ or []))
+        runtime = build(loaded, registries, connect=False)
     except ConfigError as exc:
         _err(str(exc))
         raise typer.Exit(EXIT_CONFIG) from None

@@ -4,14 +4,15 @@ pose clear of the object)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-#: samples of each trajectory checked by `robot check` (the waypoints' times come on top)
-CHECK_SAMPLES = 200
+# robot check's findings are made in the pipeline layer (validate reports them too)
+from coopgrasp.pipeline.robot_checks import CHECK_SAMPLES, ReachReport, check_reach
+
+__all__ = ["CHECK_SAMPLES", "ReachReport", "check_reach", "render_robot", "robot_info"]
 
 
 def robot_info(model: Any) -> list[str]:
@@ -99,88 +100,3 @@ def render_robot(model: Any, out: Path, size: tuple[int, int] = (640, 480)) -> P
     finally:
         client.disconnect()
     return out
-
-
-@dataclass
-class ReachReport:
-    """One robot's path, checked: every sample reachable, the margins along it."""
-
-    robot: str
-    samples: int
-    unreachable: list[float]  # times (s) whose X_d the IK cannot reach within the limits
-    limit_margin: float  # smallest distance of a joint to its limit along the path (rad or m)
-    limit_joint: str  # ... which joint
-    min_singular: float  # smallest singular value of the task Jacobian along the path
-    start_contacts: list[str]  # links (other than the tool) touching the object at the start
-
-    def lines(self) -> list[str]:
-        """The report as text."""
-        ok = (
-            "every sample reachable"
-            if not self.unreachable
-            else (
-                f"UNREACHABLE at {len(self.unreachable)} of {self.samples} samples "
-                f"(first t = {self.unreachable[0]:.3f} s)"
-            )
-        )
-        out = [
-            f"{self.robot}: {ok}",
-            f"  margin to the joint limits: {self.limit_margin:.4g} ({self.limit_joint})",
-            f"  singularity: smallest singular value of the task Jacobian {self.min_singular:.4g}",
-        ]
-        start = (
-            "clear of the object"
-            if not self.start_contacts
-            else f"TOUCHES the object with {', '.join(self.start_contacts)}"
-        )
-        out.append(f"  start pose: {start}")
-        return out
-
-    @property
-    def ok(self) -> bool:
-        """Reachable everywhere and clear of the object at the start."""
-        return not self.unreachable and not self.start_contacts
-
-
-def check_reach(runtime: Any) -> list[ReachReport]:
-    """Each robot's trajectory sampled over the run: IK reach within the limits, the margins to
-    the limits and to singularity, and what touches the object at the start (one 1-tick
-    step with zero torque lets the backend find contacts)."""
-    from coopgrasp.core.protocols import ReportsLinkContacts
-
-    exp, backend = runtime.experiment, runtime.backend
-    contacts: list[list[str]] = [[] for _ in runtime.channels]
-    if isinstance(backend, ReportsLinkContacts):
-        for i in range(len(runtime.channels)):
-            backend.command(i, np.zeros(backend.read(i).q_rad.size))
-        backend.step()
-        contacts = [
-            [c.link for c in backend.link_contacts(i)] for i in range(len(runtime.channels))
-        ]
-    reports = []
-    times = np.linspace(0.0, exp.duration_s, CHECK_SAMPLES)
-    for i, (ch, kin) in enumerate(zip(runtime.channels, runtime.kinematics, strict=True)):
-        if kin is None:
-            continue
-        solver = kin.solver()
-        R = solver.orientation_for(ch.approach) if solver.rot_rows else None
-        offset = kin.robot.spec.tip_radius_m * ch.approach
-        lower, upper = kin.robot.urdf_lower[kin.act], kin.robot.urdf_upper[kin.act]
-        names = kin.robot.actuated_names
-        bad, margin, joint, sing = [], np.inf, "", np.inf
-        q = kin.home_q[kin.act].copy()
-        x = np.zeros(3)
-        for t in times:
-            ch.trajectory.position(float(t), x)
-            res = solver.ik(x - offset, R, q)
-            if not res.ok:
-                bad.append(float(t))
-                continue
-            q = res.q
-            d = np.minimum(q - lower, upper - q)
-            j = int(np.argmin(d))
-            if d[j] < margin:
-                margin, joint = float(d[j]), names[j]
-            sing = min(sing, float(np.linalg.svd(solver.jacobian(q), compute_uv=False)[-1]))
-        reports.append(ReachReport(ch.name, len(times), bad, margin, joint, sing, contacts[i]))
-    return reports

@@ -84,26 +84,80 @@ def contact_point(
     return ee_position_m + tip_radius_m * approach
 
 
-def robot_kinematics(entry: Any, path: tuple[str | int, ...]) -> Any:
-    """The Kinematics of a robot entry at its base pose (None for a point end effector)."""
+def robot_kinematics(
+    entry: Any, path: tuple[str | int, ...], obstacles: list[Any] | None = None
+) -> Any:
+    """The Kinematics of a robot entry at its base pose (None for a point end effector); with
+    `start_position_m` its home is solved by IK, clear of `obstacles` (world; None: of
+    nothing, not even its own links)."""
+    kin = robot_model_kinematics(entry, path)
+    if kin is not None and entry.start_position_m is not None:
+        solve_start_home(kin, entry, path, obstacles)
+    return kin
+
+
+def robot_model_kinematics(entry: Any, path: tuple[str | int, ...]) -> Any:
+    """The Kinematics of a robot entry at its base pose, home as robot.yaml says (None for a
+    point end effector)."""
     if entry.spec is None:
         return None
     from coopgrasp.robots.kinematics import Kinematics
     from coopgrasp.robots.model import load_robot_model
 
     model = load_robot_model(entry.spec, (*path, "spec"))
-    kin = Kinematics(model, entry.base.position_m, entry.base.rpy_rad)
-    if entry.start_position_m is not None:  # home: the tip at the start, by IK
-        approach = np.asarray(entry.approach_axis, float)
-        tip = np.asarray(entry.start_position_m, float) - entry.spec.tip_radius_m * approach
-        res = kin.solve_home(tip, approach)
-        if not res.ok:
-            raise BuildError(
-                (*path, "start_position_m"),
-                f"no home puts the tip here within the joint limits ({res.reason}): move the "
-                "start, the base, or give working_mode joint angles near the start pose",
-            )
-    return kin
+    return Kinematics(model, entry.base.position_m, entry.base.rpy_rad)
+
+
+def solve_start_home(
+    kin: Any, entry: Any, path: tuple[str | int, ...], obstacles: list[Any] | None
+) -> None:
+    """Home by IK with the tip's leading point at `start_position_m`, clear of `obstacles` and
+    of the robot's own links (with obstacles given); a located BuildError if there is none."""
+    approach = np.asarray(entry.approach_axis, float)
+    tip = np.asarray(entry.start_position_m, float) - entry.spec.tip_radius_m * approach
+    collision = None
+    if obstacles is not None:
+        from coopgrasp.robots.collision import RobotCollision
+
+        collision = RobotCollision(kin, obstacles)
+    res = kin.solve_home(tip, approach, collision=collision)
+    if res.ok:
+        return
+    if res.collisions:
+        raise BuildError(
+            (*path, "start_position_m"),
+            f"no home with the tip here is clear of the scene: {res.reason}. Move the start "
+            "or the base, or give working_mode joint angles of a pose that is clear",
+        )
+    raise BuildError(
+        (*path, "start_position_m"),
+        f"no home puts the tip here within the joint limits ({res.reason}): move the "
+        "start, the base, or give working_mode joint angles near the start pose",
+    )
+
+
+def robot_kinematics_all(exp: Any) -> dict[str, Any]:
+    """Every robot's Kinematics, homes solved: robots whose home robot.yaml fixes first, then
+    those with `start_position_m` in the experiment's order, each clear of the scene (floor,
+    support, object) and of the robots placed before it."""
+    from coopgrasp.robots.collision import RobotCollision, scene_obstacles
+
+    kins = {
+        name: robot_model_kinematics(entry, ("robots", name)) for name, entry in exp.robots.items()
+    }
+    solving = [
+        n for n, e in exp.robots.items() if kins[n] is not None and e.start_position_m is not None
+    ]
+    if not solving:
+        return kins
+    obstacles = scene_obstacles(exp)
+    placed = [n for n in kins if kins[n] is not None and n not in solving]
+    for name in placed:
+        obstacles += RobotCollision(kins[name]).as_obstacles(kins[name].home_q, name)
+    for name in solving:
+        solve_start_home(kins[name], exp.robots[name], ("robots", name), obstacles)
+        obstacles += RobotCollision(kins[name]).as_obstacles(kins[name].home_q, name)
+    return kins
 
 
 def resolved_yaml(experiment: Any) -> str:
@@ -224,9 +278,10 @@ def _build(
     channels: list[Channel] = []
     setups: list[RobotSetup] = []
     attachments: dict[str, bytes] = {}
+    kins = robot_kinematics_all(exp)
     for name, entry in exp.robots.items():
         path = ("robots", name)
-        kin = robot_kinematics(entry, path)
+        kin = kins[name]
         if kin is not None:
             attachments[f"{name}.urdf"] = kin.robot.urdf_text.encode()
             # the meshes travel with the log: replay on another machine still draws them

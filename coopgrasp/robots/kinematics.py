@@ -13,12 +13,15 @@ world's (a rotated base needs no translating of the axes by hand). Units: m, rad
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from coopgrasp.config.schema import TASK_AXES
 from coopgrasp.robots.model import RobotModel
+
+if TYPE_CHECKING:
+    from coopgrasp.robots.collision import Penetration, RobotCollision
 
 
 class IkResult(NamedTuple):
@@ -30,6 +33,7 @@ class IkResult(NamedTuple):
     closure_residual_m: float  # norm of the closure error alone
     iterations: int  # Newton / DLS iterations used
     reason: str = ""  # why not ok
+    collisions: tuple[Penetration, ...] = ()  # what a home in collision overlaps, deepest first
 
 
 def _rpy_matrix(rpy: tuple[float, float, float]) -> np.ndarray:
@@ -310,36 +314,86 @@ class Kinematics:
         approach_world: np.ndarray,
         iterations: int = 300,
         starts: int = 30,
+        collision: RobotCollision | None = None,
     ) -> IkResult:
         """Make home the configuration whose tip centre is at `tip_world_m` (world, m) with the
-        tool axis along the approach (if the task has orientation axes), solved by IK from the
-        working mode; on success the robot model's home changes too (every solver made from
-        it afterwards starts there)."""
+        tool axis along the approach (if the task has orientation axes); on success the robot
+        model's home changes too (every solver made from it afterwards starts there).
+
+        IK from the working mode and from 29 further fixed starts (the same home every run);
+        of the solutions that reach, those clear of the scene (`collision`: the floor, the
+        object, the other robots, the robot's own links) count, and of those the one nearest
+        the joints robot.yaml declares in `working_mode` (or else `home`), or with neither the
+        one farthest from the joint limits. A result that is not ok says why: the residual and
+        the limits it ends on, or what every solution that reached collides with."""
+        tip = np.asarray(tip_world_m, float)
         # the orientation nearest the working mode's with the tool axis along the approach
         R = self.orientation_for(approach_world, self.robot.seed) if self.rot_rows else None
-        target = self._base_RT @ (np.asarray(tip_world_m, float) - self.base_p)
+        target = self._base_RT @ (tip - self.base_p)
         lower, upper = self.robot.lower, self.robot.upper
-        # starts: the working mode, then configurations drawn in the limits (a fixed stream:
-        # the same home every run); of those that reach, the farthest from the joint limits
         rng = np.random.default_rng(0)
         lo, hi = np.maximum(lower, -np.pi), np.minimum(upper, np.pi)
-        best: IkResult | None = None
+        reached: list[tuple[IkResult, np.ndarray, list]] = []  # (result, full q, collisions)
+        nearest: IkResult | None = None  # the lowest residual of those that did not reach
         for start in range(starts):
             q = self.robot.seed.copy()
             if start:
                 q[self.act] = rng.uniform(lo[self.act], hi[self.act])
-            res = self._solve_far(q, target, R, np.asarray(tip_world_m, float), iterations)
-            if best is None or _home_rank(res, lower, upper, self.act) > _home_rank(
-                best, lower, upper, self.act
-            ):
-                best = res
-        res = best
-        if res.ok:
-            q, _ = self.full_q(res.q)
-            self.robot.home[:] = q
-            self.home_q = q.copy()
-            self.q = q.copy()
+            res = self._solve_far(q, target, R, tip, iterations)
+            if res.ok:
+                full, _ = self.full_q(res.q)
+                hits = collision.penetrations(full) if collision is not None else []
+                reached.append((res, full, hits))
+            elif nearest is None or res.residual < nearest.residual:
+                nearest = res
+        if not reached:
+            assert nearest is not None
+            return nearest._replace(reason=self._why_unreached(nearest))
+        clear = [r for r in reached if not r[2]]
+        if not clear:  # every solution collides: the least deep, with what it hits
+            res, _, hits = min(reached, key=lambda r: r[2][0].depth_m)
+            from coopgrasp.robots.collision import describe
+
+            return res._replace(
+                ok=False,
+                collisions=tuple(hits),
+                reason=f"each of the {len(reached)} IK solutions that reach collides; the "
+                f"least deep: {describe(hits)}",
+            )
+        declared = self._declared_q()
+        if len(declared):
+            seed = self.robot.seed[declared]
+            res, q, _ = min(clear, key=lambda r: float(np.sum((r[1][declared] - seed) ** 2)))
+        else:
+            res, q, _ = max(clear, key=lambda r: _home_rank(r[0], lower, upper, self.act))
+        self.robot.home[:] = q
+        self.home_q = q.copy()
+        self.q = q.copy()
         return res
+
+    def _declared_q(self) -> np.ndarray:
+        """Indices into q of the joints robot.yaml declares in working_mode (or, with none
+        there, in home): the branch a home by IK stays nearest."""
+        spec, names = self.robot.spec, self.robot.joint_names
+        table = spec.working_mode or spec.home
+        return np.array([names.index(n) for n in table if n in names], dtype=int)
+
+    def _why_unreached(self, res: IkResult) -> str:
+        """The nearest miss of a home by IK, in words: how far, and the limits it ends on."""
+        return f"{res.reason}; {self.limits_text(res.q)}"
+
+    def limits_text(self, q_act: np.ndarray) -> str:
+        """Which actuated joints sit on a limit (margin applied) at q_act, in words: the
+        limits that bind an IK that stopped there."""
+        names = [self.robot.joint_names[i] for i in self.act]
+        lower, upper = self.robot.lower[self.act], self.robot.upper[self.act]
+        at = []
+        for name, q, lo, hi in zip(names, q_act, lower, upper, strict=True):
+            if q <= lo + 1e-6:
+                at.append(f"{name} at its lower limit {lo:.4g}")
+            elif q >= hi - 1e-6:
+                at.append(f"{name} at its upper limit {hi:.4g}")
+        return f"it ends with {', '.join(at)}" if at else "no joint limit binds"
 
     def orientation_for(
         self, approach_world: np.ndarray, q_ref: np.ndarray | None = None

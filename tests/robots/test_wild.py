@@ -267,20 +267,28 @@ def test_robot_check_reports_reach_margins_and_start_contact(write, cli) -> None
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "serial: every sample reachable" in proc.stdout
     assert "margin to the joint limits:" in proc.stdout and "singular value" in proc.stdout
-    # a pinch 40 cm beyond the UR5's reach, and a start with the wrist in the block
-    robot = UR5 + "tool: {parent_link: tool0, xyz_m: [0, 0, -0.01], radius_m: 0.005}\n"
+    # a pinch 40 cm beyond the UR5's reach
+    robot = UR5 + "tool: {parent_link: tool0, xyz_m: [0, 0, 0.04], radius_m: 0.01}\n"
     far = _ur5_experiment(
-        write,
-        robot,
-        **{
-            "position_m: [0.021, 0.25, 0.10]": "position_m: [-0.8, 0.25, 0.10]",
-            "start_position_m: [0.045, 0.25, 0.10]": "start_position_m: [0.02, 0.25, 0.10]",
-        },
+        write, robot, **{"position_m: [0.021, 0.25, 0.10]": "position_m: [-0.8, 0.25, 0.10]"}
     )
     proc = cli("robot", "check", far)
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert "serial: UNREACHABLE at" in proc.stdout
-    assert "start pose: TOUCHES the object with wrist_3_link" in proc.stdout
+    # a start with the wrist in the block (the tool inside the flange): no home by IK is clear
+    # of it, a located error before anything runs
+    robot = UR5 + "tool: {parent_link: tool0, xyz_m: [0, 0, -0.01], radius_m: 0.005}\n"
+    inside = _ur5_experiment(
+        write,
+        robot,
+        **{"start_position_m: [0.045, 0.25, 0.10]": "start_position_m: [0.02, 0.25, 0.10]"},
+    )
+    proc = cli("robot", "check", inside)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert (
+        "error: robots.serial.start_position_m: no home with the tip here is clear" in proc.stderr
+    )
+    assert "wrist_3_link is" in proc.stderr and "mm inside the object" in proc.stderr
 
 
 @pytest.mark.slow
