@@ -123,16 +123,27 @@ def solve_start_home(
     res = kin.solve_home(tip, approach, collision=collision)
     if res.ok:
         return
+    from coopgrasp.robots.reach import base_that_reaches, binding_limits, miss_text
+
+    found = base_that_reaches(kin, tip, approach, obstacles)
+    fix = (
+        f"with {found[0]} it reaches (a search over base turns and moves): set that, or move "
+        "the start"
+        if found
+        else "no base turn or move of up to 0.5 m reaches it either: move the start or the base"
+    )
+    where = (*path, "base") if found else (*path, "start_position_m")
+    start = [round(float(v), 4) for v in entry.start_position_m]
     if res.collisions:
         raise BuildError(
-            (*path, "start_position_m"),
-            f"no home with the tip here is clear of the scene: {res.reason}. Move the start "
-            "or the base, or give working_mode joint angles of a pose that is clear",
+            where,
+            f"no home with the tip at start_position_m {start} is clear of the scene: "
+            f"{res.reason}; {fix} (or give working_mode joint angles of a pose that is clear)",
         )
     raise BuildError(
-        (*path, "start_position_m"),
-        f"no home puts the tip here within the joint limits ({res.reason}): move the "
-        "start, the base, or give working_mode joint angles near the start pose",
+        where,
+        f"no home puts the tip at start_position_m {start}: "
+        f"{binding_limits(kin, tip, approach)}; {miss_text(kin, res, tip, approach)}; {fix}",
     )
 
 

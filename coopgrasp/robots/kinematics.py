@@ -334,7 +334,8 @@ class Kinematics:
         rng = np.random.default_rng(0)
         lo, hi = np.maximum(lower, -np.pi), np.minimum(upper, np.pi)
         reached: list[tuple[IkResult, np.ndarray, list]] = []  # (result, full q, collisions)
-        nearest: IkResult | None = None  # the lowest residual of those that did not reach
+        nearest: IkResult | None = None  # of those that did not reach, the tip nearest
+        nearest_m = math.inf
         for start in range(starts):
             q = self.robot.seed.copy()
             if start:
@@ -344,8 +345,10 @@ class Kinematics:
                 full, _ = self.full_q(res.q)
                 hits = collision.penetrations(full) if collision is not None else []
                 reached.append((res, full, hits))
-            elif nearest is None or res.residual < nearest.residual:
-                nearest = res
+            else:
+                miss = float(np.linalg.norm(tip - self.fk(res.q)))
+                if miss < nearest_m:
+                    nearest, nearest_m = res, miss
         if not reached:
             assert nearest is not None
             return nearest._replace(reason=self._why_unreached(nearest))

@@ -144,7 +144,7 @@ def test_a_start_only_reachable_through_the_floor_is_a_located_error(tmp_path) -
     with pytest.raises(ConfigError) as err:
         _build(exp)
     text = str(err.value)
-    assert "error: robots.serial.start_position_m: no home with the tip here is clear" in text
+    assert "error: robots.serial.start_position_m: no home with the tip at start_position_m" in text
     assert "inside the floor" in text
 
 
@@ -202,3 +202,58 @@ def test_every_home_by_ik_is_clear_or_refused(tmp_path, x, z, elbow_up) -> None:
         assert start_collisions(runtime.experiment, runtime.kinematics)[1] == []
     finally:
         runtime.backend.close()
+
+
+Z1_BEHIND = f"""
+name: z1_behind
+duration_s: 1.0
+backend: {{type: pybullet}}
+object: {{position_m: [0.0, 0.25, {{z}}]}}
+recording: {{enabled: false}}
+robots:
+  arm:
+    spec: {ROOT}/robots/z1/robot.yaml
+    base: {{position_m: [0.45, 0.25, 0.0]}}
+    approach_axis: [-1, 0, 0]
+    start_position_m: [0.045, 0.25, {{z}}]
+    controller: {{type: optimal_admittance, force_ref_n: 1.0, gamma: 0.001, alpha: 0.1}}
+    motion: {{type: joint_pid, bandwidth_hz: 10.0}}
+    trajectory:
+      type: waypoints
+      points: [{{t_s: 0, at: start}}]
+"""
+
+
+def test_no_home_names_the_binding_limit_and_a_base_that_reaches(write) -> None:
+    # the Z1's first joint turns +-150 deg; the block is behind its unturned base
+    import re
+
+    exp = write("exp.yaml", Z1_BEHIND.replace("{z}", "0.3"))
+    with pytest.raises(ConfigError) as err:
+        _build(exp)
+    text = str(err.value)
+    # located at the base (the fix), with line and column
+    assert re.search(r"exp\.yaml:9:\d+: error: robots\.arm\.base: no home puts the tip", text)
+    assert "joint1's [-2.618, 2.618]" in text and "binding limit" in text, text
+    assert re.search(r"the nearest pose found is 0\.\d+ m away \(x ", text), text
+    found = re.search(r"with base\.rpy_rad: \[0, 0, (-?[\d.]+)\] it reaches", text)
+    assert found, text
+    yaw = float(found.group(1))
+    assert 0.0 < abs(yaw) <= np.pi
+    # and it does: the suggested base builds, its home clear of the scene
+    runtime = _build(exp, f"robots.arm.base.rpy_rad=[0,0,{yaw}]")
+    try:
+        assert start_collisions(runtime.experiment, runtime.kinematics) == [[]]
+    finally:
+        runtime.backend.close()
+
+
+@pytest.mark.slow
+def test_a_start_out_of_reach_of_any_base_nearby_says_so(write) -> None:
+    exp = write("exp.yaml", Z1_BEHIND.replace("{z}", "0.3").replace("[0.045, 0.25", "[-2.5, 0.25"))
+    with pytest.raises(ConfigError) as err:
+        _build(exp)
+    text = str(err.value)
+    assert "error: robots.arm.start_position_m: no home puts the tip" in text, text
+    assert "out of the arm's reach even without them" in text
+    assert "no base turn or move of up to 0.5 m reaches it either" in text

@@ -286,7 +286,8 @@ def test_robot_check_reports_reach_margins_and_start_contact(write, cli) -> None
     proc = cli("robot", "check", inside)
     assert proc.returncode == 2, proc.stdout + proc.stderr
     assert (
-        "error: robots.serial.start_position_m: no home with the tip here is clear" in proc.stderr
+        "error: robots.serial.start_position_m: no home with the tip at start_position_m"
+        in proc.stderr
     )
     assert "wrist_3_link is" in proc.stderr and "mm inside the object" in proc.stderr
 
