@@ -541,6 +541,12 @@ def validate(
                     continue
                 for warning in point_warnings(loaded.model, points, registries):
                     _err(warning)
+                # each point is built, not robot-checked (that is a run's worth of IK a point)
+                typer.echo(
+                    f"{f}: ok ({len(points)} points built; reach along the paths and start "
+                    "poses not checked per point: `coopgrasp robot check` one)"
+                )
+                continue
         except ConfigError as exc:
             _err(str(exc))
             failed = True

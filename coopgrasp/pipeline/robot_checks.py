@@ -252,11 +252,12 @@ def hidden_tip_warnings(loaded: Any, runtime: Any) -> list[str]:
             spec = kin.robot.spec
             where = ("robots", name, "spec", "tool" if spec.tool is not None else "ee_frame")
             loc = loaded.problem(where, "").location
+            who, verb = ("those links", "meet") if len(links) > 1 else ("it", "meets")
             out.append(
                 f"{loc}: warning: {dotted(where)}: the fingertip's leading point is inside "
-                f"{', '.join(repr(n) for n in links)}: that link, not the tip, meets the object "
+                f"{', '.join(repr(n) for n in links)}: {who}, not the tip, {verb} the object "
                 "first and the force sensor sees nothing (contact.unsensed in the run); move "
-                "the tool out of it"
+                "the tool out"
             )
     return out
 
