@@ -36,7 +36,7 @@ from coopgrasp.core.errors import BuildError
 from coopgrasp.core.setup import BackendSetup, ComponentContext, RobotSetup, component_rng
 from coopgrasp.emulate.device import Device
 from coopgrasp.emulate.faults import EmulatorFault
-from coopgrasp.pipeline.build import robot_kinematics
+from coopgrasp.pipeline.build import robot_kinematics_all
 from coopgrasp.pipeline.tuning import wall_clock_tuning
 
 
@@ -80,13 +80,15 @@ class Emulator:
         self.free_run = free_run
         setups = []
         self.devices: list[Device] = []
+        # every home as the run solves it (by IK clear of the scene and the robots before it)
+        kins = robot_kinematics_all(exp)
         for index, name in enumerate(names):
             entry = exp.robots[name]
             path = ("robots", name)
             driver = entry.driver
             if not isinstance(driver, SerialDriverConfig):
                 raise BuildError((*path, "driver"), "the emulator speaks for serial drivers only")
-            kin = robot_kinematics(entry, path)
+            kin = kins[name]
             if kin is None:
                 raise BuildError((*path, "spec"), "an emulated robot needs a robot spec")
             setups.append(RobotSetup(name, entry, path, None, kin))

@@ -212,7 +212,9 @@ class RobotCollision:
         ee = pin.updateFramePlacement(self.model, self.data, self.kin.robot.ee_frame)
         lead = ee.act(spec.tip_radius_m * np.asarray(spec.tool_axis, float))
         probe = coal.Sphere(1e-4)
-        at = coal.Transform3s(np.eye(3), lead)
+        # coal's Transform3s is hpp-fcl's Transform3f (older pin wheels)
+        transform = coal.Transform3s if hasattr(coal, "Transform3s") else coal.Transform3f
+        at = transform(np.eye(3), lead)
         joint = self.model.frames[self.kin.robot.ee_frame].parentJoint
         out = []
         for k in range(self.n_links):
@@ -221,7 +223,7 @@ class RobotCollision:
                 continue
             place = self.gdata.oMg[k]
             req, res = coal.DistanceRequest(), coal.DistanceResult()
-            shape_at = coal.Transform3s(place.rotation, place.translation)
+            shape_at = transform(place.rotation, place.translation)
             if coal.distance(probe, at, go.geometry, shape_at, req, res) < 0:
                 out.append(self.link_names[k])
         return sorted(set(out))
