@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from pydantic import BaseModel
 
 from coopgrasp.config.errors import dotted
 
@@ -204,10 +205,9 @@ def millimetre_warnings(loaded: Any) -> list[str]:
     out: list[str] = []
 
     def walk(value: Any, path: tuple[str | int, ...]) -> None:
-        fields = getattr(type(value), "model_fields", None)
-        if fields is not None:  # a config model: its fields
-            for name in fields:
-                walk(getattr(value, name), (*path, name))
+        if isinstance(value, BaseModel):  # a config model: its fields
+            for name, v in value:
+                walk(v, (*path, name))
             return
         if isinstance(value, dict):
             for k, v in value.items():

@@ -212,8 +212,10 @@ class RobotCollision:
         ee = pin.updateFramePlacement(self.model, self.data, self.kin.robot.ee_frame)
         lead = ee.act(spec.tip_radius_m * np.asarray(spec.tool_axis, float))
         probe = coal.Sphere(1e-4)
-        # coal's Transform3s is hpp-fcl's Transform3f (older pin wheels)
-        transform = coal.Transform3s if hasattr(coal, "Transform3s") else coal.Transform3f
+        try:
+            transform = coal.Transform3s
+        except AttributeError:  # hpp-fcl (older pin wheels) calls it Transform3f
+            transform = coal.Transform3f
         at = transform(np.eye(3), lead)
         joint = self.model.frames[self.kin.robot.ee_frame].parentJoint
         out = []
