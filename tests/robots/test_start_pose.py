@@ -133,6 +133,7 @@ def test_a_start_pose_in_the_floor_is_reported_with_links_and_depth(tmp_path, cl
     assert "mm inside the floor" in proc.stderr and "Traceback" not in proc.stderr
 
 
+@pytest.mark.slow  # the base search tries every turn and move: ~4 s
 def test_a_start_only_reachable_through_the_floor_is_a_located_error(tmp_path) -> None:
     # the tip 2 cm above the floor, right at the base's foot: every arm pose that reaches it
     # puts the wrist into the floor or the arm into itself
@@ -224,6 +225,7 @@ robots:
 """
 
 
+@pytest.mark.slow  # a base search: ~10 s
 def test_no_home_names_the_binding_limit_and_a_base_that_reaches(write) -> None:
     # the Z1's first joint turns +-150 deg; the block is behind its unturned base
     import re
