@@ -107,19 +107,33 @@ def resolve_urdf_path(spec: RobotSpec, path: Path_ = ()) -> Path:
     return urdf
 
 
-def expand_xacro(urdf: Path, args: dict[str, str], path: Path_ = ()) -> str:
-    """A .xacro description expanded to URDF text by the `xacro` package."""
+def xacro_roots(urdf: Path, package_dirs: list[Path]) -> list[Path]:
+    """The folders a .xacro may read files below (its includes, load_yaml): its own folder and
+    that folder's parent (the robot's package), robot.yaml's package_dirs, and the roots of
+    installed description packages ($ROS_PACKAGE_PATH, share/ folders)."""
+    return [urdf.parent, urdf.parent.parent, *package_dirs, *ros_package_dirs()]
+
+
+def expand_xacro(
+    urdf: Path, args: dict[str, str], path: Path_ = (), package_dirs: list[Path] | None = None
+) -> str:
+    """A .xacro description expanded to URDF text, without Python: xacro's macros and
+    properties, but `${...}` by a restricted evaluator, no `$(env)`/`$(optenv)`, and files
+    only below `xacro_roots` (coopgrasp.robots.xacro_sandbox); a refusal is a BuildError at
+    the spec's `urdf` key naming the construct."""
     try:
-        import xacro
+        import xacro  # noqa: F401
     except ImportError:
         raise BuildError(
             (*path, "urdf"), f"{urdf.name} is a xacro file: install the 'xacro' package"
         ) from None
+    from coopgrasp.robots.xacro_sandbox import expand
+
+    dirs = list(package_dirs or [])
     try:
-        doc = xacro.process_file(str(urdf), mappings=dict(args))
+        return expand(urdf, args, xacro_roots(urdf, dirs), search_dirs(dirs, urdf.parent))
     except Exception as exc:  # xacro raises its own XacroException and plain errors
         raise BuildError((*path, "urdf"), f"cannot expand {urdf}: {exc}") from None
-    return doc.toxml()
 
 
 def resolved_urdf_text(
@@ -398,7 +412,7 @@ def load_robot_model(spec: RobotSpec, path: Path_ = ()) -> RobotModel:
 
     urdf = resolve_urdf_path(spec, path)
     if urdf.suffix == ".xacro":
-        text = expand_xacro(urdf, spec.xacro_args, path)
+        text = expand_xacro(urdf, spec.xacro_args, path, [Path(p) for p in spec.package_dirs])
     else:
         try:
             text = urdf.read_text(encoding="utf-8")
