@@ -56,6 +56,7 @@ class Experiment:
     overrides: tuple[str, ...]  # the `--set` strings applied, in order
     loaded: Loaded  # the validated model and where each value came from
     registries: Registries  # the component types it was validated against
+    include_roots: tuple[Path, ...] = ()  # extra folders its includes may read below
 
     @property
     def config(self) -> Any:
@@ -69,21 +70,33 @@ class Experiment:
 
     def with_overrides(self, overrides: Overrides) -> Experiment:
         """The same file with more overrides applied after these (validated again)."""
-        return load(self.path, [*self.overrides, *_set_args(overrides)], registries=self.registries)
+        return load(
+            self.path,
+            [*self.overrides, *_set_args(overrides)],
+            registries=self.registries,
+            include_roots=self.include_roots,
+        )
 
 
 def load(
-    path: str | Path, overrides: Overrides = (), *, registries: Registries | None = None
+    path: str | Path,
+    overrides: Overrides = (),
+    *,
+    registries: Registries | None = None,
+    include_roots: Sequence[str | Path] = (),
 ) -> Experiment:
     """Load and validate an experiment file, with overrides as a mapping of dotted paths
     (`{"robots.serial.controller.gamma": 0.002, "events": []}`) or `--set` strings; raises
-    ConfigError naming file:line:col of every mistake."""
+    ConfigError naming file:line:col of every mistake. Includes read files below the
+    experiment's project and installed description packages, and below `include_roots`."""
     if registries is None:
         from coopgrasp.builtins import default_registries
 
         registries = default_registries()
     args = _set_args(overrides)
-    return Experiment(Path(path), tuple(args), load_experiment(path, registries, args), registries)
+    roots = tuple(Path(r) for r in include_roots)
+    loaded = load_experiment(path, registries, args, include_roots=roots)
+    return Experiment(Path(path), tuple(args), loaded, registries, roots)
 
 
 @dataclass

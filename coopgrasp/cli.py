@@ -32,6 +32,12 @@ BACKEND_OPTION = typer.Option(
     help="Run on this backend with its defaults (e.g. mujoco, pybullet) instead of the file's.",
 )
 
+INCLUDE_ROOT_OPTION = typer.Option(
+    "--include-root",
+    help="Also let includes (!include, spec:) read files below DIR (repeatable); by default "
+    "only the experiment's project and installed description packages.",
+)
+
 log_app = typer.Typer(help="Look into and repair MCAP logs.", no_args_is_help=True)
 app.add_typer(log_app, name="log")
 robot_app = typer.Typer(help="Look at robot files: their joints and a picture, their reach.")
@@ -193,6 +199,7 @@ def run(
     grpc_port: Annotated[
         int, typer.Option("--grpc-port", help="gRPC port of --web, or of the --view viewer.")
     ] = 9876,
+    include_root: Annotated[list[Path] | None, INCLUDE_ROOT_OPTION] = None,
 ) -> None:
     """Run an experiment and write its MCAP log (--view, --web, --connect: watch it live)."""
     import math
@@ -216,7 +223,9 @@ def run(
         )
         overrides.append(("<--duration>", f"duration_s={value}"))
     try:
-        loaded = load_experiment(experiment, registries, overrides, backend)
+        loaded = load_experiment(
+            experiment, registries, overrides, backend, include_roots=include_root or ()
+        )
     except ConfigError as exc:
         _err(str(exc))
         raise typer.Exit(EXIT_CONFIG) from None
@@ -494,6 +503,7 @@ def validate(
         list[str] | None, typer.Option("--set", help="Override: path.to.key=value (repeatable).")
     ] = None,
     backend: Annotated[str | None, BACKEND_OPTION] = None,
+    include_root: Annotated[list[Path] | None, INCLUDE_ROOT_OPTION] = None,
 ) -> None:
     """Check YAML files; print file:line:col: error: path: message for every problem."""
     from coopgrasp.config.errors import ConfigError
@@ -508,7 +518,9 @@ def validate(
     failed = False
     for f in files:
         try:
-            loaded = load_any(f, registries, list(set_ or []), backend)
+            loaded = load_any(
+                f, registries, list(set_ or []), backend, include_roots=include_root or ()
+            )
             if isinstance(loaded.model, ExperimentBase):
                 build(loaded, registries, connect=False).backend.close()
                 for warning in delay_bound_warnings(loaded):

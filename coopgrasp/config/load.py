@@ -282,19 +282,21 @@ def load_experiment(
     registries: Registries,
     overrides: Sequence[Override] = (),
     backend: str | None = None,
+    include_roots: Sequence[str | Path] = (),
 ) -> Loaded:
     """Parse, override (`--set` strings) and validate an experiment file; `backend` swaps in
-    that backend's defaults (`--backend NAME`)."""
-    doc = parse_file(Path(path))
+    that backend's defaults (`--backend NAME`). Includes read files below the experiment's
+    project, installed description packages and `include_roots` (`--include-root DIR`)."""
+    doc = parse_file(Path(path), [Path(r) for r in include_roots])
     err = wrong_kind(doc, Path(path), "experiment")
     if err is not None:
         raise err
     return _experiment(doc, registries, overrides, backend)
 
 
-def load_robot_spec(path: str | Path) -> Loaded:
-    """Parse and validate a robot.yaml on its own."""
-    doc = parse_file(Path(path))
+def load_robot_spec(path: str | Path, include_roots: Sequence[str | Path] = ()) -> Loaded:
+    """Parse and validate a robot.yaml on its own (includes as in `load_experiment`)."""
+    doc = parse_file(Path(path), [Path(r) for r in include_roots])
     return Loaded(validate_doc(doc, RobotSpec), doc)
 
 
@@ -303,10 +305,12 @@ def load_any(
     registries: Registries,
     overrides: Sequence[Override] = (),
     backend: str | None = None,
+    include_roots: Sequence[str | Path] = (),
 ) -> Loaded:
     """Validate a file as whatever it is: an experiment, a robot spec (has `urdf:`) or a sweep
-    (has `axes:`); `backend` applies to experiments (`--backend NAME`)."""
-    doc = parse_file(Path(path))
+    (has `axes:`); `backend` applies to experiments (`--backend NAME`); `include_roots` as in
+    `load_experiment`."""
+    doc = parse_file(Path(path), [Path(r) for r in include_roots])
     data = doc.data if isinstance(doc.data, dict) else {}
     if "urdf" in data and "robots" not in data:
         return Loaded(validate_doc(doc, RobotSpec), doc)

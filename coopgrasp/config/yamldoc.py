@@ -9,6 +9,13 @@ Hostile input ends in a located error after bounded work: files are regular, UTF
 `MAX_FILE_BYTES`; nesting is at most `MAX_DEPTH` deep (checked while composing, so a 1000-deep
 document is no RecursionError); aliases are expanded into at most `MAX_VALUES` values in all
 (a billion-laughs document stops there), and an alias inside its own anchor is refused.
+Each included file is read and parsed once (an alias of an `!include` reuses it), and the text
+a document builds (scalars, includes and aliases expanded) is at most `MAX_TEXT_BYTES`.
+
+Includes stay inside the experiment's project: its own folder, the nearest parent folder
+holding a `robots/` folder (the shipped experiments include `../robots/...`), and the installed
+description packages; `~`, other absolute paths and symlinks out of those roots are refused
+unless the caller names another root (`--include-root DIR`; `include_roots=` in the API).
 """
 
 from __future__ import annotations
@@ -16,6 +23,7 @@ from __future__ import annotations
 import os
 import re
 import stat
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -47,6 +55,9 @@ MAX_DEPTH = 64
 MAX_VALUES = 100_000
 #: Most nested includes (a chain of files including each other).
 MAX_INCLUDE_DEPTH = 16
+#: Most text (characters of scalars, counted each time an alias or include builds them) one
+#: document may build: an experiment is a few kB; 1000 aliases of a 4 MiB include are 4 GB.
+MAX_TEXT_BYTES = 16 * 1024 * 1024
 
 Path_ = tuple[str | int, ...]
 
@@ -82,6 +93,7 @@ class LocatedDoc:
     values: dict[Path_, Location] = field(default_factory=dict)  # where each value starts
     keys: dict[Path_, Location] = field(default_factory=dict)  # where each mapping key is
     files: list[Path] = field(default_factory=list)  # every file read, the root first
+    include_roots: list[Path] = field(default_factory=list)  # folders includes may read below
 
     def locate(self, path: Path_, *, key: bool = False) -> Location:
         """The location of `path`, or of its nearest located ancestor."""
@@ -153,7 +165,10 @@ class _Builder:
         self.doc = doc
         self.problems = problems
         self.built = 0  # values built so far, aliases expanded
+        self.text_bytes = 0  # bytes of scalar text built so far, aliases expanded
         self.open_nodes: set[int] = set()  # ids of the collection nodes being built
+        self.included: dict[Path, str | ValueError] = {}  # each included file, read once
+        self.composed: dict[tuple[str, int, int], tuple[str, list[Any]]] = {}  # parsed once
 
     def parse(
         self,
@@ -167,7 +182,13 @@ class _Builder:
         line_offset: int = 0,
     ) -> Any:
         try:
-            nodes = list(yaml.compose_all(text, Loader=_Loader))
+            key = (name, line_offset, col_offset)
+            cached = self.composed.get(key)
+            if cached is not None and cached[0] is text:
+                nodes = cached[1]
+            else:
+                nodes = list(yaml.compose_all(text, Loader=_Loader))
+                self.composed[key] = (text, nodes)
         except yaml.MarkedYAMLError as exc:
             mark = exc.problem_mark or exc.context_mark
             loc = _loc(mark, name, line_offset, col_offset) if mark else Location(name, 1, 1)
@@ -223,6 +244,21 @@ class _Builder:
             raise _TooMuch
         return here
 
+    def _spend(self, n: int, here: Location, path: Path_, what: str) -> None:
+        """Count `n` bytes of built text against MAX_TEXT_BYTES."""
+        self.text_bytes += n
+        if self.text_bytes > MAX_TEXT_BYTES:
+            self.problems.append(
+                Problem(
+                    here,
+                    path,
+                    f"the document grows past {MAX_TEXT_BYTES // (1024 * 1024)} MiB of text with "
+                    f"{what} (includes and aliases expanded): a config this large is a mistake "
+                    "or an include bomb",
+                )
+            )
+            raise _TooMuch
+
     def node(self, node: yaml.Node, path: Path_, ctx: tuple[Any, ...]) -> Any:
         here = self._count(node, path, ctx)
         self.doc.values[path] = here
@@ -250,6 +286,8 @@ class _Builder:
         name, source, *_ = ctx
         if node.tag == INCLUDE_TAG:
             return self.include(node, path, ctx)
+        # text counted each time it is built: an included file's too (it is parsed once)
+        self._spend(len(node.value), self.doc.values[path], path, f"{Path(name).name}'s text")
         if not node.tag.startswith(_STD_TAG) and node.tag != "!":
             self.problems.append(
                 Problem(self.doc.values[path], path, f"unknown YAML tag {node.tag!r}")
@@ -331,6 +369,10 @@ class _Builder:
         if not target.is_absolute():
             target = (source.parent if source else Path.cwd()) / target
         here = self.doc.values[path]
+        refused = include_refusal(node.value, target, self.doc.include_roots)
+        if refused is not None:
+            self.problems.append(Problem(here, path, f"cannot include {node.value}: {refused}"))
+            return None
         if not target.exists():
             self.problems.append(Problem(here, path, f"included file not found: {target}"))
             return None
@@ -343,14 +385,80 @@ class _Builder:
                 Problem(here, path, f"includes nested more than {MAX_INCLUDE_DEPTH} deep")
             )
             return None
-        try:
-            text = read_config_text(target)
-        except ValueError as exc:
-            self.problems.append(Problem(here, path, f"cannot include: {exc}"))
+        if target not in self.included:  # read once: aliases of this include reuse it
+            try:
+                self.included[target] = read_config_text(target)
+            except ValueError as exc:
+                self.included[target] = exc
+        text = self.included[target]
+        if isinstance(text, ValueError):
+            self.problems.append(Problem(here, path, f"cannot include: {text}"))
             return None
         if target not in self.doc.files:
             self.doc.files.append(target)
-        return self.parse(text, str(target), target, path, stack=(*stack, target))
+        try:
+            return self.parse(text, str(target), target, path, stack=(*stack, target))
+        except _TooMuch:
+            # over a budget inside the included file: blame the include that brought it in
+            last = self.problems[-1]
+            if last.location.file == str(target):
+                self.problems[-1] = Problem(here, path, last.message)
+            raise
+
+
+def installed_package_dirs() -> list[Path]:
+    """Package roots from the environment: $ROS_PACKAGE_PATH, then the description packages
+    installed in this Python environment (their share/ folders, e.g. example-robot-data's)."""
+    import site
+    import sys
+
+    dirs = [Path(p) for p in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if p]
+    for sp in [*site.getsitepackages(), site.getusersitepackages()]:
+        share = Path(sp) / "cmeel.prefix" / "share"  # pip wheels of ROS/robotpkg packages
+        if share.is_dir():
+            dirs.append(share)
+    share = Path(sys.prefix) / "share"
+    if share.is_dir():
+        dirs.append(share)
+    return dirs
+
+
+def shipped_robots_dir() -> Path | None:
+    """The `robots/` folder coopgrasp ships beside its package (a checkout or an editable
+    install), or None: the robots the documentation's experiments use, wherever they live."""
+    shipped = Path(__file__).resolve().parents[2] / "robots"
+    return shipped if shipped.is_dir() else None
+
+
+def project_roots(path: Path) -> list[Path]:
+    """The folders a config file's includes may read below: its own folder and the nearest
+    parent folder holding a `robots/` folder (its project: experiments include
+    `../robots/NAME/robot.yaml`), then the robots coopgrasp ships and the installed
+    description packages."""
+    folder = Path(path).resolve().parent
+    roots = [folder]
+    for parent in [folder, *folder.parents]:
+        if (parent / "robots").is_dir():
+            if parent != folder:
+                roots.append(parent)
+            break
+    shipped = shipped_robots_dir()
+    return [*roots, *([shipped] if shipped else []), *installed_package_dirs()]
+
+
+def include_refusal(written: str, target: Path, roots: list[Path]) -> str | None:
+    """Why an include of `target` (written as `written`) is refused, or None: a home folder
+    (`~`), or a file (symlinks followed) outside every root."""
+    fix = "; name another root with --include-root DIR (include_roots= in the Python API)"
+    if written.startswith("~"):
+        return f"a home folder ('~') is outside the experiment's project{fix}"
+    real = target.resolve()
+    if any(real.is_relative_to(root.resolve()) for root in roots):
+        return None
+    kind = "an absolute path" if Path(written).is_absolute() else "a path"
+    via = f" (a symlink to {real})" if target.is_symlink() or real != target.absolute() else ""
+    where = ", ".join(str(r) for r in roots[:3]) + (", ..." if len(roots) > 3 else "")
+    return f"{kind} outside the experiment's project{via}: includes are read below {where}{fix}"
 
 
 def _levels(lines: list[str]) -> list[int]:
@@ -428,10 +536,12 @@ class _Loader(yaml.SafeLoader):
             self._depth -= 1
 
 
-def parse_file(path: Path) -> LocatedDoc:
-    """Parse a YAML file (and its includes) into a LocatedDoc; raises ConfigError."""
+def parse_file(path: Path, include_roots: Sequence[Path] = ()) -> LocatedDoc:
+    """Parse a YAML file (and its includes) into a LocatedDoc; raises ConfigError.
+
+    Includes are read below `project_roots(path)` and the extra `include_roots`."""
     path = Path(path)
-    doc = LocatedDoc(data=None)
+    doc = LocatedDoc(data=None, include_roots=[*project_roots(path), *map(Path, include_roots)])
     problems: list[Problem] = []
     try:
         text = read_config_text(path)
@@ -444,9 +554,16 @@ def parse_file(path: Path) -> LocatedDoc:
     return doc
 
 
-def parse_text(text: str, name: str = "<string>", source: Path | None = None) -> LocatedDoc:
-    """Parse YAML text into a LocatedDoc; relative includes resolve against `source`."""
-    doc = LocatedDoc(data=None)
+def parse_text(
+    text: str,
+    name: str = "<string>",
+    source: Path | None = None,
+    include_roots: Sequence[Path] = (),
+) -> LocatedDoc:
+    """Parse YAML text into a LocatedDoc; relative includes resolve against `source` and are
+    read below its project (or the working directory's) and `include_roots`."""
+    base = project_roots(source) if source is not None else project_roots(Path.cwd() / "x")
+    doc = LocatedDoc(data=None, include_roots=[*base, *map(Path, include_roots)])
     problems: list[Problem] = []
     doc.data = _Builder(doc, problems).parse(text, name, source, ())
     if problems:
@@ -490,7 +607,8 @@ def apply_override(doc: LocatedDoc, arg: str, index: int = 1, *, source: str = "
     except ValueError as exc:
         raise ConfigError([Problem(here, (), str(exc))]) from None
     problems: list[Problem] = []
-    sub = LocatedDoc(data=None)
+    # typed by the user: an include may also read below the working directory
+    sub = LocatedDoc(data=None, include_roots=[*doc.include_roots, Path.cwd()])
     value = _Builder(sub, problems).parse(
         value_text,
         name,

@@ -19,6 +19,7 @@ import numpy as np
 
 from coopgrasp.config.errors import ConfigError, Location, Problem
 from coopgrasp.config.schema import RobotSpec, ToolSpec
+from coopgrasp.config.yamldoc import installed_package_dirs
 from coopgrasp.core.errors import BuildError
 
 Path_ = tuple[str | int, ...]
@@ -37,20 +38,7 @@ def _suggest(name: str, options: list[str]) -> str:
 def ros_package_dirs() -> list[Path]:
     """Package roots from the environment: $ROS_PACKAGE_PATH, then the description packages
     installed in this Python environment (their share/ folders, e.g. example-robot-data's)."""
-    import os
-    import site
-    import sys
-
-    dirs = [Path(p) for p in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if p]
-    prefixes = [*site.getsitepackages(), site.getusersitepackages()]
-    for sp in prefixes:
-        share = Path(sp) / "cmeel.prefix" / "share"  # pip wheels of ROS/robotpkg packages
-        if share.is_dir():
-            dirs.append(share)
-    share = Path(sys.prefix) / "share"
-    if share.is_dir():
-        dirs.append(share)
-    return dirs
+    return installed_package_dirs()
 
 
 def search_dirs(package_dirs: list[Path], urdf_dir: Path | None = None) -> list[Path]:
