@@ -12,6 +12,13 @@ from coopgrasp.config.schema import EventBase
 # --- backends -------------------------------------------------------------------------------
 
 
+#: Most physics steps one control tick may take (backend.time_step_s against the control
+#: period). The shipped experiments take 1 (1 kHz control, 1 ms steps); a contact study may want
+#: a 10 us step at 100 Hz control (1000). Beyond, one tick is seconds of work that no signal
+#: interrupts (time_step_s 1e-7 at 10 Hz: 10^6 steps a tick), and no contact model here needs it.
+MAX_STEPS_PER_TICK = 1000
+
+
 class RobotModelBackendConfig(Config):
     """Base of the backends that simulate or drive robot models: every robot needs a `spec:`."""
 

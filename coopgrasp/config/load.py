@@ -202,9 +202,33 @@ def _experiment(
             ]
         )
     loaded = Loaded(model, doc)
+    _check_steps_per_tick(loaded)
     if backend is not None:
         _check_robot_models(loaded, backend)
     return loaded
+
+
+def _check_steps_per_tick(loaded: Loaded) -> None:
+    """A physics step so fine that a control tick is more than MAX_STEPS_PER_TICK steps is
+    refused at `backend.time_step_s`, naming both numbers."""
+    from coopgrasp.config.components import (
+        MAX_STEPS_PER_TICK,
+        MujocoBackendConfig,
+        PybulletBackendConfig,
+    )
+
+    exp = loaded.model
+    if not isinstance(exp.backend, (PybulletBackendConfig, MujocoBackendConfig)):
+        return
+    step = exp.backend.time_step_s
+    steps = exp.dt_s / step
+    if steps > MAX_STEPS_PER_TICK * (1 + 1e-9):
+        message = (
+            f"time_step_s {step:g} s is {steps:.4g} physics steps per control tick of "
+            f"{exp.dt_s:g} s (rate_hz {exp.rate_hz:g}); at most {MAX_STEPS_PER_TICK} are "
+            f"allowed: use time_step_s >= {exp.dt_s / MAX_STEPS_PER_TICK:g} s"
+        )
+        raise ConfigError([loaded.problem(("backend", "time_step_s"), message)])
 
 
 def swap_backend(doc: LocatedDoc, backend: str, registries: Registries) -> None:

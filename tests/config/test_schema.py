@@ -10,9 +10,13 @@ from pathlib import Path
 import jsonschema
 import pytest
 import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from typer.testing import CliRunner
 
 from coopgrasp.cli import app
+from coopgrasp.config.errors import ConfigError
+from coopgrasp.config.load import load_experiment
 from tests.conftest import ROOT
 
 
@@ -125,3 +129,32 @@ def test_fields_carry_their_comment_as_description() -> None:
     assert props["stiffness_n_per_m"]["description"].startswith("true contact stiffness K_o")
     assert schema["properties"]["duration_s"]["description"] == "simulated (or real) run time"
     assert schema["title"] == "coopgrasp experiment file"
+
+
+@pytest.mark.parametrize("backend", ["pybullet", "mujoco"])
+@given(rate_hz=st.sampled_from([10.0, 100.0, 1000.0]), exponent=st.floats(-9.5, -2))
+@settings(max_examples=40, deadline=None)
+def test_a_physics_step_finer_than_the_tick_allows_is_a_located_error(
+    backend, rate_hz, exponent
+) -> None:
+    """At most MAX_STEPS_PER_TICK physics steps per control tick (issue 25: time_step_s 1e-7
+    ran ~10^6 steps a tick): refused at backend.time_step_s naming both numbers, else loaded."""
+    from coopgrasp.builtins import default_registries
+    from coopgrasp.config.components import MAX_STEPS_PER_TICK
+
+    step = 10.0**exponent
+    dt = 1.0 / rate_hz
+    path = ROOT / "experiments" / "stable_grasp.yaml"
+    sets = [f"backend={{type: {backend}, time_step_s: {step!r}}}", f"rate_hz={rate_hz!r}"]
+    try:
+        load_experiment(path, default_registries(plugins=False), sets)
+    except ConfigError as exc:
+        texts = [p.message for p in exc.problems if p.path == ("backend", "time_step_s")]
+        if dt / step <= MAX_STEPS_PER_TICK:
+            assert not texts, texts  # refused for another reason (e.g. > 0.01 s)
+            return
+        (text,) = texts
+        assert f"time_step_s {step:g} s" in text and f"{dt:g} s" in text, text
+        assert f"at most {MAX_STEPS_PER_TICK}" in text
+        return
+    assert dt / step <= MAX_STEPS_PER_TICK * (1 + 1e-9)
