@@ -225,17 +225,22 @@ def _floats(text: str | None, n: int) -> list[float] | None:
     return values if len(values) == n else None
 
 
-def check_urdf(text: str, urdf: Path, path: Path_) -> None:
+def check_urdf(text: str, urdf: Path, path: Path_) -> list[str]:
     """Refuse URDF text the solvers would misread, located at its line and column in the URDF.
 
     No DOCTYPE or entity declarations (entity expansion is a denial of service and no URDF
     needs one); every moving joint has a non-zero, finite axis and finite limits with
-    lower <= upper; masses are finite and non-negative. Raises ConfigError."""
+    lower <= upper; masses are finite and non-negative; inertias finite with a positive
+    semi-definite tensor (kg*m^2); origins finite. Raises ConfigError naming the link or joint
+    and the value. Returns warnings (`file:line: warning: ...`) for inertias whose principal
+    moments break the triangle inequality A + B >= C."""
     import xml.parsers.expat
 
     problems: list[Problem] = []
+    warnings: list[str] = []  # physically impossible but readable: reported, not refused
     parser = xml.parsers.expat.ParserCreate()
     joint: list[tuple[str, str]] = []  # (name, type) of the joint being read
+    link: list[str] = []  # name of the link being read
 
     def here() -> Location:
         return Location(str(urdf), parser.CurrentLineNumber, parser.CurrentColumnNumber + 1)
@@ -252,6 +257,12 @@ def check_urdf(text: str, urdf: Path, path: Path_) -> None:
         raise _StopURDF
 
     def start(tag: str, attrs: dict[str, str]) -> None:
+        if tag == "link":
+            link.append(attrs.get("name", "?"))
+        if tag == "origin":
+            _check_origin(attrs)
+        if tag == "inertia" and not joint:
+            _check_inertia(attrs)
         if tag == "joint":
             joint.append((attrs.get("name", "?"), attrs.get("type", "")))
             return
@@ -284,6 +295,50 @@ def check_urdf(text: str, urdf: Path, path: Path_) -> None:
     def end(tag: str) -> None:
         if tag == "joint" and joint:
             joint.pop()
+        if tag == "link" and link:
+            link.pop()
+
+    def owner() -> str:
+        if joint:
+            return f"joint '{joint[-1][0]}'"
+        return f"link '{link[-1]}'" if link else "the robot"
+
+    def _check_origin(attrs: dict[str, str]) -> None:
+        for key in ("xyz", "rpy"):
+            if key in attrs:
+                v = _floats(attrs[key], 3)
+                if v is None or not all(map(math.isfinite, v)):
+                    refuse(f"{owner()}: origin {key}={attrs[key]!r} is not three finite numbers")
+
+    def _check_inertia(attrs: dict[str, str]) -> None:
+        values = {}
+        for key in ("ixx", "iyy", "izz", "ixy", "ixz", "iyz"):
+            v = _floats(attrs.get(key, "0"), 1)
+            if v is None or not math.isfinite(v[0]):
+                refuse(f"{owner()}: inertia {key}={attrs.get(key)!r} is not a finite number")
+                return
+            values[key] = v[0]
+        for key in ("ixx", "iyy", "izz"):
+            if values[key] < 0:
+                refuse(f"{owner()}: inertia {key}={attrs[key]!r} is negative")
+                return
+        ixx, iyy, izz = values["ixx"], values["iyy"], values["izz"]
+        ixy, ixz, iyz = values["ixy"], values["ixz"], values["iyz"]
+        moments = np.linalg.eigvalsh(np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]))
+        tol = 1e-9 * max(float(np.max(np.abs(moments))), 1e-30)
+        if moments[0] < -tol:
+            refuse(
+                f"{owner()}: inertia is not positive semi-definite (principal moments "
+                f"{', '.join(f'{m:.4g}' for m in moments)} kg*m^2)"
+            )
+            return
+        a, b, c = moments
+        if a + b < c - tol:  # c the largest: the other triangle inequalities then hold
+            warnings.append(
+                f"{urdf}:{parser.CurrentLineNumber}: warning: {owner()}: principal moments "
+                f"{a:.4g} + {b:.4g} < {c:.4g} kg*m^2 break the triangle inequality (no rigid "
+                "body has this inertia; simulators may reject or alter it)"
+            )
 
     parser.StartDoctypeDeclHandler = doctype
     parser.EntityDeclHandler = entity
@@ -298,6 +353,7 @@ def check_urdf(text: str, urdf: Path, path: Path_) -> None:
         problems.append(Problem(loc, path, f"URDF is not well-formed XML: {exc}"))
     if problems:
         raise ConfigError(problems)
+    return warnings
 
 
 class _StopURDF(Exception):
@@ -349,6 +405,7 @@ class RobotModel:
     locked: dict[str, float] = field(default_factory=dict)  # joints held fixed (rad or m)
     urdf_lower: np.ndarray | None = None  # the URDF's own q limits (no margin)
     urdf_upper: np.ndarray | None = None
+    warnings: list[str] = field(default_factory=list)  # the URDF's oddities (check_urdf)
 
     @property
     def joint_names(self) -> list[str]:
@@ -406,7 +463,7 @@ def load_robot_model(spec: RobotSpec, path: Path_ = ()) -> RobotModel:
             text = urdf.read_text(encoding="utf-8")
         except (OSError, UnicodeDecodeError) as exc:
             raise BuildError((*path, "urdf"), f"cannot read URDF {urdf}: {exc}") from None
-    check_urdf(text, urdf, (*path, "urdf"))
+    urdf_warnings = check_urdf(text, urdf, (*path, "urdf"))
     root = _urdf_element(text, path)
     if spec.tool is not None:
         text = with_tool(text, root, spec.tool, path)
@@ -550,4 +607,5 @@ def load_robot_model(spec: RobotSpec, path: Path_ = ()) -> RobotModel:
         locked=dict(spec.locked_joints),
         urdf_lower=urdf_lower,
         urdf_upper=urdf_upper,
+        warnings=urdf_warnings,
     )

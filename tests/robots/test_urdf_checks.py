@@ -145,6 +145,7 @@ def test_validate_of_a_robot_yaml_and_of_an_experiment_checks_the_urdf(tmp_path)
         ROOT / "experiments" / "stable_grasp.yaml",
         registries,
         [f"robots.serial.spec=!include {folder / 'robot.yaml'}"],
+        include_roots=[tmp_path],  # outside the experiment's project: named (issue 25)
     )
     with pytest.raises(ConfigError) as info:
         build(exp, registries, connect=False)
@@ -154,3 +155,91 @@ def test_validate_of_a_robot_yaml_and_of_an_experiment_checks_the_urdf(tmp_path)
 def test_a_good_copy_still_loads(tmp_path) -> None:
     folder = _robot_copy(tmp_path, TEXT)
     assert load_robot_model(load_robot_spec(folder / "robot.yaml").model).n_actuated == 3
+
+
+# --- inertias and origins (issue 25: NaN/inf/negative passed, MuJoCo then ran to exit 0) ------
+
+INERTIAS = [m.start() for m in re.finditer(r"<inertia ", TEXT)]
+ORIGINS = [m.start() for m in re.finditer(r"<origin ", TEXT)]
+_BAD = st.sampled_from(["nan", "inf", "-inf", "-1e-3", "-5", "abc"])
+
+
+def _owner_of(text: str, pos: int) -> str:
+    """The name of the link or joint whose element starts last before `pos`."""
+    tags = list(re.finditer(r'<(link|joint) name="([^"]+)"', text[:pos]))
+    return f"{tags[-1].group(1)} '{tags[-1].group(2)}'"
+
+
+@settings(
+    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    k=st.integers(0, len(INERTIAS) - 1),
+    key=st.sampled_from(["ixx", "iyy", "izz", "ixy", "ixz", "iyz"]),
+    bad=_BAD,
+)
+def test_a_non_finite_or_negative_inertia_is_refused_naming_the_link(tmp_path, k, key, bad) -> None:
+    pos = INERTIAS[k]
+    end = TEXT.index("/>", pos)
+    element = TEXT[pos:end]
+    if key in ("ixy", "ixz", "iyz") and bad.startswith("-") and bad[1:2].isdigit():
+        bad = "nan"  # a negative product of inertia can be physical; NaN never is
+    new = re.sub(rf'{key}="[^"]*"', f'{key}="{bad}"', element)
+    text = TEXT[:pos] + new + TEXT[end:]
+    exc = _refused(text, tmp_path)
+    (p,) = exc.problems
+    assert p.location.line == _line_of(text, pos)
+    assert _owner_of(text, pos) in p.message and f"{key}='{bad}'" in p.message, p.message
+
+
+@settings(
+    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    k=st.integers(0, len(ORIGINS) - 1),
+    key=st.sampled_from(["xyz", "rpy"]),
+    bad=st.sampled_from(["nan", "inf", "-inf"]),
+    at=st.integers(0, 2),
+)
+def test_a_non_finite_origin_is_refused_naming_its_owner(tmp_path, k, key, bad, at) -> None:
+    pos = ORIGINS[k]
+    end = TEXT.index("/>", pos)
+    values = ["0", "0", "0"]
+    values[at] = bad
+    element = re.sub(rf'\s{key}="[^"]*"', "", TEXT[pos:end]) + f' {key}="{" ".join(values)}"'
+    text = TEXT[:pos] + element + TEXT[end:]
+    exc = _refused(text, tmp_path)
+    (p,) = exc.problems
+    assert p.location.line == _line_of(text, pos)
+    assert _owner_of(text, pos) in p.message and f"origin {key}=" in p.message, p.message
+
+
+def test_a_tensor_that_is_not_positive_semi_definite_is_refused(tmp_path) -> None:
+    pos = INERTIAS[0]
+    end = TEXT.index("/>", pos)
+    bad = '<inertia ixx="1e-4" iyy="1e-4" izz="1e-4" ixy="5e-4" ixz="0" iyz="0"'
+    exc = _refused(TEXT[:pos] + bad + TEXT[end:], tmp_path)
+    assert "not positive semi-definite" in str(exc)
+
+
+def test_a_triangle_inequality_breach_is_a_warning_naming_the_link(tmp_path) -> None:
+    pos = INERTIAS[0]
+    end = TEXT.index("/>", pos)
+    bad = '<inertia ixx="1e-4" iyy="1e-4" izz="5e-4" ixy="0" ixz="0" iyz="0"'
+    text = TEXT[:pos] + bad + TEXT[end:]
+    urdf = tmp_path / "r.urdf"
+    (warning,) = check_urdf(text, urdf, ())
+    assert warning.startswith(f"{urdf}:{_line_of(text, pos)}: warning: {_owner_of(text, pos)}")
+    assert "triangle inequality" in warning
+    assert check_urdf(TEXT, URDF, ()) == []  # the shipped robot is physical
+
+
+def test_a_nan_inertia_is_refused_by_the_robot_model(tmp_path) -> None:
+    pos = INERTIAS[0]
+    end = TEXT.index("/>", pos)
+    bad = '<inertia ixx="nan" iyy="1e-4" izz="1e-4" ixy="0" ixz="0" iyz="0"'
+    folder = _robot_copy(tmp_path, TEXT[:pos] + bad + TEXT[end:])
+    with pytest.raises(ConfigError) as info:
+        load_robot_model(load_robot_spec(folder / "robot.yaml").model)
+    (p,) = info.value.problems
+    assert p.location.file.endswith("planar_3r.urdf") and "ixx='nan'" in p.message
