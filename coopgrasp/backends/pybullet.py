@@ -63,6 +63,39 @@ def _quiet_stdout():
                 os.close(fd)
 
 
+#: Prefix of the folders the URDFs are written to for pybullet: <tmp>/coopgrasp-urdf-<pid>-XXXX
+URDF_DIR_PREFIX = "coopgrasp-urdf-"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
+def remove_stale_urdf_dirs(tmp: Path | None = None) -> list[Path]:
+    """Remove the URDF folders of processes that are gone (a SIGKILL during a build leaves
+    one); returns the removed folders. Folders of live processes, of other users, or not named
+    <prefix><pid>-... are left alone."""
+    import shutil
+
+    base = Path(tmp or tempfile.gettempdir())
+    removed = []
+    for folder in base.glob(f"{URDF_DIR_PREFIX}*"):
+        pid_text = folder.name[len(URDF_DIR_PREFIX) :].partition("-")[0]
+        if not pid_text.isdigit() or _alive(int(pid_text)):
+            continue
+        with contextlib.suppress(OSError):
+            if folder.is_dir() and not folder.is_symlink() and folder.stat().st_uid == os.getuid():
+                shutil.rmtree(folder)
+                removed.append(folder)
+    return removed
+
+
 @dataclass
 class _Robot:
     body: int  # pybullet body id
@@ -94,10 +127,17 @@ class PybulletBackend:
         self.setup = setup
         with _quiet_stdout():
             self.client = BulletClient(connection_mode=pybullet.DIRECT)
-        self._tmp = tempfile.TemporaryDirectory(prefix="coopgrasp-urdf-")
+        remove_stale_urdf_dirs()
+        # the URDFs pybullet loads from files: named by this pid, and gone once loaded (pybullet
+        # parses them in loadURDF), so a SIGKILL during the build leaves at most this folder,
+        # which the next backend's remove_stale_urdf_dirs removes
+        self._tmp = tempfile.TemporaryDirectory(prefix=f"{URDF_DIR_PREFIX}{os.getpid()}-")
         self._closed = False
         self.robots: list[_Robot] = []
-        self._build()
+        try:
+            self._build()
+        finally:
+            self._tmp.cleanup()
         # The hot path calls pybullet directly with this client's id: BulletClient's attribute
         # lookup costs ~3 us a call, 10+ calls a tick. Still no global connection.
         cid = self.client._client
@@ -476,4 +516,3 @@ class PybulletBackend:
             self._closed = True
             with contextlib.suppress(Exception):
                 self.client.disconnect()
-            self._tmp.cleanup()
