@@ -208,6 +208,7 @@ def _experiment(
             ]
         )
     loaded = Loaded(model, doc)
+    _check_steps_per_tick(loaded)
     if backend is not None:
         _check_robot_models(loaded, backend)
     return loaded
@@ -217,6 +218,29 @@ def _sets_backend(arg: str) -> bool:
     """Does this `path=value` override write into the `backend:` block?"""
     key = arg.partition("=")[0].strip()
     return key == "backend" or key.startswith("backend.")
+
+
+def _check_steps_per_tick(loaded: Loaded) -> None:
+    """A physics step so fine that a control tick is more than MAX_STEPS_PER_TICK steps is
+    refused at `backend.time_step_s`, naming both numbers."""
+    from coopgrasp.config.components import (
+        MAX_STEPS_PER_TICK,
+        MujocoBackendConfig,
+        PybulletBackendConfig,
+    )
+
+    exp = loaded.model
+    if not isinstance(exp.backend, (PybulletBackendConfig, MujocoBackendConfig)):
+        return
+    step = exp.backend.time_step_s
+    steps = exp.dt_s / step
+    if steps > MAX_STEPS_PER_TICK * (1 + 1e-9):
+        message = (
+            f"time_step_s {step:g} s is {steps:.4g} physics steps per control tick of "
+            f"{exp.dt_s:g} s (rate_hz {exp.rate_hz:g}); at most {MAX_STEPS_PER_TICK} are "
+            f"allowed: use time_step_s >= {exp.dt_s / MAX_STEPS_PER_TICK:g} s"
+        )
+        raise ConfigError([loaded.problem(("backend", "time_step_s"), message)])
 
 
 def swap_backend(doc: LocatedDoc, backend: str, registries: Registries) -> None:
@@ -294,19 +318,21 @@ def load_experiment(
     registries: Registries,
     overrides: Sequence[Override] = (),
     backend: str | None = None,
+    include_roots: Sequence[str | Path] = (),
 ) -> Loaded:
     """Parse, override (`--set` strings) and validate an experiment file; `backend` swaps in
-    that backend's defaults (`--backend NAME`)."""
-    doc = parse_file(Path(path))
+    that backend's defaults (`--backend NAME`). Includes read files below the experiment's
+    project, installed description packages and `include_roots` (`--include-root DIR`)."""
+    doc = parse_file(Path(path), [Path(r) for r in include_roots])
     err = wrong_kind(doc, Path(path), "experiment")
     if err is not None:
         raise err
     return _experiment(doc, registries, overrides, backend)
 
 
-def load_robot_spec(path: str | Path) -> Loaded:
-    """Parse and validate a robot.yaml on its own."""
-    doc = parse_file(Path(path))
+def load_robot_spec(path: str | Path, include_roots: Sequence[str | Path] = ()) -> Loaded:
+    """Parse and validate a robot.yaml on its own (includes as in `load_experiment`)."""
+    doc = parse_file(Path(path), [Path(r) for r in include_roots])
     return Loaded(validate_doc(doc, RobotSpec), doc)
 
 
@@ -315,10 +341,12 @@ def load_any(
     registries: Registries,
     overrides: Sequence[Override] = (),
     backend: str | None = None,
+    include_roots: Sequence[str | Path] = (),
 ) -> Loaded:
     """Validate a file as whatever it is: an experiment, a robot spec (has `urdf:`) or a sweep
-    (has `axes:`); `backend` applies to experiments (`--backend NAME`)."""
-    doc = parse_file(Path(path))
+    (has `axes:`); `backend` applies to experiments (`--backend NAME`); `include_roots` as in
+    `load_experiment`."""
+    doc = parse_file(Path(path), [Path(r) for r in include_roots])
     data = doc.data if isinstance(doc.data, dict) else {}
     if "urdf" in data and "robots" not in data:
         return Loaded(validate_doc(doc, RobotSpec), doc)

@@ -19,6 +19,7 @@ import numpy as np
 
 from coopgrasp.config.errors import ConfigError, Location, Problem
 from coopgrasp.config.schema import RobotSpec, ToolSpec
+from coopgrasp.config.yamldoc import installed_package_dirs
 from coopgrasp.core.errors import BuildError
 
 Path_ = tuple[str | int, ...]
@@ -37,20 +38,7 @@ def _suggest(name: str, options: list[str]) -> str:
 def ros_package_dirs() -> list[Path]:
     """Package roots from the environment: $ROS_PACKAGE_PATH, then the description packages
     installed in this Python environment (their share/ folders, e.g. example-robot-data's)."""
-    import os
-    import site
-    import sys
-
-    dirs = [Path(p) for p in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if p]
-    prefixes = [*site.getsitepackages(), site.getusersitepackages()]
-    for sp in prefixes:
-        share = Path(sp) / "cmeel.prefix" / "share"  # pip wheels of ROS/robotpkg packages
-        if share.is_dir():
-            dirs.append(share)
-    share = Path(sys.prefix) / "share"
-    if share.is_dir():
-        dirs.append(share)
-    return dirs
+    return installed_package_dirs()
 
 
 def search_dirs(package_dirs: list[Path], urdf_dir: Path | None = None) -> list[Path]:
@@ -107,19 +95,33 @@ def resolve_urdf_path(spec: RobotSpec, path: Path_ = ()) -> Path:
     return urdf
 
 
-def expand_xacro(urdf: Path, args: dict[str, str], path: Path_ = ()) -> str:
-    """A .xacro description expanded to URDF text by the `xacro` package."""
+def xacro_roots(urdf: Path, package_dirs: list[Path]) -> list[Path]:
+    """The folders a .xacro may read files below (its includes, load_yaml): its own folder and
+    that folder's parent (the robot's package), robot.yaml's package_dirs, and the roots of
+    installed description packages ($ROS_PACKAGE_PATH, share/ folders)."""
+    return [urdf.parent, urdf.parent.parent, *package_dirs, *ros_package_dirs()]
+
+
+def expand_xacro(
+    urdf: Path, args: dict[str, str], path: Path_ = (), package_dirs: list[Path] | None = None
+) -> str:
+    """A .xacro description expanded to URDF text, without Python: xacro's macros and
+    properties, but `${...}` by a restricted evaluator, no `$(env)`/`$(optenv)`, and files
+    only below `xacro_roots` (coopgrasp.robots.xacro_sandbox); a refusal is a BuildError at
+    the spec's `urdf` key naming the construct."""
     try:
-        import xacro
+        import xacro  # noqa: F401
     except ImportError:
         raise BuildError(
             (*path, "urdf"), f"{urdf.name} is a xacro file: install the 'xacro' package"
         ) from None
+    from coopgrasp.robots.xacro_sandbox import expand
+
+    dirs = list(package_dirs or [])
     try:
-        doc = xacro.process_file(str(urdf), mappings=dict(args))
+        return expand(urdf, args, xacro_roots(urdf, dirs), search_dirs(dirs, urdf.parent))
     except Exception as exc:  # xacro raises its own XacroException and plain errors
         raise BuildError((*path, "urdf"), f"cannot expand {urdf}: {exc}") from None
-    return doc.toxml()
 
 
 def resolved_urdf_text(
@@ -223,17 +225,22 @@ def _floats(text: str | None, n: int) -> list[float] | None:
     return values if len(values) == n else None
 
 
-def check_urdf(text: str, urdf: Path, path: Path_) -> None:
+def check_urdf(text: str, urdf: Path, path: Path_) -> list[str]:
     """Refuse URDF text the solvers would misread, located at its line and column in the URDF.
 
     No DOCTYPE or entity declarations (entity expansion is a denial of service and no URDF
     needs one); every moving joint has a non-zero, finite axis and finite limits with
-    lower <= upper; masses are finite and non-negative. Raises ConfigError."""
+    lower <= upper; masses are finite and non-negative; inertias finite with a positive
+    semi-definite tensor (kg*m^2); origins finite. Raises ConfigError naming the link or joint
+    and the value. Returns warnings (`file:line: warning: ...`) for inertias whose principal
+    moments break the triangle inequality A + B >= C."""
     import xml.parsers.expat
 
     problems: list[Problem] = []
+    warnings: list[str] = []  # physically impossible but readable: reported, not refused
     parser = xml.parsers.expat.ParserCreate()
     joint: list[tuple[str, str]] = []  # (name, type) of the joint being read
+    link: list[str] = []  # name of the link being read
 
     def here() -> Location:
         return Location(str(urdf), parser.CurrentLineNumber, parser.CurrentColumnNumber + 1)
@@ -250,6 +257,12 @@ def check_urdf(text: str, urdf: Path, path: Path_) -> None:
         raise _StopURDF
 
     def start(tag: str, attrs: dict[str, str]) -> None:
+        if tag == "link":
+            link.append(attrs.get("name", "?"))
+        if tag == "origin":
+            _check_origin(attrs)
+        if tag == "inertia" and not joint:
+            _check_inertia(attrs)
         if tag == "joint":
             joint.append((attrs.get("name", "?"), attrs.get("type", "")))
             return
@@ -282,6 +295,50 @@ def check_urdf(text: str, urdf: Path, path: Path_) -> None:
     def end(tag: str) -> None:
         if tag == "joint" and joint:
             joint.pop()
+        if tag == "link" and link:
+            link.pop()
+
+    def owner() -> str:
+        if joint:
+            return f"joint '{joint[-1][0]}'"
+        return f"link '{link[-1]}'" if link else "the robot"
+
+    def _check_origin(attrs: dict[str, str]) -> None:
+        for key in ("xyz", "rpy"):
+            if key in attrs:
+                v = _floats(attrs[key], 3)
+                if v is None or not all(map(math.isfinite, v)):
+                    refuse(f"{owner()}: origin {key}={attrs[key]!r} is not three finite numbers")
+
+    def _check_inertia(attrs: dict[str, str]) -> None:
+        values = {}
+        for key in ("ixx", "iyy", "izz", "ixy", "ixz", "iyz"):
+            v = _floats(attrs.get(key, "0"), 1)
+            if v is None or not math.isfinite(v[0]):
+                refuse(f"{owner()}: inertia {key}={attrs.get(key)!r} is not a finite number")
+                return
+            values[key] = v[0]
+        for key in ("ixx", "iyy", "izz"):
+            if values[key] < 0:
+                refuse(f"{owner()}: inertia {key}={attrs[key]!r} is negative")
+                return
+        ixx, iyy, izz = values["ixx"], values["iyy"], values["izz"]
+        ixy, ixz, iyz = values["ixy"], values["ixz"], values["iyz"]
+        moments = np.linalg.eigvalsh(np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]))
+        tol = 1e-9 * max(float(np.max(np.abs(moments))), 1e-30)
+        if moments[0] < -tol:
+            refuse(
+                f"{owner()}: inertia is not positive semi-definite (principal moments "
+                f"{', '.join(f'{m:.4g}' for m in moments)} kg*m^2)"
+            )
+            return
+        a, b, c = moments
+        if a + b < c - tol:  # c the largest: the other triangle inequalities then hold
+            warnings.append(
+                f"{urdf}:{parser.CurrentLineNumber}: warning: {owner()}: principal moments "
+                f"{a:.4g} + {b:.4g} < {c:.4g} kg*m^2 break the triangle inequality (no rigid "
+                "body has this inertia; simulators may reject or alter it)"
+            )
 
     parser.StartDoctypeDeclHandler = doctype
     parser.EntityDeclHandler = entity
@@ -296,6 +353,7 @@ def check_urdf(text: str, urdf: Path, path: Path_) -> None:
         problems.append(Problem(loc, path, f"URDF is not well-formed XML: {exc}"))
     if problems:
         raise ConfigError(problems)
+    return warnings
 
 
 class _StopURDF(Exception):
@@ -347,6 +405,7 @@ class RobotModel:
     locked: dict[str, float] = field(default_factory=dict)  # joints held fixed (rad or m)
     urdf_lower: np.ndarray | None = None  # the URDF's own q limits (no margin)
     urdf_upper: np.ndarray | None = None
+    warnings: list[str] = field(default_factory=list)  # the URDF's oddities (check_urdf)
 
     @property
     def joint_names(self) -> list[str]:
@@ -398,13 +457,13 @@ def load_robot_model(spec: RobotSpec, path: Path_ = ()) -> RobotModel:
 
     urdf = resolve_urdf_path(spec, path)
     if urdf.suffix == ".xacro":
-        text = expand_xacro(urdf, spec.xacro_args, path)
+        text = expand_xacro(urdf, spec.xacro_args, path, [Path(p) for p in spec.package_dirs])
     else:
         try:
             text = urdf.read_text(encoding="utf-8")
         except (OSError, UnicodeDecodeError) as exc:
             raise BuildError((*path, "urdf"), f"cannot read URDF {urdf}: {exc}") from None
-    check_urdf(text, urdf, (*path, "urdf"))
+    urdf_warnings = check_urdf(text, urdf, (*path, "urdf"))
     root = _urdf_element(text, path)
     if spec.tool is not None:
         text = with_tool(text, root, spec.tool, path)
@@ -548,4 +607,5 @@ def load_robot_model(spec: RobotSpec, path: Path_ = ()) -> RobotModel:
         locked=dict(spec.locked_joints),
         urdf_lower=urdf_lower,
         urdf_upper=urdf_upper,
+        warnings=urdf_warnings,
     )
