@@ -254,16 +254,6 @@ class Supervisor:
             for action in (Action.CLAMP, Action.HOLD):
                 active.pop(f"{action.name}:{code}", None)
 
-    def resume_reading(
-        self, i: int, force_n: float, changed: bool, changed_at_s: float, offset_m: float
-    ) -> None:
-        """Robot i's reading as the stuck-sensor check must remember it after ticks it did not
-        see (the native path's): its value (N), whether it has ever changed, since when it has
-        this value (s), and X_r then (m)."""
-        st = self.state[i]
-        st.last_force_n, st.changed = force_n, changed
-        st.changed_at_s, st.offset_at_change_m = changed_at_s, offset_m
-
     def passed(self, i: int) -> None:
         """Robot i had a tick in which every check passed (the native path's normal tick, which
         does not call the checks one by one): the conditions such a tick clears are over."""

@@ -32,7 +32,7 @@ from coopgrasp.sensors.measured import MeasuredForce
 
 _SENSOR_IDEAL, _SENSOR_FLEXI, _SENSOR_MEASURED = 0, 1, 2
 _MOTION_EE, _MOTION_PID = 0, 1
-_WHY = ["none", "unbound", "noise", "force", "offset", "command", "ik", "joints"]
+_WHY = ["none", "unbound", "noise", "force", "offset", "command", "ik", "joints", "stuck"]
 
 
 def _terms(trajectory: Any) -> list[Any]:
@@ -238,6 +238,10 @@ class NativeChannel:
         if lim.workspace_min_m is not None:
             s["box_lo"], s["box_hi"] = lim.workspace_min_m, lim.workspace_max_m
         s["joint_margin"], s["vel_scale"] = lim.joint_margin_rad, lim.max_joint_velocity_fraction
+        s["max_offset"] = lim.max_offset_m  # the supervisor's own bound (the law has its copy)
+        # check_stuck's thresholds: the tick hands back wherever it could fire
+        s["stuck_time"], s["stuck_moved"] = lim.stuck_time_s, lim.stuck_offset_m
+        s["stuck_floor"] = lim.negative_force_n
         n_meas = reading.q_rad.size
         if n_meas and n_meas != robot.lower_rad.size:
             raise Unsupported("measured joints and supervised joint limits differ in number")
@@ -264,8 +268,14 @@ class NativeChannel:
         c = self.controller
         s["integral"], s["error0"] = c.state
         s["last_error"] = c.last_error_n
-        if self._supervised is not None:  # the X_r in force is the supervisor's
-            s["offset"] = self._supervised.offset_m
+        sup = self._supervised
+        if sup is not None:  # the X_r in force, and the memory of the reading, are the
+            # supervisor's (Supervisor.sense keeps them on a Python tick)
+            s["offset"] = sup.offset_m
+            s["mem_force"], s["mem_changed"] = sup.last_force_n, float(sup.changed)
+            s["mem_t"], s["mem_offset"] = sup.changed_at_s, sup.offset_at_change_m
+        else:
+            s["mem_force"], s["mem_changed"], s["mem_t"], s["mem_offset"] = math.nan, 0, 0, 0
         if self.kin is not None:
             m, kin = self.motion, self.kin
             s["q_d"], s["dq_d"], s["pid_int"] = m.q_d, m.dq_d, m.integral
@@ -296,8 +306,11 @@ class NativeChannel:
         c.state = AdmittanceState(g("integral"), g("error0"))
         c.last_error_n = g("last_error")
         c.clamped = False
-        if self._supervised is not None:
-            self._supervised.offset_m = g("offset")
+        sup = self._supervised
+        if sup is not None:  # as the native ticks left them (check_stuck's memory too)
+            sup.offset_m = g("offset")
+            sup.last_force_n, sup.changed = g("mem_force"), bool(g("mem_changed"))
+            sup.changed_at_s, sup.offset_at_change_m = g("mem_t"), g("mem_offset")
         if self.kin is not None:
             m, kin = self.motion, self.kin
             n, nq = kin.n_actuated, kin.model.nq
@@ -367,16 +380,12 @@ class NativeChannel:
         command, read, reading_of = backend.command, backend.read, reading
         passed = supervisor.passed
         cmd = self.command
-        memory = ReadingMemory(index)
-        ring = history.ring
 
         # hardware: the force is the board's own reading, and a reading that is not the answer
         # to the last command (age_s > 0) or a failed link is the supervisor's to judge
         measured = type(self.sensor) is MeasuredForce
 
         def step(k: int, t: float) -> float:  # k: the History row of this tick
-            if k == 0 and ring:  # a ring comes round: follow the rows before they go
-                memory.advance(history, history.count)
             read(index)  # the live reading, as the Python step reads it (on hardware the tick's
             # first read takes in what the devices sent)
             if (
@@ -408,8 +417,6 @@ class NativeChannel:
                 reason = "link" if reading_of.fault else "stale"
             self.handed_back[reason] = self.handed_back.get(reason, 0) + 1
             self.python_ticks += 1
-            if not self._dirty and self.native_ticks:  # the first Python tick after native ones
-                memory.resume(supervisor, history, history.count)
             self.to_python()
             f = python_step(k, t)
             self.from_python()
@@ -423,64 +430,3 @@ class NativeChannel:
             self.to_python()
             self._core.unbind(self.s.buf)
             self._bound = False
-
-
-class ReadingMemory:
-    """When robot i's force reading took its present value, and X_r then: what the Python
-    supervisor's stuck-sensor check remembers, which the native ticks do not keep one by one.
-    Followed from the History's rows as they go by (a ring holds only its last ones), and
-    given to the supervisor by `resume` at the first Python tick after native ones."""
-
-    def __init__(self, i: int) -> None:
-        self.i = i
-        self.upto = 0  # ticks followed
-        self.last = math.nan  # the reading at tick upto - 1 (N)
-        self.last_offset = 0.0  # X_r at tick upto - 1 (m)
-        self.start = 0  # the first tick of the run of readings equal to `last`
-        self.start_offset = 0.0  # X_r at the tick before it (m)
-        self.start_t_ns = 0  # its time (ns)
-
-    def advance(self, history: Any, upto: int) -> None:
-        """Follow ticks [upto so far, upto) (still held by the History)."""
-        i = self.i
-        for k0, rows in history.segments(self.upto, upto):
-            f, xr = history.force[rows, i], history.x_r[rows, i]
-            if k0 == 0:  # the first tick starts the first run
-                self.start, self.start_t_ns = 0, int(history.t_ns[rows.start])
-            # != as the supervisor compares: NaN differs from everything, itself too
-            new = np.flatnonzero(f != np.concatenate(([self.last], f[:-1])))
-            if k0 == 0:
-                new = new[new > 0]
-            if new.size:
-                m = int(new[-1])
-                self.start = k0 + m
-                self.start_offset = float(xr[m - 1]) if m > 0 else self.last_offset
-                self.start_t_ns = int(history.t_ns[rows.start + m])
-            self.last, self.last_offset = float(f[-1]), float(xr[-1])
-        self.upto = max(self.upto, upto)
-
-    def resume(self, supervisor: Any, history: Any, k: int) -> None:
-        """Tell the supervisor robot i's reading as of tick k (ticks before k are written)."""
-        if k == 0:
-            return
-        self.advance(history, k)
-        if self.last != self.last:  # NaN: every earlier reading differs from it
-            j, offset, t_s = k, self.last_offset, 0.0  # (tick k itself is not yet written)
-        else:
-            j, offset, t_s = self.start, self.start_offset, self.start_t_ns / 1e9
-        supervisor.resume_reading(self.i, self.last, j > 0, t_s, offset if j > 0 else 0.0)
-
-
-def _resume_reading(supervisor: Any, i: int, history: Any, k: int) -> None:
-    """Give the supervisor its memory of robot i's force reading (when it last changed, and X_r
-    then: what its stuck-sensor check needs) from the History rows the native ticks wrote, which
-    do not call its checks one by one."""
-    if k == 0:
-        return
-    force = history.force[:k, i]
-    differs = np.flatnonzero(force != force[-1])
-    j = int(differs[-1]) + 1 if differs.size else 0  # the tick the reading took its value
-    offset = float(history.x_r[j - 1, i]) if j > 0 else 0.0  # X_r in force at that tick
-    supervisor.resume_reading(
-        i, float(force[-1]), bool(differs.size), history.t_ns[j] / 1e9, offset
-    )

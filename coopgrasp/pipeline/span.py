@@ -102,9 +102,8 @@ class _LoopSpan:
     def _ready(self, k: int) -> bool:
         """Tick k may start a span: nothing needs a Python tick, and the events can say when
         they may act (their conditions are set)."""
-        h = self.h
-        if self.sup.stopped_at is not None or (h.ring and k % h.rows == 0):
-            return False  # a stop's ramp, or a ring coming round (the channels follow it)
+        if self.sup.stopped_at is not None:
+            return False  # a stop's ramp
         for ch, f in zip(self.channels, self.faults, strict=True):
             if not ch.settled or f.mode is not None:
                 return False

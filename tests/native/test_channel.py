@@ -293,9 +293,9 @@ def test_faults_hand_ticks_back_and_the_runs_agree(registries) -> None:
 
 
 def test_a_ring_history_hands_ticks_back_as_a_whole_one(registries) -> None:
-    """The faults run again with a ring History of 0.3 s on the native path (the stuck-sensor
-    memory a hand-back gives the supervisor comes from rows the ring has since overwritten):
-    the same events, counts and rows as the Python path's whole History."""
+    """The faults run again with a ring History of 0.3 s on the native path (the ring comes
+    round between hand-backs): the same events, counts and rows as the Python path's whole
+    History."""
     over = ["duration_s=4", "safety.max_step_m=0.001", *FAULTS]
     ring_over = [*over, "recording.history_s=0.3", "recording.flush_period_s=0.05"]
     loaded = load_experiment(ROOT / "experiments" / "ideal_grasp.yaml", registries, over)
@@ -340,38 +340,3 @@ def test_pybullet_faults_and_unreachable_targets_agree(registries) -> None:
     assert {"ik", "joints", "stopped"} <= set(ch[1].native.handed_back)
     assert nat[0].supervisor.counts.get("HOLD:ik.unreachable", 0) > 50
     assert math.isfinite(nat[0].history.force[: nat[0].history.count].sum())
-
-
-def test_the_reading_memory_follows_a_ring_as_the_whole_history_says() -> None:
-    """ReadingMemory (what a hand-back tells the supervisor of the reading's last change)
-    equals the search over the whole History, on a ring that has long overwritten it."""
-    from coopgrasp.core.history import History
-    from coopgrasp.native.channel import ReadingMemory
-
-    class Told:
-        def resume_reading(self, *args) -> None:
-            self.args = args
-
-    rng = np.random.default_rng(11)
-    n, rows = 3000, 64
-    force = np.repeat(rng.choice([0.0, 0.5, 1.0], n // 100), 100)[:n]  # long constant runs
-    force[rng.random(n) < 0.01] = rng.random()  # and single changes
-    whole, ring = History(n, ["a"]), History(n, ["a"], rows=rows)
-    memory = ReadingMemory(0)
-    for k in range(n):
-        if k % rows == 0:  # as the native step does when the ring comes round
-            memory.advance(ring, ring.count)
-        if k and rng.random() < 0.02:  # a hand-back: what the whole History says
-            told = Told()
-            memory.resume(told, ring, k)
-            f = whole.force[:k, 0]
-            differs = np.flatnonzero(f != f[-1])
-            j = int(differs[-1]) + 1 if differs.size else 0
-            offset = float(whole.x_r[j - 1, 0]) if j > 0 else 0.0
-            assert told.args == (0, float(f[-1]), bool(differs.size), whole.t_ns[j] / 1e9, offset)
-        for h in (whole, ring):
-            r = h.slot(k)
-            h.x_r[r, 0] = k * 1e-6
-            h.record(
-                k, k * 1_000_000, force[k : k + 1], np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(3)
-            )

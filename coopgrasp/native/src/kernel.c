@@ -594,8 +594,20 @@ int cg_tick(cg_channel *c, long k, double t, double force_in) {
         c->s.why = CG_WHY_FORCE;
         return 0;
     }
-    double offset;
-    if (!cg_admittance(p, &s, f, &offset) || !isfinite(offset)) {
+    /* the reading's memory, then check_stuck where it could fire (Python decides and logs) */
+    if (f != s.mem_force) { /* NaN never gets here: a fresh sample is finite */
+        s.mem_changed = (s.mem_changed != 0.0 || s.mem_force == s.mem_force) ? 1.0 : 0.0;
+        s.mem_force = f;
+        s.mem_t = t;
+        s.mem_offset = s.offset;
+    } else if (s.mem_changed != 0.0 && t - s.mem_t >= p->stuck_time &&
+               fabs(s.offset - s.mem_offset) > p->stuck_moved && f > p->stuck_floor) {
+        c->s.why = CG_WHY_STUCK;
+        return 0;
+    }
+    double offset; /* the admittance law; supervisor.command's offset limit */
+    if (!cg_admittance(p, &s, f, &offset) || !isfinite(offset) ||
+        !(fabs(offset) <= p->max_offset)) {
         c->s.why = CG_WHY_OFFSET;
         return 0;
     }

@@ -68,6 +68,10 @@ typedef struct {
     /* outputs of the last tick */
     double force, offset, xd[3], xc[3], cmd[CG_MAXA > 3 ? CG_MAXA : 3];
     double ik_ok, ik_residual, ik_closure, ik_iterations;
+    /* the supervisor's memory of the reading (Supervisor.sense, for check_stuck): the last
+       fresh reading (NaN: none yet), whether it has ever changed, since when (s) it has this
+       value and X_r then (m); copied to and from the supervisor at every hand-over */
+    double mem_force, mem_changed, mem_t, mem_offset;
     double why; /* why the last tick was handed back (a CG_WHY_ code) */
 } cg_state;
 
@@ -90,6 +94,8 @@ typedef struct {
     /* supervisor limits */
     double sat_limit, max_force, neg_limit, max_step, has_box, box_lo[3], box_hi[3], joint_margin,
         vel_scale;
+    double max_offset;                          /* the supervisor's |X_r| limit (m) */
+    double stuck_time, stuck_moved, stuck_floor; /* check_stuck's s, m and N */
     double n_meas, sup_lower[CG_MAXA], sup_upper[CG_MAXA], sup_vel[CG_MAXA];
     /* motion: 0 ee_position (X_c to the backend), 1 joint_pid */
     double motion_kind, tip_offset[3];
@@ -137,7 +143,8 @@ enum {
     CG_WHY_OFFSET,
     CG_WHY_COMMAND,
     CG_WHY_IK,
-    CG_WHY_JOINTS
+    CG_WHY_JOINTS,
+    CG_WHY_STUCK
 };
 
 typedef struct {
