@@ -70,21 +70,27 @@ def safety_events(result: Any) -> list[tuple[float, str, str]]:
     ]
 
 
-def assert_same_runs(runs: dict[str, tuple[Any, Any]]) -> None:
+def assert_same_runs(runs: dict[str, tuple[Any, Any]], python_history: bool = True) -> None:
     """Every path ran the same run (see the module's docstring); the native paths really ran
-    native (and the span path in spans, where it could)."""
+    native (and the span path in spans, where it could). python_history=False: the History of
+    the Python path is not compared with the native ones' (a run whose physics amplifies the
+    1e-9 rounding difference; its events still must agree)."""
     rp, ref = runs["python"]
     assert rp.control_path == "python"
     for name, (rt, res) in runs.items():
         if name == "python":
             continue
         assert rt.control_path == "native", name
-        assert all(ch.native is not None and ch.native.native_ticks > 0 for ch in rt.channels)
+        for ch in rt.channels:  # native, and its compiled tick ran (or itself handed back:
+            # a check of its own fired, as at tick 0 of a sensor broken from the start)
+            nat = ch.native
+            assert nat is not None and (nat.native_ticks or set(nat.handed_back) - {"stopped"})
         assert (res.status, res.error, res.ticks) == (ref.status, ref.error, ref.ticks), name
         assert events(res) == events(ref), name
         assert rt.supervisor.counts == rp.supervisor.counts, name
         assert rt.supervisor.stopped_at == rp.supervisor.stopped_at, name
-        _same_history(rp.history, rt.history, 1e-9, name)
+        if python_history:
+            _same_history(rp.history, rt.history, 1e-9, name)
     if "spans" in runs and "native" in runs:
         rs, rn = runs["spans"][0], runs["native"][0]
         assert rn.span is None
