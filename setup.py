@@ -7,6 +7,7 @@ time). The build's hash (of the C sources) is compiled in, so a stale build is d
 from __future__ import annotations
 
 import hashlib
+import os
 import sys
 from pathlib import Path
 
@@ -15,6 +16,7 @@ from setuptools.command.build_ext import build_ext
 
 SRC = Path("coopgrasp") / "native" / "src"
 SOURCES = [SRC / "kernel.c", SRC / "span.c", SRC / "module.c"]
+WARNINGS = ["-Wall", "-Wextra", *(["-Werror"] if os.environ.get("COOPGRASP_WERROR") else [])]
 
 
 def source_hash() -> str:
@@ -57,8 +59,10 @@ setup(
             sources=[str(s) for s in SOURCES],
             depends=[str(SRC / "kernel.h"), str(SRC / "span.h")],
             define_macros=[("CG_BUILD_HASH", f'"{source_hash()}"')],
-            # the same rounding as the Python reference: no fused multiply-add, no fast math
-            extra_compile_args=["-O2", "-ffp-contract=off", "-fno-fast-math"],
+            # the same rounding as the Python reference: no fused multiply-add, no fast math;
+            # every warning on, and fatal where COOPGRASP_WERROR is set (CI and the sanitizer
+            # build): a user's compiler that warns differently must not fail the install
+            extra_compile_args=["-O2", "-ffp-contract=off", "-fno-fast-math", *WARNINGS],
             libraries=["m"],
         )
     ],

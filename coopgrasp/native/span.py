@@ -23,7 +23,9 @@ from coopgrasp.native import core
 from coopgrasp.native.tree import Struct, Unsupported
 
 #: why a span stopped (src/span.h CG_SPAN_*)
-STATUS = ["end", "event", "truth", "handback", "diverged", "unbound", "mujoco_error"]
+STATUS = [
+    "end", "event", "truth", "handback", "diverged", "unbound", "mujoco_error", "interrupted"
+]  # fmt: skip
 
 
 class MujocoStepper(NamedTuple):

@@ -141,7 +141,7 @@ static PyObject *name_dict(const char *const *names, int n) {
     return d;
 }
 
-static PyObject *py_layout(PyObject *self, PyObject *unused) {
+static PyObject *py_layout(PyObject *Py_UNUSED(self), PyObject *Py_UNUSED(unused)) {
     return Py_BuildValue(
         "{s:N,s:N,s:N,s:N,s:N,s:N,s:n,s:n,s:n,s:i,s:i,s:i,s:i,s:i,s:i,s:i,s:i,s:i,s:i,s:i,s:i}",
         "channel", field_dict(channel_fields), "ideal", field_dict(ideal_fields), "span",
@@ -179,7 +179,7 @@ static double *float_buffer(PyObject *obj, Py_ssize_t *n) {
 }
 
 /* bind(channel, slot, array, offset, stride): the tick reads/writes array[offset + k*stride] */
-static PyObject *py_bind(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+static PyObject *py_bind(PyObject *Py_UNUSED(self), PyObject *const *args, Py_ssize_t nargs) {
     if (nargs != 5) {
         PyErr_SetString(PyExc_TypeError, "bind(channel, slot, array, offset, stride)");
         return NULL;
@@ -199,13 +199,17 @@ static PyObject *py_bind(PyObject *self, PyObject *const *args, Py_ssize_t nargs
         PyErr_SetString(PyExc_ValueError, "offset outside the array");
         return NULL;
     }
+    if (stride < 0 || (stride > 0 && offset + stride > n)) { /* a row inside the array */
+        PyErr_SetString(PyExc_ValueError, "row stride outside the array");
+        return NULL;
+    }
     c->slot[slot] = ptr + offset;
     c->stride[slot] = (long)stride;
     c->bound |= 1L << slot;
     Py_RETURN_NONE;
 }
 
-static PyObject *py_unbind(PyObject *self, PyObject *buf) {
+static PyObject *py_unbind(PyObject *Py_UNUSED(self), PyObject *buf) {
     cg_channel *c = struct_of(buf, sizeof(cg_channel));
     if (!c) return NULL;
     c->bound = 0;
@@ -215,7 +219,7 @@ static PyObject *py_unbind(PyObject *self, PyObject *buf) {
 
 /* tick(channel, k, t, force_in) -> the measured force (N), or NaN: handed back to Python
  * (force_in: the true force, or the robot's own reading for a measured sensor) */
-static PyObject *py_tick(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+static PyObject *py_tick(PyObject *Py_UNUSED(self), PyObject *const *args, Py_ssize_t nargs) {
     if (nargs != 4 || !PyByteArray_CheckExact(args[0]) ||
         PyByteArray_GET_SIZE(args[0]) != (Py_ssize_t)sizeof(cg_channel)) {
         PyErr_SetString(PyExc_TypeError, "tick(channel, k, t, force_in)");
@@ -232,7 +236,7 @@ static PyObject *py_tick(PyObject *self, PyObject *const *args, Py_ssize_t nargs
 
 /* --- pieces for the equivalence tests ----------------------------------------------------- */
 
-static PyObject *py_flexiforce(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+static PyObject *py_flexiforce(PyObject *Py_UNUSED(self), PyObject *const *args, Py_ssize_t nargs) {
     if (nargs != 3) return PyErr_Format(PyExc_TypeError, "flexiforce(channel, force, noise)");
     cg_channel *c = struct_of(args[0], sizeof(cg_channel));
     if (!c) return NULL;
@@ -241,7 +245,7 @@ static PyObject *py_flexiforce(PyObject *self, PyObject *const *args, Py_ssize_t
     return PyFloat_FromDouble(cg_flexiforce(&c->p, &c->s, f, noise));
 }
 
-static PyObject *py_admittance(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+static PyObject *py_admittance(PyObject *Py_UNUSED(self), PyObject *const *args, Py_ssize_t nargs) {
     if (nargs != 2) return PyErr_Format(PyExc_TypeError, "admittance(channel, force)");
     cg_channel *c = struct_of(args[0], sizeof(cg_channel));
     if (!c) return NULL;
@@ -251,7 +255,7 @@ static PyObject *py_admittance(PyObject *self, PyObject *const *args, Py_ssize_t
     return PyFloat_FromDouble(off);
 }
 
-static PyObject *py_trajectory(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+static PyObject *py_trajectory(PyObject *Py_UNUSED(self), PyObject *const *args, Py_ssize_t nargs) {
     if (nargs != 3) return PyErr_Format(PyExc_TypeError, "trajectory(channel, t, out)");
     cg_channel *c = struct_of(args[0], sizeof(cg_channel));
     if (!c) return NULL;
@@ -265,7 +269,7 @@ static PyObject *py_trajectory(PyObject *self, PyObject *const *args, Py_ssize_t
 }
 
 /* ik(channel, target_world, seed_act, out_act) -> ok */
-static PyObject *py_ik(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+static PyObject *py_ik(PyObject *Py_UNUSED(self), PyObject *const *args, Py_ssize_t nargs) {
     if (nargs != 4) return PyErr_Format(PyExc_TypeError, "ik(channel, target, seed, out)");
     cg_channel *c = struct_of(args[0], sizeof(cg_channel));
     if (!c) return NULL;
@@ -281,7 +285,7 @@ static PyObject *py_ik(PyObject *self, PyObject *const *args, Py_ssize_t nargs) 
 
 /* tree_fk(channel, q, frames_out[nframes*12], jacobians_out[nframes*6*nv] or None):
  * every frame's rotation (row-major) and position, and its LOCAL_WORLD_ALIGNED Jacobian */
-static PyObject *py_tree_fk(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+static PyObject *py_tree_fk(PyObject *Py_UNUSED(self), PyObject *const *args, Py_ssize_t nargs) {
     if (nargs != 4) return PyErr_Format(PyExc_TypeError, "tree_fk(channel, q, frames, jac)");
     cg_channel *c = struct_of(args[0], sizeof(cg_channel));
     if (!c) return NULL;
@@ -304,7 +308,7 @@ static PyObject *py_tree_fk(PyObject *self, PyObject *const *args, Py_ssize_t na
 }
 
 /* tf_batch(channel, q0, q_act[m*n_act], pairs[2*npairs], out[m*npairs*7]) */
-static PyObject *py_tf_batch(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+static PyObject *py_tf_batch(PyObject *Py_UNUSED(self), PyObject *const *args, Py_ssize_t nargs) {
     if (nargs != 5) return PyErr_Format(PyExc_TypeError, "tf_batch(channel, q0, q, pairs, out)");
     cg_channel *c = struct_of(args[0], sizeof(cg_channel));
     if (!c) return NULL;
@@ -327,7 +331,7 @@ static PyObject *py_tf_batch(PyObject *self, PyObject *const *args, Py_ssize_t n
 
 /* --- ideal backend ------------------------------------------------------------------------- */
 
-static PyObject *py_ideal_bind(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+static PyObject *py_ideal_bind(PyObject *Py_UNUSED(self), PyObject *const *args, Py_ssize_t nargs) {
     if (nargs != 3) return PyErr_Format(PyExc_TypeError, "ideal_bind(backend, i, ee_array)");
     cg_ideal *b = struct_of(args[0], sizeof(cg_ideal));
     if (!b) return NULL;
@@ -345,7 +349,7 @@ static PyObject *py_ideal_bind(PyObject *self, PyObject *const *args, Py_ssize_t
 static PyObject *str_force_true;
 
 /* ideal_step(backend, readings): one step; each reading's force_true_n and ee set */
-static PyObject *py_ideal_step(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+static PyObject *py_ideal_step(PyObject *Py_UNUSED(self), PyObject *const *args, Py_ssize_t nargs) {
     if (nargs != 2 || !PyByteArray_CheckExact(args[0]) ||
         PyByteArray_GET_SIZE(args[0]) != (Py_ssize_t)sizeof(cg_ideal) || !PyTuple_Check(args[1]))
         return PyErr_Format(PyExc_TypeError, "ideal_step(backend, readings tuple)");
@@ -383,7 +387,7 @@ static long long *int64_buffer(PyObject *obj, Py_ssize_t *n) {
 }
 
 /* span_bind(span, kind, slot, array): kind 0 a float64 slot, 1 an int64 slot */
-static PyObject *py_span_bind(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+static PyObject *py_span_bind(PyObject *Py_UNUSED(self), PyObject *const *args, Py_ssize_t nargs) {
     if (nargs != 4) return PyErr_Format(PyExc_TypeError, "span_bind(span, kind, slot, array)");
     cg_span *s = struct_of(args[0], sizeof(cg_span));
     if (!s) return NULL;
@@ -408,7 +412,7 @@ static PyObject *py_span_bind(PyObject *self, PyObject *const *args, Py_ssize_t 
 
 /* span_mujoco(span, gather_idx, bad_qacc_address, mj_step, mj_step1, mj_step2, model, data,
  * mju_user_error): addresses as ints (the caller keeps the MjModel, MjData and index alive) */
-static PyObject *py_span_mujoco(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+static PyObject *py_span_mujoco(PyObject *Py_UNUSED(self), PyObject *const *args, Py_ssize_t nargs) {
     if (nargs != 9) return PyErr_Format(PyExc_TypeError, "span_mujoco(span, idx, bad, 6 addr)");
     cg_span *s = struct_of(args[0], sizeof(cg_span));
     if (!s) return NULL;
@@ -434,7 +438,7 @@ static PyObject *py_span_mujoco(PyObject *self, PyObject *const *args, Py_ssize_
 }
 
 /* span_ideal(span, backend): the ideal backend's structure (the caller keeps it alive) */
-static PyObject *py_span_ideal(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+static PyObject *py_span_ideal(PyObject *Py_UNUSED(self), PyObject *const *args, Py_ssize_t nargs) {
     if (nargs != 2) return PyErr_Format(PyExc_TypeError, "span_ideal(span, backend)");
     cg_span *s = struct_of(args[0], sizeof(cg_span));
     cg_ideal *b = s ? struct_of(args[1], sizeof(cg_ideal)) : NULL;
@@ -445,7 +449,7 @@ static PyObject *py_span_ideal(PyObject *self, PyObject *const *args, Py_ssize_t
 }
 
 /* span_channel(span, i, channel): robot i's compiled tick (the caller keeps it alive) */
-static PyObject *py_span_channel(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+static PyObject *py_span_channel(PyObject *Py_UNUSED(self), PyObject *const *args, Py_ssize_t nargs) {
     if (nargs != 3) return PyErr_Format(PyExc_TypeError, "span_channel(span, i, channel)");
     cg_span *s = struct_of(args[0], sizeof(cg_span));
     cg_channel *c = s ? struct_of(args[2], sizeof(cg_channel)) : NULL;
@@ -458,7 +462,7 @@ static PyObject *py_span_channel(PyObject *self, PyObject *const *args, Py_ssize
 }
 
 /* span_unbind(span): forget every pointer */
-static PyObject *py_span_unbind(PyObject *self, PyObject *buf) {
+static PyObject *py_span_unbind(PyObject *Py_UNUSED(self), PyObject *buf) {
     cg_span *s = struct_of(buf, sizeof(cg_span));
     if (!s) return NULL;
     memset(s->d, 0, sizeof s->d);
@@ -472,26 +476,35 @@ static PyObject *py_span_unbind(PyObject *self, PyObject *buf) {
     Py_RETURN_NONE;
 }
 
-/* span(span, k0, k_end) -> k1: ticks [k0, k1) done; the span's status says why it stopped */
-static PyObject *py_span(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+/* a signal arrived (its Python handler ran, and raised: the exception is set) */
+static int signalled(void) { return PyErr_CheckSignals() < 0; }
+
+/* span(span, k0, k_end) -> k1: ticks [k0, k1) done; the span's status says why it stopped.
+ * A signal whose handler raises ends the span between ticks (or within a tick's physics
+ * steps) and the exception propagates (KeyboardInterrupt, the CLI's Signalled). */
+static PyObject *py_span(PyObject *Py_UNUSED(self), PyObject *const *args, Py_ssize_t nargs) {
     if (nargs != 3 || !PyByteArray_CheckExact(args[0]) ||
         PyByteArray_GET_SIZE(args[0]) != (Py_ssize_t)sizeof(cg_span))
         return PyErr_Format(PyExc_TypeError, "span(span, k0, k_end)");
     cg_span *s = (cg_span *)PyByteArray_AS_STRING(args[0]);
     long k0 = PyLong_AsLong(args[1]), k_end = PyLong_AsLong(args[2]);
     if (PyErr_Occurred()) return NULL;
-    return PyLong_FromLong(cg_run_span(s, k0, k_end));
+    s->interrupted = signalled;
+    long k1 = cg_run_span(s, k0, k_end);
+    s->interrupted = NULL;
+    if (s->p.status == CG_SPAN_INTERRUPTED && PyErr_Occurred()) return NULL;
+    return PyLong_FromLong(k1);
 }
 
 /* span_error(span) -> MuJoCo's message when the last span ended on its error, else '' */
-static PyObject *py_span_error(PyObject *self, PyObject *buf) {
+static PyObject *py_span_error(PyObject *Py_UNUSED(self), PyObject *buf) {
     cg_span *s = struct_of(buf, sizeof(cg_span));
     if (!s) return NULL;
     return PyUnicode_DecodeUTF8(s->error, (Py_ssize_t)strnlen(s->error, sizeof s->error),
                                 "replace");
 }
 
-static PyObject *py_build_hash(PyObject *self, PyObject *unused) {
+static PyObject *py_build_hash(PyObject *Py_UNUSED(self), PyObject *Py_UNUSED(unused)) {
     return PyUnicode_FromString(CG_BUILD_HASH);
 }
 
@@ -520,7 +533,7 @@ static PyMethodDef methods[] = {
 
 static struct PyModuleDef moduledef = {PyModuleDef_HEAD_INIT, "_core",
                                        "The compiled per-tick control path of coopgrasp.", -1,
-                                       methods};
+                                       methods, NULL, NULL, NULL, NULL};
 
 PyMODINIT_FUNC PyInit__core(void) {
     str_force_true = PyUnicode_InternFromString("force_true_n");

@@ -4,6 +4,7 @@
 
 #include <math.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 #include <time.h>
 
@@ -105,18 +106,26 @@ static _Thread_local cg_span *cg_running; /* the span whose MuJoCo call is under
 
 static void on_mujoco_error(const char *message) {
     cg_span *s = cg_running;
+    if (!s) { /* not in a span (the hook is restored after each): MuJoCo's own default */
+        fprintf(stderr, "MuJoCo error: %s\n", message);
+        exit(EXIT_FAILURE);
+    }
     snprintf(s->error, sizeof s->error, "%s", message);
     longjmp(s->jump, 1);
 }
 
 /* MujocoBackend.step: the torques held over the control period, then the readings;
- * 1 done, 0 diverged, -1 MuJoCo raised an error (s->error) */
+ * 1 done, 0 diverged, -1 MuJoCo raised an error (s->error), -2 interrupted */
 static int mujoco_step(cg_span *s) {
     const cg_span_params *p = &s->p;
     memcpy(s->d[CG_SP_CTRL], s->d[CG_SP_TORQUE], (size_t)p->n_motor * sizeof(double));
     if (setjmp(s->jump)) return -1;
     s->step2(s->model, s->data);
-    for (int m = 1; m < (int)p->steps_per_tick; m++) s->step(s->model, s->data);
+    long steps = (long)p->steps_per_tick;
+    for (long m = 1; m < steps; m++) {
+        if (m % CG_SIGNAL_STEPS == 0 && s->interrupted && s->interrupted()) return -2;
+        s->step(s->model, s->data);
+    }
     s->step1(s->model, s->data);
     if (*s->bad_qacc) return 0;
     span_refresh(s);
@@ -210,6 +219,10 @@ long cg_run_span(cg_span *s, long k0, long k_end) {
     }
     long k;
     for (k = k0; k < k_end; k++) {
+        if (k > k0 && s->interrupted && s->interrupted()) { /* tick k0: the loop's own check */
+            p->status = CG_SPAN_INTERRUPTED;
+            break;
+        }
         long long tick_ns = now_ns();
         long r = k % rows;
         long long t_ns = k * period;
@@ -247,7 +260,9 @@ long cg_run_span(cg_span *s, long k0, long k_end) {
         memcpy(s->d[CG_SP_HXC] + r * 3 * n, xc, 3 * n * sizeof(double));
         int stepped = backend_step(s);
         if (stepped <= 0) {
-            p->status = stepped ? CG_SPAN_MJERROR : CG_SPAN_DIVERGED;
+            p->status = stepped == -2 ? CG_SPAN_INTERRUPTED
+                        : stepped     ? CG_SPAN_MJERROR
+                                      : CG_SPAN_DIVERGED;
             k++;
             break;
         }

@@ -35,8 +35,14 @@ enum {
     CG_SPAN_HANDBACK, /* a robot's tick handed back (nothing of that tick was kept) */
     CG_SPAN_DIVERGED, /* MuJoCo reset the state after a divergence (the tick was done) */
     CG_SPAN_UNBOUND,  /* not every array was bound */
-    CG_SPAN_MJERROR   /* MuJoCo raised an error in its step (the tick was recorded): `error` */
+    CG_SPAN_MJERROR,    /* MuJoCo raised an error in its step (the tick was recorded): `error` */
+    CG_SPAN_INTERRUPTED /* `interrupted` said so (a signal): between ticks, or in a tick's steps */
 };
+
+/* between ticks, and every CG_SIGNAL_STEPS physics steps of a tick: nonzero ends the span
+ * (the binding's is PyErr_CheckSignals, so Ctrl-C is honoured whatever a tick costs) */
+typedef int (*cg_interrupted_fn)(void);
+#define CG_SIGNAL_STEPS 1024
 
 /* arrays bound once (float64 unless named) */
 enum {
@@ -103,6 +109,7 @@ typedef struct {
     /* libmujoco's mju_user_error: while a span runs, an error returns to it (longjmp) and
        ends it, as the bindings turn one into an exception (MuJoCo's default would exit) */
     cg_mj_error_fn *user_error;
+    cg_interrupted_fn interrupted; /* NULL: never */
     jmp_buf jump;
     char error[256];
 } cg_span;
