@@ -34,6 +34,8 @@ def test_a_signal_ends_a_span_within_its_first_flush_period(registries) -> None:
         signal.signal(signal.SIGALRM, previous)
     assert runtime.span is not None  # the ticks went in spans
     assert result.status == "interrupted" and result.signal == 2
-    # the first span (from tick 0 to its flush, about 0.15 s of wall time a tick here) was
-    # ended by the signal: none ran to its end (without the check, the first did, in ~37 s)
-    assert runtime.span.ticks == 0 and runtime.span.spans == 0
+    # the first span (ticks 0 to 249, up to its flush; about 0.15 s of wall time a tick here)
+    # was ended by the signal: its last row was never written (without the check the span ran
+    # to its end, ~37 s, and Python saw the signal only then)
+    assert runtime.history.t_ns[249] == 0
+    assert runtime.history.t_ns[1] > 0  # while the span's first ticks were
