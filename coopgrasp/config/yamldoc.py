@@ -94,6 +94,9 @@ class LocatedDoc:
     keys: dict[Path_, Location] = field(default_factory=dict)  # where each mapping key is
     files: list[Path] = field(default_factory=list)  # every file read, the root first
     include_roots: list[Path] = field(default_factory=list)  # folders includes may read below
+    # a value typed on the command line (--set): its own `!include FILE` is the user's choice,
+    # read wherever it is; what that file includes is confined to FILE's project
+    typed: bool = False
 
     def locate(self, path: Path_, *, key: bool = False) -> Location:
         """The location of `path`, or of its nearest located ancestor."""
@@ -369,7 +372,10 @@ class _Builder:
         if not target.is_absolute():
             target = (source.parent if source else Path.cwd()) / target
         here = self.doc.values[path]
-        refused = include_refusal(node.value, target, self.doc.include_roots)
+        typed = self.doc.typed and not stack  # named by the user on the command line
+        refused = include_refusal(node.value, target, self.doc.include_roots, typed=typed)
+        if typed and refused is None:
+            self.doc.include_roots.extend(project_roots(target))
         if refused is not None:
             self.problems.append(Problem(here, path, f"cannot include {node.value}: {refused}"))
             return None
@@ -446,10 +452,15 @@ def project_roots(path: Path) -> list[Path]:
     return [*roots, *([shipped] if shipped else []), *installed_package_dirs()]
 
 
-def include_refusal(written: str, target: Path, roots: list[Path]) -> str | None:
+def include_refusal(
+    written: str, target: Path, roots: list[Path], *, typed: bool = False
+) -> str | None:
     """Why an include of `target` (written as `written`) is refused, or None: a home folder
-    (`~`), or a file (symlinks followed) outside every root."""
+    (`~`), or a file (symlinks followed) outside every root; `typed`: named on the command line
+    by the user, who may name any file (never a device)."""
     fix = "; name another root with --include-root DIR (include_roots= in the Python API)"
+    if typed:
+        return None
     if written.startswith("~"):
         return f"a home folder ('~') is outside the experiment's project{fix}"
     real = target.resolve()
@@ -607,8 +618,9 @@ def apply_override(doc: LocatedDoc, arg: str, index: int = 1, *, source: str = "
     except ValueError as exc:
         raise ConfigError([Problem(here, (), str(exc))]) from None
     problems: list[Problem] = []
-    # typed by the user: an include may also read below the working directory
-    sub = LocatedDoc(data=None, include_roots=[*doc.include_roots, Path.cwd()])
+    # typed by the user: its own include may read any file (what that file includes, only
+    # below its project), and the working directory's files
+    sub = LocatedDoc(data=None, include_roots=[*doc.include_roots, Path.cwd()], typed=True)
     value = _Builder(sub, problems).parse(
         value_text,
         name,

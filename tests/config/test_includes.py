@@ -200,3 +200,30 @@ def test_devices_stay_refused_inside_a_named_root(tmp_path) -> None:
         parse_file(main, include_roots=[Path("/dev")])
     messages = [p.message for p in info.value.problems]
     assert len(messages) == 2 and all("not a regular file" in m for m in messages), messages
+
+
+def test_an_include_typed_on_the_command_line_reads_where_the_user_points(tmp_path) -> None:
+    """`--set robots.serial.spec=!include /elsewhere/robot.yaml`: the user's own choice on the
+    command line is read; an include inside that file stays confined to its project."""
+    import shutil
+
+    from coopgrasp.builtins import default_registries
+    from coopgrasp.config.errors import ConfigError
+    from coopgrasp.config.load import load_experiment
+
+    robot_dir = ROOT / "robots" / "planar_3r"
+    copy = tmp_path / "planar_3r"
+    shutil.copytree(robot_dir, copy)
+    registries = default_registries(plugins=False)
+    exp = ROOT / "experiments" / "stable_grasp.yaml"
+    spec = f"robots.serial.spec=!include {copy / 'robot.yaml'}"
+    loaded = load_experiment(exp, registries, ["duration_s=1", spec])
+    assert str(copy) in repr(loaded.model.robots["serial"].spec)  # the copy's URDF path
+    secret = tmp_path / "secret.yaml"
+    secret.write_text("name: stolen\n")
+    (copy / "robot.yaml").write_text(
+        (copy / "robot.yaml").read_text() + f"\nnotes: !include {secret.parent.parent}/x.yaml\n"
+    )
+    with pytest.raises(ConfigError) as info:
+        load_experiment(exp, registries, ["duration_s=1", spec])
+    assert "outside the experiment's project" in str(info.value)
