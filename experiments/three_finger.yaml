@@ -31,8 +31,8 @@ robots:
     approach_axis: [-1.0, 0.0, 0.0]
     sensor:
       type: flexiforce_a201
-      full_scale_n: 10.0
-      calibration: {loads_n: [0.5, 1.0, 1.5, 2.0], hold_s: 20.0, read_s: 0.5, degree: 2}
+      full_scale_n: 15.0    # calibrated, it reads up to ~16 N (above safety.max_force_n)
+      calibration: {procedure: {loads_n: [0.5, 1.0, 1.5, 2.0], hold_s: 20.0, degree: 2}}
     controller: {type: optimal_admittance, force_ref_n: 1.0, gamma: 0.001, alpha: 0.1, stiffness: 1.0}
     motion: {type: joint_pid, kp: [100.0, 60.0, 4.0], kd: [1.2, 0.4, 0.03], ki: [100.0, 60.0, 4.0]}
     trajectory:
@@ -46,8 +46,8 @@ robots:
     approach_axis: [0.5, -0.8660254037844386, 0.0]
     sensor:
       type: flexiforce_a201
-      full_scale_n: 10.0
-      calibration: {loads_n: [0.5, 1.0, 1.5, 2.0], hold_s: 20.0, read_s: 0.5, degree: 2}
+      full_scale_n: 15.0    # calibrated, it reads up to ~16 N (above safety.max_force_n)
+      calibration: {procedure: {loads_n: [0.5, 1.0, 1.5, 2.0], hold_s: 20.0, degree: 2}}
     controller: {type: optimal_admittance, force_ref_n: 1.0, gamma: 0.001, alpha: 0.1, stiffness: 1.0}
     motion: {type: joint_pid, kp: [100.0, 60.0, 4.0], kd: [1.2, 0.4, 0.03], ki: [100.0, 60.0, 4.0]}
     trajectory:
@@ -61,8 +61,8 @@ robots:
     approach_axis: [0.5, 0.8660254037844386, 0.0]
     sensor:
       type: flexiforce_a201
-      full_scale_n: 10.0
-      calibration: {loads_n: [0.5, 1.0, 1.5, 2.0], hold_s: 20.0, read_s: 0.5, degree: 2}
+      full_scale_n: 15.0    # calibrated, it reads up to ~16 N (above safety.max_force_n)
+      calibration: {procedure: {loads_n: [0.5, 1.0, 1.5, 2.0], hold_s: 20.0, degree: 2}}
     controller: {type: optimal_admittance, force_ref_n: 1.0, gamma: 0.001, alpha: 0.1, stiffness: 1.0}
     motion: {type: joint_pid, kp: [100.0, 60.0, 4.0], kd: [1.2, 0.4, 0.03], ki: [100.0, 60.0, 4.0]}
     trajectory:

@@ -25,12 +25,15 @@ object:
   position_m: [0.003, 0.25, 0.10]        # true pose ...
   nominal_position_m: [0.0, 0.25, 0.10]  # ... and what the planner believes
 # The FlexiForce's errors stay at the data sheet's bounds (linearity 3 % FS, hysteresis 4.5 %,
-# drift 5 % per decade); the lab calibrates each sensor before the run, as the paper's lab
-# would have: dead weights around F_r, each from below and from above (the mean is the middle
-# of the hysteresis loop), held 40 s (as long as the run loads the sensor, so the fit carries
-# the drift the run will see), a quadratic fit, re-zeroed unloaded. These numbers are this
-# file's assumptions (the paper does not describe its calibration). Without `calibration:`
-# the true force settles about 15 % below F_r (the bias the uncalibrated element reads).
+# drift 5 % per decade); the lab calibrates each sensor before the run as Tekscan's guide says
+# (sensors/calibration.py): condition it (4 x 110 % of the largest load), then dead weights
+# around F_r, each pressed on its own from below and from above (the mean is the middle of the
+# hysteresis loop) and held 20 s (a stated hold, the middle of the 5-120 s holds a lab runs on
+# a log scale), a quadratic fit, re-zeroed unloaded. Simulated, the procedure runs once on the
+# sensor model and is cached; on hardware `coopgrasp calibrate` runs it with real weights and
+# prints the `fit:` to paste here. These numbers are this file's assumptions (the paper does
+# not describe its calibration). Without `calibration:` the true force settles about 15 %
+# below F_r (the bias the uncalibrated element reads).
 robots:
   parallel:
     spec: ../robots/five_bar/robot.yaml
@@ -39,10 +42,11 @@ robots:
     sensor:
       type: flexiforce_a201
       range_n: 100.0        # the A201's rated range (paper: 0-100 N)
-      full_scale_n: 10.0    # op-amp gain: 10 N at V_ref (this file's assumption)
+      full_scale_n: 15.0    # op-amp gain: 15 N at V_ref (this file's assumption; calibrated
+                            # it reads up to ~16 N, above safety.max_force_n)
       cutoff_hz: 30.0       # analog RC low-pass (this file's assumption)
       adc_bits: 10
-      calibration: {loads_n: [0.5, 1.0, 1.5, 2.0], hold_s: 40.0, read_s: 0.5, degree: 2}
+      calibration: {procedure: {loads_n: [0.5, 1.0, 1.5, 2.0], hold_s: 20.0, degree: 2}}
     controller: {type: optimal_admittance, force_ref_n: 1.0, gamma: 0.00022, alpha: 0.1, stiffness: 1.0}
     motion: {type: joint_pid, kp: [100.0, 100.0], kd: [0.3, 0.3], ki: [100.0, 100.0]}
     trajectory:
@@ -60,10 +64,11 @@ robots:
     sensor:
       type: flexiforce_a201
       range_n: 100.0        # the A201's rated range (paper: 0-100 N)
-      full_scale_n: 10.0    # op-amp gain: 10 N at V_ref (this file's assumption)
+      full_scale_n: 15.0    # op-amp gain: 15 N at V_ref (this file's assumption; calibrated
+                            # it reads up to ~16 N, above safety.max_force_n)
       cutoff_hz: 30.0       # analog RC low-pass (this file's assumption)
       adc_bits: 10
-      calibration: {loads_n: [0.5, 1.0, 1.5, 2.0], hold_s: 40.0, read_s: 0.5, degree: 2}
+      calibration: {procedure: {loads_n: [0.5, 1.0, 1.5, 2.0], hold_s: 20.0, degree: 2}}
     controller: {type: optimal_admittance, force_ref_n: 1.0, gamma: 0.001, alpha: 0.1, stiffness: 1.0}
     motion: {type: joint_pid, kp: [100.0, 60.0, 4.0], kd: [1.2, 0.4, 0.03], ki: [100.0, 60.0, 4.0]}
     trajectory:

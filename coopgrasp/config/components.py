@@ -33,23 +33,28 @@ class IdealSensorConfig(Config):
     type: Literal["ideal"] = "ideal"  # sensor kind
 
 
-class SensorCalibrationConfig(Config):
-    """A lab's calibration of a force channel, done before the run (sensors/flexiforce.py):
-    known loads (dead weights) pressed on the fingertip, each approached from below and from
-    above and held `hold_s` before it is read (the mean of the two is the hysteresis loop's
-    middle, the hold matches the drift of the run's time under load), a polynomial fit of the
-    load against the reading, and the reading re-zeroed with no load just before the run.
-    What it cannot remove stays: the hysteresis half-band, the drift away from `hold_s`, noise."""
+class CalibrationProcedureConfig(Config):
+    """How a lab calibrates a force channel (Tekscan's FlexiForce guide), run by `coopgrasp
+    calibrate` on the bench and simulated on the sensor model: condition the sensor (load it
+    to `conditioning_fraction` x the largest load `conditioning_cycles` times), then a series
+    of known loads, up and then down, each held `hold_s` and read as the mean of its last
+    `read_s`; the mean of the two branches per load (the hysteresis loop's middle) against the
+    load, fitted by a polynomial; re-zeroed unloaded. The run's length never enters it."""
 
-    loads_n: list[float] = Field(min_length=2)  # the known loads (N), e.g. around F_r
-    hold_s: float = Field(30.0, gt=0)  # each load held this long before it is read (s)
-    read_s: float = Field(0.5, gt=0)  # ... and the reading averaged over its last read_s (s)
-    overload_fraction: float = Field(0.5, gt=0)  # from above: preload to (1 + this) x the load
+    loads_n: list[float] = Field(min_length=2)  # the known loads (N), near the working force
+    hold_s: float = Field(10.0, gt=0)  # the stated hold: each load held this long (s)
+    read_s: float = Field(1.0, gt=0)  # ... and read as the mean of its last read_s (s)
+    ramp_s: float = Field(1.0, gt=0)  # placing or taking off a load takes this long (s)
+    conditioning_cycles: int = Field(4, ge=0)  # Tekscan: exercise the sensor 4-5 times ...
+    conditioning_fraction: float = Field(1.1, ge=1.0)  # ... at 110 % of the largest load
+    conditioning_hold_s: float = Field(3.0, gt=0)  # each conditioning load held this long (s)
+    rest_s: float = Field(5.0, gt=0)  # unloaded after conditioning and before re-zeroing (s)
+    sample_hz: float = Field(100.0, gt=0)  # the calibration logger's rate (not the run's)
     degree: int = Field(2, ge=1, le=3)  # degree of the fitted load(reading) polynomial
-    rezero: bool = True  # subtract the unloaded reading's offset just before the run
+    rezero: bool = True  # subtract the unloaded reading's offset at the end
 
     @model_validator(mode="after")
-    def _loads(self) -> SensorCalibrationConfig:
+    def _loads(self) -> CalibrationProcedureConfig:
         if any(v <= 0 for v in self.loads_n):
             raise ValueError("calibration loads must be positive (N); zero is the re-zeroing")
         if len(set(self.loads_n)) <= self.degree:
@@ -57,6 +62,25 @@ class SensorCalibrationConfig(Config):
         if self.read_s > self.hold_s:
             raise ValueError("read_s must not exceed hold_s")
         return self
+
+
+class CalibrationFitConfig(Config):
+    """The numbers a calibration produced (`coopgrasp calibrate` prints them): the load (N) is
+    polyval(reading) - offset_n, the reading being the uncalibrated one (N)."""
+
+    coefficients: list[float] = Field(min_length=2, max_length=4)  # lowest degree first
+    offset_n: float = 0.0  # the re-zeroing offset (N)
+
+
+class SensorCalibrationConfig(Config):
+    """A force channel's calibration, done before the run (sensors/calibration.py): the
+    procedure a lab runs and, once it has run, the fit it produced. With `fit:` the numbers
+    are used as they are; without, the procedure runs on the sensor model once (cached on
+    disk by its inputs). What it cannot remove stays: the hysteresis half-band, the drift away
+    from the calibration's time under load, repeatability, noise."""
+
+    procedure: CalibrationProcedureConfig  # how the lab calibrates (the loads, holds, fit)
+    fit: CalibrationFitConfig | None = None  # its result (None: simulate the procedure)
 
 
 class FlexiforceA201Config(Config):

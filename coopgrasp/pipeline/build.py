@@ -295,6 +295,8 @@ def _assemble(
             )
     events = _events(exp, registries, backend)
     _reset(backend, channels)
+    for ch, setup in zip(channels, setups, strict=True):
+        _check_full_scale(exp, ch, setup)
     names = list(exp.robots)
     supervisor = Supervisor(
         [
@@ -351,6 +353,35 @@ def _reset(backend: Backend, channels: list[Channel]) -> None:
         reading = backend.read(i)
         ch.trajectory.bind_start(reading.ee_position_m.copy())
         ch.motion.reset(reading)
+
+
+def _check_full_scale(exp: Any, ch: Channel, setup: RobotSetup) -> None:
+    """A force the supervisor must see over safety.max_force_n has to be readable: the force
+    channel's calibrated full scale (where its reading saturates) may not lie below the limit.
+    At the limit or above, a force past it reads over it or saturates, and both stop at once."""
+    limits = setup.entry.safety or exp.safety
+    full_scale = float(ch.sensor.range_n)
+    if full_scale >= limits.max_force_n:
+        return
+    where = "robots." + ch.name + ".safety" if setup.entry.safety else "safety"
+    from coopgrasp.sensors.flexiforce import FlexiforceA201
+    from coopgrasp.sensors.measured import MeasuredForce
+
+    if isinstance(ch.sensor, MeasuredForce):  # the robot's own sensor: its driver's calibration
+        path = (*setup.path, "driver", "force_calibration")
+        what = "the force the driver's force_calibration gives the top ADC count"
+    elif isinstance(ch.sensor, FlexiforceA201):
+        path = (*setup.path, "sensor", "full_scale_n")
+        what = f"full_scale_n {ch.sensor.params.full_scale_n:g} N through the sensor's calibration"
+    else:
+        path, what = (*setup.path, "sensor"), "the sensor's range_n"
+    raise BuildError(
+        path,
+        f"the force channel's calibrated full scale is {full_scale:.3g} N ({what}), below "
+        f"{where}.max_force_n = {limits.max_force_n:g} N: a force above {full_scale:.3g} N reads "
+        f"{full_scale:.3g} N and the supervisor cannot see it over its limit; raise the full "
+        f"scale (the op-amp's gain) or lower {where}.max_force_n",
+    )
 
 
 def _supervised(exp: Any, backend: Backend, i: int, ch: Channel, s: RobotSetup) -> SupervisedRobot:

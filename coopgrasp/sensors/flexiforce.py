@@ -15,23 +15,37 @@ the paper used (op-amp and analog filter, section 5.2):
 7. latency: the reading is `latency_s` old.
 
 The data sheet gives bounds, and the defaults are those bounds. A lab calibrates its sensors
-before it uses them: with a `calibration:` block (config SensorCalibrationConfig) the shell
-runs the lab's procedure on its own element before the run (known loads, from below and from
-above, held as long as the run will load it; a polynomial fit; re-zeroing) and maps every
-reading through the fit. Forces in N, times in s. A seeded generator makes the noise
-reproducible.
+before it uses them: with a `calibration:` block (config SensorCalibrationConfig) every reading
+is mapped through a fit, either the numbers the block gives (`fit:`, what `coopgrasp calibrate`
+measured) or the lab's procedure (sensors/calibration.py: conditioning, known loads up and
+down with a stated hold, a polynomial fit, re-zeroing) run once on this element and cached.
+The calibrated chain saturates where the fit maps the ADC's full scale: that is the `range_n`
+the supervisor's saturation check uses. Forces in N, times in s. A seeded generator makes the
+noise reproducible.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
+from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from coopgrasp.config.components import FlexiforceA201Config, SensorCalibrationConfig
+from coopgrasp.config.components import CalibrationProcedureConfig, FlexiforceA201Config
 from coopgrasp.core.errors import BuildError
+from coopgrasp.sensors import calibration as calibration_mod
+from coopgrasp.sensors.calibration import (
+    Calibration,
+    ModelBench,
+    cache_key,
+    cached,
+    calibrated,
+    run_procedure,
+)
+
+__all__ = ["Calibration", "FlexiforceA201", "calibrated", "flexiforce_step"]
 
 
 class FlexiParams(NamedTuple):
@@ -82,74 +96,83 @@ def flexiforce_step(
     return reading, counts, FlexiState(filtered, play, element, loaded)
 
 
+def flexiforce_hold(
+    p: FlexiParams, s: FlexiState, force_n: float, noise: np.ndarray, dt_s: float
+) -> tuple[np.ndarray, FlexiState]:
+    """`noise.size` samples of `flexiforce_step` under a constant true force, vectorised (the
+    calibration bench's holds): the first sample steps as usual, after it the element, the
+    hysteresis direction and the loading are constant, the drift a function of the time under
+    load and the low-pass a convolution with its (truncated, below 1e-17) impulse response.
+    Equal to the stepped readings up to rounding (an ADC count may differ where the stepped
+    value sits within 1e-12 of a count's edge). Returns (raw readings in N, state)."""
+    n = noise.size
+    out = np.empty(n)
+    if n == 0:
+        return out, s
+    out[0], _, s = flexiforce_step(p, s, force_n, float(noise[0]), dt_s)
+    m = n - 1
+    blend = 1.0 - math.exp(-2.0 * math.pi * p.cutoff_hz * dt_s)
+    a = 1.0 - blend
+    taps = 1 if a <= 0.0 else int(math.ceil(math.log(1e-17) / math.log(a))) + 1
+    if m == 0 or taps > 4 * m:  # a filter memory longer than the hold: step it
+        for k in range(1, n):
+            out[k], _, s = flexiforce_step(p, s, force_n, float(noise[k]), dt_s)
+        return out, s
+    filtered0, play, element, loaded0 = s
+    f = element * (1.0 - 0.5 * p.hysteresis * play)
+    loaded = loaded0 + dt_s * np.arange(1, m + 1) if element > 0.001 * p.range_n else np.zeros(m)
+    x = f * (1.0 + p.drift * np.log10(1.0 + loaded)) + p.noise_n * noise[1:]
+    # y_k = a y_(k-1) + blend x_k: the free response of y_0 plus the convolution of x
+    powers = a ** np.arange(1, min(taps, m) + 1)
+    y = blend * np.convolve(x, np.concatenate(([1.0], powers[:-1])))[:m]
+    free = np.zeros(m)
+    free[: powers.size] = powers * filtered0
+    y = y + free
+    volts = np.clip(y / p.full_scale_n * p.vref_v, 0.0, p.vref_v)
+    counts = np.round(volts / p.vref_v * p.levels)
+    out[1:] = counts / p.levels * p.full_scale_n
+    return out, FlexiState(float(y[-1]), play, element, float(loaded[-1]))
+
+
 #: Longest latency line (readings) a sensor keeps: 10 s at 1 kHz, far beyond any real sensor.
 MAX_LATENCY_SAMPLES = 10_000
 
 
-class Calibration(NamedTuple):
-    """A fitted calibration: load = polyval(reading) - offset (N)."""
+def bench_model(p: FlexiParams) -> tuple[Any, Any]:
+    """`flexiforce_step` as a calibration bench drives it: (state, force, noise, dt) ->
+    (raw reading, state), and its vectorised hold (state, force, noises, dt) -> (readings,
+    state)."""
 
-    coefficients: tuple[float, ...]  # polynomial in the raw reading, lowest degree first
-    offset_n: float  # the re-zeroing offset (the fit's value at the unloaded reading)
-    readings_n: tuple[float, ...]  # the raw readings at the known loads (mean of both branches)
-    loads_n: tuple[float, ...]  # the known loads
+    def step(s: Any, f: float, noise: float, dt_s: float) -> tuple[float, Any]:
+        reading, _, s = flexiforce_step(p, s, f, noise, dt_s)
+        return reading, s
 
+    def hold(s: Any, f: float, noise: np.ndarray, dt_s: float) -> tuple[np.ndarray, Any]:
+        return flexiforce_hold(p, s, f, noise, dt_s)
 
-def calibrated(cal: Calibration, reading_n: float) -> float:
-    """The calibrated force (N) of a raw reading (N)."""
-    y = 0.0
-    for c in reversed(cal.coefficients):  # Horner: a few multiply-adds per tick
-        y = y * reading_n + c
-    return y - cal.offset_n
+    return step, hold
 
 
-def _drive(p: FlexiParams, forces: np.ndarray, noise: np.ndarray, dt_s: float) -> np.ndarray:
-    """Raw readings of a fresh (unloaded) element driven by a force profile (N)."""
-    s = FlexiState()
-    out = np.empty(forces.size)
-    for k, f in enumerate(forces.tolist()):
-        out[k], _, s = flexiforce_step(p, s, f, float(noise[k]), dt_s)
-    return out
+#: what a simulated calibration's result depends on besides its inputs: the model's code
+_SOURCES = (Path(__file__), Path(calibration_mod.__file__))
 
 
-def calibrate(
-    p: FlexiParams, cal: SensorCalibrationConfig, dt_s: float, rng: np.random.Generator
+def simulated_calibration(
+    p: FlexiParams, proc: CalibrationProcedureConfig, seed: np.random.SeedSequence
 ) -> Calibration:
-    """The lab's calibration of one element: each known load approached from below and from
-    above (preload to (1 + overload_fraction) x load) and held, so that `hold_s` under load
-    has passed when it is read (mean of the last `read_s`); the two branches' mean (the
-    hysteresis loop's middle) against the load, fitted by a polynomial; then the unloaded
-    reading re-zeroed."""
-    ramp = max(dt_s, min(0.5, cal.hold_s / 4.0))
-    n_ramp = int(round(ramp / dt_s))
-    n_read = max(1, int(round(cal.read_s / dt_s)))
-    readings = []
-    for load in cal.loads_n:
-        up = np.concatenate(
-            (np.linspace(0.0, load, n_ramp), np.full(int(round((cal.hold_s - ramp) / dt_s)), load))
-        )
-        peak = load * (1.0 + cal.overload_fraction)
-        down = np.concatenate(
-            (
-                np.linspace(0.0, peak, n_ramp),
-                np.linspace(peak, load, n_ramp),
-                np.full(max(n_read, int(round((cal.hold_s - 2 * ramp) / dt_s))), load),
-            )
-        )
-        branches = [
-            _drive(p, profile, rng.standard_normal(profile.size), dt_s)[-n_read:].mean()
-            for profile in (up, down)
-        ]
-        readings.append(0.5 * (branches[0] + branches[1]))
-    coeffs = np.polynomial.polynomial.polyfit(readings, cal.loads_n, cal.degree)
-    fit = Calibration(
-        tuple(float(c) for c in coeffs), 0.0, tuple(float(r) for r in readings), tuple(cal.loads_n)
+    """The lab's procedure run on this element at the procedure's own sample rate, on the noise
+    stream `seed`; cached on disk by a hash of the element, the procedure, the seed and the
+    model's source (the first build pays a few tens of ms, later ones read a file)."""
+    key = cache_key(
+        (tuple(p), proc.model_dump_json(), seed.entropy, tuple(seed.spawn_key)), _SOURCES
     )
-    offset = 0.0
-    if cal.rezero:  # the unloaded element's reading, just before the run
-        zero = _drive(p, np.zeros(n_read), rng.standard_normal(n_read), dt_s).mean()
-        offset = calibrated(fit, float(zero))
-    return fit._replace(offset_n=offset)
+
+    def compute() -> Calibration:
+        step, hold = bench_model(p)
+        bench = ModelBench(step, hold, FlexiState(), proc, np.random.default_rng(seed))
+        return run_procedure(proc, bench)
+
+    return cached(key, compute)
 
 
 class FlexiforceA201:
@@ -167,8 +190,6 @@ class FlexiforceA201:
             2**config.adc_bits - 1,
             config.vref_v,
         )
-        # what the saturated chain reads: the ADC's full scale (the supervisor's limit)
-        self.range_n = self.params.full_scale_n
         self.dt_s = ctx.dt_s
         delay = round(config.latency_s / ctx.dt_s)
         if delay > MAX_LATENCY_SAMPLES:  # the latency line holds one reading per period
@@ -182,9 +203,17 @@ class FlexiforceA201:
         self.rng: np.random.Generator = ctx.rng
         self._seed_state = self.rng.bit_generator.state
         self.calibration: Calibration | None = None
-        if config.calibration is not None:  # the lab's procedure, on a noise stream of its own
-            own = np.random.default_rng(self.rng.bit_generator.seed_seq.spawn(1)[0])
-            self.calibration = calibrate(self.params, config.calibration, ctx.dt_s, own)
+        cal = config.calibration
+        if cal is not None and cal.fit is not None:  # the numbers a calibration produced
+            self.calibration = Calibration(tuple(cal.fit.coefficients), cal.fit.offset_n)
+        elif cal is not None:  # the lab's procedure on the model, on a noise stream of its own
+            own = self.rng.bit_generator.seed_seq.spawn(1)[0]
+            self.calibration = simulated_calibration(self.params, cal.procedure, own)
+        # what the saturated chain reads (the supervisor's saturation limit follows it): the
+        # ADC's full scale, through the calibration when there is one
+        self.range_n = self.params.full_scale_n
+        if self.calibration is not None:
+            self.range_n = calibrated(self.calibration, self.params.full_scale_n)
         self.reset()
 
     def reset(self) -> None:

@@ -80,7 +80,9 @@ def _forces(rng: np.random.Generator, n: int, scale: float) -> np.ndarray:
         # the lab's calibration (issue 18): the native path maps the reading through the fit
         {
             "full_scale_n": 10.0,
-            "calibration": {"loads_n": [0.5, 1.0, 2.0, 4.0], "hold_s": 2.0, "degree": 3},
+            "calibration": {
+                "procedure": {"loads_n": [0.5, 1.0, 2.0, 4.0], "hold_s": 2.0, "degree": 3}
+            },
         },
     ],
 )

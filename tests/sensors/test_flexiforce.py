@@ -98,7 +98,7 @@ def test_hysteresis_lags_as_the_data_sheet_defines_it() -> None:
     assert falling[at_2n] - rising[at_2n] == pytest.approx(2.0 * 0.045, rel=1e-3)
 
 
-CAL = {"loads_n": [0.5, 1.0, 1.5, 2.0], "hold_s": 10.0, "read_s": 0.5, "degree": 2}
+CAL = {"procedure": {"loads_n": [0.5, 1.0, 1.5, 2.0], "hold_s": 10.0, "degree": 2}}
 
 
 def _held(s: FlexiforceA201, force: float, ticks: int) -> np.ndarray:
@@ -133,15 +133,24 @@ def test_calibration_is_the_labs_procedure_on_its_own_noise() -> None:
     # the run's noise stream is untouched by the calibration: the same draws as without it
     raw = sensor(4, full_scale_n=10.0)
     assert [a._next_noise() for _ in range(5)] == [raw._next_noise() for _ in range(5)]
-    # re-zeroed: the unloaded sensor reads zero (up to a count of noise)
-    assert abs(np.mean([a.read(k * DT, 0.0) for k in range(500)])) < 0.01
+    # re-zeroed: the unloaded reading moved nothing over the procedure (no offset), and the
+    # unloaded sensor reads the fit's own value at zero, a few hundredths of a newton (the fit
+    # is made near the working force; a tare there would bias the working force instead)
+    assert abs(a.calibration.offset_n) < 0.01
+    zero = np.mean([a.read(k * DT, 0.0) for k in range(500)])
+    assert zero == pytest.approx(a.calibration.coefficients[0] - a.calibration.offset_n)
+    assert abs(zero) < 0.05
 
 
 def test_calibration_config_names_the_mistake() -> None:
     with pytest.raises(ValueError, match="positive"):
-        FlexiforceA201Config(type="flexiforce_a201", calibration={"loads_n": [0.0, 1.0, 2.0]})
+        FlexiforceA201Config(
+            type="flexiforce_a201", calibration={"procedure": {"loads_n": [0.0, 1.0, 2.0]}}
+        )
     with pytest.raises(ValueError, match="more than 2 loads"):
-        FlexiforceA201Config(type="flexiforce_a201", calibration={"loads_n": [1.0, 2.0]})
+        FlexiforceA201Config(
+            type="flexiforce_a201", calibration={"procedure": {"loads_n": [1.0, 2.0]}}
+        )
 
 
 def test_latency_delays_the_reading_by_whole_ticks() -> None:
