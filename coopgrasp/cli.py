@@ -1088,6 +1088,51 @@ def emulate(
 
 
 @app.command()
+def calibrate(
+    experiment: Annotated[Path, typer.Argument(help="Experiment YAML.")],
+    robot: Annotated[str, typer.Option("--robot", help="The robot whose force channel.")],
+    set_: Annotated[
+        list[str] | None, typer.Option("--set", help="Override: path.to.key=value (repeatable).")
+    ] = None,
+) -> None:
+    """Run the robot's sensor calibration procedure (robots.NAME.sensor.calibration.procedure):
+    on the sensor model in simulation, at the bench on hardware (the terminal asks for each
+    load). Prints what to put in the experiment file."""
+    from coopgrasp.config.errors import ConfigError
+    from coopgrasp.config.load import load_experiment
+    from coopgrasp.core.errors import BuildError
+    from coopgrasp.pipeline import calibrate as cal
+
+    registries = _registries()
+    try:
+        loaded = load_experiment(experiment, registries, overrides=list(set_ or []))
+        try:
+            if loaded.model.backend.type == "hardware":
+
+                def ask(text: str) -> None:
+                    typer.echo(text, nl=False)
+                    input()
+
+                result, block = cal.on_hardware(loaded, registries, robot, ask)
+                where = f"robots.{robot}.driver"
+            else:
+                result = cal.simulated(loaded, registries, robot)
+                block, where = cal.fit_block(result), f"robots.{robot}.sensor.calibration"
+        except BuildError as exc:
+            raise ConfigError([loaded.problem(exc.path, exc.message)]) from None
+    except ConfigError as exc:
+        _err(str(exc))
+        raise typer.Exit(EXIT_CONFIG) from None
+    except (cal.CalibrationFailed, EOFError) as exc:
+        _err(f"error: calibration of {robot}: {exc or 'the terminal closed'}")
+        raise typer.Exit(EXIT_FAILED) from None
+    loads = ", ".join(f"{w:g}" for w in result.loads_n)
+    readings = ", ".join(f"{r:.4f}" for r in result.readings_n)
+    typer.echo(f"loads {loads} N read {readings} N (the loop's middle); put under {where}:")
+    typer.echo(f"  {block}")
+
+
+@app.command()
 def plugins() -> None:
     """List every registered component type by kind, with where it comes from."""
     registries = _registries()
