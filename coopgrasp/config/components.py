@@ -48,7 +48,8 @@ class CalibrationProcedureConfig(Config):
     conditioning_cycles: int = Field(4, ge=0)  # Tekscan: exercise the sensor 4-5 times ...
     conditioning_fraction: float = Field(1.1, ge=1.0)  # ... at 110 % of the largest load
     conditioning_hold_s: float = Field(3.0, gt=0)  # each conditioning load held this long (s)
-    rest_s: float = Field(5.0, gt=0)  # unloaded after conditioning and before re-zeroing (s)
+    rest_s: float = Field(90.0, gt=0)  # unloaded between presses (s): the creep recovers
+    # (3 x the A201 model's 30 s drift_recovery_s leaves 5 % of the time under load)
     sample_hz: float = Field(100.0, gt=0)  # the calibration logger's rate (not the run's)
     degree: int = Field(2, ge=1, le=3)  # degree of the fitted load(reading) polynomial
     rezero: bool = True  # subtract the unloaded reading's offset at the end
@@ -93,6 +94,14 @@ class FlexiforceA201Config(Config):
     linearity_error_fs: float = Field(0.03, ge=0)  # < +-3 % of full scale: a bow, 0 at the ends
     hysteresis_fs: float = Field(0.045, ge=0)  # < 4.5 % of full scale, scaled to the reading
     drift_per_decade: float = Field(0.05, ge=0)  # < 5 % per decade of time under constant load
+    drift_recovery_s: float = Field(30.0, gt=0)  # unloaded, the drift's memory (time under
+    # load) decays with this time constant (this model's assumption: creep recovers over
+    # seconds; the data sheet gives no number)
+    repeatability_fs: float = Field(0.025, ge=0)  # +-2.5 %: two sessions (a calibration and
+    # a run) differ by up to this; each session's sensitivity factor is drawn within +-half
+    unit_spread_fraction: float = Field(0.05, ge=0, lt=1)  # unit-to-unit sensitivity spread:
+    # each sensor's own factor drawn within +-this from the run's seed (this model's
+    # assumption; a calibration removes it)
     noise_n: float = Field(0.005, ge=0)  # white noise (std, N) of the amplified signal
     cutoff_hz: float = Field(30.0, gt=0)  # analog first-order low-pass cut-off
     adc_bits: int = Field(10, ge=1, le=24)  # ADC resolution

@@ -152,6 +152,9 @@ class NativeChannel:
                 ("levels", p.levels),
                 ("vref", p.vref_v),
                 ("delay", sensor.delay),
+                ("sens_gain", p.gain),
+                # flexiforce_step's decay of the drift's memory, evaluated the same way
+                ("drift_recover", math.exp(-sensor.dt_s / p.recovery_s)),
                 # flexiforce_step's expression, evaluated the same way
                 ("blend", 1.0 - math.exp(-2.0 * math.pi * p.cutoff_hz * sensor.dt_s)),
             ):

@@ -9,10 +9,15 @@ the paper used (op-amp and analog filter, section 5.2):
    load). The data sheet's hysteresis is the gap between the loading and the unloading curve;
    the loop lags, as a viscoelastic element does: the output is LOW while the force rises and
    HIGH while it falls (the unloading curve lies above the loading one);
-4. drift: the output creeps up by `drift_per_decade` per decade of time under load;
-5. amplifier noise (white, `noise_n`), then a first-order RC low-pass at `cutoff_hz`;
-6. ADC: 0..V_ref over 0..`full_scale_n`, clipped, quantised to `adc_bits`;
-7. latency: the reading is `latency_s` old.
+4. drift: the output creeps up by `drift_per_decade` per decade of time under load; the time
+   under load (the drift's memory) decays with `drift_recovery_s` while the element is
+   unloaded, instead of resetting on one 0 N sample;
+5. sensitivity: this unit's factor (within +-`unit_spread_fraction`, drawn from the seed) times
+   this session's repeatability factor (within +-`repeatability_fs` / 2: a calibration and a
+   run are two sessions, and differ by up to the data sheet's +-2.5 %);
+6. amplifier noise (white, `noise_n`), then a first-order RC low-pass at `cutoff_hz`;
+7. ADC: 0..V_ref over 0..`full_scale_n`, clipped, quantised to `adc_bits`;
+8. latency: the reading is `latency_s` old.
 
 The data sheet gives bounds, and the defaults are those bounds. A lab calibrates its sensors
 before it uses them: with a `calibration:` block (config SensorCalibrationConfig) every reading
@@ -60,6 +65,8 @@ class FlexiParams(NamedTuple):
     cutoff_hz: float
     levels: int  # 2**bits - 1
     vref_v: float
+    gain: float = 1.0  # this unit's sensitivity x this session's repeatability factor
+    recovery_s: float = 30.0  # unloaded, the drift's memory decays with this time constant
 
 
 class FlexiState(NamedTuple):
@@ -76,7 +83,8 @@ def flexiforce_step(
 ) -> tuple[float, float, FlexiState]:
     """One sample: true force -> (reading in N, ADC counts, new state). `noise` ~ N(0, 1)."""
     # unpacked once: a named field read costs as much as the arithmetic it feeds
-    range_n, full_scale_n, linearity, hysteresis, drift, noise_n, cutoff_hz, levels, vref_v = p
+    range_n, full_scale_n, linearity, hysteresis, drift, noise_n, cutoff_hz, levels, vref_v = p[:9]
+    gain, recovery_s = p[9], p[10]
     filtered_n, play, last_n, loaded_s = s
     f = min(max(true_force_n, 0.0), range_n)
     x = f / range_n
@@ -85,9 +93,14 @@ def flexiforce_step(
     play = min(1.0, max(-1.0, play + (f - last_n) / band))
     element = f
     f = f * (1.0 - 0.5 * hysteresis * play)  # rising (play > 0) reads low: a lagging loop
-    loaded = loaded_s + dt_s if element > 1e-3 * range_n else 0.0
+    # the drift's memory: the time under load grows while loaded and, unloaded, decays (creep
+    # recovers over seconds, not in one 0 N sample)
+    if element > 1e-3 * range_n:
+        loaded = loaded_s + dt_s
+    else:
+        loaded = loaded_s * math.exp(-dt_s / recovery_s)
     f = f * (1.0 + drift * math.log10(1.0 + loaded))
-    f = f + noise_n * noise
+    f = f * gain + noise_n * noise
     blend = 1.0 - math.exp(-2.0 * math.pi * cutoff_hz * dt_s)
     filtered = filtered_n + blend * (f - filtered_n)
     volts = min(max(filtered / full_scale_n * vref_v, 0.0), vref_v)
@@ -120,8 +133,12 @@ def flexiforce_hold(
         return out, s
     filtered0, play, element, loaded0 = s
     f = element * (1.0 - 0.5 * p.hysteresis * play)
-    loaded = loaded0 + dt_s * np.arange(1, m + 1) if element > 0.001 * p.range_n else np.zeros(m)
-    x = f * (1.0 + p.drift * np.log10(1.0 + loaded)) + p.noise_n * noise[1:]
+    k = np.arange(1, m + 1)
+    if element > 1e-3 * p.range_n:
+        loaded = loaded0 + dt_s * k
+    else:
+        loaded = loaded0 * math.exp(-dt_s / p.recovery_s) ** k
+    x = f * (1.0 + p.drift * np.log10(1.0 + loaded)) * p.gain + p.noise_n * noise[1:]
     # y_k = a y_(k-1) + blend x_k: the free response of y_0 plus the convolution of x
     powers = a ** np.arange(1, min(taps, m) + 1)
     y = blend * np.convolve(x, np.concatenate(([1.0], powers[:-1])))[:m]
@@ -179,6 +196,13 @@ class FlexiforceA201:
     """Stateful shell: seeded noise and the latency line around `flexiforce_step`."""
 
     def __init__(self, config: FlexiforceA201Config, ctx: Any) -> None:
+        # this unit and this session, drawn from the sensor's own seed: children 0 (the
+        # calibration's noise), 1 (the unit's sensitivity), 2 (the sessions' repeatability)
+        self.rng: np.random.Generator = ctx.rng
+        cal_noise, unit_seed, session_seed = self.rng.bit_generator.seed_seq.spawn(3)
+        unit = 1.0 + config.unit_spread_fraction * np.random.default_rng(unit_seed).uniform(-1, 1)
+        sessions = np.random.default_rng(session_seed).uniform(-0.5, 0.5, 2)
+        run_gain, cal_gain = unit * (1.0 + config.repeatability_fs * sessions)
         self.params = FlexiParams(
             config.range_n,
             config.full_scale_n or config.range_n,
@@ -189,6 +213,8 @@ class FlexiforceA201:
             config.cutoff_hz,
             2**config.adc_bits - 1,
             config.vref_v,
+            float(run_gain),
+            config.drift_recovery_s,
         )
         self.dt_s = ctx.dt_s
         delay = round(config.latency_s / ctx.dt_s)
@@ -200,15 +226,15 @@ class FlexiforceA201:
                 f"readings ({MAX_LATENCY_SAMPLES * ctx.dt_s:g} s at this rate)",
             )
         self.delay = int(delay)
-        self.rng: np.random.Generator = ctx.rng
         self._seed_state = self.rng.bit_generator.state
         self.calibration: Calibration | None = None
         cal = config.calibration
         if cal is not None and cal.fit is not None:  # the numbers a calibration produced
             self.calibration = Calibration(tuple(cal.fit.coefficients), cal.fit.offset_n)
-        elif cal is not None:  # the lab's procedure on the model, on a noise stream of its own
-            own = self.rng.bit_generator.seed_seq.spawn(1)[0]
-            self.calibration = simulated_calibration(self.params, cal.procedure, own)
+        elif cal is not None:  # the lab's procedure on this unit in its own session, on a
+            # noise stream of its own
+            at_bench = self.params._replace(gain=float(cal_gain))
+            self.calibration = simulated_calibration(at_bench, cal.procedure, cal_noise)
         # what the saturated chain reads (the supervisor's saturation limit follows it): the
         # ADC's full scale, through the calibration when there is one
         self.range_n = self.params.full_scale_n

@@ -124,10 +124,13 @@ def test_a_vectorised_hold_is_the_stepped_model(force, start, n, rate_hz, seed) 
     np.testing.assert_allclose(tuple(s_vec), tuple(s), rtol=1e-12, atol=1e-12)
 
 
-def test_calibrated_at_its_hold_the_sensor_reads_the_loop_middle() -> None:
+@pytest.mark.parametrize(("seed", "repeatability"), [(7, 0.0), (8, 0.0), (7, 0.025), (9, 0.025)])
+def test_calibrated_at_its_hold_the_sensor_reads_the_loop_middle(seed, repeatability) -> None:
     """Held as long as the procedure holds, a load approached from below reads low and from
-    above high by about half the hysteresis (4.5 % / 2); their mean is the load."""
-    s = sensor()
+    above high by about half the hysteresis (4.5 % / 2); their mean is the load, up to the
+    repeatability between the calibration's session and the run's (the unit's own
+    sensitivity, 5 % off nominal, the calibration removes)."""
+    s = sensor(seed=seed, repeatability_fs=repeatability, unit_spread_fraction=0.05)
 
     def held(start: float) -> float:
         s.reset()
@@ -136,9 +139,33 @@ def test_calibrated_at_its_hold_the_sensor_reads_the_loop_middle() -> None:
         return float(np.mean([s.read(0.0, 1.0) for _ in range(20_500)][-1000:]))
 
     below, above = held(0.5), held(1.5)
-    assert below < 1.0 < above
     assert above - below == pytest.approx(0.045, abs=0.01)
-    assert 0.5 * (below + above) == pytest.approx(1.0, abs=0.01)
+    assert 0.5 * (below + above) == pytest.approx(1.0, abs=0.01 + repeatability)
+
+
+def test_units_and_sessions_differ_by_the_data_sheets_spread() -> None:
+    """Each sensor's sensitivity is its own (drawn from the run's seed and its name); the run's
+    session and the calibration's differ by at most the repeatability."""
+    gains = [sensor(seed=k, calibration=None).params.gain for k in range(40)]
+    assert len(set(gains)) == 40 and max(gains) - min(gains) > 0.05
+    assert all(abs(g - 1.0) <= 0.05 * (1 + 0.0125) + 0.0125 for g in gains)
+    assert sensor(seed=3, calibration=None).params == sensor(seed=3, calibration=None).params
+    same = sensor(seed=3, calibration=None, unit_spread_fraction=0.0, repeatability_fs=0.0)
+    assert same.params.gain == 1.0
+
+
+def test_the_drift_memory_decays_unloaded_instead_of_resetting() -> None:
+    """One 0 N sample after 20 s under load leaves the drift where it was (it used to reset
+    the time under load to zero); unloaded for drift_recovery_s it has decayed by 1/e."""
+    s = sensor(calibration=None)
+    for _ in range(20_000):
+        s.read(0.0, 1.0)
+    before = s.state.loaded_s
+    s.read(0.0, 0.0)
+    assert s.state.loaded_s == pytest.approx(before, rel=1e-4)
+    for _ in range(int(s.params.recovery_s / 0.001) - 1):
+        s.read(0.0, 0.0)
+    assert s.state.loaded_s == pytest.approx(before / np.e, rel=1e-3)
 
 
 def test_an_inline_fit_is_used_as_it_is() -> None:

@@ -12,7 +12,14 @@ from coopgrasp.core.setup import ComponentContext
 from coopgrasp.sensors.flexiforce import FlexiforceA201
 
 DT = 0.001
-CLEAN = dict(linearity_error_fs=0.0, hysteresis_fs=0.0, drift_per_decade=0.0, noise_n=0.0)
+CLEAN = dict(
+    linearity_error_fs=0.0,
+    hysteresis_fs=0.0,
+    drift_per_decade=0.0,
+    noise_n=0.0,
+    repeatability_fs=0.0,
+    unit_spread_fraction=0.0,
+)
 
 
 def sensor(seed: int = 0, **kw) -> FlexiforceA201:

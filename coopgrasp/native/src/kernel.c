@@ -194,9 +194,10 @@ double cg_flexiforce(const cg_params *p, cg_state *s, double f_true, double nois
     double play = py_min(1.0, py_max(-1.0, s->play + (f - s->last_n) / band));
     double element = f;
     f = f * (1.0 - 0.5 * p->hysteresis * play); /* rising (play > 0) reads low: a lagging loop */
-    double loaded = element > 1e-3 * range ? s->loaded + p->dt : 0.0;
+    /* the drift's memory decays while unloaded instead of resetting */
+    double loaded = element > 1e-3 * range ? s->loaded + p->dt : s->loaded * p->drift_recover;
     f = f * (1.0 + p->drift * log10(1.0 + loaded));
-    f = f + p->noise_n * noise;
+    f = f * p->sens_gain + p->noise_n * noise;
     double filtered = s->filtered + p->blend * (f - s->filtered);
     double volts = py_min(py_max(filtered / p->full_scale * p->vref, 0.0), p->vref);
     double counts = nearbyint(volts / p->vref * p->levels); /* Python's round: half to even */

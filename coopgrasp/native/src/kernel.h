@@ -76,6 +76,9 @@ typedef struct {
     /* sensor: 0 ideal, 1 flexiforce_a201, 2 the robot's own calibrated reading (hardware) */
     double sensor_kind, range, full_scale, linearity, hysteresis, drift, noise_n, blend, levels,
         vref, delay;
+    /* the unit's sensitivity x the session's repeatability; the drift memory's decay per tick
+       while unloaded (exp(-dt / drift_recovery_s)) */
+    double sens_gain, drift_recover;
     /* the lab's calibration (sensors/flexiforce.py calibrated): cal_n coefficients of the
        load(reading) polynomial, lowest degree first (0: uncalibrated), minus cal_offset */
     double cal_n, cal_c[4], cal_offset;
