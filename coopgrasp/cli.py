@@ -634,12 +634,16 @@ def report(
     from coopgrasp.analysis.report import friction_of, write_report
     from coopgrasp.analysis.summary import print_claims, print_cone_usage, print_metrics
     from coopgrasp.recording.reader import read_log
+    from coopgrasp.recording.scan import DecompressionBombError
 
     console = Console()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
             data = read_log(log)
+        except DecompressionBombError as exc:
+            _err(f"error: {exc}")
+            raise typer.Exit(EXIT_CONFIG) from None
         except Exception as exc:  # a damaged log is a one-line error, never a traceback
             _err(f"error: {log}: cannot be read ({type(exc).__name__}: {exc})")
             raise typer.Exit(EXIT_CONFIG) from None
@@ -751,6 +755,7 @@ def replay(
     import time
     import warnings
 
+    from coopgrasp.recording.scan import DecompressionBombError
     from coopgrasp.replay import viewer
 
     viewer.quiet_sdk_logs()
@@ -772,6 +777,9 @@ def replay(
         except viewer.ViewerGone as exc:
             _err(f"error: {exc}")
             raise typer.Exit(EXIT_FAILED) from None
+        except DecompressionBombError as exc:
+            _err(f"error: {exc}")
+            raise typer.Exit(EXIT_CONFIG) from None
         except OSError as exc:
             raise _write_failed(save or screenshot, exc) from None
         except RuntimeError as exc:  # Rerun's own I/O errors (e.g. "No space left on device")
@@ -933,10 +941,14 @@ def sweep(
 @log_app.command("info")
 def log_info_cmd(log: Annotated[Path, typer.Argument(help="An MCAP log.")]) -> None:
     """Topics, message counts, duration, metadata; warns about an unfinalized log."""
-    from coopgrasp.recording.tools import log_info
+    from coopgrasp.recording.tools import DecompressionBombError, log_info
 
     _check_log_arg(log)
-    info = log_info(log)
+    try:
+        info = log_info(log)
+    except DecompressionBombError as exc:
+        _err(f"error: {exc}")
+        raise typer.Exit(EXIT_CONFIG) from None
     fix = f"`coopgrasp log recover {log} OUT.mcap` writes a finalized copy"
     if not info.finalized:
         _err(f"warning: {log} is unfinalized (no intact summary: cut short?); {fix}")

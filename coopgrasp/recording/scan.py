@@ -7,6 +7,12 @@ a damaged record, and finds the next intact chunk by searching forward for one w
 lengths and CRC all agree, so one bad chunk costs only its own messages. The summary section
 (channels and statistics) is used only when its CRC holds.
 
+Decompression is bounded: a chunk is never inflated past the uncompressed size it declares
+(zstd's and lz4's own frame headers are not trusted for that), and one scan inflates at most
+`INFLATION_RATIO` bytes per byte of the file (or `INFLATION_FLOOR_BYTES`, whichever is more),
+charged before each chunk is decompressed: a file beyond that raises `DecompressionBombError`
+(coopgrasp's logs inflate about 4x; a 22 KB file declaring 256 MiB is refused unread).
+
 Format: https://mcap.dev/spec (records: opcode u8, length u64, content; little-endian).
 """
 
@@ -44,6 +50,11 @@ _CHUNK_HEAD = struct.Struct("<QQQI")
 _MESSAGE = struct.Struct("<HIQQ")
 #: Largest chunk (decompressed) believed: coopgrasp writes at most 256 KiB; other writers ~MBs.
 MAX_CHUNK_BYTES = 256 * 1024 * 1024
+#: Most bytes one scan inflates per byte of the file: coopgrasp's logs inflate about 4x (13x
+#: for their most compressible chunk, measured); 100x leaves room for other writers' data.
+INFLATION_RATIO = 100
+#: ... or this many bytes, whichever is more (a small file holding one large foreign chunk).
+INFLATION_FLOOR_BYTES = 16 * 1024 * 1024
 _COMPRESSIONS = ("", "zstd", "lz4")
 
 
@@ -51,8 +62,86 @@ class NotMcapError(ValueError):
     """The file does not start with the MCAP magic: it is not an MCAP log at all."""
 
 
+class DecompressionBombError(ValueError):
+    """The file's chunks declare far more uncompressed bytes than any log of its size holds
+    (more than `INFLATION_RATIO` times the file): refused before they are inflated."""
+
+
+class InflateError(ValueError):
+    """A chunk's compressed data does not decompress to the size it declares."""
+
+
 class _Bad(Exception):
     """A record whose structure does not hold."""
+
+
+class InflationBudget:
+    """The bytes one read of a file may still inflate: `INFLATION_RATIO` times its size, or
+    `INFLATION_FLOOR_BYTES`, whichever is more. `charge` before each decompression."""
+
+    def __init__(self, file_bytes: int, name: object = "the file") -> None:
+        self.file_bytes = file_bytes
+        self.limit = max(INFLATION_FLOOR_BYTES, INFLATION_RATIO * file_bytes)
+        self.spent = 0  # bytes charged so far (declared sizes)
+        self.name = name
+        # the chunk charged last: a resync verifies the chunk it finds, which the scan then
+        # reads again (one chunk, charged once)
+        self._last = -1
+
+    def grow(self, file_bytes: int) -> None:
+        """The file has grown to `file_bytes` (a log still being written)."""
+        self.file_bytes = max(self.file_bytes, file_bytes)
+        self.limit = max(self.limit, INFLATION_RATIO * self.file_bytes)
+
+    def charge(self, size: int, where: int) -> None:
+        """Account for a chunk at byte `where` declaring `size` bytes uncompressed; raises
+        DecompressionBombError once the total would pass the limit (nothing is inflated)."""
+        if where == self._last:
+            return
+        self._last = where
+        self.spent += size
+        if self.spent > self.limit:
+            raise DecompressionBombError(
+                f"{self.name}: its chunks declare more than {_mib(self.limit)} uncompressed "
+                f"(the chunk at byte {where} alone {_mib(size)}) from a file of "
+                f"{self.file_bytes} bytes, over {INFLATION_RATIO}x its size: refused as a "
+                "decompression bomb (a real log inflates about 4x)"
+            )
+
+
+def _mib(n: int) -> str:
+    return f"{n / 2**20:.1f} MiB"
+
+
+def inflate(compression: str, raw: bytes | memoryview, size: int) -> bytes:
+    """A chunk's records from its compressed bytes, never more than its declared `size`
+    (bytes): zstd's frame may state its own content size, which its one-shot decompressor
+    allocates whatever the limit, so a frame stating another size is refused unread; lz4
+    decompresses into at most size + 1 bytes. Raises InflateError when the result is not
+    `size` bytes (the chunk is damaged, or lies about its size)."""
+    try:
+        if compression == "zstd":
+            import zstandard
+
+            stated = zstandard.frame_content_size(raw)
+            if stated not in (-1, size):
+                raise InflateError("the chunk's zstd frame states another size")
+            data = zstandard.ZstdDecompressor().decompress(raw, max_output_size=max(size, 1))
+        elif compression == "lz4":
+            import lz4.frame
+
+            data = lz4.frame.LZ4FrameDecompressor().decompress(raw, max_length=size + 1)
+        elif len(raw) == size:
+            data = bytes(raw)
+        else:
+            raise InflateError("chunk decompresses to the wrong size")
+    except InflateError:
+        raise
+    except Exception as exc:  # zstd and lz4 raise their own errors for damaged frames
+        raise InflateError(f"chunk does not decompress ({type(exc).__name__})") from None
+    if len(data) != size:
+        raise InflateError("chunk decompresses to the wrong size")
+    return data
 
 
 @dataclass(frozen=True)
@@ -214,8 +303,9 @@ def _attachment(buf: memoryview, pos: int, end: int) -> Attachment:
     return Attachment(log_time, create_time, name, media, data)
 
 
-def _decompressed(buf: memoryview, pos: int, end: int) -> bytes:
-    """The decompressed, CRC-checked records of the chunk whose content is buf[pos:end]."""
+def _decompressed(buf: memoryview, pos: int, end: int, budget: InflationBudget) -> bytes:
+    """The decompressed, CRC-checked records of the chunk whose content is buf[pos:end]
+    (its declared size charged to `budget` first)."""
     if pos + _CHUNK_HEAD.size + 4 > end:
         raise _Bad("short chunk")
     _, _, size, crc = _CHUNK_HEAD.unpack_from(buf, pos)
@@ -228,22 +318,11 @@ def _decompressed(buf: memoryview, pos: int, end: int) -> bytes:
     _exact(p + 8 + n, end)
     if size > MAX_CHUNK_BYTES:
         raise _Bad("implausible chunk size")
-    raw = buf[p + 8 : end]
+    budget.charge(size, pos - 9)
     try:
-        if compression == "zstd":
-            import zstandard
-
-            data = zstandard.ZstdDecompressor().decompress(raw, max_output_size=size)
-        elif compression == "lz4":
-            import lz4.frame
-
-            data = lz4.frame.decompress(bytes(raw))
-        else:
-            data = bytes(raw)
-    except Exception as exc:  # zstd and lz4 raise their own errors for damaged frames
-        raise _Bad(f"chunk does not decompress ({type(exc).__name__})") from None
-    if len(data) != size:
-        raise _Bad("chunk decompresses to the wrong size")
+        data = inflate(compression, buf[p + 8 : end], size)
+    except InflateError as exc:
+        raise _Bad(str(exc)) from None
     if crc and zlib.crc32(data) != crc:
         raise _Bad("chunk CRC mismatch")
     return data
@@ -270,9 +349,9 @@ def _tiling(data: bytes) -> tuple[list[int], list[tuple[int, int]]]:
     return messages, others
 
 
-def chunk_records(buf: memoryview, pos: int, end: int) -> bytes:
+def chunk_records(buf: memoryview, pos: int, end: int, budget: InflationBudget) -> bytes:
     """The decompressed, CRC-checked records of the chunk whose content is buf[pos:end]."""
-    data = _decompressed(buf, pos, end)
+    data = _decompressed(buf, pos, end, budget)
     # the records inside must tile the chunk exactly (as _tiling, without collecting them)
     q, stop = 0, len(data)
     while q < stop:
@@ -439,10 +518,10 @@ def iter_chunk(data: bytes) -> Iterator[Schema | Channel | Message]:
             continue
 
 
-def _structure(op: int, buf: memoryview, pos: int, end: int) -> object:
+def _structure(op: int, buf: memoryview, pos: int, end: int, budget: InflationBudget) -> object:
     """Check (and parse, where useful) one top-level record's content; raise _Bad."""
     if op == OP_CHUNK:
-        return chunk_records(buf, pos, end)
+        return chunk_records(buf, pos, end, budget)
     if op == OP_SCHEMA:
         return parse_schema(buf, pos, end)
     if op == OP_CHANNEL:
@@ -474,7 +553,7 @@ def _structure(op: int, buf: memoryview, pos: int, end: int) -> object:
     return None  # summary-section records: only their framing is checked
 
 
-def _resync(buf: memoryview, start: int, stop: int) -> int | None:
+def _resync(buf: memoryview, start: int, stop: int, budget: InflationBudget) -> int | None:
     """The offset of the next intact chunk or attachment at or after `start`, or None."""
     raw = buf.obj if isinstance(buf.obj, (bytes, mmap.mmap)) else bytes(buf)
     best: int | None = None
@@ -488,7 +567,7 @@ def _resync(buf: memoryview, start: int, stop: int) -> int | None:
             end = pos + 9 + length
             if end <= stop and _plausible(op, buf, pos + 9, end):
                 try:
-                    _structure(op, buf, pos + 9, end)
+                    _structure(op, buf, pos + 9, end, budget)
                 except _Bad:
                     pass
                 else:
@@ -577,6 +656,7 @@ def scan(
     try:
         n = len(buf)
         report.size = n
+        budget = InflationBudget(n, path)
         data_end, defs = _summary(buf, n, report)
         _header(buf, data_end, report)  # known before the first record is yielded
         yield from defs
@@ -590,11 +670,11 @@ def scan(
             else:
                 op, end = -1, data_end + 1
             try:
-                item = _item(op, buf, pos, end, data_end, indexed)
+                item = _item(op, buf, pos, end, data_end, indexed, budget)
             except (_Bad, struct.error) as exc:
                 if damaged_from is None:
                     damaged_from, why = pos, str(exc)
-                nxt = _resync(buf, pos + 1, data_end)
+                nxt = _resync(buf, pos + 1, data_end, budget)
                 if nxt is None:
                     _damage(report, damaged_from, data_end, why, tail=True)
                     break
@@ -616,7 +696,15 @@ def scan(
             pass
 
 
-def _item(op: int, buf: memoryview, pos: int, end: int, data_end: int, indexed: bool) -> object:
+def _item(
+    op: int,
+    buf: memoryview,
+    pos: int,
+    end: int,
+    data_end: int,
+    indexed: bool,
+    budget: InflationBudget,
+) -> object:
     """The checked record at buf[pos:end] (an IndexedChunk for a chunk of an indexed scan)."""
     if op not in _KNOWN:
         raise _Bad("unknown record")
@@ -624,8 +712,8 @@ def _item(op: int, buf: memoryview, pos: int, end: int, data_end: int, indexed: 
         raise _Bad("record runs past the end of the file")
     if indexed and op == OP_CHUNK:
         indices = _following_indices(buf, end, data_end)
-        return indexed_chunk(_decompressed(buf, pos + 9, end), indices)
-    return _structure(op, buf, pos + 9, end)
+        return indexed_chunk(_decompressed(buf, pos + 9, end, budget), indices)
+    return _structure(op, buf, pos + 9, end, budget)
 
 
 def _header(buf: memoryview, stop: int, report: ScanReport) -> None:
@@ -633,7 +721,10 @@ def _header(buf: memoryview, stop: int, report: ScanReport) -> None:
     try:
         op, length = _RECORD.unpack_from(buf, pos)
         if op == OP_HEADER and pos + 9 + length <= stop:
-            report.profile, report.library = _structure(op, buf, pos + 9, pos + 9 + length)
+            no_chunk = InflationBudget(0)  # a header record inflates nothing
+            report.profile, report.library = _structure(
+                op, buf, pos + 9, pos + 9 + length, no_chunk
+            )
     except (_Bad, struct.error):
         pass
 

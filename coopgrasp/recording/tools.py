@@ -17,6 +17,7 @@ from typing import Any
 from coopgrasp.recording.scan import (
     Attachment,
     Channel,
+    DecompressionBombError,
     Message,
     Metadata,
     NotMcapError,
@@ -26,7 +27,7 @@ from coopgrasp.recording.scan import (
     scan,
 )
 
-__all__ = ["LogInfo", "NotMcapError", "log_info", "recover"]
+__all__ = ["DecompressionBombError", "LogInfo", "NotMcapError", "log_info", "recover"]
 
 
 @dataclass
@@ -153,7 +154,8 @@ def recover(src: str | Path, dst: str | Path, *, chunk_size: int = 128 * 1024) -
 
     Chunks whose CRC fails are skipped and every intact chunk after them kept; messages on a
     channel whose definition was lost are counted as dropped. Raises NotMcapError, ValueError
-    (dst is src) or OSError (dst cannot be written; a partial dst is removed)."""
+    (dst is src; DecompressionBombError, a file whose chunks inflate past the scan's bound)
+    or OSError (dst cannot be written; a partial dst is removed)."""
     from mcap.writer import CompressionType, Writer
 
     src, dst = Path(src), Path(dst)
@@ -174,7 +176,7 @@ def recover(src: str | Path, dst: str | Path, *, chunk_size: int = 128 * 1024) -
             out.flush()
             if dst.is_file():
                 os.fsync(out.fileno())
-    except OSError:
+    except (OSError, DecompressionBombError):
         if created and dst.is_file():
             dst.unlink(missing_ok=True)
         raise

@@ -246,9 +246,11 @@ class EventTail:
 
     def __init__(self, path: Path) -> None:
         from coopgrasp.recording.fastread import Messages
+        from coopgrasp.recording.scan import InflationBudget
 
         self.path = path
         self.pos = len(MAGIC)
+        self.budget = InflationBudget(0, path)  # grows with the file read
         self.msgs = Messages()
         self.events_id: int | None = None
         self.decode: Any = None
@@ -294,21 +296,23 @@ class EventTail:
         return channels, None
 
     def _chunk(self, buf: bytes, body: int, out: list[bytes]) -> None:
-        """The records of the chunk whose body starts at `body`, decompressed."""
+        """The records of the chunk whose body starts at `body`, decompressed (never past its
+        declared size, and within the scan's inflation budget for the file read so far; a
+        chunk that does not decompress to its size is skipped)."""
+        from coopgrasp.recording.scan import MAX_CHUNK_BYTES, InflateError, inflate
+
         p = body + 24 + 4
         compression, p = self._string(buf, p)
         (n,) = _U64.unpack_from(buf, p)
-        data = buf[p + 8 : p + 8 + n]
-        if compression == "zstd":
-            import zstandard
-
-            data = zstandard.ZstdDecompressor().decompress(
-                data, max_output_size=_U64.unpack_from(buf, body + 16)[0]
-            )
-        elif compression == "lz4":
-            import lz4.frame
-
-            data = lz4.frame.decompress(data)
+        (size,) = _U64.unpack_from(buf, body + 16)
+        if size > MAX_CHUNK_BYTES:
+            return
+        self.budget.grow(self.pos + len(buf))
+        self.budget.charge(size, self.pos + body - 9)
+        try:
+            data = inflate(compression, buf[p + 8 : p + 8 + n], size)
+        except InflateError:
+            return
         self.chunks_read += 1
         self._records(data, out)
 
@@ -576,7 +580,13 @@ class _Feed:
         if self.events is None or time.monotonic() - self.last_events < EVENTS_PERIOD_S:
             return
         self.last_events = time.monotonic()
-        got = self.events.poll()
+        from coopgrasp.recording.scan import DecompressionBombError
+
+        try:
+            got = self.events.poll()
+        except DecompressionBombError:  # not the log this run writes: stop reading it
+            self.events = None
+            return
         if got:
             self.seen += got
             self.send_events(self.seen)
