@@ -29,6 +29,29 @@ from coopgrasp.core.history import History
 from coopgrasp.core.records import EventRecord
 from coopgrasp.recording.recorder import RecorderError
 
+# Run a module of this coopgrasp as __main__ in a child interpreter: -P keeps the current
+# folder off sys.path (a `coopgrasp/` there would otherwise be imported instead of this one;
+# PYTHONPATH still applies), and the folder this package came from (argv[1]) is put first
+# only if the child's path lacks it (a parent that imported coopgrasp from its cwd).
+_CHILD_BOOT = (
+    "import runpy, sys\n"
+    "root = sys.argv.pop(1)\n"
+    "if root not in sys.path: sys.path.insert(0, root)\n"
+    "runpy.run_module(sys.argv.pop(1), run_name='__main__', alter_sys=True)\n"
+)
+
+
+def child_command(module: str, *args: str) -> list[str]:
+    """The command line that runs `module` of the very coopgrasp this process imported, as
+    `__main__`, in a fresh interpreter, with `args` as its sys.argv[1:]: the current folder
+    is not on its sys.path, so no `coopgrasp/` package there is imported (the writer and the
+    live view use it)."""
+    import coopgrasp
+
+    root = str(Path(coopgrasp.__file__).resolve().parent.parent)
+    return [sys.executable, "-P", "-c", _CHILD_BOOT, root, module, *args]
+
+
 #: How long close() waits for the writer to finish the file (s); it has only the last flush
 #: period's rows left to write.
 CLOSE_TIMEOUT_S = 120.0
@@ -131,7 +154,7 @@ class ProcessRecorder:
         ours, theirs = socket.socketpair()
         fds = (theirs.fileno(),) + ((history.shared_fd,) if history.shared_fd >= 0 else ())
         self._proc = subprocess.Popen(
-            [sys.executable, "-m", "coopgrasp.recording.process", str(theirs.fileno())],
+            child_command("coopgrasp.recording.process", str(theirs.fileno())),
             pass_fds=fds,
             stdin=subprocess.DEVNULL,
         )

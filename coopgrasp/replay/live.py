@@ -95,10 +95,12 @@ class LiveView:
     """
 
     def __init__(self, sink: LiveSink) -> None:
+        from coopgrasp.recording.process import child_command
+
         ours, theirs = socket.socketpair()
         try:
             self._proc = subprocess.Popen(
-                [sys.executable, "-m", "coopgrasp.replay.live", str(theirs.fileno())],
+                child_command("coopgrasp.replay.live", str(theirs.fileno())),
                 pass_fds=(theirs.fileno(),),
                 stdin=subprocess.DEVNULL,
                 # its own process group, so Ctrl-C stops the loop, which then ends this
