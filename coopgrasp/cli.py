@@ -27,6 +27,11 @@ EXIT_FAILED = 1
 EXIT_CONFIG = 2
 EXIT_INTERRUPTED = 130
 
+BIND_OPTION = typer.Option(
+    "--bind",
+    help="Address the servers started here listen on (--web's two ports, the viewer's); "
+    "0.0.0.0: every interface.",
+)
 BACKEND_OPTION = typer.Option(
     "--backend",
     help="Run on this backend with its defaults (e.g. mujoco, pybullet) instead of the file's.",
@@ -193,6 +198,7 @@ def run(
     grpc_port: Annotated[
         int, typer.Option("--grpc-port", help="gRPC port of --web, or of the --view viewer.")
     ] = 9876,
+    bind: Annotated[str, BIND_OPTION] = "127.0.0.1",
 ) -> None:
     """Run an experiment and write its MCAP log (--view, --web, --connect: watch it live)."""
     import math
@@ -203,7 +209,7 @@ def run(
     from coopgrasp.pipeline.build import build, default_log_path
 
     _catch_signals()  # from here a SIGTERM is a clean stop too, while the run is built as well
-    sink = _live_sink(view, web, connect, web_port, grpc_port)
+    sink = _live_sink(view, web, connect, web_port, grpc_port, bind)
     registries = _registries()
     overrides: list[str | tuple[str, str]] = list(set_ or [])
     if duration is not None:  # its errors name --duration, not a --set never typed
@@ -223,7 +229,8 @@ def run(
     except Signalled as exc:
         raise _interrupted_before_the_run(exc) from None
     # the live view's process and servers start while the run is built: its URL at once
-    live = _open_live(sink, loaded.model.name, connect, web_port, grpc_port) if sink else None
+    where = (web_port, grpc_port, bind)
+    live = _open_live(sink, loaded.model.name, connect, where) if sink else None
     runtime = None
     try:
         try:
@@ -384,7 +391,7 @@ def _claim_log(out: Path | None, force: bool, exp: Any, default_log_path: Any) -
 
 
 def _live_sink(
-    view: bool, web: bool, connect: str | None, web_port: int, grpc_port: int
+    view: bool, web: bool, connect: str | None, web_port: int, grpc_port: int, bind: str
 ) -> str | None:
     """Where the live view goes ('view', 'web', 'connect', None: no live view): --web and
     --connect say where (with or without --view), --view alone is the native viewer here.
@@ -397,6 +404,7 @@ def _live_sink(
         _err("error: give one of --web, --connect, not both")
         raise typer.Exit(EXIT_CONFIG)
     try:
+        bind = viewer.bind_address(bind)
         if connect is not None:
             url, host, port = viewer.proxy_url(connect)
             if not viewer.listening(host, port, 2.0):
@@ -405,9 +413,7 @@ def _live_sink(
                 )
             return "connect"
         if web:
-            for port, option in ((web_port, "--web-port"), (grpc_port, "--grpc-port")):
-                if not viewer.port_free(port):
-                    raise viewer.ViewerError(f"port {port} is taken: pick another with {option}")
+            viewer.check_ports(bind, web_port, grpc_port)
             return "web"
     except viewer.ViewerError as exc:
         _err(f"error: {exc}")
@@ -424,24 +430,22 @@ def _live_sink(
     return "view"
 
 
-def _open_live(sink: str, name: str, connect: str | None, web_port: int, grpc_port: int) -> Any:
-    """Start the live-view process and its sink (servers, viewer) and say where to watch."""
+def _open_live(sink: str, name: str, connect: str | None, where: tuple[int, int, str]) -> Any:
+    """Start the live-view process and its sink (servers on `where`: web port, gRPC port and
+    bind address; viewer) and say where to watch."""
     from coopgrasp.replay.live import LiveError, LiveSink, LiveView
-    from coopgrasp.replay.viewer import ViewerError, quiet_sdk_logs
+    from coopgrasp.replay.viewer import ViewerError, bind_address, quiet_sdk_logs, reach_hint
 
     quiet_sdk_logs()
+    web_port, grpc_port, bind = where[0], where[1], bind_address(where[2])
     try:
-        live = LiveView(LiveSink(sink, name, connect, web_port, grpc_port))
+        live = LiveView(LiveSink(sink, name, connect, web_port, grpc_port, bind))
     except (LiveError, ViewerError, OSError) as exc:
         _err(f"error: {exc}")
         raise typer.Exit(EXIT_CONFIG) from None
     if live.info.page_url:
         typer.echo(f"live view: open {live.info.page_url}", err=True)
-        typer.echo(
-            f"  (from another machine: ssh -L {web_port}:localhost:{web_port} "
-            f"-L {grpc_port}:localhost:{grpc_port} THIS_HOST)",
-            err=True,
-        )
+        typer.echo(f"  ({reach_hint(bind, web_port, grpc_port)})", err=True)
     else:
         typer.echo(f"live view: streaming to {live.info.where}", err=True)
     return live
@@ -675,7 +679,8 @@ def report(
 
 REPLAY_CHOICES = """show the log another way: coopgrasp replay {log} with one of
   --web                  serve Rerun's web viewer from this machine and print its URL (from
-                         elsewhere: ssh -L 9090:localhost:9090 -L 9876:localhost:9876 HOST)
+                         elsewhere: ssh -L 9090:127.0.0.1:9090 -L 9876:127.0.0.1:9876 HOST;
+                         --bind 0.0.0.0 listens on every interface)
   --save FILE.rrd        write a recording; open it where there is a display: rerun FILE.rrd
   --connect URL          send it to a viewer running elsewhere (rerun+http://HOST:9876/proxy)
   --screenshot FILE.png  a picture of the viewer, drawn off-screen (--at T: at T seconds)"""
@@ -724,6 +729,7 @@ def replay(
     size: Annotated[
         str, typer.Option("--size", help="--screenshot size in points, WIDTHxHEIGHT.")
     ] = "1600x900",
+    bind: Annotated[str, BIND_OPTION] = "127.0.0.1",
 ) -> None:
     """Show a log in the Rerun viewer: robots in 3-D, forces, trajectories, events.
 
@@ -759,6 +765,11 @@ def replay(
     from coopgrasp.replay import viewer
 
     viewer.quiet_sdk_logs()
+    try:
+        ports = (web_port, grpc_port, viewer.bind_address(bind))
+    except viewer.ViewerError as exc:
+        _err(f"error: {exc}")
+        raise typer.Exit(EXIT_CONFIG) from None
     choices = REPLAY_CHOICES.format(log=log)
     if not chosen:
         why = viewer.no_display()
@@ -769,7 +780,7 @@ def replay(
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            where = _replay_to(log, save, connect, web, web_port, grpc_port, screenshot, at, size)
+            where = _replay_to(log, save, connect, web, ports, screenshot, at, size)
         except viewer.ViewerError as exc:
             extra = f"\n{choices}" if not chosen else ""
             _err(f"error: {exc}{extra}")
@@ -799,14 +810,16 @@ def _replay_to(
     save: Path | None,
     connect: str | None,
     web: bool,
-    web_port: int,
-    grpc_port: int,
+    ports: tuple[int, int, str],
     screenshot: Path | None,
     at: float | None,
     size: str,
 ) -> str | None:
-    """Do the replay the options ask for; returns what was done (None: said already)."""
+    """Do the replay the options ask for (servers on `ports`: web port, gRPC port, bind
+    address); returns what was done (None: said already)."""
     from coopgrasp.replay import viewer
+
+    web_port, grpc_port, bind = ports
 
     if save is not None:
         from coopgrasp.replay.rerun import replay as write_rrd
@@ -832,12 +845,9 @@ def _replay_to(
     if web:
         import time
 
-        server = viewer.serve_web(log, web_port, grpc_port)
+        server = viewer.serve_web(log, web_port, grpc_port, bind)
         typer.echo(f"{log}: serving Rerun's web viewer; open {server.page_url}")
-        typer.echo(
-            f"  from another machine: ssh -L {web_port}:localhost:{web_port} "
-            f"-L {grpc_port}:localhost:{grpc_port} THIS_HOST, then open the URL there"
-        )
+        typer.echo(f"  {viewer.reach_hint(bind, web_port, grpc_port)}")
         typer.echo(f"  a native viewer can connect too: rerun --connect {server.grpc_url}")
         typer.echo("  Ctrl-C stops serving")
         sys.stdout.flush()
@@ -846,8 +856,10 @@ def _replay_to(
                 time.sleep(1.0)
         except KeyboardInterrupt:
             typer.echo("stopped serving")
+        finally:
+            server.close()
         return None
-    proc = viewer.start_viewer(grpc_port)  # a viewer already on the port is reused
+    proc = viewer.start_viewer(grpc_port, bind=bind)  # a viewer already on the port is reused
     url = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
     viewer.send_to_viewer(log, url, proc)
     return "sent to the Rerun viewer"

@@ -58,6 +58,7 @@ class LiveSink:
     url: str | None = None  # --connect
     web_port: int = 9090
     grpc_port: int = 9876
+    bind: str = "127.0.0.1"  # the address the servers started for it listen on (--bind)
 
 
 @dataclass
@@ -399,16 +400,12 @@ class _Feed:
         self.rec = rr.RecordingStream(
             "coopgrasp", recording_id=f"{sink.name}-live-{time.strftime('%Y%m%dT%H%M%S')}"
         )
+        self.page_server: subprocess.Popen | None = None  # the web viewer's HTTP server
         if sink.kind == "web":
-            for port, option in ((sink.web_port, "--web-port"), (sink.grpc_port, "--grpc-port")):
-                if not viewer.port_free(port):
-                    raise viewer.ViewerError(f"port {port} is taken: pick another with {option}")
-            grpc_url = self.rec.serve_grpc(grpc_port=sink.grpc_port, server_memory_limit="2GiB")
-            local = f"rerun+http://localhost:{sink.grpc_port}/proxy"
-            rr.serve_web_viewer(web_port=sink.web_port, open_browser=False, connect_to=local)
-            from urllib.parse import quote
-
-            page = f"http://localhost:{sink.web_port}/?url={quote(local, safe='')}"
+            viewer.check_ports(sink.bind, sink.web_port, sink.grpc_port)
+            grpc_url = viewer.serve_grpc(self.rec, sink.bind, sink.grpc_port)
+            self.page_server = viewer.start_web_viewer(sink.bind, sink.web_port, grpc_url)
+            page = viewer.web_page(sink.bind, sink.web_port, grpc_url)
             self.info = LiveInfo(page, page_url=page, grpc_url=grpc_url)
         elif sink.kind == "connect":
             url, host, port = viewer.proxy_url(sink.url or "")
@@ -417,7 +414,7 @@ class _Feed:
             self.rec.connect_grpc(url)
             self.info = LiveInfo(url)
         else:  # the native viewer here, on grpc_port (Rerun's 9876: a running one is reused)
-            viewer.start_viewer(sink.grpc_port)
+            viewer.start_viewer(sink.grpc_port, bind=sink.bind)
             self.rec.connect_grpc(f"rerun+http://127.0.0.1:{sink.grpc_port}/proxy")
             self.info = LiveInfo(f"the Rerun viewer on port {sink.grpc_port}")
 
@@ -652,6 +649,7 @@ def _main(conn: Connection) -> None:
     with contextlib.suppress(RuntimeError):
         feed.rec.flush(timeout_sec=5.0)
         feed.rec.disconnect()
+    viewer.stop_process(feed.page_server)
 
 
 if __name__ == "__main__":

@@ -25,6 +25,10 @@ from urllib.parse import quote, urlsplit
 
 DEFAULT_GRPC_PORT = 9876  # Rerun's own default: a viewer started elsewhere listens here
 DEFAULT_WEB_PORT = 9090  # Rerun's default port of the web viewer's HTTP server
+# Where every server started here listens unless `--bind` says otherwise: this machine only
+# (Rerun's own default is every interface; from elsewhere, an ssh tunnel reaches loopback)
+DEFAULT_BIND = "127.0.0.1"
+WEB_START_TIMEOUT_S = 30.0  # the web viewer's HTTP server must listen by then
 TIMELINE = "time"  # the replay's timeline (replay/rerun.py)
 # The SDK logs connection trouble from Rust straight to stderr, many lines per failure; we report
 # each failure in one line of our own instead (a user's own RUST_LOG wins).
@@ -87,14 +91,147 @@ def listening(host: str, port: int, timeout_s: float = 1.0) -> bool:
         return False
 
 
-def port_free(port: int) -> bool:
-    """Whether this machine can listen on `port` (all interfaces, as Rerun's servers do)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+def bind_address(text: str) -> str:
+    """The IP address a server is to listen on (`--bind`), normalised; ViewerError if `text`
+    is not an IP address."""
+    import ipaddress
+
+    try:
+        return str(ipaddress.ip_address(text.strip()))
+    except ValueError:
+        raise ViewerError(
+            f"--bind {text!r} is not an IP address: give 127.0.0.1 (this machine only, the "
+            "default), 0.0.0.0 (every interface) or one of this machine's addresses"
+        ) from None
+
+
+def _ip(bind: str) -> Any:
+    import ipaddress
+
+    return ipaddress.ip_address(bind)
+
+
+def local_host(bind: str) -> str:
+    """The address at which this machine reaches a server bound to `bind`."""
+    ip = _ip(bind)
+    if ip.is_unspecified:
+        return "127.0.0.1" if ip.version == 4 else "::1"
+    return bind
+
+
+def url_host(bind: str) -> str:
+    """The host to put in a URL of a server bound to `bind`: localhost when it listens on
+    loopback or every interface (a browser here, or at the end of an ssh tunnel), else the
+    address itself (brackets for IPv6)."""
+    ip = _ip(bind)
+    if ip.is_loopback or ip.is_unspecified:
+        return "localhost"
+    return f"[{bind}]" if ip.version == 6 else bind
+
+
+def reach_hint(bind: str, web_port: int, grpc_port: int) -> str:
+    """How to open the web viewer served on `bind` from another machine (one line)."""
+    ip = _ip(bind)
+    if ip.is_loopback:
+        host = local_host(bind)
+        return (
+            f"from another machine: ssh -L {web_port}:{host}:{web_port} "
+            f"-L {grpc_port}:{host}:{grpc_port} THIS_HOST, then open the URL there"
+        )
+    if ip.is_unspecified:
+        return (
+            f"listening on every interface (--bind {bind}): from another machine, open the URL "
+            "with this machine's address in place of localhost (twice)"
+        )
+    return f"listening on {bind} only (--bind): open the URL from a machine that reaches it"
+
+
+def port_free(port: int, bind: str = DEFAULT_BIND) -> bool:
+    """Whether this machine can listen on `port` at address `bind`."""
+    family = socket.AF_INET6 if _ip(bind).version == 6 else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as s:
         try:
-            s.bind(("0.0.0.0", port))
+            s.bind((bind, port))
         except OSError:
             return False
     return True
+
+
+def check_ports(bind: str, web_port: int, grpc_port: int) -> None:
+    """ViewerError naming the option when a port of `--web` is taken at `bind`."""
+    if web_port == grpc_port:
+        raise ViewerError(f"--web-port and --grpc-port are both {web_port}: give two ports")
+    for port, option in ((web_port, "--web-port"), (grpc_port, "--grpc-port")):
+        if not port_free(port, bind):
+            raise ViewerError(f"port {port} is taken: pick another with {option} PORT")
+
+
+def serve_grpc(rec: Any, bind: str, grpc_port: int) -> str:
+    """Serve the recording stream `rec` over gRPC from this process, listening on
+    `bind`:`grpc_port` (the SDK's `serve_grpc` always listens on every interface); returns the
+    URL a viewer connects to."""
+    import rerun as rr
+
+    rec.set_sinks(rr.GrpcServerSink(bind, grpc_port, server_memory_limit="2GiB"))
+    return f"rerun+http://{url_host(bind)}:{grpc_port}/proxy"
+
+
+# The web viewer's page is served by Rerun's own executable (`rerun --serve-web --bind`: the
+# SDK's serve_web_viewer listens on every interface), showing the gRPC URL it is given (and
+# then hosting no gRPC server of its own); it is to end with the process that started it,
+# even a killed one: this wrapper asks Linux for SIGTERM at its parent's death, then becomes
+# the executable.
+_WEB_BOOT = (
+    "import ctypes, os, signal, sys\n"
+    "if sys.platform.startswith('linux'):\n"
+    "    ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG\n"
+    "    if os.getppid() != int(sys.argv[1]): sys.exit(0)  # the parent is gone already\n"
+    "os.execv(sys.argv[2], sys.argv[2:])\n"
+)
+
+
+def start_web_viewer(bind: str, web_port: int, grpc_url: str) -> subprocess.Popen:
+    """Serve Rerun's web viewer (HTTP) on `bind`:`web_port` from a child process that ends
+    with this one, its page reading `grpc_url`; returns once it listens (ViewerError if it
+    cannot: its own message)."""
+    err = Path(tempfile.mkstemp(prefix="coopgrasp-web-", suffix=".log")[1])
+    command = [rerun_executable(), "--serve-web", "--bind", bind, "--web-viewer-port"]
+    with open(err, "wb") as sink:
+        proc = subprocess.Popen(
+            [sys.executable, "-P", "-c", _WEB_BOOT, str(os.getpid()), *command]
+            + [str(web_port), grpc_url],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=sink,
+            env={**os.environ, "RERUN_APP_ONLY": "true"},
+        )
+    try:
+        deadline = time.monotonic() + WEB_START_TIMEOUT_S
+        while not listening(local_host(bind), web_port, 0.5):
+            if proc.poll() is not None:
+                raise ViewerError(f"the web viewer did not start: {_tail(err)}")
+            if time.monotonic() > deadline:
+                stop_process(proc)
+                raise ViewerError(
+                    f"the web viewer did not listen on port {web_port} within "
+                    f"{WEB_START_TIMEOUT_S:.0f} s"
+                )
+            time.sleep(0.05)
+    finally:
+        err.unlink(missing_ok=True)
+    return proc
+
+
+def stop_process(proc: subprocess.Popen | None, timeout_s: float = 5.0) -> None:
+    """End a child process of ours: SIGTERM, then SIGKILL after `timeout_s`."""
+    if proc is None or proc.poll() is not None:
+        return
+    proc.terminate()
+    try:
+        proc.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
 
 
 def free_port() -> int:
@@ -139,15 +276,18 @@ def _wait_for_viewer(proc: subprocess.Popen, url: str, err: Path, timeout_s: flo
     raise ViewerError(f"the Rerun viewer did not come up within {timeout_s:.0f} s: {_tail(err)}")
 
 
-def start_viewer(port: int = DEFAULT_GRPC_PORT, timeout_s: float = 30.0) -> subprocess.Popen | None:
-    """Start the native viewer (detached: it outlives the command) listening on `port`, and wait
-    until its window is up. Returns None if a viewer already listens there (it is reused)."""
+def start_viewer(
+    port: int = DEFAULT_GRPC_PORT, timeout_s: float = 30.0, bind: str = DEFAULT_BIND
+) -> subprocess.Popen | None:
+    """Start the native viewer (detached: it outlives the command) listening on `bind`:`port`,
+    and wait until its window is up. Returns None if a viewer already listens there (it is
+    reused)."""
     if listening("127.0.0.1", port, 0.5):
         return None
     err = Path(tempfile.mkstemp(prefix="coopgrasp-viewer-", suffix=".log")[1])
     with open(err, "wb") as sink:
         proc = subprocess.Popen(
-            [rerun_executable(), "--port", str(port), "--expect-data-soon"],
+            [rerun_executable(), "--port", str(port), "--bind", bind, "--expect-data-soon"],
             stdin=subprocess.DEVNULL,
             stdout=subprocess.DEVNULL,
             stderr=sink,
@@ -191,34 +331,45 @@ def send_to_viewer(log: Path, url: str, proc: subprocess.Popen | None = None) ->
 
 @dataclass
 class WebServer:
-    """Rerun's web viewer (HTTP) and the gRPC server it reads the replay from, both served by
-    this process: they stop when it exits."""
+    """Rerun's web viewer (HTTP, a child process) and the gRPC server it reads the replay from
+    (this process), both listening on `bind`: they stop with this process (`close` sooner)."""
 
     page_url: str  # open this in a browser
     grpc_url: str  # what the page connects to (a native viewer can connect here too)
     web_port: int
     grpc_port: int
     recording: Any  # the stream holding the server (kept alive)
+    page_server: subprocess.Popen | None = None  # the web viewer's HTTP server
+    bind: str = DEFAULT_BIND
+
+    def close(self) -> None:
+        """Stop serving the page (the gRPC server goes with the recording stream)."""
+        stop_process(self.page_server)
 
 
-def serve_web(log: Path, web_port: int, grpc_port: int) -> WebServer:
-    """Serve a log to Rerun's web viewer from this machine (returns once everything is sent)."""
-    import rerun as rr
+def web_page(bind: str, web_port: int, grpc_url: str) -> str:
+    """The web viewer's URL, its page reading `grpc_url`."""
+    return f"http://{url_host(bind)}:{web_port}/?url={quote(grpc_url, safe='')}"
 
+
+def serve_web(log: Path, web_port: int, grpc_port: int, bind: str = DEFAULT_BIND) -> WebServer:
+    """Serve a log to Rerun's web viewer from this machine, listening on `bind` (both ports;
+    returns once everything is sent)."""
     from coopgrasp.replay.rerun import open_stream, send
 
-    for port, option in ((web_port, "--web-port"), (grpc_port, "--grpc-port")):
-        if not port_free(port):
-            raise ViewerError(f"port {port} is taken: pick another with {option} PORT")
+    check_ports(bind, web_port, grpc_port)
     rec, data = open_stream(log)
-    grpc_url = rec.serve_grpc(grpc_port=grpc_port, server_memory_limit="2GiB")
-    # localhost in the page's URL: through an SSH tunnel the browser reaches both ports there
-    local = f"rerun+http://localhost:{grpc_port}/proxy"
-    rr.serve_web_viewer(web_port=web_port, open_browser=False, connect_to=local)
-    send(rec, data, log)
-    rec.flush()
-    page = f"http://localhost:{web_port}/?url={quote(local, safe='')}"
-    return WebServer(page, grpc_url, web_port, grpc_port, rec)
+    # localhost in the URLs (loopback): through an SSH tunnel the browser reaches both there
+    grpc_url = serve_grpc(rec, bind, grpc_port)
+    page_server = start_web_viewer(bind, web_port, grpc_url)
+    try:
+        send(rec, data, log)
+        rec.flush()
+    except BaseException:
+        stop_process(page_server)
+        raise
+    page = web_page(bind, web_port, grpc_url)
+    return WebServer(page, grpc_url, web_port, grpc_port, rec, page_server, bind)
 
 
 @contextlib.contextmanager
