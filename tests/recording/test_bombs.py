@@ -111,6 +111,23 @@ def _cli(*args: str) -> subprocess.CompletedProcess[str]:
 # --- the command line: a bomb is a one-line error, exit 2 -----------------------------------
 
 
+def test_log_info_and_recover_refuse_a_bomb_at_once(tmp_path) -> None:
+    """In this process (the quick suite's case): exit 2, one line, no copy left behind."""
+    from typer.testing import CliRunner
+
+    from coopgrasp.cli import app
+
+    bomb = craft(tmp_path / "bomb.mcap", [Piece("zstd", 64 << 20)])
+    copy = tmp_path / "copy.mcap"
+    for args in (["log", "info", str(bomb)], ["log", "recover", str(bomb), str(copy)]):
+        result = CliRunner().invoke(app, args)
+        assert result.exit_code == 2, result.output
+        lines = result.stderr.strip().splitlines()
+        assert len(lines) == 1 and "refused as a decompression bomb" in lines[0], lines
+    assert not copy.exists()
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("compression", ["zstd", "lz4"])
 def test_every_tool_refuses_a_bomb_with_one_line_exit_2(tmp_path, compression) -> None:
     """A few-KB (zstd) / 260 KB (lz4) file with an honest chunk declaring 64 MiB (the

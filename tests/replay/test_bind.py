@@ -158,6 +158,7 @@ def test_the_native_viewer_we_start_listens_on_loopback(x_display, monkeypatch) 
         viewer.stop_process(proc, timeout_s=20)
 
 
+@pytest.mark.slow
 def test_a_page_server_dies_with_the_process_that_started_it(tmp_path) -> None:
     """The web viewer's HTTP server is a child process: killed with its parent (SIGKILL
     included), it goes too, so nothing keeps listening after the command."""
