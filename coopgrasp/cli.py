@@ -89,7 +89,8 @@ def _write_failed(what: object, exc: OSError) -> typer.Exit:
     import errno
 
     full = exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EIO)
-    _err(f"error: cannot write {exc.filename or what}: {exc.strerror or exc}")
+    name = str(exc.filename).removesuffix(".partial") if exc.filename else what
+    _err(f"error: cannot write {name}: {exc.strerror or exc}")
     return typer.Exit(EXIT_FAILED if full else EXIT_CONFIG)
 
 
@@ -363,24 +364,36 @@ def _claim_log(out: Path | None, force: bool, exp: Any, default_log_path: Any) -
     which must not be a folder nor an existing log (unless `force`); the disk must have room
     for the log estimated from the experiment. One-line errors."""
     from coopgrasp.recording.space import estimated_log_bytes, free_bytes
+    from coopgrasp.recording.writer import (
+        LogClaimed,
+        not_a_file,
+        partial_path,
+        release_at_exit,
+        reserve_log,
+    )
 
-    if out is not None:
-        if out.is_dir():
-            _err(f"error: --out {out} is a folder; give a file name such as {out / 'run.mcap'}")
-            raise typer.Exit(EXIT_CONFIG)
-        if out.is_file() and not force:
-            _err(f"error: {out} exists; pass --force to overwrite it, or choose another --out")
-            raise typer.Exit(EXIT_CONFIG)
-        path = out
-    else:
-        try:
+    try:
+        if out is not None:
+            what = not_a_file(out)
+            if what == "a folder":
+                _err(f"error: --out {out} is a folder; give a file name such as {out / 'run.mcap'}")
+                raise typer.Exit(EXIT_CONFIG)
+            if what is not None:  # a FIFO, a device: a log is a file (and a FIFO would block)
+                _err(f"error: --out {out} is {what}, not a regular file; give a file name")
+                raise typer.Exit(EXIT_CONFIG)
+            reserve_log(out, force=force)  # atomically, before the run: one run per name
+            path = out
+        else:
             path = default_log_path(exp.name)
-        except OSError as exc:
-            raise _write_failed("the log folder", exc) from None
+            release_at_exit(path)
+    except LogClaimed as exc:
+        _err(f"error: {exc}")
+        raise typer.Exit(EXIT_CONFIG) from None
+    except OSError as exc:  # an unwritable folder: the same line and code with or without -o
+        raise _write_failed("the log folder", exc) from None
     need, free = estimated_log_bytes(exp), free_bytes(path)
     if free is not None and free < need:
-        if out is None:
-            path.unlink(missing_ok=True)  # the empty name claimed above
+        partial_path(path).unlink(missing_ok=True)  # the empty name claimed above
         _err(
             f"error: the log needs about {need / 1e6:.1f} MB ({exp.duration_s:g} s at "
             f"{exp.rate_hz:g} Hz, {len(exp.robots)} robots) but {path.parent} has "

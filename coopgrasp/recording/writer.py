@@ -79,8 +79,10 @@ def leftover_partials(directory: Path, reserved_s: float = 60.0) -> list[Path]:
     found = []
     with contextlib.suppress(OSError):
         for p in sorted(directory.glob("*" + PARTIAL_SUFFIX)):
+            if not_a_file(p) is not None:
+                continue
             try:
-                fd = os.open(p, os.O_RDONLY)
+                fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK)
             except OSError:
                 continue
             try:
@@ -95,6 +97,20 @@ def leftover_partials(directory: Path, reserved_s: float = 60.0) -> list[Path]:
     return found
 
 
+def _lock_soon(fd: int, tries: int = 50, pause_s: float = 0.01) -> bool:
+    """Lock `fd` exclusively, trying for about half a second: another run's probe (is the
+    name held?) takes the lock for an instant; a writer holds it for its whole run."""
+    import time
+
+    for _ in range(tries):
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return True
+        except OSError:
+            time.sleep(pause_s)
+    return False
+
+
 def _claim(partial: Path) -> int:
     """Open `partial` for this writer alone: created exclusively, or an empty one nobody holds
     (the reservation of a default log name, or nothing a dead run wrote); locked while the
@@ -102,26 +118,171 @@ def _claim(partial: Path) -> int:
     try:
         fd = os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
     except FileExistsError:
-        fd = os.open(partial, os.O_WRONLY)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
+        what = not_a_file(partial)
+        if what is not None:
+            raise FileExistsError(errno.EEXIST, f"it is {what}", str(partial)) from None
+        fd = os.open(partial, os.O_WRONLY | os.O_NONBLOCK)
+        if not _lock_soon(fd):
             os.close(fd)
             raise FileExistsError(errno.EEXIST, "a run is writing it", str(partial)) from None
         if os.fstat(fd).st_size:
             os.close(fd)
             raise FileExistsError(errno.EEXIST, "left by a run that died", str(partial)) from None
         return fd
-    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    if not _lock_soon(fd):  # made by us: only a probe holds it, for an instant
+        os.close(fd)
+        raise FileExistsError(errno.EEXIST, "a run is writing it", str(partial))
     return fd
 
 
-def _special(path: Path) -> bool:
-    """The path exists and is not a regular file (nor a link to one)."""
+def not_a_file(path: Path) -> str | None:
+    """What `path` is when it exists and is not a regular file (nor a link to one): "a
+    folder", "a FIFO (named pipe)", "a character device", ...; None for a regular file or
+    nothing there. Never opens it (opening a FIFO blocks until someone reads it)."""
     try:
-        return not stat.S_ISREG(os.stat(path).st_mode)
+        mode = os.stat(path).st_mode
+    except OSError:  # nothing there (or a dangling link: the log replaces the link)
+        return None
+    if stat.S_ISREG(mode):
+        return None
+    for test, what in (
+        (stat.S_ISDIR, "a folder"),
+        (stat.S_ISFIFO, "a FIFO (named pipe)"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISSOCK, "a socket"),
+    ):
+        if test(mode):
+            return what
+    return "not a regular file"
+
+
+class LogClaimed(Exception):
+    """The log's name is held by another run, or something left in its place is in the way;
+    the message says which (and what to do)."""
+
+
+def reserve_log(path: Path, *, force: bool = False, reserved_s: float = 60.0) -> None:
+    """Claim the final name `path` for one run before it starts: its `.partial` is created
+    exclusively (O_EXCL; the run's writer takes it over, locks it, and renames it to `path` at
+    its first flush), and only then is `path` itself looked at, so of two runs onto one name
+    exactly one gets it, whatever their timing. LogClaimed when another run holds the name
+    (its `.partial` exists and is locked by a writer, or was reserved less than `reserved_s`
+    ago; or `path` is locked by the writer of a run in progress, even with `force`), when a
+    dead run's `.partial` is in the way, or when `path` exists and `force` is not given.
+    OSError when the folder cannot be written. The reservation is released at exit if no
+    writer has taken it over."""
+    partial = partial_path(path)
+    for _ in range(100):  # another claim may come and go meanwhile (it was refused): again
+        try:
+            fd = os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+            break
+        except FileExistsError:
+            pass
+        try:
+            _reclaim_stale(partial, path, reserved_s)  # LogClaimed unless it is stale
+            fd = os.open(partial, os.O_WRONLY | os.O_NONBLOCK)
+        except FileNotFoundError:
+            continue
+        os.utime(fd)  # young again: another run now sees it claimed
+        break
+    else:
+        raise LogClaimed(f"{path} is being claimed by other runs over and over: try again")
+    try:
+        st = os.fstat(fd)
+    finally:
+        os.close(fd)
+    try:
+        if _locked(path):
+            raise LogClaimed(
+                f"{path} is being written by another run (its writer holds it): wait for that "
+                "run to end, or choose another --out"
+            )
+        if path.exists() and not force:
+            raise LogClaimed(
+                f"{path} exists; pass --force to overwrite it, or choose another --out"
+            )
+    except BaseException:
+        _release(partial, (st.st_dev, st.st_ino, st.st_ctime_ns))
+        raise
+    release_at_exit(path)
+
+
+def release_at_exit(path: Path) -> None:
+    """At this process's exit, remove the reservation of the log `path` (its empty
+    `.partial`) if no writer has taken it over: a run that ends before its writer starts
+    leaves no claim behind. A reservation another run has made since is never touched."""
+    import atexit
+
+    partial = partial_path(path)
+    with contextlib.suppress(OSError):
+        st = os.lstat(partial)
+        atexit.register(_release, partial, (st.st_dev, st.st_ino, st.st_ctime_ns))
+
+
+def _reclaim_stale(partial: Path, path: Path, reserved_s: float) -> None:
+    """`partial` exists: return if it is a stale reservation (empty, unlocked, older than
+    `reserved_s`: a run that died before its writer started), else LogClaimed saying why."""
+    import time
+
+    what = not_a_file(partial)
+    if what is not None:
+        raise LogClaimed(f"{partial} is {what}, in the way of the log {path}: remove it")
+    fd = os.open(partial, os.O_RDONLY | os.O_NONBLOCK)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise LogClaimed(
+                f"{path} is being written by another run (its {partial.name} is locked): wait "
+                "for that run to end, or choose another --out"
+            ) from None
+        st = os.fstat(fd)
+    finally:
+        os.close(fd)
+    if st.st_size:
+        raise LogClaimed(
+            f"{partial} was left by a run that died: `coopgrasp log recover {partial} OUT.mcap` "
+            "reads it; delete it to write a log under this name"
+        )
+    age = time.time() - st.st_mtime
+    if age < reserved_s:
+        raise LogClaimed(
+            f"another run has just claimed {path} ({partial.name}, {age:.1f} s ago): wait for "
+            f"it, or choose another --out (if no run is starting, delete {partial})"
+        )
+
+
+def _locked(path: Path) -> bool:
+    """Whether `path` is a regular file a live writer holds locked (a run in progress)."""
+    if not_a_file(path) is not None:
+        return False
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
     except OSError:
         return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        return True
+    finally:
+        os.close(fd)  # and with it the lock just taken
+    return False
+
+
+def _release(partial: Path, identity: tuple[int, int, int]) -> None:
+    """Remove the reservation `partial` if it is still ours and untouched: the same file
+    (device, inode, change time), empty, and not locked by a writer."""
+    with contextlib.suppress(OSError):
+        st = os.lstat(partial)
+        if (st.st_dev, st.st_ino, st.st_ctime_ns) != identity or st.st_size:
+            return
+        fd = os.open(partial, os.O_RDONLY | os.O_NONBLOCK)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            partial.unlink()
+        finally:
+            os.close(fd)
 
 
 class LogWriter:
@@ -133,12 +294,11 @@ class LogWriter:
         self.path = Path(path)
         self.partial = partial_path(self.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        if _special(self.path):  # a device or a pipe: written in place, never renamed onto
-            self._file: BinaryIO = open(self.path, "wb")  # noqa: SIM115 - closed in finish()
-            self.published = True
-        else:
-            self._file = os.fdopen(_claim(self.partial), "wb")
-            self.published = False  # renamed to its final name
+        what = not_a_file(self.path)
+        if what is not None:  # a FIFO would block this open() until someone reads it
+            raise OSError(f"it is {what}, not a regular file")
+        self._file: BinaryIO = os.fdopen(_claim(self.partial), "wb")
+        self.published = False  # renamed to its final name
         self._chunk_size = chunk_size
         self._mcap = McapWriter(
             self._file, chunk_size=chunk_size, compression=_COMPRESSION[compression]
@@ -303,8 +463,9 @@ class LogWriter:
         # atomic: the final name shows a readable log or nothing (an existing regular file
         # there is replaced: refusing to overwrite a log is the caller's decision, before the
         # run; a device or a folder there is never replaced)
-        if _special(self.path):
-            raise OSError(f"{self.path} is not a regular file: it is not replaced by a log")
+        what = not_a_file(self.path)
+        if what is not None:
+            raise OSError(f"it is {what}: not replaced by a log")
         os.replace(self.partial, self.path)
         self.published = True
 

@@ -125,16 +125,19 @@ def test_a_full_disk_stops_the_run_cleanly_and_leaves_a_recoverable_file(tmp_pat
     assert rec.messages > 0
 
 
-def test_a_device_without_space_stops_the_run_cleanly(tmp_path) -> None:
-    """/dev/full refuses every write with ENOSPC: the writer process reports it, the run
-    safe-stops with the event and a message, and nothing hangs."""
+@pytest.mark.parametrize("device", ["/dev/full", "/dev/null"])
+def test_a_device_as_the_log_is_refused_before_the_run(device) -> None:
+    """A log is a regular file: a device given as `--out` (once written in place: /dev/full
+    then stood in for a full disk, which tests/recording/test_full_disk.py now fills for
+    real) is refused up front, exit 2, before anything is built or started."""
     proc = subprocess.Popen(
-        [*CLI, "run", IDEAL, "--out", "/dev/full", "-q", "--duration", "60"],
+        [*CLI, "run", IDEAL, "--out", device, "-q", "--duration", "60"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
     _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 1, err
-    assert "cannot write the log /dev/full" in err and "No space left" in err, err
-    assert "recorder.io_error" in err and "Traceback" not in err
+    assert proc.returncode == 2, err
+    assert err.strip() == (
+        f"error: --out {device} is a character device, not a regular file; give a file name"
+    )

@@ -131,14 +131,19 @@ def test_a_killed_run_leaves_no_shared_memory(tmp_path, group) -> None:
     assert log_info(log).finalized == (not group)
 
 
-def test_a_log_that_cannot_be_written_stops_the_run_before_its_first_tick(registries) -> None:
-    """/dev/full refuses the header: the loop never starts (the run holds no tick)."""
-    runtime = build(load_experiment(IDEAL, registries, ["duration_s=5"]), registries)
-    result = run(runtime, log_path=Path("/dev/full"))
-    assert result.status == "failed" and result.ticks == 0
-    assert "cannot write the log /dev/full" in result.error and "No space left" in result.error
-    assert [e.name for e in result.events] == ["recorder.io_error"]
-    assert Path("/dev/full").is_char_device()  # written in place, never renamed onto
+def test_a_device_as_the_log_stops_the_run_before_its_first_tick(registries, tmp_path) -> None:
+    """A log is a regular file: a device or a FIFO given as one (here through the Python
+    API, which the CLI's up-front refusal does not guard) is never opened (a FIFO's open
+    would block) and the loop never starts (the run holds no tick)."""
+    fifo = tmp_path / "log.mcap"
+    os.mkfifo(fifo)
+    for target, what in ((Path("/dev/full"), "a character device"), (fifo, "a FIFO")):
+        runtime = build(load_experiment(IDEAL, registries, ["duration_s=5"]), registries)
+        result = run(runtime, log_path=target)
+        assert result.status == "failed" and result.ticks == 0
+        assert f"cannot write the log {target}: it is {what}" in result.error, result.error
+        assert [e.name for e in result.events] == ["recorder.io_error"]
+    assert Path("/dev/full").is_char_device()  # never renamed onto
 
 
 def test_a_file_size_limit_below_the_header_stops_the_run_before_its_first_tick(tmp_path):
