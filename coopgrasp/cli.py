@@ -901,7 +901,7 @@ def sweep(
         TimeRemainingColumn,
     )
 
-    from coopgrasp.analysis.sweep import expand, run_sweep, validate_points
+    from coopgrasp.analysis.sweep import SweepLocked, expand, run_sweep, validate_points
     from coopgrasp.analysis.sweep_report import sweep_report
     from coopgrasp.config.errors import ConfigError
     from coopgrasp.config.load import validate_doc, wrong_kind
@@ -951,6 +951,9 @@ def sweep(
                 executor=executor,
                 progress=lambda done, total: bar.update(task, completed=done, total=total),
             )
+        except SweepLocked as exc:
+            _err(f"error: {exc}")
+            raise typer.Exit(EXIT_CONFIG) from None
         except OSError as exc:  # a full disk, an output folder that cannot be made
             raise _write_failed(folder, exc) from None
     failed = [r for r in rows if r.get("status") == "failed"]

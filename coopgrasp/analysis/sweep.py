@@ -273,8 +273,51 @@ def run_sweep(
     backend: str | None = None,
 ) -> list[dict[str, Any]]:
     """Run every point not already done (on `backend`'s defaults if given); returns all rows
-    (old and new)."""
+    (old and new). The folder is locked for the sweep: SweepLocked while another sweep runs
+    in it (two would run every point twice and could record a finished point as failed)."""
     out.mkdir(parents=True, exist_ok=True)
+    lock = lock_folder(out)
+    try:
+        return _run_locked(sweep, out, workers, executor, progress, backend)
+    finally:
+        os.close(lock)  # and with it the lock
+
+
+class SweepLocked(Exception):
+    """Another sweep is running in this folder; the message names its pid."""
+
+
+LOCK_NAME = ".sweep.lock"  # in the sweep's folder: flock-ed by the sweep running there
+
+
+def lock_folder(out: Path) -> int:
+    """Lock the sweep folder `out` for this process (flock on its `.sweep.lock`, which holds
+    the pid); returns the descriptor holding the lock. SweepLocked if another holds it."""
+    import fcntl
+
+    fd = os.open(out / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        pid = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+        os.close(fd)
+        raise SweepLocked(
+            f"{out} is in use by another sweep (pid {pid}): wait for it to end, or give "
+            "another --out"
+        ) from None
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+    return fd
+
+
+def _run_locked(
+    sweep: SweepConfig,
+    out: Path,
+    workers: int,
+    executor: str,
+    progress: Callable[[int, int], None] | None,
+    backend: str | None,
+) -> list[dict[str, Any]]:
     points = expand(sweep, backend)
     sink = out / "points.jsonl"
     drop_partial_line(sink)
