@@ -527,7 +527,7 @@ def validate(
         try:
             loaded = load_any(f, registries, list(set_ or []), backend)
             if isinstance(loaded.model, ExperimentBase):
-                build(loaded, registries, connect=False).backend.close()
+                build(loaded, registries, connect=False, ring=True).backend.close()
                 for warning in delay_bound_warnings(loaded):
                     _err(warning)
             if isinstance(loaded.model, RobotSpec):  # a robot.yaml: its URDF is checked too
