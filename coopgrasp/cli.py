@@ -67,6 +67,11 @@ EXIT_FAILED = 1
 EXIT_CONFIG = 2
 EXIT_INTERRUPTED = 130
 
+BIND_OPTION = typer.Option(
+    "--bind",
+    help="Address the servers started here listen on (--web's two ports, the viewer's); "
+    "0.0.0.0: every interface.",
+)
 BACKEND_OPTION = typer.Option(
     "--backend",
     help="Run on this backend with its defaults (e.g. mujoco, pybullet) instead of the file's.",
@@ -151,7 +156,8 @@ def _write_failed(what: object, exc: OSError) -> typer.Exit:
     import errno
 
     full = exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EIO)
-    _err(f"error: cannot write {exc.filename or what}: {exc.strerror or exc}")
+    name = str(exc.filename).removesuffix(".partial") if exc.filename else what
+    _err(f"error: cannot write {name}: {exc.strerror or exc}")
     return typer.Exit(EXIT_FAILED if full else EXIT_CONFIG)
 
 
@@ -269,6 +275,7 @@ def run(
         int, typer.Option("--grpc-port", help="gRPC port of --web, or of the --view viewer.")
     ] = 9876,
     include_root: Annotated[list[Path] | None, INCLUDE_ROOT_OPTION] = None,
+    bind: Annotated[str, BIND_OPTION] = "127.0.0.1",
 ) -> None:
     """Run an experiment and write its MCAP log (--view, --web, --connect: watch it live)."""
     import math
@@ -279,7 +286,7 @@ def run(
     from coopgrasp.pipeline.build import build, default_log_path
 
     _catch_signals()  # from here a SIGTERM is a clean stop too, while the run is built as well
-    sink = _live_sink(view, web, connect, web_port, grpc_port)
+    sink = _live_sink(view, web, connect, web_port, grpc_port, bind)
     registries = _registries()
     overrides: list[str | tuple[str, str]] = list(set_ or [])
     if duration is not None:  # its errors name --duration, not a --set never typed
@@ -305,7 +312,8 @@ def run(
         _err(str(exc))
         raise typer.Exit(EXIT_CONFIG) from None
     # the live view's process and servers start while the run is built: its URL at once
-    live = _open_live(sink, loaded.model.name, connect, web_port, grpc_port) if sink else None
+    where = (web_port, grpc_port, bind)
+    live = _open_live(sink, loaded.model.name, connect, where) if sink else None
     runtime = None
     try:
         try:
@@ -452,24 +460,36 @@ def _claim_log(out: Path | None, force: bool, exp: Any, default_log_path: Any) -
     which must not be a folder nor an existing log (unless `force`); the disk must have room
     for the log estimated from the experiment. One-line errors."""
     from coopgrasp.recording.space import estimated_log_bytes, free_bytes
+    from coopgrasp.recording.writer import (
+        LogClaimed,
+        not_a_file,
+        partial_path,
+        release_at_exit,
+        reserve_log,
+    )
 
-    if out is not None:
-        if out.is_dir():
-            _err(f"error: --out {out} is a folder; give a file name such as {out / 'run.mcap'}")
-            raise typer.Exit(EXIT_CONFIG)
-        if out.is_file() and not force:
-            _err(f"error: {out} exists; pass --force to overwrite it, or choose another --out")
-            raise typer.Exit(EXIT_CONFIG)
-        path = out
-    else:
-        try:
+    try:
+        if out is not None:
+            what = not_a_file(out)
+            if what == "a folder":
+                _err(f"error: --out {out} is a folder; give a file name such as {out / 'run.mcap'}")
+                raise typer.Exit(EXIT_CONFIG)
+            if what is not None:  # a FIFO, a device: a log is a file (and a FIFO would block)
+                _err(f"error: --out {out} is {what}, not a regular file; give a file name")
+                raise typer.Exit(EXIT_CONFIG)
+            reserve_log(out, force=force)  # atomically, before the run: one run per name
+            path = out
+        else:
             path = default_log_path(exp.name)
-        except OSError as exc:
-            raise _write_failed("the log folder", exc) from None
+            release_at_exit(path)
+    except LogClaimed as exc:
+        _err(f"error: {exc}")
+        raise typer.Exit(EXIT_CONFIG) from None
+    except OSError as exc:  # an unwritable folder: the same line and code with or without -o
+        raise _write_failed("the log folder", exc) from None
     need, free = estimated_log_bytes(exp), free_bytes(path)
     if free is not None and free < need:
-        if out is None:
-            path.unlink(missing_ok=True)  # the empty name claimed above
+        partial_path(path).unlink(missing_ok=True)  # the empty name claimed above
         _err(
             f"error: the log needs about {need / 1e6:.1f} MB ({exp.duration_s:g} s at "
             f"{exp.rate_hz:g} Hz, {len(exp.robots)} robots) but {path.parent} has "
@@ -480,7 +500,7 @@ def _claim_log(out: Path | None, force: bool, exp: Any, default_log_path: Any) -
 
 
 def _live_sink(
-    view: bool, web: bool, connect: str | None, web_port: int, grpc_port: int
+    view: bool, web: bool, connect: str | None, web_port: int, grpc_port: int, bind: str
 ) -> str | None:
     """Where the live view goes ('view', 'web', 'connect', None: no live view): --web and
     --connect say where (with or without --view), --view alone is the native viewer here.
@@ -493,6 +513,7 @@ def _live_sink(
         _err("error: give one of --web, --connect, not both")
         raise typer.Exit(EXIT_CONFIG)
     try:
+        bind = viewer.bind_address(bind)
         if connect is not None:
             url, host, port = viewer.proxy_url(connect)
             if not viewer.listening(host, port, 2.0):
@@ -501,9 +522,7 @@ def _live_sink(
                 )
             return "connect"
         if web:
-            for port, option in ((web_port, "--web-port"), (grpc_port, "--grpc-port")):
-                if not viewer.port_free(port):
-                    raise viewer.ViewerError(f"port {port} is taken: pick another with {option}")
+            viewer.check_ports(bind, web_port, grpc_port)
             return "web"
     except viewer.ViewerError as exc:
         _err(f"error: {exc}")
@@ -520,24 +539,22 @@ def _live_sink(
     return "view"
 
 
-def _open_live(sink: str, name: str, connect: str | None, web_port: int, grpc_port: int) -> Any:
-    """Start the live-view process and its sink (servers, viewer) and say where to watch."""
+def _open_live(sink: str, name: str, connect: str | None, where: tuple[int, int, str]) -> Any:
+    """Start the live-view process and its sink (servers on `where`: web port, gRPC port and
+    bind address; viewer) and say where to watch."""
     from coopgrasp.replay.live import LiveError, LiveSink, LiveView
-    from coopgrasp.replay.viewer import ViewerError, quiet_sdk_logs
+    from coopgrasp.replay.viewer import ViewerError, bind_address, quiet_sdk_logs, reach_hint
 
     quiet_sdk_logs()
+    web_port, grpc_port, bind = where[0], where[1], bind_address(where[2])
     try:
-        live = LiveView(LiveSink(sink, name, connect, web_port, grpc_port))
+        live = LiveView(LiveSink(sink, name, connect, web_port, grpc_port, bind))
     except (LiveError, ViewerError, OSError) as exc:
         _err(f"error: {exc}")
         raise typer.Exit(EXIT_CONFIG) from None
     if live.info.page_url:
         typer.echo(f"live view: open {live.info.page_url}", err=True)
-        typer.echo(
-            f"  (from another machine: ssh -L {web_port}:localhost:{web_port} "
-            f"-L {grpc_port}:localhost:{grpc_port} THIS_HOST)",
-            err=True,
-        )
+        typer.echo(f"  ({reach_hint(bind, web_port, grpc_port)})", err=True)
     else:
         typer.echo(f"live view: streaming to {live.info.where}", err=True)
     return live
@@ -610,7 +627,7 @@ def validate(
                 f, registries, list(set_ or []), backend, include_roots=include_root or ()
             )
             if isinstance(loaded.model, ExperimentBase):
-                runtime = build(loaded, registries, connect=False)
+                runtime = build(loaded, registries, connect=False, ring=True)
                 try:  # what `robot check` checks: reach along the path, singularity, start
                     problems, warnings = robot_findings(loaded, runtime)
                 finally:
@@ -751,12 +768,16 @@ def report(
     from coopgrasp.analysis.report import friction_of, write_report
     from coopgrasp.analysis.summary import print_claims, print_cone_usage, print_metrics
     from coopgrasp.recording.reader import read_log
+    from coopgrasp.recording.scan import DecompressionBombError
 
     console = Console()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
             data = read_log(log)
+        except DecompressionBombError as exc:
+            _err(f"error: {exc}")
+            raise typer.Exit(EXIT_CONFIG) from None
         except Exception as exc:  # a damaged log is a one-line error, never a traceback
             _err(f"error: {log}: cannot be read ({type(exc).__name__}: {exc})")
             raise typer.Exit(EXIT_CONFIG) from None
@@ -788,7 +809,8 @@ def report(
 
 REPLAY_CHOICES = """show the log another way: coopgrasp replay {log} with one of
   --web                  serve Rerun's web viewer from this machine and print its URL (from
-                         elsewhere: ssh -L 9090:localhost:9090 -L 9876:localhost:9876 HOST)
+                         elsewhere: ssh -L 9090:127.0.0.1:9090 -L 9876:127.0.0.1:9876 HOST;
+                         --bind 0.0.0.0 listens on every interface)
   --save FILE.rrd        write a recording; open it where there is a display: rerun FILE.rrd
   --connect URL          send it to a viewer running elsewhere (rerun+http://HOST:9876/proxy)
   --screenshot FILE.png  a picture of the viewer, drawn off-screen (--at T: at T seconds)"""
@@ -837,6 +859,7 @@ def replay(
     size: Annotated[
         str, typer.Option("--size", help="--screenshot size in points, WIDTHxHEIGHT.")
     ] = "1600x900",
+    bind: Annotated[str, BIND_OPTION] = "127.0.0.1",
 ) -> None:
     """Show a log in the Rerun viewer: robots in 3-D, forces, trajectories, events.
 
@@ -868,9 +891,15 @@ def replay(
     import time
     import warnings
 
+    from coopgrasp.recording.scan import DecompressionBombError
     from coopgrasp.replay import viewer
 
     viewer.quiet_sdk_logs()
+    try:
+        ports = (web_port, grpc_port, viewer.bind_address(bind))
+    except viewer.ViewerError as exc:
+        _err(f"error: {exc}")
+        raise typer.Exit(EXIT_CONFIG) from None
     choices = REPLAY_CHOICES.format(log=log)
     if not chosen:
         why = viewer.no_display()
@@ -881,7 +910,7 @@ def replay(
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            where = _replay_to(log, save, connect, web, web_port, grpc_port, screenshot, at, size)
+            where = _replay_to(log, save, connect, web, ports, screenshot, at, size)
         except viewer.ViewerError as exc:
             extra = f"\n{choices}" if not chosen else ""
             _err(f"error: {exc}{extra}")
@@ -889,6 +918,9 @@ def replay(
         except viewer.ViewerGone as exc:
             _err(f"error: {exc}")
             raise typer.Exit(EXIT_FAILED) from None
+        except DecompressionBombError as exc:
+            _err(f"error: {exc}")
+            raise typer.Exit(EXIT_CONFIG) from None
         except OSError as exc:
             raise _write_failed(save or screenshot, exc) from None
         except RuntimeError as exc:  # Rerun's own I/O errors (e.g. "No space left on device")
@@ -908,14 +940,16 @@ def _replay_to(
     save: Path | None,
     connect: str | None,
     web: bool,
-    web_port: int,
-    grpc_port: int,
+    ports: tuple[int, int, str],
     screenshot: Path | None,
     at: float | None,
     size: str,
 ) -> str | None:
-    """Do the replay the options ask for; returns what was done (None: said already)."""
+    """Do the replay the options ask for (servers on `ports`: web port, gRPC port, bind
+    address); returns what was done (None: said already)."""
     from coopgrasp.replay import viewer
+
+    web_port, grpc_port, bind = ports
 
     if save is not None:
         from coopgrasp.replay.rerun import replay as write_rrd
@@ -941,12 +975,9 @@ def _replay_to(
     if web:
         import time
 
-        server = viewer.serve_web(log, web_port, grpc_port)
+        server = viewer.serve_web(log, web_port, grpc_port, bind)
         typer.echo(f"{log}: serving Rerun's web viewer; open {server.page_url}")
-        typer.echo(
-            f"  from another machine: ssh -L {web_port}:localhost:{web_port} "
-            f"-L {grpc_port}:localhost:{grpc_port} THIS_HOST, then open the URL there"
-        )
+        typer.echo(f"  {viewer.reach_hint(bind, web_port, grpc_port)}")
         typer.echo(f"  a native viewer can connect too: rerun --connect {server.grpc_url}")
         typer.echo("  Ctrl-C stops serving")
         sys.stdout.flush()
@@ -955,8 +986,10 @@ def _replay_to(
                 time.sleep(1.0)
         except KeyboardInterrupt:
             typer.echo("stopped serving")
+        finally:
+            server.close()
         return None
-    proc = viewer.start_viewer(grpc_port)  # a viewer already on the port is reused
+    proc = viewer.start_viewer(grpc_port, bind=bind)  # a viewer already on the port is reused
     url = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
     viewer.send_to_viewer(log, url, proc)
     return "sent to the Rerun viewer"
@@ -985,7 +1018,7 @@ def sweep(
         TimeRemainingColumn,
     )
 
-    from coopgrasp.analysis.sweep import expand, run_sweep, validate_points
+    from coopgrasp.analysis.sweep import SweepLocked, expand, run_sweep, validate_points
     from coopgrasp.analysis.sweep_report import sweep_report
     from coopgrasp.config.errors import ConfigError
     from coopgrasp.config.load import validate_doc, wrong_kind
@@ -1043,6 +1076,9 @@ def sweep(
                 progress=plain
                 or (lambda done, total: bar.update(task, completed=done, total=total)),
             )
+        except SweepLocked as exc:
+            _err(f"error: {exc}")
+            raise typer.Exit(EXIT_CONFIG) from None
         except OSError as exc:  # a full disk, an output folder that cannot be made
             raise _write_failed(folder, exc) from None
     failed = [r for r in rows if r.get("status") == "failed"]
@@ -1058,10 +1094,14 @@ def sweep(
 @log_app.command("info")
 def log_info_cmd(log: Annotated[Path, typer.Argument(help="An MCAP log.")]) -> None:
     """Topics, message counts, duration, metadata; warns about an unfinalized log."""
-    from coopgrasp.recording.tools import log_info
+    from coopgrasp.recording.tools import DecompressionBombError, log_info
 
     _check_log_arg(log)
-    info = log_info(log)
+    try:
+        info = log_info(log)
+    except DecompressionBombError as exc:
+        _err(f"error: {exc}")
+        raise typer.Exit(EXIT_CONFIG) from None
     fix = f"`coopgrasp log recover {log} OUT.mcap` writes a finalized copy"
     if not info.finalized:
         _err(f"warning: {log} is unfinalized (no intact summary: cut short?); {fix}")

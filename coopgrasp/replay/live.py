@@ -58,6 +58,7 @@ class LiveSink:
     url: str | None = None  # --connect
     web_port: int = 9090
     grpc_port: int = 9876
+    bind: str = "127.0.0.1"  # the address the servers started for it listen on (--bind)
 
 
 @dataclass
@@ -95,10 +96,12 @@ class LiveView:
     """
 
     def __init__(self, sink: LiveSink) -> None:
+        from coopgrasp.recording.process import child_command
+
         ours, theirs = socket.socketpair()
         try:
             self._proc = subprocess.Popen(
-                [sys.executable, "-m", "coopgrasp.replay.live", str(theirs.fileno())],
+                child_command("coopgrasp.replay.live", str(theirs.fileno())),
                 pass_fds=(theirs.fileno(),),
                 stdin=subprocess.DEVNULL,
                 # its own process group, so Ctrl-C stops the loop, which then ends this
@@ -247,9 +250,11 @@ class EventTail:
 
     def __init__(self, path: Path) -> None:
         from coopgrasp.recording.fastread import Messages
+        from coopgrasp.recording.scan import InflationBudget
 
         self.path = path
         self.pos = len(MAGIC)
+        self.budget = InflationBudget(0, path)  # grows with the file read
         self.msgs = Messages()
         self.events_id: int | None = None
         self.decode: Any = None
@@ -295,21 +300,23 @@ class EventTail:
         return channels, None
 
     def _chunk(self, buf: bytes, body: int, out: list[bytes]) -> None:
-        """The records of the chunk whose body starts at `body`, decompressed."""
+        """The records of the chunk whose body starts at `body`, decompressed (never past its
+        declared size, and within the scan's inflation budget for the file read so far; a
+        chunk that does not decompress to its size is skipped)."""
+        from coopgrasp.recording.scan import MAX_CHUNK_BYTES, InflateError, inflate
+
         p = body + 24 + 4
         compression, p = self._string(buf, p)
         (n,) = _U64.unpack_from(buf, p)
-        data = buf[p + 8 : p + 8 + n]
-        if compression == "zstd":
-            import zstandard
-
-            data = zstandard.ZstdDecompressor().decompress(
-                data, max_output_size=_U64.unpack_from(buf, body + 16)[0]
-            )
-        elif compression == "lz4":
-            import lz4.frame
-
-            data = lz4.frame.decompress(data)
+        (size,) = _U64.unpack_from(buf, body + 16)
+        if size > MAX_CHUNK_BYTES:
+            return
+        self.budget.grow(self.pos + len(buf))
+        self.budget.charge(size, self.pos + body - 9)
+        try:
+            data = inflate(compression, buf[p + 8 : p + 8 + n], size)
+        except InflateError:
+            return
         self.chunks_read += 1
         self._records(data, out)
 
@@ -394,16 +401,12 @@ class _Feed:
         self.rec = rr.RecordingStream(
             "coopgrasp", recording_id=f"{sink.name}-live-{time.strftime('%Y%m%dT%H%M%S')}"
         )
+        self.page_server: subprocess.Popen | None = None  # the web viewer's HTTP server
         if sink.kind == "web":
-            for port, option in ((sink.web_port, "--web-port"), (sink.grpc_port, "--grpc-port")):
-                if not viewer.port_free(port):
-                    raise viewer.ViewerError(f"port {port} is taken: pick another with {option}")
-            grpc_url = self.rec.serve_grpc(grpc_port=sink.grpc_port, server_memory_limit="2GiB")
-            local = f"rerun+http://localhost:{sink.grpc_port}/proxy"
-            rr.serve_web_viewer(web_port=sink.web_port, open_browser=False, connect_to=local)
-            from urllib.parse import quote
-
-            page = f"http://localhost:{sink.web_port}/?url={quote(local, safe='')}"
+            viewer.check_ports(sink.bind, sink.web_port, sink.grpc_port)
+            grpc_url = viewer.serve_grpc(self.rec, sink.bind, sink.grpc_port)
+            self.page_server = viewer.start_web_viewer(sink.bind, sink.web_port, grpc_url)
+            page = viewer.web_page(sink.bind, sink.web_port, grpc_url)
             self.info = LiveInfo(page, page_url=page, grpc_url=grpc_url)
         elif sink.kind == "connect":
             url, host, port = viewer.proxy_url(sink.url or "")
@@ -412,7 +415,7 @@ class _Feed:
             self.rec.connect_grpc(url)
             self.info = LiveInfo(url)
         else:  # the native viewer here, on grpc_port (Rerun's 9876: a running one is reused)
-            viewer.start_viewer(sink.grpc_port)
+            viewer.start_viewer(sink.grpc_port, bind=sink.bind)
             self.rec.connect_grpc(f"rerun+http://127.0.0.1:{sink.grpc_port}/proxy")
             self.info = LiveInfo(f"the Rerun viewer on port {sink.grpc_port}")
 
@@ -577,7 +580,13 @@ class _Feed:
         if self.events is None or time.monotonic() - self.last_events < EVENTS_PERIOD_S:
             return
         self.last_events = time.monotonic()
-        got = self.events.poll()
+        from coopgrasp.recording.scan import DecompressionBombError
+
+        try:
+            got = self.events.poll()
+        except DecompressionBombError:  # not the log this run writes: stop reading it
+            self.events = None
+            return
         if got:
             self.seen += got
             self.send_events(self.seen)
@@ -641,6 +650,7 @@ def _main(conn: Connection) -> None:
     with contextlib.suppress(RuntimeError):
         feed.rec.flush(timeout_sec=5.0)
         feed.rec.disconnect()
+    viewer.stop_process(feed.page_server)
 
 
 if __name__ == "__main__":
