@@ -128,7 +128,7 @@ events: {events}
 """
 
 
-def _run(tmp_path, log=None, **kw):
+def _run(tmp_path, log=None, *extra: str, **kw):
     env = _install_plugin(tmp_path, PLUGIN)
     values = {
         "duration": 2.0,
@@ -141,7 +141,7 @@ def _run(tmp_path, log=None, **kw):
     exp = tmp_path / "plugged.yaml"
     exp.write_text(textwrap.dedent(EXPERIMENT.format(**values)))
     out = ["--no-log"] if log is None else ["--out", str(log)]
-    return run_cli("run", exp, *out, "-q", env=env)
+    return run_cli("run", exp, *out, "-q", *extra, env=env)
 
 
 def test_a_plugin_lacking_a_method_is_refused_at_its_type_line(tmp_path) -> None:
@@ -154,8 +154,17 @@ def test_a_plugin_lacking_a_method_is_refused_at_its_type_line(tmp_path) -> None
 
 
 def test_a_saturating_plugin_sensor_stops_the_run(tmp_path) -> None:
-    # F_r = 5 N is beyond the plugin sensor's 3 N: the reading pins at its full scale
-    ran = _run(tmp_path, sensor="{type: capped, range_n: 3.0}", f_r=5.0)
+    # a full scale below the force limit is refused before the run: the supervisor could not
+    # see a force over its limit
+    refused = _run(tmp_path, sensor="{type: capped, range_n: 3.0}", f_r=5.0)
+    assert refused.returncode == 2, refused.stderr
+    assert (
+        "calibrated full scale is 3 N" in refused.stderr and "max_force_n = 10 N" in refused.stderr
+    )
+    # with the limit at the full scale, F_r = 5 N is beyond the plugin sensor's 3 N: the
+    # reading pins at its full scale and the supervisor stops the run
+    sensor = "{type: capped, range_n: 3.0}"
+    ran = _run(tmp_path, None, "--set", "safety.max_force_n=3.0", sensor=sensor, f_r=5.0)
     assert ran.returncode == 1, ran.stderr
     assert "force.saturated" in ran.stderr
     # the same experiment with a sensor whose range covers 5 N completes

@@ -345,6 +345,19 @@ def _events(exp: Any, registries: Registries, backend: Backend) -> list[Event]:
     return events
 
 
+def _check_command_kinds(
+    exp: Any, backend: Backend, channels: list[Channel], setups: list[RobotSetup]
+) -> None:
+    """Every robot's motion emits the kind of command (torque, position) the backend takes."""
+    for ch, setup in zip(channels, setups, strict=True):
+        if ch.motion.command_kind != backend.command_kind:
+            raise BuildError(
+                (*setup.path, "motion", "type"),
+                f"motion type '{setup.entry.motion.type}' emits {ch.motion.command_kind} commands "
+                f"but backend '{exp.backend.type}' takes {backend.command_kind}",
+            )
+
+
 def _assemble(
     exp: Any,
     registries: Registries,
@@ -356,13 +369,7 @@ def _assemble(
 ) -> Runtime:
     if isinstance(backend, ProvidesAttachments):  # e.g. the MJCF a simulator generated
         attachments = {**attachments, **backend.attachments}
-    for ch, setup in zip(channels, setups, strict=True):
-        if ch.motion.command_kind != backend.command_kind:
-            raise BuildError(
-                (*setup.path, "motion", "type"),
-                f"motion type '{setup.entry.motion.type}' emits {ch.motion.command_kind} commands "
-                f"but backend '{exp.backend.type}' takes {backend.command_kind}",
-            )
+    _check_command_kinds(exp, backend, channels, setups)
     events = _events(exp, registries, backend)
     _reset(backend, channels)
     for ch, setup in zip(channels, setups, strict=True):

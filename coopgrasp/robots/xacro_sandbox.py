@@ -309,7 +309,7 @@ _MATH = {
         "trunc",
         "ulp",
     ]
-    if hasattr(math, name)
+    if hasattr(math, name)  # getattr-ok: the math module's own functions, by a fixed list
 }
 _MATH["factorial"] = _factorial
 for _name in ("comb", "perm"):  # huge results in long time: bound their arguments
