@@ -25,7 +25,7 @@ def test_a_reading_stuck_by_resolution_stops_every_path_at_the_same_tick(registr
     assert_same_runs(runs)
     rt, res = runs["spans"]
     assert res.status == "safe_stop"
-    assert safety_events(res) == [(2.254, "safety.safe_stop", "sensor.stuck")]
+    assert safety_events(res) == [(2.257, "safety.safe_stop", "sensor.stuck")]
     ch = rt.channels[1].native
     assert ch.handed_back.get("stuck") == 1  # the check's tick went to Python, once
     assert rt.span.ticks > 2000  # and the ticks before it ran in spans

@@ -1,6 +1,7 @@
 """A signal is honoured inside a span (src/span.c checks between ticks and every 1024 physics
-steps): with backend.time_step_s = 1e-7 a tick is 10 000 MuJoCo steps and a span would run a
-whole flush period (250 ticks, 2.5 million steps) before Python saw a Ctrl-C."""
+steps): with backend.time_step_s = 1e-6 (the finest step allowed at 1 kHz) a tick is 1000
+MuJoCo steps and a span would run a whole flush period (250 ticks, 250 000 steps, seconds)
+before Python saw a Ctrl-C."""
 
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ pytestmark = pytest.mark.skipif(not native.available(), reason=native.unavailabl
 
 def test_a_signal_ends_a_span_within_its_first_flush_period(registries) -> None:
     path = ROOT / "experiments" / "stable_grasp.yaml"
-    loaded = load_experiment(path, registries, ["backend={type: mujoco, time_step_s: 1e-7}"])
+    loaded = load_experiment(path, registries, ["backend={type: mujoco, time_step_s: 1e-6}"])
     runtime = build(loaded, registries)
 
     def interrupt(signum, frame):  # what Ctrl-C does
@@ -34,8 +35,8 @@ def test_a_signal_ends_a_span_within_its_first_flush_period(registries) -> None:
         signal.signal(signal.SIGALRM, previous)
     assert runtime.span is not None  # the ticks went in spans
     assert result.status == "interrupted" and result.signal == 2
-    # the first span (ticks 0 to 249, up to its flush; about 0.15 s of wall time a tick here)
+    # the first span (ticks 0 to 249, up to its flush; about 15 ms of wall time a tick here)
     # was ended by the signal: its last row was never written (without the check the span ran
-    # to its end, ~37 s, and Python saw the signal only then)
+    # to its end, seconds later, and Python saw the signal only then)
     assert runtime.history.t_ns[249] == 0
     assert runtime.history.t_ns[1] > 0  # while the span's first ticks were
