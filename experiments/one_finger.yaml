@@ -1,4 +1,4 @@
-# One finger against a fixed object (ideal backend): the closed form of DESIGN.md section 1,
+# One finger against a fixed object (ideal backend): the closed form of docs/design.md section 1,
 # E(t) = E(0+) exp(-t/tau), tau = (1 + alpha G K_o) / (G K_o). The gain and stiffness are this
 # file's own choices (G = gamma K = 0.001 m/(N s), K_o = 800 N/m: tau = 1.35 s), not the paper's.
 name: one_finger

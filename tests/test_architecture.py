@@ -1,4 +1,4 @@
-"""The architecture as checks: the layers of DESIGN.md section 2 (import-linter), no import
+"""The architecture as checks: the layers of docs/design.md section 2 (import-linter), no import
 cycle between sub-packages, and no capability guessed with getattr/hasattr outside core/."""
 
 from __future__ import annotations

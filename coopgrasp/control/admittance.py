@@ -133,6 +133,6 @@ def delay_bound_margin(
     """How far the discrete loop with one tick of delay is inside its stability bound.
 
     With the measured force one tick old the loop needs alpha G K_o < 1 - G K_o dt / 2
-    (DESIGN.md section 1); returns (1 - G K_o dt / 2) - alpha G K_o, negative when broken."""
+    (docs/design.md section 1); returns (1 - G K_o dt / 2) - alpha G K_o, negative when broken."""
     gk = mean_gain_m_per_n_s * object_stiffness_n_per_m
     return (1.0 - gk * dt_s / 2.0) - alpha_s * gk

@@ -1,4 +1,4 @@
-"""Closed-form bounds of the admittance loop (DESIGN.md section 1, docs/claims.md).
+"""Closed-form bounds of the admittance loop (docs/design.md section 1, docs/claims.md).
 
 Two results an experiment's checks and claims are built on:
 

@@ -102,7 +102,7 @@ def git_revision() -> str:
 
 
 class LogCore:
-    """Writes one run's log (DESIGN.md section 4, docs/log-format.md) from a History.
+    """Writes one run's log (docs/design.md section 4, docs/log-format.md) from a History.
 
     Not thread-aware: `Recorder` runs it in a writer thread, `ProcessRecorder`
     (recording/process.py) in a writer process.

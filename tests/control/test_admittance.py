@@ -1,4 +1,4 @@
-"""The admittance law against its closed form (DESIGN.md section 1)."""
+"""The admittance law against its closed form (docs/design.md section 1)."""
 
 from __future__ import annotations
 
@@ -163,7 +163,7 @@ def _fitted_tau(t: np.ndarray, e: np.ndarray) -> float:
 def test_two_fingers_on_a_free_block_share_the_mean_gains_time_constant(
     registries, write, g1: float, g2: float
 ) -> None:
-    """DESIGN.md section 1: both errors are equal at every instant and decay with the mean
+    """docs/design.md section 1: both errors are equal at every instant and decay with the mean
     gain, tau = (1 + alpha G K_o) / (G K_o), G = (G1 + G2) / 2 (the paper's 4.5x different
     gains give one force curve)."""
     alpha, k_o = 0.1, 800.0

@@ -43,7 +43,7 @@ def test_the_serial_finger_of_ideal_grasp_is_bounded_by_its_own_gain_and_damping
     dt=st.sampled_from([1e-3, 2e-3, 5e-4]),
 )
 def test_without_damping_the_bound_is_the_closed_form(g: float, k_o: float, dt: float) -> None:
-    # c = 0: alpha G K_o < 1 - G K_o dt / 2 (DESIGN.md section 1)
+    # c = 0: alpha G K_o < 1 - G K_o dt / 2 (docs/design.md section 1)
     gk = g * k_o
     closed = (1 - gk * dt / 2) / gk if gk * dt < 2 else 0.0
     assert delay_bound_alpha_s(g, k_o, 0.0, dt) == pytest.approx(closed, rel=1e-6, abs=1e-9)
