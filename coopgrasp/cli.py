@@ -984,8 +984,9 @@ def _replay_to(
         try:
             while True:
                 time.sleep(1.0)
-        except KeyboardInterrupt:
+        except KeyboardInterrupt:  # Ctrl-C is how serving ends: the command's normal end
             typer.echo("stopped serving")
+            _RECEIVED.clear()
         finally:
             server.close()
         return None

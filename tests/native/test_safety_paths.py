@@ -34,11 +34,12 @@ def test_a_reading_stuck_by_resolution_stops_every_path_at_the_same_tick(registr
 @pytest.mark.slow
 @pytest.mark.parametrize("backend", ["mujoco", "pybullet"])
 def test_a_reading_stuck_by_resolution_stops_both_paths_in_physics(registries, backend) -> None:
-    """stable_grasp with a 3-bit ADC on the serial finger (its calibrated reading stays on one
-    level while X_r creeps 2 mm): the same stop on every path, spans included on MuJoCo."""
+    """stable_grasp with a 4-bit ADC on the serial finger (its calibrated reading stays on one
+    level while X_r creeps 2 mm; about 3.07 s in): the same stop on every path, spans included
+    on MuJoCo."""
     paths = ("python", "native", "spans") if backend == "mujoco" else ("python", "native")
     runs = run_paths(
-        registries, "stable_grasp", ["duration_s=9", "robots.serial.sensor.adc_bits=3"], backend,
+        registries, "stable_grasp", ["duration_s=9", "robots.serial.sensor.adc_bits=4"], backend,
         paths,
     )  # fmt: skip
     assert_same_runs(runs)
@@ -47,4 +48,4 @@ def test_a_reading_stuck_by_resolution_stops_both_paths_in_physics(registries, b
     assert [code for _, _, code in safety_events(res)] == ["sensor.stuck"]
     assert rt.channels[1].native.handed_back.get("stuck") == 1
     if backend == "mujoco":
-        assert rt.span.ticks > 5000
+        assert rt.span.ticks > 2500  # of the 3070 ticks before the stop

@@ -26,7 +26,7 @@ pytestmark = pytest.mark.skipif(not native.available(), reason=native.unavailabl
 
 NOISY_CALIBRATED = (
     "robots.serial.sensor={type: flexiforce_a201, full_scale_n: 10, noise_n: 2.0, "
-    "calibration: {loads_n: [0.5, 1, 2], hold_s: 1}}"
+    "calibration: {procedure: {loads_n: [0.5, 1, 2], hold_s: 1}}}"
 )  # re-zeroed on a noisy unloaded mean: a reading of 0 maps below -negative_force_n
 FAR = "robots.serial.trajectory.points.1.position_m"
 
@@ -37,10 +37,13 @@ SIMULATED = {
         ["duration_s=1.5", "events=[{type: sensor_fault, robot: serial, fault: nan, t_s: 1.2}]"],
     ),
     ("SAFE_STOP", "force.saturated"): (
-        "ideal_grasp", None, ["duration_s=1.5", "robots.serial.sensor={type: flexiforce_a201, range_n: 1.0}"]
+        "ideal_grasp", None,
+        ["duration_s=1.5", "robots.serial.sensor={type: flexiforce_a201, range_n: 1.0}", "robots.serial.safety={max_force_n: 1.0}"],
     ),
     ("SAFE_STOP", "force.over_limit"): ("ideal_grasp", None, ["duration_s=1.5", "safety.max_force_n=0.9"]),
-    ("SAFE_STOP", "force.negative"): ("ideal_grasp", None, ["duration_s=0.5", NOISY_CALIBRATED]),
+    ("SAFE_STOP", "force.negative"): (
+        "ideal_grasp", None, ["duration_s=0.5", NOISY_CALIBRATED, "robots.serial.safety={max_force_n: 3.0}"]
+    ),
     ("HOLD", "sensor.stale"): (  # injected
         "ideal_grasp", None,
         ["duration_s=1.5", "events=[{type: sensor_fault, robot: serial, fault: dropout, t_s: 1.2, duration_s: 0.03}]"],

@@ -61,11 +61,13 @@ def _same(registries, name, *overrides, backend="mujoco", ring=False, min_span_t
 def _quantised_min_force(registries) -> float:
     """A measured value the FlexiForce's ADC gives again and again in stable_grasp's hold (the
     smaller of the two forces, as "every force above" sees it): a `when:` threshold that the
-    forces meet exactly, so `>` and `>=` differ."""
+    forces meet exactly, so `>` and `>=` differ. The most frequent such level below the
+    median, so the forces are above it for most of the hold (a `hold_s` can be met too)."""
     runtime, _ = _run(registries, "stable_grasp", ["duration_s=5", "events=[]"], "mujoco", True)
     low = runtime.history.force[2500 : runtime.history.count].min(axis=1)
     values, counts = np.unique(low, return_counts=True)
-    return float(values[np.argmax(counts)])
+    below = values < np.median(low)
+    return float(values[below][np.argmax(counts[below])])
 
 
 @pytest.mark.slow

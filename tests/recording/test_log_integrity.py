@@ -51,9 +51,10 @@ def test_a_dead_writer_s_partial_is_reported_and_refused(registries, tmp_path, c
     partial_path(path).write_bytes(b"\x89MCAP0\r\n")  # what a run killed at its start leaves
     assert leftover_partials(tmp_path) == [partial_path(path)]
     proc = cli("run", IDEAL, "-q", "--duration", "0.1", "-o", path)
-    assert proc.returncode == 1, proc.stderr
-    assert f"warning: {partial_path(path)} was left by a run that died" in proc.stderr
-    assert "exists" in proc.stderr and "Traceback" not in proc.stderr
+    # the name is taken (the log's claim is its .partial): refused up front, the fix named
+    assert proc.returncode == 2, proc.stderr
+    assert f"error: {partial_path(path)} was left by a run that died" in proc.stderr
+    assert "coopgrasp log recover" in proc.stderr and "Traceback" not in proc.stderr
     assert not path.exists()  # the run did not start without a log
     other = tmp_path / "d.mcap"
     proc = cli("run", IDEAL, "-q", "--duration", "2", "-o", other)

@@ -66,7 +66,12 @@ def test_pybullet_logs_the_blocks_tilt_and_the_cone_use(cli, tmp_path) -> None:
     np.testing.assert_allclose(data.object_quat, quat, atol=0)
     rep = cli("report", log, "--out", tmp_path / "rep")
     metrics = json.loads((tmp_path / "rep" / "metrics.json").read_text())
-    assert metrics["max_tilt_deg"] == pytest.approx(tilt.max(), rel=1e-9)
+    # the report splits the rotation into the grasp axis's tilt and the spin about it: neither
+    # is more than the whole rotation, and together they make it up (to first order)
+    whole = tilt.max()
+    assert 0 < metrics["max_tilt_deg"] <= whole * (1 + 1e-9)
+    assert 0 <= metrics["max_spin_deg"] <= whole * (1 + 1e-9)
+    assert np.hypot(metrics["max_tilt_deg"], metrics["max_spin_deg"]) >= whole * (1 - 1e-3)
     cone = {c["robot"]: c for c in metrics["friction_cone"]}
     assert set(cone) == {"parallel", "serial"}
     assert all(0 < c["max_fraction"] <= 1.0 + 1e-6 for c in cone.values())
