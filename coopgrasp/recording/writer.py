@@ -173,6 +173,7 @@ def reserve_log(path: Path, *, force: bool = False, reserved_s: float = 60.0) ->
     OSError when the folder cannot be written. The reservation is released at exit if no
     writer has taken it over."""
     partial = partial_path(path)
+    partial.parent.mkdir(parents=True, exist_ok=True)  # `-o new/run.mcap` makes its folder
     for _ in range(100):  # another claim may come and go meanwhile (it was refused): again
         try:
             fd = os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)

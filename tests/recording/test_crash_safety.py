@@ -138,6 +138,8 @@ def test_a_device_as_the_log_is_refused_before_the_run(device) -> None:
     )
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 2, err
-    assert err.strip() == (
+    # one line (after the Python path's note where the native one is off), no traceback
+    lines = [ln for ln in err.strip().splitlines() if not ln.startswith("coopgrasp: running")]
+    assert lines == [
         f"error: --out {device} is a character device, not a regular file; give a file name"
-    )
+    ]

@@ -154,10 +154,10 @@ def test_a_fifo_as_the_log_is_refused_up_front(tmp_path) -> None:
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 2, err
-    assert (
-        err.strip()
-        == f"error: --out {fifo} is a FIFO (named pipe), not a regular file; give a file name"
-    )
+    lines = [ln for ln in err.strip().splitlines() if not ln.startswith("coopgrasp: running")]
+    assert lines == [
+        f"error: --out {fifo} is a FIFO (named pipe), not a regular file; give a file name"
+    ]
     assert not partial_path(fifo).exists()
 
 

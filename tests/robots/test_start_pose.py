@@ -197,7 +197,9 @@ def test_every_home_by_ik_is_clear_or_refused(tmp_path, x, z, elbow_up) -> None:
             exp, "object.position_m=[-0.3,0.25,0.1]", "object.nominal_position_m=[-0.3,0.25,0.1]"
         )
     except ConfigError as exc:
-        assert "start_position_m: no home" in str(exc), str(exc)
+        # refused, located at the start or (where a base nearby would reach) at the base
+        text = str(exc)
+        assert "start_position_m: no home" in text or "base: no home" in text, text
         return
     try:
         assert start_collisions(runtime.experiment, runtime.kinematics)[1] == []
