@@ -49,7 +49,12 @@ def test_every_stop_disables_the_motors_confirmed_before_the_log_is_finalised(
         if sig is not None:
             emu.read_until("parallel: HELLO", 120)
             emu.read_until("serial: HELLO", 10)
-            time.sleep(1.5)  # into the loop (the boards are enabled at its first tick)
+            # into the loop (the boards are enabled at its first tick): the log has its final
+            # name from the writer's first flush on; on a busy machine that takes a while
+            deadline = time.monotonic() + 60
+            while not log.exists() and time.monotonic() < deadline and proc.poll() is None:
+                time.sleep(0.05)
+            time.sleep(0.5)
             proc.send_signal(sig)
         out, err = proc.communicate(timeout=120)
         lines = emu.finish()

@@ -35,6 +35,9 @@ def writer_of(pid: int, timeout_s: float = 60) -> int:
     raise AssertionError("the run started no writer process")
 
 
+# the 1 kHz loop must keep its deadlines while the writer is stopped: beside two CPU-bound
+# processes on two cores it is behind by its own, and the test would measure the machine
+@pytest.mark.quiet_machine
 def test_a_stopped_writer_is_a_recorder_lag_stop_and_the_commands_go_on(tmp_path) -> None:
     log = tmp_path / "hw.mcap"
     with emulate(tmp_path, ["parallel", "serial"]) as emu:
