@@ -15,26 +15,11 @@ from coopgrasp.config.load import load_experiment
 from coopgrasp.pipeline.build import build
 from coopgrasp.pipeline.runner import run
 from tests.conftest import ROOT
+from tests.native.test_span import COLUMNS as SPAN_COLUMNS
+from tests.native.test_span import PER_ROBOT
 
-#: the History columns both paths write (the timing columns excepted: wall time differs)
-COLUMNS = (
-    "t_ns",
-    "force",
-    "force_true",
-    "x",
-    "x_d",
-    "x_c",
-    "x_r",
-    "force_ref",
-    "error",
-    "object",
-    "object_quat",
-    "contact_normal",
-    "contact_tangential",
-    "gap",
-    "separation",
-)
-PER_ROBOT = ("q", "dq", "tau", "q_d")
+#: the History columns both paths write (test_span's list, less wall_ns: wall time differs)
+COLUMNS = SPAN_COLUMNS[1:]
 PATHS = ("python", "native", "spans")
 
 
