@@ -49,7 +49,8 @@ def _install_handlers() -> None:
 if __name__ == "__main__" or Path(sys.argv[0]).name == "coopgrasp":  # the program, not an import
     _install_handlers()
 
-from typing import TYPE_CHECKING, Annotated, Any  # noqa: E402 - after the handlers
+from collections.abc import Callable  # noqa: E402 - after the handlers
+from typing import TYPE_CHECKING, Annotated, Any  # noqa: E402
 
 import typer  # noqa: E402
 
@@ -121,6 +122,25 @@ def _interrupted_before_the_run(exc: Any) -> typer.Exit:
     signum = _RECEIVED[0] if _RECEIVED else exc.signum
     _err(f"interrupted (signal {signum}) before the run started: nothing was run or logged")
     return typer.Exit(128 + signum)
+
+
+def _before_the_run(step: Callable[[], Any]) -> Any:
+    """Load or build a run: a signal meanwhile is an interrupted run, whatever exception it
+    became (e.g. MuJoCo's init interrupted: "initialization failed"); a config mistake is its
+    located lines and exit 2."""
+    from coopgrasp.config.errors import ConfigError
+
+    try:
+        return step()
+    except Signalled as exc:
+        raise _interrupted_before_the_run(exc) from None
+    except Exception as exc:
+        if (sig := _signalled()) is not None:
+            raise _interrupted_before_the_run(sig) from None
+        if not isinstance(exc, ConfigError):
+            raise
+        _err(str(exc))
+        raise typer.Exit(EXIT_CONFIG) from None
 
 
 def _signalled() -> Signalled | None:
@@ -280,9 +300,7 @@ def run(
     """Run an experiment and write its MCAP log (--view, --web, --connect: watch it live)."""
     import math
 
-    from coopgrasp.config.errors import ConfigError
     from coopgrasp.config.load import load_experiment
-    from coopgrasp.core.errors import Signalled
     from coopgrasp.pipeline.build import build, default_log_path
 
     _catch_signals()  # from here a SIGTERM is a clean stop too, while the run is built as well
@@ -298,37 +316,21 @@ def run(
             else (".inf" if duration > 0 else "-.inf")
         )
         overrides.append(("<--duration>", f"duration_s={value}"))
-    try:
-        loaded = load_experiment(
+    loaded = _before_the_run(
+        lambda: load_experiment(
             experiment, registries, overrides, backend, include_roots=include_root or ()
         )
-    except Signalled as exc:
-        raise _interrupted_before_the_run(exc) from None
-    except Exception as exc:
-        if (sig := _signalled()) is not None:
-            raise _interrupted_before_the_run(sig) from None
-        if not isinstance(exc, ConfigError):
-            raise
-        _err(str(exc))
-        raise typer.Exit(EXIT_CONFIG) from None
+    )
     # the live view's process and servers start while the run is built: its URL at once
     where = (web_port, grpc_port, bind)
     live = _open_live(sink, loaded.model.name, connect, where) if sink else None
     runtime = None
     try:
-        try:
-            # a ring History: memory does not grow with the run (the log holds it, the digest
-            # computes the summary's numbers as the ticks go by)
-            runtime = build(loaded, registries, native=not no_native, ring=True)
-        except Signalled as exc:
-            raise _interrupted_before_the_run(exc) from None
-        except Exception as exc:  # e.g. MuJoCo's init interrupted: "initialization failed"
-            if (sig := _signalled()) is not None:
-                raise _interrupted_before_the_run(sig) from None
-            if not isinstance(exc, ConfigError):
-                raise
-            _err(str(exc))
-            raise typer.Exit(EXIT_CONFIG) from None
+        # a ring History: memory does not grow with the run (the log holds it, the digest
+        # computes the summary's numbers as the ticks go by)
+        runtime = _before_the_run(
+            lambda: build(loaded, registries, native=not no_native, ring=True)
+        )
         exp = runtime.experiment
         log_path = None
         if exp.recording.enabled and not no_log:
