@@ -238,6 +238,17 @@ def _tau_bound(n_tau: float, tau: TimeConstant | None) -> tuple[float | None, st
     return n_tau * tau.tau_s, tau.formula
 
 
+def _claimed_span(c: Any, tau: TimeConstant | None) -> tuple[float | None, str]:
+    """A time claim's span (s) and how it is claimed: `within_s`, or `within_time_constants`
+    tau with its formula; (None, why) when tau cannot be had."""
+    if c.within_s is not None:
+        return c.within_s, f"{c.within_s:g} s"
+    span, formula = _tau_bound(c.within_time_constants, tau)
+    if span is None:
+        return None, formula
+    return span, f"{c.within_time_constants:g} tau = {span:.2f} s; {formula}"
+
+
 def _settling(c: Any, fig: Any, tau: TimeConstant | None) -> ClaimResult:
     """The settling claim: by `within_s`, or `within_time_constants` tau after every finger's
     first contact; not judged when the run (or its first perturbation or safe stop) ends
@@ -246,12 +257,11 @@ def _settling(c: Any, fig: Any, tau: TimeConstant | None) -> ClaimResult:
     zero = _zero_reference(names, fig.fr)
     if zero is not None:
         return ClaimResult("settling", False, zero)
-    if c.within_s is not None:
-        bound, how = c.within_s, f"{c.within_s:g} s"
-    else:
-        span, formula = _tau_bound(c.within_time_constants, tau)
-        if span is None:
-            return ClaimResult("settling", False, formula)
+    span, how = _claimed_span(c, tau)
+    if span is None:
+        return ClaimResult("settling", False, how)
+    bound = span
+    if c.within_s is None:  # tau counts from the last first contact
         contacts = fig.first_contacts()
         never = [n for n, t in zip(names, contacts, strict=True) if t is None]
         if never:
@@ -260,6 +270,7 @@ def _settling(c: Any, fig: Any, tau: TimeConstant | None) -> ClaimResult:
             )
         t_c = max(t for t in contacts if t is not None)
         bound = t_c + span
+        formula = how.partition("; ")[2]
         how = (
             f"{t_c:.2f} s (the last first contact) + {c.within_time_constants:g} tau "
             f"({span:.2f} s) = {bound:.2f} s; {formula}"
@@ -294,14 +305,9 @@ def _recovery(c: Any, fig: Any, tau: TimeConstant | None) -> ClaimResult:
     zero = _zero_reference(names, fig.fr)
     if zero is not None:
         return ClaimResult("recovery", False, zero)
-    if c.within_s is not None:
-        bound, how = c.within_s, f"{c.within_s:g} s"
-    else:
-        span, formula = _tau_bound(c.within_time_constants, tau)
-        if span is None:
-            return ClaimResult("recovery", False, formula)
-        bound = span
-        how = f"{c.within_time_constants:g} tau = {span:.2f} s; {formula}"
+    bound, how = _claimed_span(c, tau)
+    if bound is None:
+        return ClaimResult("recovery", False, how)
     recovered = fig.recovery(c.after_event, c.band_fraction)
     if not recovered:
         return ClaimResult("recovery", None, f"not judged: no {c.after_event} event in the run")
